@@ -1,0 +1,478 @@
+//! Photon-sphere indices: exact point (`covering`) and segment (`crossing`) queries over a
+//! set of balls, on five interchangeable structures.
+//!
+//! # Contract
+//!
+//! Input is a slice of [`Sphere`]s (centre, radius); results address them by their `u32`
+//! position in that slice. Every structure answers two queries *exactly*: the same set
+//! as the brute-force scan, whatever the radii, because all of them decide membership
+//! with the same canonical tests ([`geom::covers`], [`geom::Segment::test`]) and prune
+//! only with conservative bounds.
+//!
+//! * [`SphereIndex::covering`]`(p, f)` calls `f(i)` for every sphere with
+//!   `|p - c_i|^2 <= r_i^2` (closed balls).
+//! * [`SphereIndex::crossing`]`(o, d, t_min, t_max, f)` calls `f(hit)` once for every
+//!   sphere whose closed ball meets the segment `{o + t d : t in [t_min, t_max]}`.
+//!   `d` need not be unit: `t` is measured in units of `|d|`, so the point of parameter
+//!   `t` is `o + t d` and [`CrossingHit::t_proj`] is in the same units. `dist_sq` is the
+//!   squared distance from the centre to the infinite line (world units squared).
+//!
+//! Queries stream results through a generic `FnMut` callback and allocate nothing.
+//! A query with non-finite input (NaN anywhere, infinite `p`, `o` or `d`) or an empty
+//! segment (`t_min > t_max`) reports nothing; infinite `t_min` / `t_max` are allowed.
+//! A zero `d` makes the segment the single point `o` (with `t_proj = 0`).
+//!
+//! Builds are parallel (rayon) and deterministic: the same input gives the same
+//! structure and the same order of reported hits for any thread count. Sphere data that
+//! is not finite, or a negative radius, is rejected with [`IndexError::NonFinite`] /
+//! [`IndexError::NegativeRadius`] naming the first bad index.
+//!
+//! # Choosing a structure
+//!
+//! [`IndexKind`] names the five structures (`brute`, `kdtree`, `grid`, `bvh`,
+//! `hashtree`); [`Index::build`] builds any of them and [`Index`] dispatches by `match`.
+//!
+//! ```
+//! use hashbeam::index::{BuildOptions, Index, IndexKind, SphereIndex, Sphere};
+//! use hashbeam::math::Vec3;
+//!
+//! let spheres = vec![
+//!     Sphere::new(Vec3::new(0.0, 0.0, 0.0), 1.0),
+//!     Sphere::new(Vec3::new(3.0, 0.0, 0.0), 0.5),
+//! ];
+//! let index = Index::build(IndexKind::Brute, &spheres, &BuildOptions::default()).unwrap();
+//! let mut found = Vec::new();
+//! index.covering(Vec3::new(0.5, 0.0, 0.0), |i| found.push(i));
+//! assert_eq!(found, vec![0]);
+//! let mut n = 0;
+//! index.crossing(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, 10.0, |_hit| n += 1);
+//! assert_eq!(n, 2);
+//! ```
+
+pub mod brute;
+pub mod geom;
+pub mod simd;
+
+pub use brute::BruteForce;
+pub use geom::{CrossingHit, Segment};
+
+use crate::math::{Aabb, Vec3};
+use std::fmt;
+use std::str::FromStr;
+use std::time::Duration;
+
+/// A ball: centre and radius (world units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sphere {
+    /// Centre.
+    pub center: Vec3,
+    /// Radius, `>= 0`.
+    pub radius: f32,
+}
+
+impl Sphere {
+    /// A sphere from centre and radius.
+    #[inline]
+    pub fn new(center: Vec3, radius: f32) -> Self {
+        Self { center, radius }
+    }
+
+    /// Bounding box of the ball.
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb::from_sphere(self.center, self.radius)
+    }
+}
+
+/// Errors of [`Index::build`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IndexError {
+    /// A centre coordinate or radius is NaN or infinite.
+    #[error("sphere {index}: {field} is not finite (found {value})")]
+    NonFinite {
+        /// Index of the first bad sphere.
+        index: usize,
+        /// `center` or `radius`.
+        field: &'static str,
+        /// The offending value.
+        value: f32,
+    },
+    /// A radius is negative.
+    #[error("sphere {index}: radius must be >= 0, found {value}")]
+    NegativeRadius {
+        /// Index of the first bad sphere.
+        index: usize,
+        /// The offending value.
+        value: f32,
+    },
+    /// More spheres than `u32` can address.
+    #[error("too many spheres: {count} (at most {max})")]
+    TooMany {
+        /// Given count.
+        count: usize,
+        /// Largest supported count.
+        max: usize,
+    },
+    /// A build option is out of range.
+    #[error("build option `{option}`: expected {expected}, found {found}")]
+    Option {
+        /// Option name.
+        option: &'static str,
+        /// What is allowed.
+        expected: &'static str,
+        /// What was given.
+        found: String,
+    },
+    /// An unknown structure name.
+    #[error("unknown index `{0}`: expected one of brute, kdtree, grid, bvh, hashtree")]
+    UnknownKind(String),
+}
+
+/// The five structures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum IndexKind {
+    /// Linear scan: the oracle.
+    Brute,
+    /// Centre-split kd-tree with per-node sphere bounds (the paper's baseline).
+    Kdtree,
+    /// Uniform grid in a hash table, spheres referenced from every overlapped cell.
+    Grid,
+    /// Binned-SAH bounding-volume hierarchy over sphere bounds.
+    Bvh,
+    /// The paper's tree of hash tables.
+    Hashtree,
+}
+
+impl IndexKind {
+    /// All kinds, oracle first.
+    pub const ALL: [IndexKind; 5] = [
+        IndexKind::Brute,
+        IndexKind::Kdtree,
+        IndexKind::Grid,
+        IndexKind::Bvh,
+        IndexKind::Hashtree,
+    ];
+
+    /// The name used on the command line and in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            IndexKind::Brute => "brute",
+            IndexKind::Kdtree => "kdtree",
+            IndexKind::Grid => "grid",
+            IndexKind::Bvh => "bvh",
+            IndexKind::Hashtree => "hashtree",
+        }
+    }
+
+    /// Parses a comma-separated list (`"kdtree,hashtree"`; `"all"` for every kind).
+    ///
+    /// # Errors
+    /// [`IndexError::UnknownKind`] for a name that is not a kind.
+    pub fn parse_list(s: &str) -> Result<Vec<IndexKind>, IndexError> {
+        if s.trim() == "all" {
+            return Ok(Self::ALL.to_vec());
+        }
+        s.split(',')
+            .filter(|t| !t.trim().is_empty())
+            .map(|t| t.trim().parse())
+            .collect()
+    }
+}
+
+impl fmt::Display for IndexKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for IndexKind {
+    type Err = IndexError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| IndexError::UnknownKind(s.to_string()))
+    }
+}
+
+/// Radius from local photon density: the radius of the ball around each centre that
+/// holds its `k` nearest neighbours (itself included), clamped to `[r_min, r_max]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DensityRadius {
+    /// Neighbour count, `>= 1`.
+    pub k: usize,
+    /// Smallest radius.
+    pub r_min: f32,
+    /// Largest radius.
+    pub r_max: f32,
+}
+
+/// Build options shared by the structures (each uses those that apply to it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BuildOptions {
+    /// Maximum spheres per leaf (kdtree, bvh, hashtree). Default 8.
+    pub max_leaf: usize,
+    /// Maximum tree depth (kdtree, hashtree; bvh uses it as a bound too). Default 40.
+    pub max_depth: u32,
+    /// Hash-table slots per stored entry (grid, hashtree). Default 2.0.
+    pub table_load: f32,
+    /// Hashtree: levels per table (the depth bound of the paper's criterion); 0 = automatic.
+    pub table_depth: u32,
+    /// Grid: cell edge as a multiple of the mean sphere diameter. Default 1.0.
+    pub grid_cell_scale: f32,
+    /// Recompute every radius from local density before building.
+    pub density_radius: Option<DensityRadius>,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        Self {
+            max_leaf: 8,
+            max_depth: 40,
+            table_load: 2.0,
+            table_depth: 0,
+            grid_cell_scale: 1.0,
+            density_radius: None,
+        }
+    }
+}
+
+/// What a structure reports about itself after the build.
+#[derive(Clone, Debug, Default)]
+pub struct IndexStats {
+    /// Number of spheres indexed.
+    pub spheres: usize,
+    /// Bytes allocated by the structure (sum of its buffers' capacities).
+    pub bytes: usize,
+    /// Wall time of the build (excluding the density-radius step).
+    pub build_time: Duration,
+    /// Depth of the deepest leaf (trees), or 0.
+    pub depth: u32,
+    /// Number of nodes, cells or table entries, as appropriate.
+    pub nodes: usize,
+    /// Structure-specific facts (table levels and sizes, cell size, ...), as `(name, value)`.
+    pub details: Vec<(&'static str, String)>,
+}
+
+/// Per-query counters. The [`NoCount`] implementation compiles to nothing.
+pub trait QueryCounter {
+    /// `n` nodes, cells or table probes visited.
+    fn visit(&mut self, n: u32);
+    /// `n` spheres tested by the canonical test.
+    fn test(&mut self, n: u32);
+    /// One sphere reported.
+    fn hit(&mut self);
+}
+
+/// A counter that counts nothing (the default for queries).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoCount;
+
+impl QueryCounter for NoCount {
+    #[inline(always)]
+    fn visit(&mut self, _: u32) {}
+    #[inline(always)]
+    fn test(&mut self, _: u32) {}
+    #[inline(always)]
+    fn hit(&mut self) {}
+}
+
+/// Counts of one or more queries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct QueryCounts {
+    /// Nodes, cells or table probes visited.
+    pub visited: u64,
+    /// Spheres tested.
+    pub tested: u64,
+    /// Spheres reported.
+    pub hits: u64,
+}
+
+impl QueryCounter for QueryCounts {
+    #[inline(always)]
+    fn visit(&mut self, n: u32) {
+        self.visited += n as u64;
+    }
+    #[inline(always)]
+    fn test(&mut self, n: u32) {
+        self.tested += n as u64;
+    }
+    #[inline(always)]
+    fn hit(&mut self) {
+        self.hits += 1;
+    }
+}
+
+impl std::ops::AddAssign for QueryCounts {
+    fn add_assign(&mut self, o: Self) {
+        self.visited += o.visited;
+        self.tested += o.tested;
+        self.hits += o.hits;
+    }
+}
+
+/// The two exact queries every structure answers.
+pub trait SphereIndex: Send + Sync {
+    /// [`SphereIndex::covering`] with counters.
+    fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F);
+
+    /// [`SphereIndex::crossing`] with counters.
+    fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        f: F,
+    );
+
+    /// Build statistics and memory.
+    fn stats(&self) -> &IndexStats;
+
+    /// Calls `f(i)` for every sphere whose closed ball holds `p`.
+    #[inline]
+    fn covering<F: FnMut(u32)>(&self, p: Vec3, f: F) {
+        self.covering_counted(p, &mut NoCount, f)
+    }
+
+    /// Calls `f(hit)` once for every sphere whose closed ball meets the segment
+    /// `{origin + t dir : t in [t_min, t_max]}`.
+    #[inline]
+    fn crossing<F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        f: F,
+    ) {
+        self.crossing_counted(origin, dir, t_min, t_max, &mut NoCount, f)
+    }
+
+    /// Sorted indices of the spheres covering `p` (allocates: for tests and tools).
+    fn covering_vec(&self, p: Vec3) -> Vec<u32> {
+        let mut v = Vec::new();
+        self.covering(p, |i| v.push(i));
+        v.sort_unstable();
+        v
+    }
+
+    /// Hits of a segment sorted by index (allocates: for tests and tools).
+    fn crossing_vec(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Vec<CrossingHit> {
+        let mut v = Vec::new();
+        self.crossing(origin, dir, t_min, t_max, |h| v.push(h));
+        v.sort_unstable_by_key(|h| h.index);
+        v
+    }
+}
+
+/// Checks sphere data: finite centres and radii, radii `>= 0`, count fits `u32`.
+///
+/// # Errors
+/// The first bad sphere, by index.
+pub fn validate(spheres: &[Sphere]) -> Result<(), IndexError> {
+    if spheres.len() > u32::MAX as usize - 1 {
+        return Err(IndexError::TooMany {
+            count: spheres.len(),
+            max: u32::MAX as usize - 1,
+        });
+    }
+    for (i, s) in spheres.iter().enumerate() {
+        for v in s.center.to_array() {
+            if !v.is_finite() {
+                return Err(IndexError::NonFinite {
+                    index: i,
+                    field: "center",
+                    value: v,
+                });
+            }
+        }
+        if !s.radius.is_finite() {
+            return Err(IndexError::NonFinite {
+                index: i,
+                field: "radius",
+                value: s.radius,
+            });
+        }
+        if s.radius < 0.0 {
+            return Err(IndexError::NegativeRadius {
+                index: i,
+                value: s.radius,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Bytes held by a `Vec`'s allocation.
+#[inline]
+pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}
+
+/// Any of the five structures, dispatched by `match`.
+pub enum Index {
+    /// See [`BruteForce`].
+    Brute(BruteForce),
+}
+
+impl Index {
+    /// Builds the structure `kind` over `spheres`. When `opts.density_radius` is set, the
+    /// radii are first recomputed from local density (see [`Index::radii`]).
+    ///
+    /// # Errors
+    /// Non-finite or negative sphere data, or out-of-range options.
+    pub fn build(
+        kind: IndexKind,
+        spheres: &[Sphere],
+        opts: &BuildOptions,
+    ) -> Result<Index, IndexError> {
+        validate(spheres)?;
+        match kind {
+            IndexKind::Brute => Ok(Index::Brute(BruteForce::build(spheres, opts)?)),
+            other => Err(IndexError::Option {
+                option: "kind",
+                expected: "an implemented structure",
+                found: other.to_string(),
+            }),
+        }
+    }
+
+    /// Which structure this is.
+    pub fn kind(&self) -> IndexKind {
+        match self {
+            Index::Brute(_) => IndexKind::Brute,
+        }
+    }
+}
+
+impl SphereIndex for Index {
+    #[inline]
+    fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
+        match self {
+            Index::Brute(x) => x.covering_counted(p, counter, f),
+        }
+    }
+
+    #[inline]
+    fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        f: F,
+    ) {
+        match self {
+            Index::Brute(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+        }
+    }
+
+    fn stats(&self) -> &IndexStats {
+        match self {
+            Index::Brute(x) => x.stats(),
+        }
+    }
+}

@@ -1,0 +1,24 @@
+//! # hashbeam
+//!
+//! A physically based renderer for participating media (fog, haze, smoke from OpenVDB
+//! files) and caustics, whose photon maps are indexed by a *tree of hash tables*.
+//!
+//! The crate is layered; a module uses only modules in lower layers:
+//!
+//! | layer | modules |
+//! |---|---|
+//! | 0 | [`math`], [`spectrum`], [`error`] |
+//! | 1 | [`sampling`] |
+//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`] |
+//!
+//! See `README.md` for the command-line tool.
+#![deny(missing_docs)]
+
+pub mod datasets;
+pub mod error;
+pub mod index;
+pub mod math;
+pub mod sampling;
+pub mod spectrum;
+
+pub use error::{Error, Result};
