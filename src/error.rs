@@ -50,6 +50,18 @@ pub enum Error {
         /// What is wrong, with the byte offset or element where it was found.
         what: String,
     },
+    /// An error in a file referenced by a field of another file (an OBJ or VDB named by
+    /// a scene), with the field that referenced it.
+    #[error("{}: field `{field}`: {source}", file.display())]
+    Within {
+        /// The referencing file (the scene).
+        file: PathBuf,
+        /// Path of the referencing field, e.g. `shapes[3].file`.
+        field: String,
+        /// The error in the referenced file.
+        #[source]
+        source: Box<Error>,
+    },
     /// Input handed to a photon-sphere index is unusable.
     #[error(transparent)]
     Index(#[from] crate::index::IndexError),

@@ -14,11 +14,19 @@
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
 
+pub mod camera;
 pub mod datasets;
 pub mod error;
+pub mod film;
+pub mod geometry;
 pub mod index;
+pub mod integrator;
+pub mod light;
+pub mod material;
 pub mod math;
+pub mod render;
 pub mod sampling;
+pub mod scene;
 pub mod spectrum;
 
 pub use error::{Error, Result};

@@ -1,5 +1,17 @@
-//! The `hashbeam` command-line tool.
+//! The `hashbeam` command-line tool: a thin dispatcher over [`cli`].
+
+mod cli;
+
+use clap::Parser;
 
 fn main() {
-    println!("hashbeam {}", env!("CARGO_PKG_VERSION"));
+    // a bug must not print a backtrace at the user: one line, distinct exit code
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("hashbeam: internal error (please report): {info}");
+    }));
+    let args = cli::Cli::parse();
+    if let Err(e) = cli::run(args) {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
 }

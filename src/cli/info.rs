@@ -1,0 +1,117 @@
+//! `hashbeam info`: print what a scene holds.
+
+use clap::Args;
+use hashbeam::Result;
+use hashbeam::geometry::Shape;
+use hashbeam::light::Light;
+use hashbeam::material::Material;
+use hashbeam::scene::Scene;
+use std::path::PathBuf;
+
+/// Arguments of `hashbeam info`.
+#[derive(Debug, Args)]
+#[command(after_help = "Example:\n  hashbeam info scenes/cornell.json")]
+pub struct InfoArgs {
+    /// The scene file.
+    pub scene: PathBuf,
+}
+
+/// Runs `hashbeam info`.
+pub fn run(args: InfoArgs) -> Result<()> {
+    let scene = Scene::load(&args.scene)?;
+    let b = scene.bounds();
+    let st = scene.geometry.bvh().stats();
+    println!("scene      {}", args.scene.display());
+    let c = &scene.camera;
+    println!(
+        "camera     {}x{}, fov {} deg, at {:?} looking {:?}",
+        c.width,
+        c.height,
+        c.fov_y,
+        c.position.to_array(),
+        c.forward().to_array()
+    );
+    println!(
+        "shapes     {} ({} triangles)",
+        scene.shapes.len(),
+        scene.geometry.triangle_count()
+    );
+    for (i, (s, info)) in scene
+        .geometry
+        .shapes()
+        .iter()
+        .zip(&scene.shapes)
+        .enumerate()
+    {
+        let kind = match s {
+            Shape::Mesh(m) => format!("mesh, {} triangles", m.triangle_count()),
+            Shape::Sphere(sp) => format!("sphere, radius {}", sp.radius),
+            Shape::Disk(d) => format!("disk, radius {}", d.radius),
+        };
+        let mat = match &scene.materials[info.material as usize] {
+            Material::Diffuse { .. } => "diffuse",
+            Material::Mirror { .. } => "mirror",
+            Material::Dielectric { .. } => "dielectric",
+            Material::Null => "null",
+        };
+        let name = &scene.material_names[info.material as usize];
+        let name = if name.is_empty() {
+            String::new()
+        } else {
+            format!(" `{name}`")
+        };
+        let emits = if info.light.is_some() {
+            ", emissive"
+        } else {
+            ""
+        };
+        println!("  [{i}] {}{kind}; {mat}{name}{emits}", label(&info.name));
+    }
+    println!("lights     {}", scene.lights.len());
+    for (i, l) in scene.lights.iter().enumerate() {
+        let kind = match l {
+            Light::Point { .. } => "point",
+            Light::Spot { .. } => "spot",
+            Light::Area { .. } => "area",
+            Light::Directional { .. } => "directional",
+        };
+        let p = l.power();
+        println!(
+            "  [{i}] {kind}, power [{:.4}, {:.4}, {:.4}] W, picked with p = {:.4}",
+            p.r,
+            p.g,
+            p.b,
+            scene.light_sampler.pmf(i)
+        );
+    }
+    println!("materials  {}", scene.materials.len());
+    if b.is_empty() {
+        println!("bounds     (empty)");
+    } else {
+        println!(
+            "bounds     {:?} .. {:?}",
+            b.min.to_array(),
+            b.max.to_array()
+        );
+    }
+    println!(
+        "bvh        {} nodes, {} leaves, depth {}, {:.2} MiB",
+        st.nodes,
+        st.leaves,
+        st.depth,
+        st.bytes as f64 / (1 << 20) as f64
+    );
+    println!(
+        "render     {} spp, max depth {}",
+        scene.settings.spp, scene.settings.max_depth
+    );
+    Ok(())
+}
+
+fn label(name: &str) -> String {
+    if name.is_empty() {
+        String::new()
+    } else {
+        format!("`{name}`: ")
+    }
+}

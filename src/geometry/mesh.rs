@@ -1,0 +1,296 @@
+//! Indexed triangle meshes: loaded from Wavefront OBJ (this file is the only user of
+//! `tobj`) or built for scene-level quads and boxes.
+//!
+//! Meshes are stored in world space (the scene's transform is applied once, at load).
+//! Vertex normals and texture coordinates are kept when the OBJ has them for every
+//! vertex; OBJ materials (`mtllib`, `usemtl`) are ignored: materials come from the scene
+//! file. Polygons are triangulated by `tobj` (fans).
+
+use crate::error::{Error, Result};
+use crate::math::{Aabb, Mat3, Mat4, Vec2, Vec3};
+use std::io::BufRead;
+use std::path::Path;
+
+/// An indexed triangle mesh in world space.
+#[derive(Clone, Debug, Default)]
+pub struct TriangleMesh {
+    /// Vertex positions.
+    pub positions: Vec<Vec3>,
+    /// Unit vertex normals, one per position, or empty.
+    pub normals: Vec<Vec3>,
+    /// Texture coordinates, one per position, or empty.
+    pub uvs: Vec<Vec2>,
+    /// Triangles as three indices into `positions`, counter-clockwise seen from the
+    /// front (outside).
+    pub indices: Vec<[u32; 3]>,
+}
+
+impl TriangleMesh {
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// The three vertices of triangle `i`.
+    #[inline]
+    pub fn vertices(&self, i: u32) -> [Vec3; 3] {
+        let [a, b, c] = self.indices[i as usize];
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
+    }
+
+    /// Area of triangle `i`.
+    #[inline]
+    pub fn triangle_area(&self, i: u32) -> f32 {
+        let [a, b, c] = self.vertices(i);
+        0.5 * (b - a).cross(c - a).length()
+    }
+
+    /// Bounding box of all vertices referenced by triangles.
+    pub fn bounds(&self) -> Aabb {
+        let mut b = Aabb::EMPTY;
+        for p in &self.positions {
+            b.grow(*p);
+        }
+        b
+    }
+
+    /// A parallelogram `corner + s edge_u + t edge_v`, `s, t in [0, 1]`, as two
+    /// triangles; its front side faces `edge_u x edge_v`; `uv = (s, t)`.
+    pub fn quad(corner: Vec3, edge_u: Vec3, edge_v: Vec3) -> Self {
+        Self {
+            positions: vec![
+                corner,
+                corner + edge_u,
+                corner + edge_u + edge_v,
+                corner + edge_v,
+            ],
+            normals: Vec::new(),
+            uvs: vec![
+                Vec2::new(0.0, 0.0),
+                Vec2::new(1.0, 0.0),
+                Vec2::new(1.0, 1.0),
+                Vec2::new(0.0, 1.0),
+            ],
+            indices: vec![[0, 1, 2], [0, 2, 3]],
+        }
+    }
+
+    /// The axis-aligned box `[min, max]` as 12 triangles facing outwards, 8 shared
+    /// vertices (so the closed surface is watertight).
+    pub fn cuboid(min: Vec3, max: Vec3) -> Self {
+        let p = |i: u32| {
+            Vec3::new(
+                if i & 1 != 0 { max.x } else { min.x },
+                if i & 2 != 0 { max.y } else { min.y },
+                if i & 4 != 0 { max.z } else { min.z },
+            )
+        };
+        // faces as (a, b, c, d) counter-clockwise seen from outside
+        let faces: [[u32; 4]; 6] = [
+            [0, 4, 6, 2], // -x
+            [1, 3, 7, 5], // +x
+            [0, 1, 5, 4], // -y
+            [2, 6, 7, 3], // +y
+            [0, 2, 3, 1], // -z
+            [4, 5, 7, 6], // +z
+        ];
+        let mut indices = Vec::with_capacity(12);
+        for [a, b, c, d] in faces {
+            indices.push([a, b, c]);
+            indices.push([a, c, d]);
+        }
+        Self {
+            positions: (0..8).map(p).collect(),
+            normals: Vec::new(),
+            uvs: Vec::new(),
+            indices,
+        }
+    }
+
+    /// Applies an affine transform: positions by `m`, normals by its inverse transpose;
+    /// a mirroring transform (negative determinant) reverses the winding so that the
+    /// front side stays the outside.
+    pub fn transform(&mut self, m: &Mat4) {
+        for p in &mut self.positions {
+            *p = m.transform_point3(*p);
+        }
+        let m3 = Mat3::from_mat4(*m);
+        let n_mat = m3.inverse().transpose();
+        for n in &mut self.normals {
+            *n = (n_mat * *n).normalize_or_zero();
+        }
+        if m3.determinant() < 0.0 {
+            for t in &mut self.indices {
+                t.swap(1, 2);
+            }
+        }
+    }
+
+    /// Loads a Wavefront OBJ file; every object and group of the file goes into one
+    /// mesh.
+    ///
+    /// # Errors
+    /// [`Error::Io`] when the file cannot be read; [`Error::Syntax`] with the line of
+    /// a malformed statement; [`Error::Format`] for indices out of range, non-finite
+    /// coordinates or a file without triangles.
+    pub fn load_obj(path: &Path) -> Result<Self> {
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut reader = LineCounter {
+            inner: std::io::BufReader::new(file),
+            lines: 0,
+        };
+        let opts = tobj::LoadOptions {
+            single_index: true,
+            triangulate: true,
+            ignore_points: true,
+            ignore_lines: true,
+        };
+        let loaded = tobj::load_obj_buf(&mut reader, &opts, |_| {
+            Err(tobj::LoadError::MaterialParseError)
+        });
+        let (models, _materials) = match loaded {
+            Ok(m) => m,
+            Err(tobj::LoadError::ReadError) => {
+                return Err(Error::format(
+                    path,
+                    format!(
+                        "read error near line {} (not a text OBJ file?)",
+                        reader.lines.max(1)
+                    ),
+                ));
+            }
+            Err(e) => {
+                return Err(Error::Syntax {
+                    file: path.to_path_buf(),
+                    line: reader.lines.max(1),
+                    column: 1,
+                    msg: format!("expected a valid OBJ statement, found {e}"),
+                });
+            }
+        };
+        let mut mesh = TriangleMesh::default();
+        let mut all_normals = true;
+        let mut all_uvs = true;
+        for m in &models {
+            let m = &m.mesh;
+            let nv = m.positions.len() / 3;
+            all_normals &= m.normals.len() == 3 * nv;
+            all_uvs &= m.texcoords.len() == 2 * nv;
+        }
+        for model in &models {
+            let m = &model.mesh;
+            let base = mesh.positions.len() as u32;
+            let nv = m.positions.len() / 3;
+            for c in m.positions.chunks_exact(3) {
+                let p = Vec3::new(c[0], c[1], c[2]);
+                if !p.is_finite() {
+                    return Err(Error::format(
+                        path,
+                        format!(
+                            "object `{}`: expected finite vertex coordinates, found {p}",
+                            model.name
+                        ),
+                    ));
+                }
+                mesh.positions.push(p);
+            }
+            if all_normals {
+                for c in m.normals.chunks_exact(3) {
+                    mesh.normals
+                        .push(Vec3::new(c[0], c[1], c[2]).normalize_or_zero());
+                }
+            }
+            if all_uvs {
+                for c in m.texcoords.chunks_exact(2) {
+                    mesh.uvs.push(Vec2::new(c[0], c[1]));
+                }
+            }
+            for t in m.indices.chunks_exact(3) {
+                if t.iter().any(|&i| i as usize >= nv) {
+                    return Err(Error::format(
+                        path,
+                        format!(
+                            "object `{}`: expected vertex indices below {nv}, found {t:?}",
+                            model.name
+                        ),
+                    ));
+                }
+                mesh.indices.push([base + t[0], base + t[1], base + t[2]]);
+            }
+        }
+        if mesh.normals.contains(&Vec3::ZERO) {
+            mesh.normals.clear();
+        }
+        if mesh.indices.is_empty() {
+            return Err(Error::format(
+                path,
+                "expected at least one face (an `f` statement), found none",
+            ));
+        }
+        Ok(mesh)
+    }
+}
+
+/// A `BufRead` that counts the lines handed out, so that a parse error can name its
+/// line.
+struct LineCounter<R> {
+    inner: R,
+    lines: usize,
+}
+
+impl<R: BufRead> std::io::Read for LineCounter<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.lines += buf[..n].iter().filter(|&&b| b == b'\n').count();
+        Ok(n)
+    }
+}
+
+impl<R: BufRead> BufRead for LineCounter<R> {
+    fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
+        self.inner.fill_buf()
+    }
+
+    fn consume(&mut self, amt: usize) {
+        if let Ok(buf) = self.inner.fill_buf() {
+            let n = amt.min(buf.len());
+            self.lines += buf[..n].iter().filter(|&&b| b == b'\n').count();
+        }
+        self.inner.consume(amt);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cuboid_faces_outwards() {
+        let m = TriangleMesh::cuboid(Vec3::ZERO, Vec3::ONE);
+        let c = Vec3::splat(0.5);
+        for i in 0..12 {
+            let [a, b, d] = m.vertices(i);
+            let n = (b - a).cross(d - a);
+            let centroid = (a + b + d) / 3.0;
+            assert!(n.dot(centroid - c) > 0.0, "triangle {i} faces inwards");
+        }
+        let area: f32 = (0..12).map(|i| m.triangle_area(i)).sum();
+        assert!((area - 6.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn mirror_transform_keeps_outside() {
+        let mut m = TriangleMesh::cuboid(Vec3::ZERO, Vec3::ONE);
+        m.transform(&Mat4::from_scale(Vec3::new(-1.0, 1.0, 1.0)));
+        let c = Vec3::new(-0.5, 0.5, 0.5);
+        for i in 0..12 {
+            let [a, b, d] = m.vertices(i);
+            let n = (b - a).cross(d - a);
+            assert!(n.dot((a + b + d) / 3.0 - c) > 0.0);
+        }
+    }
+}

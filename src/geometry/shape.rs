@@ -1,0 +1,315 @@
+//! The closed set of shapes: triangle meshes, analytic spheres and disks; their
+//! intersection, surface records, areas and uniform area sampling.
+
+use super::{PrimHit, SurfaceHit, TriangleMesh, gamma};
+use crate::math::{Aabb, Frame, Ray, Vec2, Vec3};
+use crate::sampling::{concentric_disk, uniform_sphere, uniform_triangle};
+use std::f32::consts::PI;
+
+/// An analytic sphere (world space). Its outside is outward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sphere {
+    /// Centre.
+    pub center: Vec3,
+    /// Radius (> 0).
+    pub radius: f32,
+}
+
+/// A disk of radius `radius` around `center`, in the plane with unit normal `normal`
+/// (its front side).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Disk {
+    /// Centre.
+    pub center: Vec3,
+    /// Unit normal (front side).
+    pub normal: Vec3,
+    /// Radius (> 0).
+    pub radius: f32,
+}
+
+/// A point sampled on a shape's surface.
+#[derive(Clone, Copy, Debug)]
+pub struct AreaSample {
+    /// The point.
+    pub p: Vec3,
+    /// Error bound of `p` (per axis).
+    pub err: Vec3,
+    /// Unit geometric normal at `p` (the shape's outside).
+    pub n: Vec3,
+}
+
+/// A shape of the scene (closed set, dispatched by `match`).
+#[derive(Clone, Debug)]
+pub enum Shape {
+    /// Triangle mesh (OBJ files, quads, boxes).
+    Mesh(TriangleMesh),
+    /// Analytic sphere.
+    Sphere(Sphere),
+    /// Analytic disk.
+    Disk(Disk),
+}
+
+impl Sphere {
+    /// Ray parameter of the nearest intersection in `(0, t_max)`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<f32> {
+        // numerically careful quadratic (pbrt-v4 / Haines et al., Ray Tracing Gems 7)
+        let f = ray.o - self.center;
+        let a = ray.d.length_squared();
+        let b_half = f.dot(ray.d);
+        let r2 = self.radius * self.radius;
+        let l = f - ray.d * (b_half / a);
+        let disc = a * (r2 - l.length_squared());
+        if disc < 0.0 {
+            return None;
+        }
+        let c = f.length_squared() - r2;
+        let root = disc.sqrt();
+        let q = if b_half < 0.0 {
+            -b_half + root
+        } else {
+            -b_half - root
+        };
+        let (mut t0, mut t1) = (c / q, q / a);
+        if t0 > t1 {
+            std::mem::swap(&mut t0, &mut t1);
+        }
+        // a root is accepted only above the rounding error of `c / q` (origins on the
+        // sphere give c ~ 0)
+        let t_err = gamma(5) * (f.length_squared() + r2) / q.abs();
+        if t0 > t_err && t0 < t_max {
+            Some(t0)
+        } else if t1 > t_err && t1 < t_max {
+            Some(t1)
+        } else {
+            None
+        }
+    }
+}
+
+impl Disk {
+    /// Ray parameter of the intersection in `(0, t_max)`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<f32> {
+        let denom = ray.d.dot(self.normal);
+        if denom == 0.0 {
+            return None;
+        }
+        let t = (self.center - ray.o).dot(self.normal) / denom;
+        if !(t > 0.0 && t < t_max) {
+            return None;
+        }
+        let p = ray.at(t);
+        ((p - self.center).length_squared() <= self.radius * self.radius).then_some(t)
+    }
+}
+
+impl Shape {
+    /// Number of BVH primitives (triangles of a mesh; 1 otherwise).
+    pub fn prim_count(&self) -> usize {
+        match self {
+            Shape::Mesh(m) => m.triangle_count(),
+            Shape::Sphere(_) | Shape::Disk(_) => 1,
+        }
+    }
+
+    /// Bounding box of primitive `prim`.
+    pub fn prim_bounds(&self, prim: u32) -> Aabb {
+        match self {
+            Shape::Mesh(m) => {
+                let [a, b, c] = m.vertices(prim);
+                let mut bb = Aabb::from_corners(a, b);
+                bb.grow(c);
+                bb
+            }
+            Shape::Sphere(s) => Aabb::from_sphere(s.center, s.radius),
+            Shape::Disk(d) => {
+                // extent of a disk along axis i: r sqrt(1 - n_i^2)
+                let n = d.normal;
+                let e = Vec3::new(
+                    (1.0 - n.x * n.x).max(0.0).sqrt(),
+                    (1.0 - n.y * n.y).max(0.0).sqrt(),
+                    (1.0 - n.z * n.z).max(0.0).sqrt(),
+                ) * d.radius;
+                Aabb::from_corners(d.center - e, d.center + e)
+            }
+        }
+    }
+
+    /// Bounding box of the whole shape.
+    pub fn bounds(&self) -> Aabb {
+        match self {
+            Shape::Mesh(m) => m.bounds(),
+            _ => self.prim_bounds(0),
+        }
+    }
+
+    /// Surface area.
+    pub fn area(&self) -> f32 {
+        match self {
+            Shape::Mesh(m) => (0..m.triangle_count() as u32)
+                .map(|i| m.triangle_area(i))
+                .sum(),
+            Shape::Sphere(s) => 4.0 * PI * s.radius * s.radius,
+            Shape::Disk(d) => PI * d.radius * d.radius,
+        }
+    }
+
+    /// A point uniformly distributed over primitive `prim` (pdf `1 / area(prim)`).
+    pub fn sample_prim(&self, prim: u32, u: Vec2) -> AreaSample {
+        match self {
+            Shape::Mesh(m) => {
+                let [a, b, c] = m.vertices(prim);
+                let bc = uniform_triangle(u);
+                let b0 = 1.0 - bc.x - bc.y;
+                let p = a * b0 + b * bc.x + c * bc.y;
+                let err = (a * b0).abs() + (b * bc.x).abs() + (c * bc.y).abs();
+                let mut n = (b - a).cross(c - a).normalize_or_zero();
+                if !m.normals.is_empty() {
+                    let [ia, ib, ic] = m.indices[prim as usize];
+                    let ns = m.normals[ia as usize] * b0
+                        + m.normals[ib as usize] * bc.x
+                        + m.normals[ic as usize] * bc.y;
+                    if ns.dot(n) < 0.0 {
+                        n = -n;
+                    }
+                }
+                AreaSample {
+                    p,
+                    err: err * gamma(7),
+                    n,
+                }
+            }
+            Shape::Sphere(s) => {
+                let n = uniform_sphere(u);
+                let p = s.center + n * s.radius;
+                AreaSample {
+                    p,
+                    err: p.abs() * gamma(5),
+                    n,
+                }
+            }
+            Shape::Disk(d) => {
+                let q = concentric_disk(u) * d.radius;
+                let f = Frame::from_normal(d.normal);
+                let p = d.center + f.s * q.x + f.t * q.y;
+                AreaSample {
+                    p,
+                    err: (p.abs() + d.center.abs()) * gamma(7),
+                    n: d.normal,
+                }
+            }
+        }
+    }
+
+    /// Area of primitive `prim`.
+    pub fn prim_area(&self, prim: u32) -> f32 {
+        match self {
+            Shape::Mesh(m) => m.triangle_area(prim),
+            _ => self.area(),
+        }
+    }
+
+    /// The full hit record for a primitive hit found by the BVH.
+    pub(crate) fn surface_hit(&self, shape: u32, prim: u32, ray: &Ray, h: &PrimHit) -> SurfaceHit {
+        let (p, err, ng, ns, uv) = match self {
+            Shape::Mesh(m) => {
+                let [a, b, c] = m.vertices(prim);
+                let (b1, b2) = (h.b.x, h.b.y);
+                let b0 = 1.0 - b1 - b2;
+                let p = a * b0 + b * b1 + c * b2;
+                let err = ((a * b0).abs() + (b * b1).abs() + (c * b2).abs()) * gamma(7);
+                let mut ng = (b - a).cross(c - a).normalize_or_zero();
+                let [ia, ib, ic] = m.indices[prim as usize];
+                let mut ns = ng;
+                if !m.normals.is_empty() {
+                    let n = m.normals[ia as usize] * b0
+                        + m.normals[ib as usize] * b1
+                        + m.normals[ic as usize] * b2;
+                    let n = n.normalize_or_zero();
+                    if n != Vec3::ZERO {
+                        // the vertex normals define the outside
+                        if n.dot(ng) < 0.0 {
+                            ng = -ng;
+                        }
+                        ns = n;
+                    }
+                }
+                let uv = if m.uvs.is_empty() {
+                    Vec2::new(b1, b2)
+                } else {
+                    m.uvs[ia as usize] * b0 + m.uvs[ib as usize] * b1 + m.uvs[ic as usize] * b2
+                };
+                (p, err, ng, ns, uv)
+            }
+            Shape::Sphere(s) => {
+                let p0 = ray.at(h.t);
+                let n = (p0 - s.center).normalize_or_zero();
+                // re-project on the sphere: the error then depends on |p| only
+                let p = s.center + n * s.radius;
+                let phi = n.z.atan2(n.x);
+                let phi = if phi < 0.0 { phi + 2.0 * PI } else { phi };
+                let uv = Vec2::new(phi / (2.0 * PI), n.y.clamp(-1.0, 1.0).acos() / PI);
+                (p, p.abs() * gamma(5), n, n, uv)
+            }
+            Shape::Disk(d) => {
+                let p0 = ray.at(h.t);
+                // project on the plane
+                let p = p0 - d.normal * (p0 - d.center).dot(d.normal);
+                let f = Frame::from_normal(d.normal);
+                let l = f.to_local(p - d.center);
+                let phi = l.y.atan2(l.x);
+                let phi = if phi < 0.0 { phi + 2.0 * PI } else { phi };
+                let uv = Vec2::new((l.x * l.x + l.y * l.y).sqrt() / d.radius, phi / (2.0 * PI));
+                let err = (p.abs() + d.center.abs()) * gamma(7);
+                (p, err, d.normal, d.normal, uv)
+            }
+        };
+        SurfaceHit {
+            t: h.t,
+            p,
+            err,
+            ng,
+            ns,
+            uv,
+            shape,
+            prim,
+            front_face: ray.d.dot(ng) < 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sphere_hits_near_and_far() {
+        let s = Sphere {
+            center: Vec3::new(0.0, 0.0, 5.0),
+            radius: 1.0,
+        };
+        let r = Ray::new(Vec3::ZERO, Vec3::Z);
+        assert!((s.intersect(&r, 100.0).unwrap() - 4.0).abs() < 1e-5);
+        let inside = Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::Z);
+        assert!((s.intersect(&inside, 100.0).unwrap() - 1.0).abs() < 1e-5);
+        assert!(s.intersect(&r, 3.9).is_none());
+        let miss = Ray::new(Vec3::new(0.0, 1.01, 0.0), Vec3::Z);
+        assert!(s.intersect(&miss, 100.0).is_none());
+    }
+
+    #[test]
+    fn disk_hits_inside_radius() {
+        let d = Disk {
+            center: Vec3::ZERO,
+            normal: Vec3::Y,
+            radius: 2.0,
+        };
+        let r = Ray::new(Vec3::new(1.9, 1.0, 0.0), -Vec3::Y);
+        assert!((d.intersect(&r, 10.0).unwrap() - 1.0).abs() < 1e-6);
+        let r = Ray::new(Vec3::new(1.5, 1.0, 1.5), -Vec3::Y);
+        assert!(d.intersect(&r, 10.0).is_none());
+        let b = Shape::Disk(d).bounds();
+        assert!((b.max.x - 2.0).abs() < 1e-6 && b.max.y.abs() < 1e-6);
+    }
+}

@@ -1,0 +1,605 @@
+//! Light sources (a closed set): point, spot, area (an emissive shape) and directional,
+//! with light sampling for next-event estimation, pdfs for multiple importance sampling,
+//! emission sampling for photon tracing, and selection proportional to power.
+//!
+//! | light | parameter | unit |
+//! |---|---|---|
+//! | point | `intensity` | W/sr (RGB) |
+//! | spot | `intensity` on the axis, `cone_angle`, `falloff_start` (half angles) | W/sr, degrees |
+//! | area | `radiance` of the emissive shape, one-sided (front) unless `two_sided` | W/(m^2 sr) |
+//! | directional | `irradiance` on a surface perpendicular to `direction` | W/m^2 |
+//!
+//! "m" stands for the scene unit. Powers: point `4 pi I`; spot
+//! `2 pi I ((1 - cos_start) + (cos_start - cos_total) / 2)` (pbrt-v4's
+//! approximation of the smooth falloff); area `pi L A` (twice that when two-sided);
+//! directional `pi R^2 E` with `R` the radius of the scene's bounding sphere.
+//!
+//! # Contract
+//!
+//! [`Light::sample_li`]`(shapes, p, u)` returns a direction `wi` from `p` towards the
+//! light, the incident radiance `li` (intensity / `dist^2` for delta lights), the
+//! solid-angle pdf (1 for delta lights), and the light point to aim a shadow ray at
+//! (already offset off the emitter's surface). [`Light::pdf_li`] is the density with
+//! which `sample_li` from `p` would produce a given point of an area light.
+//! [`Light::sample_emission`] starts a photon: a ray and the power weight
+//! `Le cos / (pdf_pos pdf_dir)` (divide by the light's selection probability).
+
+use crate::geometry::{Shape, offset_ray_origin};
+use crate::math::{Frame, Ray, Vec2, Vec3};
+use crate::sampling::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere};
+use crate::spectrum::Rgb;
+use std::f32::consts::PI;
+
+/// A light sample for next-event estimation.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    /// Unit direction from the shading point towards the light.
+    pub wi: Vec3,
+    /// Incident radiance along `wi` (before visibility and transmittance).
+    pub li: Rgb,
+    /// Solid-angle pdf of `wi` (1 for delta lights).
+    pub pdf: f32,
+    /// Distance from the shading point to the light point.
+    pub dist: f32,
+    /// Point to aim the shadow ray at (offset off the emitter surface).
+    pub p: Vec3,
+    /// True for point, spot and directional lights (not reachable by BSDF sampling).
+    pub is_delta: bool,
+}
+
+/// A sampled photon emission.
+#[derive(Clone, Copy, Debug)]
+pub struct EmissionSample {
+    /// The photon's ray (unit direction, origin offset off the emitter).
+    pub ray: Ray,
+    /// Surface normal at the origin (zero for point and spot lights).
+    pub n: Vec3,
+    /// Power weight `Le cos / (pdf_pos pdf_dir)`.
+    pub power: Rgb,
+    /// Area density of the origin (1 for point and spot lights).
+    pub pdf_pos: f32,
+    /// Solid-angle density of the direction (1 for directional lights).
+    pub pdf_dir: f32,
+}
+
+/// A light source.
+#[derive(Clone, Debug)]
+pub enum Light {
+    /// Isotropic point light.
+    Point {
+        /// Position.
+        position: Vec3,
+        /// Radiant intensity (W/sr).
+        intensity: Rgb,
+    },
+    /// Spot light with a smooth falloff between `cos_falloff_start` and `cos_total`.
+    Spot {
+        /// Position.
+        position: Vec3,
+        /// Frame whose `n` is the spot's axis.
+        frame: Frame,
+        /// Radiant intensity on the axis (W/sr).
+        intensity: Rgb,
+        /// Cosine of the cone's half angle (no light outside).
+        cos_total: f32,
+        /// Cosine of the half angle where the falloff begins (full intensity inside).
+        cos_falloff_start: f32,
+    },
+    /// An emissive shape.
+    Area {
+        /// Index of the shape in the geometry.
+        shape: u32,
+        /// Emitted radiance (W/(m^2 sr)).
+        radiance: Rgb,
+        /// Emit from both sides (else only from the front, the side of `ng`).
+        two_sided: bool,
+        /// Total area of the shape.
+        area: f32,
+        /// Cumulative primitive areas divided by `area` (last entry 1).
+        prim_cdf: Vec<f32>,
+    },
+    /// Light from one direction (the sun), covering the scene's bounding sphere.
+    Directional {
+        /// Unit direction the light travels in.
+        direction: Vec3,
+        /// Irradiance on a surface perpendicular to `direction` (W/m^2).
+        irradiance: Rgb,
+        /// Centre of the scene's bounding sphere.
+        center: Vec3,
+        /// Radius of the scene's bounding sphere.
+        radius: f32,
+    },
+}
+
+/// `smoothstep` from `a` to `b` (a step at `a` when `a == b`).
+#[inline]
+fn smoothstep(a: f32, b: f32, x: f32) -> f32 {
+    if a == b {
+        return if x >= a { 1.0 } else { 0.0 };
+    }
+    let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+impl Light {
+    /// An area light over `shapes[shape]`.
+    pub fn area(shapes: &[Shape], shape: u32, radiance: Rgb, two_sided: bool) -> Self {
+        let s = &shapes[shape as usize];
+        let n = s.prim_count();
+        let mut prim_cdf = Vec::with_capacity(n);
+        let mut acc = 0.0f64;
+        for i in 0..n as u32 {
+            acc += s.prim_area(i) as f64;
+            prim_cdf.push(acc as f32);
+        }
+        let area = acc as f32;
+        if area > 0.0 {
+            for c in &mut prim_cdf {
+                *c /= area;
+            }
+        }
+        if let Some(last) = prim_cdf.last_mut() {
+            *last = 1.0;
+        }
+        Light::Area {
+            shape,
+            radiance,
+            two_sided,
+            area,
+            prim_cdf,
+        }
+    }
+
+    /// True for lights that BSDF sampling cannot hit (point, spot, directional).
+    pub fn is_delta(&self) -> bool {
+        !matches!(self, Light::Area { .. })
+    }
+
+    /// Total emitted power (W per channel).
+    pub fn power(&self) -> Rgb {
+        match self {
+            Light::Point { intensity, .. } => *intensity * (4.0 * PI),
+            Light::Spot {
+                intensity,
+                cos_total,
+                cos_falloff_start,
+                ..
+            } => {
+                *intensity
+                    * (2.0
+                        * PI
+                        * ((1.0 - cos_falloff_start) + (cos_falloff_start - cos_total) / 2.0))
+            }
+            Light::Area {
+                radiance,
+                two_sided,
+                area,
+                ..
+            } => *radiance * (PI * area * if *two_sided { 2.0 } else { 1.0 }),
+            Light::Directional {
+                irradiance, radius, ..
+            } => *irradiance * (PI * radius * radius),
+        }
+    }
+
+    /// Intensity of a spot light towards world direction `w` (unit).
+    #[inline]
+    fn spot_intensity(
+        frame: &Frame,
+        intensity: Rgb,
+        cos_total: f32,
+        cos_start: f32,
+        w: Vec3,
+    ) -> Rgb {
+        intensity * smoothstep(cos_total, cos_start, w.dot(frame.n))
+    }
+
+    /// Radiance emitted by an area light at a surface point with geometric normal `ng`
+    /// towards the unit direction `w` (away from the surface); black for other lights.
+    #[inline]
+    pub fn radiance(&self, ng: Vec3, w: Vec3) -> Rgb {
+        match self {
+            Light::Area {
+                radiance,
+                two_sided,
+                ..
+            } => {
+                if *two_sided || ng.dot(w) > 0.0 {
+                    *radiance
+                } else {
+                    Rgb::BLACK
+                }
+            }
+            _ => Rgb::BLACK,
+        }
+    }
+
+    /// Picks a primitive of an area light by area and remaps `u` into it.
+    #[inline]
+    fn pick_prim(prim_cdf: &[f32], u: f32) -> (u32, f32) {
+        let i = prim_cdf
+            .partition_point(|&c| c <= u)
+            .min(prim_cdf.len() - 1);
+        let lo = if i == 0 { 0.0 } else { prim_cdf[i - 1] };
+        let hi = prim_cdf[i];
+        let ur = if hi > lo {
+            ((u - lo) / (hi - lo)).clamp(0.0, 0.999_999_9)
+        } else {
+            0.5
+        };
+        (i as u32, ur)
+    }
+
+    /// Samples the light as seen from `p`; `None` when it contributes nothing there.
+    pub fn sample_li(&self, shapes: &[Shape], p: Vec3, u: Vec2) -> Option<LightSample> {
+        match self {
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                let d = *position - p;
+                let dist_sq = d.length_squared();
+                if dist_sq == 0.0 {
+                    return None;
+                }
+                let dist = dist_sq.sqrt();
+                Some(LightSample {
+                    wi: d / dist,
+                    li: *intensity / dist_sq,
+                    pdf: 1.0,
+                    dist,
+                    p: *position,
+                    is_delta: true,
+                })
+            }
+            Light::Spot {
+                position,
+                frame,
+                intensity,
+                cos_total,
+                cos_falloff_start,
+            } => {
+                let d = *position - p;
+                let dist_sq = d.length_squared();
+                if dist_sq == 0.0 {
+                    return None;
+                }
+                let dist = dist_sq.sqrt();
+                let wi = d / dist;
+                let i =
+                    Self::spot_intensity(frame, *intensity, *cos_total, *cos_falloff_start, -wi);
+                if i.is_black() {
+                    return None;
+                }
+                Some(LightSample {
+                    wi,
+                    li: i / dist_sq,
+                    pdf: 1.0,
+                    dist,
+                    p: *position,
+                    is_delta: true,
+                })
+            }
+            Light::Area {
+                shape,
+                radiance,
+                two_sided,
+                area,
+                prim_cdf,
+            } => {
+                if *area <= 0.0 {
+                    return None;
+                }
+                let s = &shapes[*shape as usize];
+                let (prim, ux) = Self::pick_prim(prim_cdf, u.x);
+                let ps = s.sample_prim(prim, Vec2::new(ux, u.y));
+                let d = ps.p - p;
+                let dist_sq = d.length_squared();
+                if dist_sq == 0.0 {
+                    return None;
+                }
+                let dist = dist_sq.sqrt();
+                let wi = d / dist;
+                let cos_l = ps.n.dot(-wi);
+                if cos_l == 0.0 || (!*two_sided && cos_l < 0.0) {
+                    return None;
+                }
+                let pdf = dist_sq / (cos_l.abs() * area);
+                Some(LightSample {
+                    wi,
+                    li: *radiance,
+                    pdf,
+                    dist,
+                    p: offset_ray_origin(ps.p, ps.err, ps.n, -wi),
+                    is_delta: false,
+                })
+            }
+            Light::Directional {
+                direction,
+                irradiance,
+                center,
+                radius,
+            } => {
+                let wi = -*direction;
+                // leave the scene's bounding sphere: solve |p + t wi - c| = 2 R (outside)
+                let f = p - *center;
+                let r = 2.0 * radius.max(1e-6) + f.length();
+                let b = f.dot(wi);
+                let t = -b + (b * b - f.length_squared() + r * r).max(0.0).sqrt();
+                Some(LightSample {
+                    wi,
+                    li: *irradiance,
+                    pdf: 1.0,
+                    dist: t,
+                    p: p + wi * t,
+                    is_delta: true,
+                })
+            }
+        }
+    }
+
+    /// Solid-angle density with which [`Light::sample_li`] from `p_ref` picks the point
+    /// `p_light` (with geometric normal `n_light`) of this area light; 0 for delta lights.
+    pub fn pdf_li(&self, p_ref: Vec3, p_light: Vec3, n_light: Vec3) -> f32 {
+        match self {
+            Light::Area {
+                area, two_sided, ..
+            } => {
+                if *area <= 0.0 {
+                    return 0.0;
+                }
+                let d = p_light - p_ref;
+                let dist_sq = d.length_squared();
+                if dist_sq == 0.0 {
+                    return 0.0;
+                }
+                let cos_l = n_light.dot(-d) / dist_sq.sqrt();
+                if cos_l == 0.0 || (!*two_sided && cos_l < 0.0) {
+                    return 0.0;
+                }
+                dist_sq / (cos_l.abs() * area)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Samples a photon leaving the light from uniform numbers `u_pos` and `u_dir`.
+    pub fn sample_emission(
+        &self,
+        shapes: &[Shape],
+        u_pos: Vec2,
+        u_dir: Vec2,
+    ) -> Option<EmissionSample> {
+        match self {
+            Light::Point {
+                position,
+                intensity,
+            } => Some(EmissionSample {
+                ray: Ray::new(*position, uniform_sphere(u_dir)),
+                n: Vec3::ZERO,
+                power: *intensity * (4.0 * PI),
+                pdf_pos: 1.0,
+                pdf_dir: 1.0 / (4.0 * PI),
+            }),
+            Light::Spot {
+                position,
+                frame,
+                intensity,
+                cos_total,
+                cos_falloff_start,
+            } => {
+                let w = frame.to_world(uniform_cone(u_dir, *cos_total));
+                let pdf_dir = 1.0 / (2.0 * PI * (1.0 - cos_total));
+                let i = Self::spot_intensity(frame, *intensity, *cos_total, *cos_falloff_start, w);
+                if i.is_black() {
+                    return None;
+                }
+                Some(EmissionSample {
+                    ray: Ray::new(*position, w),
+                    n: Vec3::ZERO,
+                    power: i / pdf_dir,
+                    pdf_pos: 1.0,
+                    pdf_dir,
+                })
+            }
+            Light::Area {
+                shape,
+                radiance,
+                two_sided,
+                area,
+                prim_cdf,
+            } => {
+                if *area <= 0.0 {
+                    return None;
+                }
+                let s = &shapes[*shape as usize];
+                let (prim, ux) = Self::pick_prim(prim_cdf, u_pos.x);
+                let ps = s.sample_prim(prim, Vec2::new(ux, u_pos.y));
+                // side, then a cosine-weighted direction about that side's normal
+                let (n, ud, side_prob) = if *two_sided {
+                    if u_dir.x < 0.5 {
+                        (ps.n, Vec2::new(u_dir.x * 2.0, u_dir.y), 0.5)
+                    } else {
+                        (-ps.n, Vec2::new(u_dir.x * 2.0 - 1.0, u_dir.y), 0.5)
+                    }
+                } else {
+                    (ps.n, u_dir, 1.0)
+                };
+                let local = cosine_hemisphere(ud);
+                if local.z <= 0.0 {
+                    return None;
+                }
+                let w = Frame::from_normal(n).to_world(local);
+                let pdf_pos = 1.0 / area;
+                let pdf_dir = side_prob * local.z / PI;
+                Some(EmissionSample {
+                    ray: Ray::new(offset_ray_origin(ps.p, ps.err, n, w), w),
+                    n,
+                    power: *radiance * (local.z / (pdf_pos * pdf_dir)),
+                    pdf_pos,
+                    pdf_dir,
+                })
+            }
+            Light::Directional {
+                direction,
+                irradiance,
+                center,
+                radius,
+            } => {
+                // a disk of radius R perpendicular to the direction, upstream of the scene
+                let r = radius.max(1e-6);
+                let f = Frame::from_normal(*direction);
+                let q = concentric_disk(u_pos) * r;
+                let o = *center - *direction * r + f.s * q.x + f.t * q.y;
+                let pdf_pos = 1.0 / (PI * r * r);
+                Some(EmissionSample {
+                    ray: Ray::new(o, *direction),
+                    n: *direction,
+                    power: *irradiance / pdf_pos,
+                    pdf_pos,
+                    pdf_dir: 1.0,
+                })
+            }
+        }
+    }
+}
+
+/// Picks lights with probability proportional to their power (average over channels);
+/// lights without power are never picked.
+#[derive(Clone, Debug, Default)]
+pub struct LightSampler {
+    cdf: Vec<f32>,
+    pmf: Vec<f32>,
+}
+
+impl LightSampler {
+    /// A sampler over `lights`.
+    pub fn new(lights: &[Light]) -> Self {
+        let w: Vec<f64> = lights
+            .iter()
+            .map(|l| {
+                let p = l.power().average() as f64;
+                if p.is_finite() && p > 0.0 { p } else { 0.0 }
+            })
+            .collect();
+        let total: f64 = w.iter().sum();
+        if total <= 0.0 {
+            return Self {
+                cdf: vec![0.0; lights.len()],
+                pmf: vec![0.0; lights.len()],
+            };
+        }
+        let mut acc = 0.0;
+        let mut cdf = Vec::with_capacity(w.len());
+        for x in &w {
+            acc += x;
+            cdf.push((acc / total) as f32);
+        }
+        // the last light with power ends the cdf exactly at 1
+        if let Some(last) = w.iter().rposition(|&x| x > 0.0) {
+            for c in &mut cdf[last..] {
+                *c = 1.0;
+            }
+        }
+        let pmf = w.iter().map(|x| (x / total) as f32).collect();
+        Self { cdf, pmf }
+    }
+
+    /// Picks a light from the uniform number `u`: `(index, probability)`; `None` when
+    /// no light has power.
+    #[inline]
+    pub fn sample(&self, u: f32) -> Option<(usize, f32)> {
+        let i = self.cdf.partition_point(|&c| c <= u);
+        if i >= self.cdf.len() {
+            return None;
+        }
+        let p = self.pmf[i];
+        (p > 0.0).then_some((i, p))
+    }
+
+    /// Probability of picking light `i`.
+    #[inline]
+    pub fn pmf(&self, i: usize) -> f32 {
+        self.pmf.get(i).copied().unwrap_or(0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Disk, TriangleMesh};
+    use crate::sampling::Rng;
+
+    #[test]
+    fn sampler_is_proportional_to_power() {
+        let lights = vec![
+            Light::Point {
+                position: Vec3::ZERO,
+                intensity: Rgb::splat(1.0),
+            },
+            Light::Point {
+                position: Vec3::ZERO,
+                intensity: Rgb::BLACK,
+            },
+            Light::Point {
+                position: Vec3::ZERO,
+                intensity: Rgb::splat(3.0),
+            },
+        ];
+        let s = LightSampler::new(&lights);
+        assert!((s.pmf(0) - 0.25).abs() < 1e-6 && s.pmf(1) == 0.0);
+        assert_eq!(s.sample(0.1).unwrap().0, 0);
+        assert_eq!(s.sample(0.25).unwrap().0, 2);
+        assert_eq!(s.sample(0.999_999).unwrap().0, 2);
+    }
+
+    /// Light sampling of an area light estimates its solid angle: the mean of `1 / pdf`
+    /// over samples from a point under a disk is the subtended solid angle
+    /// `2 pi (1 - h / sqrt(h^2 + R^2))` (closed form); the estimator's standard deviation
+    /// is bounded by the spread of `1 / pdf` and the test allows 5 sigma.
+    #[test]
+    fn area_pdf_matches_solid_angle() {
+        let (h, r) = (1.0f32, 0.7f32);
+        let shapes = vec![Shape::Disk(Disk {
+            center: Vec3::new(0.0, h, 0.0),
+            normal: -Vec3::Y,
+            radius: r,
+        })];
+        let l = Light::area(&shapes, 0, Rgb::WHITE, false);
+        let mut rng = Rng::keyed(&[17]);
+        let n = 200_000;
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for _ in 0..n {
+            let ls = l.sample_li(&shapes, Vec3::ZERO, rng.uniform2()).unwrap();
+            let x = 1.0 / ls.pdf as f64;
+            s1 += x;
+            s2 += x * x;
+            // pdf_li agrees with the sample's pdf
+            let pl = l.pdf_li(Vec3::ZERO, ls.wi * ls.dist, -Vec3::Y);
+            assert!((pl - ls.pdf).abs() <= 1e-3 * ls.pdf);
+        }
+        let mean = s1 / n as f64;
+        let sd = ((s2 / n as f64 - mean * mean) / n as f64).sqrt();
+        let want = 2.0 * std::f64::consts::PI * (1.0 - h as f64 / ((h * h + r * r) as f64).sqrt());
+        assert!((mean - want).abs() < 5.0 * sd, "{mean} vs {want} (sd {sd})");
+    }
+
+    /// Emission from a one-sided quad: the mean power weight is the light's power.
+    #[test]
+    fn emission_weight_is_power() {
+        let shapes = vec![Shape::Mesh(TriangleMesh::quad(
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.5),
+        ))];
+        for two_sided in [false, true] {
+            let l = Light::area(&shapes, 0, Rgb::new(1.0, 2.0, 3.0), two_sided);
+            let mut rng = Rng::keyed(&[5]);
+            let e = l
+                .sample_emission(&shapes, rng.uniform2(), rng.uniform2())
+                .unwrap();
+            // cosine-weighted directions make the weight constant
+            assert!((e.power - l.power()).max_channel().abs() < 1e-3 * l.power().max_channel());
+        }
+    }
+}

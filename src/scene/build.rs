@@ -1,0 +1,755 @@
+//! Validation: from a [`SceneDesc`] to a runtime [`Scene`]. Every check names the
+//! file, the field path (`shapes[3].radius`), what is allowed and what was found.
+
+use super::desc::*;
+use super::{RenderSettings, Scene, ShapeInfo};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
+use crate::light::{Light, LightSampler};
+use crate::material::Material;
+use crate::math::{Frame, Mat3, Mat4, Vec3, Vec4};
+use crate::spectrum::Rgb;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+
+/// Default vertical field of view (degrees).
+pub const DEFAULT_FOV: f32 = 40.0;
+/// Default resolution.
+pub const DEFAULT_RESOLUTION: [u32; 2] = [512, 512];
+/// Largest width or height.
+pub const MAX_RESOLUTION: u32 = 32768;
+/// Default samples per pixel.
+pub const DEFAULT_SPP: u32 = 64;
+/// Default largest number of scattering events on a path.
+pub const DEFAULT_MAX_DEPTH: u32 = 64;
+/// Default spot cone half angle (degrees).
+pub const DEFAULT_CONE_ANGLE: f32 = 30.0;
+
+pub(super) struct Ctx<'a> {
+    pub file: &'a Path,
+    pub dir: &'a Path,
+}
+
+fn fmt_v(v: &[f32]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn list(names: &[&str]) -> String {
+    names
+        .iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl Ctx<'_> {
+    pub fn invalid(
+        &self,
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl Display,
+    ) -> Error {
+        Error::invalid(self.file, field, expected, found)
+    }
+
+    fn num(&self, v: f32, field: &str) -> Result<f32> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.invalid(field, "a finite number", v))
+        }
+    }
+
+    fn vec3(&self, v: [f32; 3], field: &str) -> Result<Vec3> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(Vec3::from(v))
+        } else {
+            Err(self.invalid(field, "three finite numbers", fmt_v(&v)))
+        }
+    }
+
+    fn dir3(&self, v: [f32; 3], field: &str) -> Result<Vec3> {
+        let d = self.vec3(v, field)?;
+        let n = d.normalize_or_zero();
+        if n == Vec3::ZERO || !n.is_finite() {
+            return Err(self.invalid(field, "a non-zero direction", fmt_v(&v)));
+        }
+        Ok(n)
+    }
+
+    /// An RGB value with every channel finite and in `[lo, hi]` (`hi = None`: no bound).
+    fn rgb(&self, t: Triple, field: &str, lo: f32, hi: Option<f32>) -> Result<Rgb> {
+        let ok =
+            t.0.iter()
+                .all(|x| x.is_finite() && *x >= lo && hi.is_none_or(|h| *x <= h));
+        if ok {
+            return Ok(Rgb::from(t.0));
+        }
+        let expected = match hi {
+            Some(h) => format!("a number or 3 numbers in [{lo}, {h}]"),
+            None => format!("a number or 3 finite numbers >= {lo}"),
+        };
+        Err(self.invalid(field, expected, fmt_v(&t.0)))
+    }
+
+    /// Rejects fields the element's type does not take.
+    fn only(
+        &self,
+        base: &str,
+        kind: &str,
+        present: &[(&str, bool)],
+        allowed: &[&str],
+    ) -> Result<()> {
+        for (name, is) in present {
+            if *is && !allowed.contains(name) {
+                return Err(self.invalid(
+                    format!("{base}.{name}"),
+                    format!("only the fields of a {kind} ({})", list(allowed)),
+                    format!("`{name}`"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn require<T: Copy>(&self, v: Option<T>, field: &str, what: &str) -> Result<T> {
+        v.ok_or_else(|| self.invalid(field, what.to_string(), "nothing (the field is missing)"))
+    }
+
+    /// Resolves a path relative to the scene file's directory.
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.dir.join(p)
+        }
+    }
+
+    fn matrix(&self, m: &[f32], field: &str) -> Result<Mat4> {
+        if m.len() != 16 {
+            return Err(self.invalid(
+                field,
+                "16 numbers (a 4x4 matrix, row-major)",
+                format!("{} numbers", m.len()),
+            ));
+        }
+        if !m.iter().all(|x| x.is_finite()) {
+            return Err(self.invalid(field, "16 finite numbers", fmt_v(m)));
+        }
+        let mut a = [0.0f32; 16];
+        a.copy_from_slice(m);
+        // row-major in the file, column-major in glam
+        Ok(Mat4::from_cols_array(&a).transpose())
+    }
+
+    fn transform(&self, t: &Option<TransformDesc>, field: &str) -> Result<Mat4> {
+        let Some(t) = t else {
+            return Ok(Mat4::IDENTITY);
+        };
+        let m = if let Some(m) = &t.matrix {
+            if t.translate.is_some() || t.rotate.is_some() || t.scale.is_some() {
+                return Err(self.invalid(
+                    format!("{field}.matrix"),
+                    "either `matrix` or `translate` / `rotate` / `scale`",
+                    "both",
+                ));
+            }
+            let m = self.matrix(m, &format!("{field}.matrix"))?;
+            if m.row(3) != Vec4::new(0.0, 0.0, 0.0, 1.0) {
+                return Err(self.invalid(
+                    format!("{field}.matrix"),
+                    "an affine matrix (last row 0 0 0 1)",
+                    fmt_v(&m.row(3).to_array()),
+                ));
+            }
+            m
+        } else {
+            let s = match t.scale {
+                Some(s) => {
+                    let f = format!("{field}.scale");
+                    let v = self.vec3(s.0, &f)?;
+                    if v.cmpeq(Vec3::ZERO).any() {
+                        return Err(self.invalid(f, "non-zero scale factors", fmt_v(&s.0)));
+                    }
+                    v
+                }
+                None => Vec3::ONE,
+            };
+            let r = match t.rotate {
+                Some(r) => {
+                    let v = self.vec3(r, &format!("{field}.rotate"))?;
+                    Mat4::from_rotation_z(v.z.to_radians())
+                        * Mat4::from_rotation_y(v.y.to_radians())
+                        * Mat4::from_rotation_x(v.x.to_radians())
+                }
+                None => Mat4::IDENTITY,
+            };
+            let tr = match t.translate {
+                Some(v) => self.vec3(v, &format!("{field}.translate"))?,
+                None => Vec3::ZERO,
+            };
+            Mat4::from_translation(tr) * r * Mat4::from_scale(s)
+        };
+        let det = Mat3::from_mat4(m).determinant();
+        if !det.is_finite() || det.abs() <= 1e-12 {
+            return Err(self.invalid(
+                field,
+                "an invertible transform",
+                format!("determinant {det}"),
+            ));
+        }
+        Ok(m)
+    }
+
+    /// The uniform scale of a similarity transform, or an error for shapes that keep
+    /// their analytic form (spheres, disks).
+    fn similarity_scale(&self, m: &Mat4, field: &str, kind: &str) -> Result<f32> {
+        let m3 = Mat3::from_mat4(*m);
+        let (a, b, c) = (m3.x_axis, m3.y_axis, m3.z_axis);
+        let (la, lb, lc) = (a.length(), b.length(), c.length());
+        let s = (la + lb + lc) / 3.0;
+        let tol = 1e-4 * s * s;
+        let uniform =
+            (la - s).abs() <= 1e-4 * s && (lb - s).abs() <= 1e-4 * s && (lc - s).abs() <= 1e-4 * s;
+        let orthogonal = a.dot(b).abs() <= tol && b.dot(c).abs() <= tol && a.dot(c).abs() <= tol;
+        if uniform && orthogonal {
+            Ok(s)
+        } else {
+            Err(self.invalid(
+                field,
+                format!("a translation, rotation and uniform scale for a {kind}"),
+                format!("axis scales {la}, {lb}, {lc} (non-uniform scale or shear)"),
+            ))
+        }
+    }
+}
+
+struct Materials {
+    list: Vec<Material>,
+    names: Vec<String>,
+}
+
+impl Materials {
+    fn lookup(&self, ctx: &Ctx, name: &str, field: &str) -> Result<u32> {
+        if let Some(i) = self.names.iter().position(|n| n == name) {
+            return Ok(i as u32);
+        }
+        let known: Vec<&str> = self
+            .names
+            .iter()
+            .filter(|n| !n.is_empty())
+            .map(|s| s.as_str())
+            .collect();
+        let expected = if known.is_empty() {
+            "the name of a material defined in `materials` (there are none)".to_string()
+        } else {
+            format!("one of the materials {}", list(&known))
+        };
+        Err(ctx.invalid(field, expected, format!("`{name}`")))
+    }
+}
+
+fn build_material(ctx: &Ctx, m: &MaterialDesc, field: &str) -> Result<Material> {
+    let present = [
+        ("albedo", m.albedo.is_some()),
+        ("reflectance", m.reflectance.is_some()),
+        ("ior", m.ior.is_some()),
+        ("tint", m.tint.is_some()),
+    ];
+    Ok(match m.kind {
+        MaterialType::Diffuse => {
+            ctx.only(field, "diffuse material", &present, &["albedo"])?;
+            let albedo = match m.albedo {
+                Some(a) => ctx.rgb(a, &format!("{field}.albedo"), 0.0, Some(1.0))?,
+                None => Rgb::splat(0.5),
+            };
+            Material::Diffuse { albedo }
+        }
+        MaterialType::Mirror => {
+            ctx.only(field, "mirror material", &present, &["reflectance"])?;
+            let reflectance = match m.reflectance {
+                Some(a) => ctx.rgb(a, &format!("{field}.reflectance"), 0.0, Some(1.0))?,
+                None => Rgb::WHITE,
+            };
+            Material::Mirror { reflectance }
+        }
+        MaterialType::Dielectric => {
+            ctx.only(field, "dielectric material", &present, &["ior", "tint"])?;
+            let ior = match m.ior {
+                Some(v) => {
+                    let f = format!("{field}.ior");
+                    let v = ctx.num(v, &f)?;
+                    if v <= 0.0 {
+                        return Err(ctx.invalid(f, "an index of refraction > 0", v));
+                    }
+                    v
+                }
+                None => 1.5,
+            };
+            let tint = match m.tint {
+                Some(a) => ctx.rgb(a, &format!("{field}.tint"), 0.0, Some(1.0))?,
+                None => Rgb::WHITE,
+            };
+            Material::Dielectric { ior, tint }
+        }
+        MaterialType::Null => {
+            ctx.only(field, "null material", &present, &[])?;
+            Material::Null
+        }
+    })
+}
+
+fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
+    let present = [
+        ("file", s.file.is_some()),
+        ("corner", s.corner.is_some()),
+        ("edge_u", s.edge_u.is_some()),
+        ("edge_v", s.edge_v.is_some()),
+        ("min", s.min.is_some()),
+        ("max", s.max.is_some()),
+        ("center", s.center.is_some()),
+        ("radius", s.radius.is_some()),
+        ("normal", s.normal.is_some()),
+    ];
+    let f = |name: &str| format!("{field}.{name}");
+    let m = ctx.transform(&s.transform, &f("transform"))?;
+    match s.kind {
+        ShapeType::Mesh => {
+            ctx.only(field, "mesh", &present, &["file"])?;
+            let file = s.file.as_deref().ok_or_else(|| {
+                ctx.invalid(
+                    f("file"),
+                    "the path of an OBJ file",
+                    "nothing (the field is missing)",
+                )
+            })?;
+            let path = ctx.resolve(file);
+            let mut mesh = TriangleMesh::load_obj(&path).map_err(|e| Error::Within {
+                file: ctx.file.to_path_buf(),
+                field: f("file"),
+                source: Box::new(e),
+            })?;
+            mesh.transform(&m);
+            Ok(Shape::Mesh(mesh))
+        }
+        ShapeType::Quad => {
+            ctx.only(field, "quad", &present, &["corner", "edge_u", "edge_v"])?;
+            let corner = ctx.vec3(
+                ctx.require(s.corner, &f("corner"), "a corner [x, y, z]")?,
+                &f("corner"),
+            )?;
+            let eu = ctx.vec3(
+                ctx.require(s.edge_u, &f("edge_u"), "an edge vector [x, y, z]")?,
+                &f("edge_u"),
+            )?;
+            let ev = ctx.vec3(
+                ctx.require(s.edge_v, &f("edge_v"), "an edge vector [x, y, z]")?,
+                &f("edge_v"),
+            )?;
+            let n = eu.cross(ev);
+            if n.length_squared() <= 0.0 {
+                return Err(ctx.invalid(
+                    f("edge_v"),
+                    "an edge not parallel to `edge_u` (a quad with area)",
+                    format!("{} and {}", fmt_v(&eu.to_array()), fmt_v(&ev.to_array())),
+                ));
+            }
+            let mut mesh = TriangleMesh::quad(corner, eu, ev);
+            mesh.transform(&m);
+            Ok(Shape::Mesh(mesh))
+        }
+        ShapeType::Box => {
+            ctx.only(field, "box", &present, &["min", "max"])?;
+            let lo = ctx.vec3(
+                ctx.require(s.min, &f("min"), "a lower corner [x, y, z]")?,
+                &f("min"),
+            )?;
+            let hi = ctx.vec3(
+                ctx.require(s.max, &f("max"), "an upper corner [x, y, z]")?,
+                &f("max"),
+            )?;
+            if !lo.cmplt(hi).all() {
+                return Err(ctx.invalid(
+                    f("max"),
+                    format!(
+                        "every coordinate greater than `min` {}",
+                        fmt_v(&lo.to_array())
+                    ),
+                    fmt_v(&hi.to_array()),
+                ));
+            }
+            let mut mesh = TriangleMesh::cuboid(lo, hi);
+            mesh.transform(&m);
+            Ok(Shape::Mesh(mesh))
+        }
+        ShapeType::Sphere => {
+            ctx.only(field, "sphere", &present, &["center", "radius"])?;
+            let c = ctx.vec3(s.center.unwrap_or([0.0; 3]), &f("center"))?;
+            let r = ctx.num(s.radius.unwrap_or(1.0), &f("radius"))?;
+            if r <= 0.0 {
+                return Err(ctx.invalid(f("radius"), "a radius > 0", r));
+            }
+            let k = ctx.similarity_scale(&m, &f("transform"), "sphere")?;
+            Ok(Shape::Sphere(Sphere {
+                center: m.transform_point3(c),
+                radius: r * k,
+            }))
+        }
+        ShapeType::Disk => {
+            ctx.only(field, "disk", &present, &["center", "radius", "normal"])?;
+            let c = ctx.vec3(s.center.unwrap_or([0.0; 3]), &f("center"))?;
+            let n = ctx.dir3(s.normal.unwrap_or([0.0, 1.0, 0.0]), &f("normal"))?;
+            let r = ctx.num(s.radius.unwrap_or(1.0), &f("radius"))?;
+            if r <= 0.0 {
+                return Err(ctx.invalid(f("radius"), "a radius > 0", r));
+            }
+            let k = ctx.similarity_scale(&m, &f("transform"), "disk")?;
+            let n_mat = Mat3::from_mat4(m).inverse().transpose();
+            Ok(Shape::Disk(Disk {
+                center: m.transform_point3(c),
+                normal: (n_mat * n).normalize(),
+                radius: r * k,
+            }))
+        }
+    }
+}
+
+fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
+    let present = [
+        ("position", l.position.is_some()),
+        ("intensity", l.intensity.is_some()),
+        ("direction", l.direction.is_some()),
+        ("look_at", l.look_at.is_some()),
+        ("cone_angle", l.cone_angle.is_some()),
+        ("falloff_start", l.falloff_start.is_some()),
+        ("irradiance", l.irradiance.is_some()),
+    ];
+    let f = |name: &str| format!("{field}.{name}");
+    match l.kind {
+        LightType::Point => {
+            ctx.only(field, "point light", &present, &["position", "intensity"])?;
+            let position = ctx.vec3(
+                ctx.require(l.position, &f("position"), "a position [x, y, z]")?,
+                &f("position"),
+            )?;
+            let i = ctx.require(
+                l.intensity,
+                &f("intensity"),
+                "an intensity in W/sr (a number or RGB)",
+            )?;
+            Ok(Light::Point {
+                position,
+                intensity: ctx.rgb(i, &f("intensity"), 0.0, None)?,
+            })
+        }
+        LightType::Spot => {
+            ctx.only(
+                field,
+                "spot light",
+                &present,
+                &[
+                    "position",
+                    "intensity",
+                    "direction",
+                    "look_at",
+                    "cone_angle",
+                    "falloff_start",
+                ],
+            )?;
+            let position = ctx.vec3(
+                ctx.require(l.position, &f("position"), "a position [x, y, z]")?,
+                &f("position"),
+            )?;
+            let i = ctx.require(
+                l.intensity,
+                &f("intensity"),
+                "an intensity in W/sr (a number or RGB)",
+            )?;
+            let intensity = ctx.rgb(i, &f("intensity"), 0.0, None)?;
+            let axis = match (l.direction, l.look_at) {
+                (Some(d), None) => ctx.dir3(d, &f("direction"))?,
+                (None, Some(t)) => {
+                    let t = ctx.vec3(t, &f("look_at"))?;
+                    let d = (t - position).normalize_or_zero();
+                    if d == Vec3::ZERO {
+                        return Err(ctx.invalid(
+                            f("look_at"),
+                            "a point other than `position`",
+                            fmt_v(&t.to_array()),
+                        ));
+                    }
+                    d
+                }
+                (Some(_), Some(_)) => {
+                    return Err(ctx.invalid(
+                        f("look_at"),
+                        "either `direction` or `look_at`",
+                        "both",
+                    ));
+                }
+                (None, None) => {
+                    return Err(ctx.invalid(
+                        f("direction"),
+                        "a direction (or `look_at`)",
+                        "nothing (the field is missing)",
+                    ));
+                }
+            };
+            let cone = ctx.num(l.cone_angle.unwrap_or(DEFAULT_CONE_ANGLE), &f("cone_angle"))?;
+            if !(cone > 0.0 && cone < 180.0) {
+                return Err(ctx.invalid(f("cone_angle"), "a half angle in (0, 180) degrees", cone));
+            }
+            let start = ctx.num(
+                l.falloff_start.unwrap_or((cone - 5.0).max(0.0)),
+                &f("falloff_start"),
+            )?;
+            if !(0.0..=cone).contains(&start) {
+                return Err(ctx.invalid(
+                    f("falloff_start"),
+                    format!("a half angle in [0, cone_angle = {cone}] degrees"),
+                    start,
+                ));
+            }
+            Ok(Light::Spot {
+                position,
+                frame: Frame::from_normal(axis),
+                intensity,
+                cos_total: cone.to_radians().cos(),
+                cos_falloff_start: start.to_radians().cos(),
+            })
+        }
+        LightType::Directional => {
+            ctx.only(
+                field,
+                "directional light",
+                &present,
+                &["direction", "irradiance"],
+            )?;
+            let d = ctx.require(
+                l.direction,
+                &f("direction"),
+                "the direction the light travels [x, y, z]",
+            )?;
+            let e = ctx.require(
+                l.irradiance,
+                &f("irradiance"),
+                "an irradiance in W/m^2 (a number or RGB)",
+            )?;
+            Ok(Light::Directional {
+                direction: ctx.dir3(d, &f("direction"))?,
+                irradiance: ctx.rgb(e, &f("irradiance"), 0.0, None)?,
+                center: Vec3::ZERO,
+                radius: 1.0,
+            })
+        }
+    }
+}
+
+fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
+    let fov = ctx.num(c.fov.unwrap_or(DEFAULT_FOV), "camera.fov")?;
+    if !(fov > 0.0 && fov < 180.0) {
+        return Err(ctx.invalid(
+            "camera.fov",
+            "a vertical field of view in (0, 180) degrees",
+            fov,
+        ));
+    }
+    let [w, h] = c.resolution.unwrap_or(DEFAULT_RESOLUTION);
+    for (v, name) in [(w, "width"), (h, "height")] {
+        if v == 0 || v > MAX_RESOLUTION {
+            return Err(ctx.invalid(
+                "camera.resolution",
+                format!("a {name} in 1..={MAX_RESOLUTION} pixels"),
+                format!("[{w}, {h}]"),
+            ));
+        }
+    }
+    if let Some(m) = &c.matrix {
+        if c.position.is_some() || c.look_at.is_some() || c.up.is_some() {
+            return Err(ctx.invalid(
+                "camera.matrix",
+                "either `matrix` or `position` / `look_at` / `up`",
+                "both",
+            ));
+        }
+        let m = ctx.matrix(m, "camera.matrix")?;
+        return Camera::from_matrix(&m, fov, w, h).ok_or_else(|| {
+            ctx.invalid(
+                "camera.matrix",
+                "a rotation and translation (invertible)",
+                "a singular matrix",
+            )
+        });
+    }
+    let eye = ctx.vec3(
+        ctx.require(
+            c.position,
+            "camera.position",
+            "a position [x, y, z] (or `matrix`)",
+        )?,
+        "camera.position",
+    )?;
+    let target = ctx.vec3(
+        ctx.require(c.look_at, "camera.look_at", "a point to look at [x, y, z]")?,
+        "camera.look_at",
+    )?;
+    let up = ctx.dir3(c.up.unwrap_or([0.0, 1.0, 0.0]), "camera.up")?;
+    if eye == target {
+        return Err(ctx.invalid(
+            "camera.look_at",
+            "a point other than `position`",
+            fmt_v(&target.to_array()),
+        ));
+    }
+    Camera::look_at(eye, target, up, fov, w, h).ok_or_else(|| {
+        ctx.invalid(
+            "camera.up",
+            "a direction not parallel to the view direction",
+            fmt_v(&up.to_array()),
+        )
+    })
+}
+
+/// Validates a description and builds the runtime scene.
+pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
+    // materials
+    let mut mats = Materials {
+        list: Vec::new(),
+        names: Vec::new(),
+    };
+    for (i, m) in desc.materials.iter().enumerate() {
+        let field = format!("materials[{i}]");
+        let name = match m.name.as_deref() {
+            Some(n) if !n.is_empty() => n.to_string(),
+            _ => {
+                return Err(ctx.invalid(format!("{field}.name"), "a non-empty name", "nothing"));
+            }
+        };
+        if mats.names.contains(&name) {
+            return Err(ctx.invalid(
+                format!("{field}.name"),
+                "a name not used by an earlier material",
+                format!("`{name}` again"),
+            ));
+        }
+        mats.list.push(build_material(ctx, m, &field)?);
+        mats.names.push(name);
+    }
+
+    // shapes, their materials and emission
+    let mut shapes = Vec::with_capacity(desc.shapes.len());
+    let mut infos = Vec::with_capacity(desc.shapes.len());
+    let mut emission = Vec::new();
+    for (i, s) in desc.shapes.iter().enumerate() {
+        let field = format!("shapes[{i}]");
+        let shape = build_shape(ctx, s, &field)?;
+        let radiance = match s.emission {
+            Some(e) => Some(ctx.rgb(e, &format!("{field}.emission"), 0.0, None)?),
+            None => None,
+        };
+        if s.two_sided.is_some() && radiance.is_none() {
+            return Err(ctx.invalid(
+                format!("{field}.two_sided"),
+                "`two_sided` only together with `emission`",
+                "no `emission`",
+            ));
+        }
+        let material = match &s.material {
+            Some(MaterialRef::Name(n)) => mats.lookup(ctx, n, &format!("{field}.material"))?,
+            Some(MaterialRef::Inline(m)) => {
+                let mf = format!("{field}.material");
+                if m.name.is_some() {
+                    return Err(ctx.invalid(
+                        format!("{mf}.name"),
+                        "no name on an inline material (name materials in `materials`)",
+                        "a name",
+                    ));
+                }
+                mats.list.push(build_material(ctx, m, &mf)?);
+                mats.names.push(String::new());
+                (mats.list.len() - 1) as u32
+            }
+            None if radiance.is_some() => {
+                // an emitter without a material reflects nothing
+                mats.list.push(Material::Diffuse { albedo: Rgb::BLACK });
+                mats.names.push(String::new());
+                (mats.list.len() - 1) as u32
+            }
+            None => {
+                return Err(ctx.invalid(
+                    format!("{field}.material"),
+                    "a material name or an inline material",
+                    "nothing (the field is missing)",
+                ));
+            }
+        };
+        if let Some(r) = radiance
+            && !r.is_black()
+        {
+            emission.push((i as u32, r, s.two_sided.unwrap_or(false)));
+        }
+        infos.push(ShapeInfo {
+            name: s.name.clone().unwrap_or_default(),
+            material,
+            light: None,
+        });
+        shapes.push(shape);
+    }
+
+    // lights
+    let mut lights = Vec::new();
+    for (i, l) in desc.lights.iter().enumerate() {
+        lights.push(build_light(ctx, l, &format!("lights[{i}]"))?);
+    }
+    for (shape, radiance, two_sided) in emission {
+        infos[shape as usize].light = Some(lights.len() as u32);
+        lights.push(Light::area(&shapes, shape, radiance, two_sided));
+    }
+
+    let geometry = Geometry::new(shapes);
+    let bounds = geometry.bounds();
+    let (center, radius) = if bounds.is_empty() {
+        (Vec3::ZERO, 1.0)
+    } else {
+        (bounds.center(), (bounds.extent().length() * 0.5).max(1e-3))
+    };
+    for l in &mut lights {
+        if let Light::Directional {
+            center: c,
+            radius: r,
+            ..
+        } = l
+        {
+            *c = center;
+            *r = radius;
+        }
+    }
+    let light_sampler = LightSampler::new(&lights);
+    let camera = build_camera(ctx, &desc.camera)?;
+    let settings = RenderSettings {
+        spp: match desc.render.spp {
+            Some(0) => return Err(ctx.invalid("render.spp", "at least 1 sample per pixel", 0)),
+            Some(n) => n,
+            None => DEFAULT_SPP,
+        },
+        max_depth: desc.render.max_depth.unwrap_or(DEFAULT_MAX_DEPTH),
+    };
+    let has_null_surfaces = infos
+        .iter()
+        .any(|i| mats.list[i.material as usize].is_null());
+    Ok(Scene {
+        has_null_surfaces,
+        file: ctx.file.to_path_buf(),
+        geometry,
+        shapes: infos,
+        materials: mats.list,
+        material_names: mats.names,
+        lights,
+        light_sampler,
+        camera,
+        settings,
+    })
+}

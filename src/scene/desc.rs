@@ -1,0 +1,263 @@
+//! The scene file's serde description: what the JSON may contain, before validation.
+//!
+//! Every struct denies unknown fields. Kind-specific fields of shapes, materials and
+//! lights live in one flat struct per element with a `type` tag; validation
+//! ([`super::build`]) rejects fields that the given type does not take. This keeps the
+//! exact line and column of every syntax and type error (serde reports them while it
+//! reads the field), which an internally tagged enum would lose by buffering.
+
+use serde::Deserialize;
+use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
+use std::fmt;
+
+/// The top-level scene object.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneDesc {
+    /// The camera.
+    pub camera: CameraDesc,
+    /// Default render settings.
+    #[serde(default)]
+    pub render: RenderDesc,
+    /// Named materials.
+    #[serde(default)]
+    pub materials: Vec<MaterialDesc>,
+    /// Shapes.
+    #[serde(default)]
+    pub shapes: Vec<ShapeDesc>,
+    /// Point, spot and directional lights (area lights are shapes with `emission`).
+    #[serde(default)]
+    pub lights: Vec<LightDesc>,
+}
+
+/// Render settings stored in the scene (command-line options override them).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderDesc {
+    /// Samples per pixel.
+    pub spp: Option<u32>,
+    /// Largest number of scattering events on a path.
+    pub max_depth: Option<u32>,
+}
+
+/// The camera.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDesc {
+    /// Eye position.
+    pub position: Option<[f32; 3]>,
+    /// Point looked at.
+    pub look_at: Option<[f32; 3]>,
+    /// Up direction.
+    pub up: Option<[f32; 3]>,
+    /// Camera-to-world 4x4 matrix, row-major.
+    pub matrix: Option<Vec<f32>>,
+    /// Vertical field of view (degrees).
+    pub fov: Option<f32>,
+    /// `[width, height]` in pixels.
+    pub resolution: Option<[u32; 2]>,
+}
+
+/// Material kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MaterialType {
+    /// Lambertian.
+    Diffuse,
+    /// Perfect mirror.
+    Mirror,
+    /// Smooth dielectric.
+    Dielectric,
+    /// Invisible medium boundary.
+    Null,
+}
+
+/// A material (named in `materials`, or inline in a shape without a name).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialDesc {
+    /// Name (required in `materials`).
+    pub name: Option<String>,
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: MaterialType,
+    /// Diffuse albedo.
+    pub albedo: Option<Triple>,
+    /// Mirror reflectance.
+    pub reflectance: Option<Triple>,
+    /// Dielectric index of refraction.
+    pub ior: Option<f32>,
+    /// Dielectric transmission tint.
+    pub tint: Option<Triple>,
+}
+
+/// A shape's material: a name from `materials` or an inline material.
+#[derive(Debug)]
+pub enum MaterialRef {
+    /// By name.
+    Name(String),
+    /// Inline.
+    Inline(Box<MaterialDesc>),
+}
+
+impl<'de> Deserialize<'de> for MaterialRef {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = MaterialRef;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a material name or an inline material object")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<MaterialRef, E> {
+                Ok(MaterialRef::Name(v.to_string()))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<MaterialRef, A::Error> {
+                MaterialDesc::deserialize(de::value::MapAccessDeserializer::new(map))
+                    .map(|m| MaterialRef::Inline(Box::new(m)))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// Shape kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShapeType {
+    /// Triangle mesh from an OBJ file.
+    Mesh,
+    /// Parallelogram.
+    Quad,
+    /// Axis-aligned box (before the transform).
+    Box,
+    /// Sphere.
+    Sphere,
+    /// Disk.
+    Disk,
+}
+
+/// A shape.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapeDesc {
+    /// Optional name (for messages and `info`).
+    pub name: Option<String>,
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: ShapeType,
+    /// Mesh: OBJ file, relative to the scene file.
+    pub file: Option<String>,
+    /// Quad: a corner.
+    pub corner: Option<[f32; 3]>,
+    /// Quad: first edge from the corner.
+    pub edge_u: Option<[f32; 3]>,
+    /// Quad: second edge from the corner.
+    pub edge_v: Option<[f32; 3]>,
+    /// Box: lower corner.
+    pub min: Option<[f32; 3]>,
+    /// Box: upper corner.
+    pub max: Option<[f32; 3]>,
+    /// Sphere, disk: centre.
+    pub center: Option<[f32; 3]>,
+    /// Sphere, disk: radius.
+    pub radius: Option<f32>,
+    /// Disk: normal (front side).
+    pub normal: Option<[f32; 3]>,
+    /// Material.
+    pub material: Option<MaterialRef>,
+    /// Emitted radiance (makes the shape an area light).
+    pub emission: Option<Triple>,
+    /// Emit from both sides.
+    pub two_sided: Option<bool>,
+    /// Object-to-world transform.
+    pub transform: Option<TransformDesc>,
+}
+
+/// An object-to-world transform: `translate * rotate * scale`, or a matrix.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransformDesc {
+    /// Translation.
+    pub translate: Option<[f32; 3]>,
+    /// Rotation: degrees about x, then y, then z (fixed axes).
+    pub rotate: Option<[f32; 3]>,
+    /// Scale: one factor or one per axis.
+    pub scale: Option<Triple>,
+    /// 4x4 matrix, row-major (excludes the other fields).
+    pub matrix: Option<Vec<f32>>,
+}
+
+/// Light kinds (area lights are emissive shapes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightType {
+    /// Point light.
+    Point,
+    /// Spot light.
+    Spot,
+    /// Directional light.
+    Directional,
+}
+
+/// A light.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightDesc {
+    /// Optional name.
+    pub name: Option<String>,
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: LightType,
+    /// Point, spot: position.
+    pub position: Option<[f32; 3]>,
+    /// Point, spot: intensity (W/sr).
+    pub intensity: Option<Triple>,
+    /// Spot: axis; directional: direction of travel.
+    pub direction: Option<[f32; 3]>,
+    /// Spot: a point on the axis (instead of `direction`).
+    pub look_at: Option<[f32; 3]>,
+    /// Spot: half angle of the cone (degrees).
+    pub cone_angle: Option<f32>,
+    /// Spot: half angle where the falloff starts (degrees).
+    pub falloff_start: Option<f32>,
+    /// Directional: irradiance (W/m^2).
+    pub irradiance: Option<Triple>,
+}
+
+/// Three numbers given as one number (all equal) or an array of three.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triple(pub [f32; 3]);
+
+impl<'de> Deserialize<'de> for Triple {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Triple;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a number or an array of 3 numbers")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Triple, A::Error> {
+                let mut out = [0.0f32; 3];
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = seq
+                        .next_element::<f32>()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                if seq.next_element::<de::IgnoredAny>()?.is_some() {
+                    return Err(de::Error::invalid_length(4, &self));
+                }
+                Ok(Triple(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}

@@ -1,0 +1,192 @@
+//! Scene files: JSON descriptions ([`desc`]) validated into a runtime [`Scene`]
+//! (shapes with their BVH, materials, lights, camera, render settings).
+//!
+//! # Contract
+//!
+//! [`Scene::load`] reads a file; [`Scene::from_json`] takes the text and the path it
+//! is reported under (relative paths inside resolve against that path's directory).
+//! Any error a user can cause is returned as an [`Error`] naming the file and either
+//! the line and column (syntax errors, type errors, unknown fields, unknown type names:
+//! serde reports them with the path of the field, e.g. `shapes[3].radius`) or the field
+//! path (range and consistency errors found by validation), what was expected and what
+//! was found. Nothing panics on input.
+//!
+//! The format is documented field by field, with units, defaults and examples, in
+//! `scenes/README.md`.
+//!
+//! # Cost
+//!
+//! Loading is dominated by OBJ parsing and the BVH build (`O(n log n)` in the number of
+//! triangles, parallel).
+
+mod build;
+pub mod desc;
+
+pub use build::{DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION};
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::geometry::{Geometry, SurfaceHit};
+use crate::light::{Light, LightSampler};
+use crate::material::Material;
+use crate::math::{Aabb, Ray};
+use std::path::{Path, PathBuf};
+
+/// What the scene says about rendering (command-line options override it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RenderSettings {
+    /// Samples per pixel (default [`DEFAULT_SPP`]).
+    pub spp: u32,
+    /// Largest number of scattering events on a path (default [`DEFAULT_MAX_DEPTH`]).
+    pub max_depth: u32,
+}
+
+/// Per-shape scene data, parallel to [`Geometry::shapes`].
+#[derive(Clone, Debug)]
+pub struct ShapeInfo {
+    /// The name given in the scene file (empty when none).
+    pub name: String,
+    /// Index into [`Scene::materials`].
+    pub material: u32,
+    /// Index into [`Scene::lights`] when the shape emits.
+    pub light: Option<u32>,
+}
+
+/// A validated scene, ready to render.
+#[derive(Debug)]
+pub struct Scene {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Shapes and their BVH.
+    pub geometry: Geometry,
+    /// Per-shape data (material, light), indexed like `geometry.shapes()`.
+    pub shapes: Vec<ShapeInfo>,
+    /// Materials (named ones first, then inline ones).
+    pub materials: Vec<Material>,
+    /// Material names, parallel to `materials` (empty for inline materials).
+    pub material_names: Vec<String>,
+    /// All lights: those of `lights`, then one area light per emissive shape.
+    pub lights: Vec<Light>,
+    /// Selection of lights proportional to power.
+    pub light_sampler: LightSampler,
+    /// The camera.
+    pub camera: Camera,
+    /// Render settings from the file.
+    pub settings: RenderSettings,
+    /// True when some shape has the null material (shadow rays must look through).
+    pub has_null_surfaces: bool,
+}
+
+impl Scene {
+    /// Reads and validates a scene file.
+    ///
+    /// # Errors
+    /// See the module docs: [`Error::Io`] when the file cannot be read,
+    /// [`Error::Syntax`] with line and column, [`Error::Invalid`] with the field path,
+    /// [`Error::Within`] for errors in the files it references.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            Error::format(
+                path,
+                format!(
+                    "expected UTF-8 JSON text, found an invalid byte at offset {}",
+                    e.utf8_error().valid_up_to()
+                ),
+            )
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Validates scene JSON `text` reported as `file` (relative paths in it resolve
+    /// against `file`'s directory).
+    ///
+    /// # Errors
+    /// As [`Scene::load`].
+    pub fn from_json(text: &str, file: &Path) -> Result<Scene> {
+        let desc = parse(text, file)?;
+        let dir = file.parent().unwrap_or(Path::new(""));
+        let ctx = build::Ctx { file, dir };
+        build::build(&ctx, desc)
+    }
+
+    /// Closest surface hit with `t` in `(0, t_max)`.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
+        self.geometry.intersect(ray, t_max)
+    }
+
+    /// The material of a hit.
+    #[inline]
+    pub fn material(&self, hit: &SurfaceHit) -> &Material {
+        &self.materials[self.shapes[hit.shape as usize].material as usize]
+    }
+
+    /// The area light of a hit shape, with its index.
+    #[inline]
+    pub fn area_light(&self, hit: &SurfaceHit) -> Option<(usize, &Light)> {
+        self.shapes[hit.shape as usize]
+            .light
+            .map(|i| (i as usize, &self.lights[i as usize]))
+    }
+
+    /// Bounds of all shapes.
+    pub fn bounds(&self) -> Aabb {
+        self.geometry.bounds()
+    }
+}
+
+/// Parses the JSON with the field path of any error.
+fn parse(text: &str, file: &Path) -> Result<desc::SceneDesc> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let result: std::result::Result<desc::SceneDesc, _> = serde_path_to_error::deserialize(&mut de);
+    let syntax = |path: String, e: serde_json::Error| {
+        let full = e.to_string();
+        // serde_json appends " at line L column C"; the position goes in front instead
+        let mut msg = match full.rfind(" at line ") {
+            Some(i) => full[..i].to_string(),
+            None => full,
+        };
+        if e.classify() == serde_json::error::Category::Syntax {
+            msg = format!(
+                "JSON syntax: {msg}, found {}",
+                found_at(text, e.line(), e.column())
+            );
+        }
+        // an unknown position inside a path is shown as `?`: drop it
+        let path = path.trim_end_matches(".?").to_string();
+        let msg = if path.is_empty() || path == "." || path == "?" {
+            msg
+        } else {
+            format!("field `{path}`: {msg}")
+        };
+        Error::Syntax {
+            file: file.to_path_buf(),
+            line: e.line().max(1),
+            column: e.column().max(1),
+            msg,
+        }
+    };
+    match result {
+        Ok(d) => {
+            de.end().map_err(|e| syntax(String::new(), e))?;
+            Ok(d)
+        }
+        Err(e) => {
+            let path = e.path().to_string();
+            Err(syntax(path, e.into_inner()))
+        }
+    }
+}
+
+/// The character at 1-based `line` / `column` of `text`, quoted, for messages.
+fn found_at(text: &str, line: usize, column: usize) -> String {
+    let c = text
+        .lines()
+        .nth(line.saturating_sub(1))
+        .and_then(|l| l.chars().nth(column.saturating_sub(1)));
+    match c {
+        Some(c) => format!("`{c}`"),
+        None => "the end of the line".to_string(),
+    }
+}

@@ -1,0 +1,177 @@
+//! Image output: an EXR written by hashbeam and read back with the `exr` crate (values
+//! bit for bit, metadata attributes), the PNG preview decoded with the `png` crate, and
+//! the command line end to end (exit codes, one-line errors, files written).
+
+use hashbeam::film::{ExrMetadata, read_exr, srgb_oetf, write_exr, write_png};
+use hashbeam::sampling::Rng;
+use hashbeam::spectrum::Rgb;
+use std::process::Command;
+
+#[test]
+fn exr_round_trip_is_exact_with_metadata() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("img.exr");
+    let (w, h) = (37u32, 21u32);
+    let mut r = Rng::keyed(&[1]);
+    let px: Vec<Rgb> = (0..w * h)
+        .map(|i| match i % 5 {
+            0 => Rgb::new(0.0, -1.5, 1e-30),
+            1 => Rgb::new(65504.0, 1e6, 3.25),
+            _ => Rgb::new(r.uniform(), r.uniform() * 10.0, r.normal()),
+        })
+        .collect();
+    let meta = ExrMetadata {
+        command_line: "hashbeam render x.json --spp 7 — ünïcode".into(),
+        scene: "x.json".into(),
+        integrator: "path".into(),
+        spp: 7,
+        seed: 42,
+        render_time_s: 1.25,
+    };
+    write_exr(&path, w, h, &px, &meta).unwrap();
+    // no temporary file is left behind
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+
+    // read back with the exr crate directly
+    let image = exr::prelude::read_first_rgba_layer_from_file(
+        &path,
+        |res, _| vec![[0f32; 3]; res.width() * res.height()],
+        |v: &mut Vec<[f32; 3]>, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            v[pos.y() * 37 + pos.x()] = [r, g, b]
+        },
+    )
+    .unwrap();
+    assert_eq!(image.layer_data.size.width(), 37);
+    assert_eq!(image.layer_data.size.height(), 21);
+    for (a, b) in px.iter().zip(&image.layer_data.channel_data.pixels) {
+        assert_eq!(a.to_array().map(f32::to_bits), b.map(f32::to_bits));
+    }
+    let attrs = &image.layer_data.attributes;
+    let text = |k: &str| {
+        attrs
+            .other
+            .get(&exr::meta::attribute::Text::from(k))
+            .and_then(|v| v.to_text().ok())
+            .map(|t| t.to_string())
+    };
+    assert_eq!(text("hashbeam.integrator").as_deref(), Some("path"));
+    assert_eq!(text("hashbeam.seed").as_deref(), Some("42"));
+    assert!(
+        text("hashbeam.command")
+            .unwrap()
+            .starts_with("hashbeam render x.json --spp 7")
+    );
+    match attrs
+        .other
+        .get(&exr::meta::attribute::Text::from("hashbeam.spp"))
+    {
+        Some(exr::meta::attribute::AttributeValue::I32(7)) => {}
+        v => panic!("spp attribute {v:?}"),
+    }
+    match attrs
+        .other
+        .get(&exr::meta::attribute::Text::from("hashbeam.renderTime"))
+    {
+        Some(exr::meta::attribute::AttributeValue::F64(t)) => assert_eq!(*t, 1.25),
+        v => panic!("render time attribute {v:?}"),
+    }
+    // and with the library's reader
+    let (rw, rh, back) = read_exr(&path).unwrap();
+    assert_eq!((rw, rh), (w, h));
+    assert_eq!(back, px);
+}
+
+#[test]
+fn png_preview_is_srgb_encoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.png");
+    let px = vec![Rgb::new(0.0, 0.5, 1.0), Rgb::new(0.002, 2.0, f32::NAN)];
+    write_png(&path, 2, 1, &px, 0.0).unwrap();
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (2, 1));
+    let want = |v: f32| (srgb_oetf(v) * 255.0 + 0.5) as u8;
+    assert_eq!(&buf[..6], &[0, want(0.5), 255, want(0.002), 255, 0]);
+    // exposure +1 doubles before encoding
+    write_png(&path, 2, 1, &px, 1.0).unwrap();
+}
+
+fn hashbeam() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+}
+
+#[test]
+fn cli_renders_the_shipped_scene_small() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.exr");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.json");
+    let o = hashbeam()
+        .args([
+            "render",
+            scene,
+            "--spp",
+            "2",
+            "--resolution",
+            "24x16",
+            "--threads",
+            "2",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, h, px) = read_exr(&out).unwrap();
+    assert_eq!((w, h), (24, 16));
+    assert!(px.iter().any(|p| p.max_channel() > 0.0));
+    assert!(out.with_extension("png").exists());
+    let o = hashbeam().args(["info", scene]).output().unwrap();
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("triangles") && s.contains("area"), "{s}");
+}
+
+#[test]
+fn cli_errors_are_one_line_with_nonzero_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "fov": -5}}"#,
+    )
+    .unwrap();
+    for args in [
+        vec!["render".to_string(), bad.display().to_string()],
+        vec![
+            "info".to_string(),
+            dir.path().join("missing.json").display().to_string(),
+        ],
+        vec![
+            "render".to_string(),
+            bad.display().to_string(),
+            "--time".into(),
+            "-1".into(),
+        ],
+    ] {
+        let o = hashbeam().args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(
+            err.starts_with("error: ") && !err.contains("panicked"),
+            "{err}"
+        );
+    }
+    let o = hashbeam()
+        .args(["render", "x.json", "--integrator", "nope"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expected one of path"));
+}

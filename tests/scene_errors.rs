@@ -1,0 +1,529 @@
+//! Bad scene input: every case must give an error (never a panic) whose message names
+//! the file, the field path or the line and column, what was expected and what was
+//! found.
+
+use hashbeam::scene::Scene;
+use std::path::{Path, PathBuf};
+
+const CAM: &str = r#""camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]}"#;
+
+fn err_at(json: &str, file: &Path) -> String {
+    match Scene::from_json(json, file) {
+        Ok(_) => panic!("accepted a bad scene: {json}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Asserts the error of `json` (reported as `test.json`) contains every part.
+fn check(json: &str, parts: &[&str]) {
+    let msg = err_at(json, Path::new("test.json"));
+    assert!(
+        msg.starts_with("test.json"),
+        "message does not start with the file: {msg}"
+    );
+    for p in parts {
+        assert!(msg.contains(p), "message lacks `{p}`: {msg}");
+    }
+    assert!(!msg.contains('\n'), "message is not one line: {msg}");
+}
+
+fn with(body: &str) -> String {
+    format!("{{{CAM}, {body}}}")
+}
+
+#[test]
+fn json_syntax_error_has_line_and_column() {
+    check(
+        "{\n  \"camera\": {\"position\": [0, 0, 1],, }\n}",
+        &["test.json:2:", "JSON syntax", "found `,`"],
+    );
+}
+
+#[test]
+fn truncated_file() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0,"#,
+        &["test.json:1:", "EOF while parsing"],
+    );
+}
+
+#[test]
+fn trailing_characters() {
+    check(
+        &format!("{{{CAM}}} extra"),
+        &["test.json:1:", "trailing characters"],
+    );
+}
+
+#[test]
+fn unknown_top_level_field() {
+    check(
+        &with(r#""shapez": []"#),
+        &[
+            "test.json:1:",
+            "unknown field `shapez`",
+            "expected one of",
+            "`shapes`",
+        ],
+    );
+}
+
+#[test]
+fn unknown_camera_field() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "fovv": 30}}"#,
+        &[
+            "test.json:1:",
+            "camera.fovv",
+            "unknown field `fovv`",
+            "`fov`",
+        ],
+    );
+}
+
+#[test]
+fn missing_camera() {
+    check(
+        r#"{"shapes": []}"#,
+        &["test.json:1:", "missing field `camera`"],
+    );
+}
+
+#[test]
+fn wrong_type_of_a_number() {
+    check(
+        &with(
+            r#""shapes": [{"type": "sphere", "radius": "big", "material": {"type": "diffuse"}}]"#,
+        ),
+        &[
+            "test.json:1:",
+            "shapes[0].radius",
+            "invalid type: string \"big\"",
+            "expected f32",
+        ],
+    );
+}
+
+#[test]
+fn unknown_shape_type() {
+    check(
+        &with(r#""shapes": [{"type": "spehre"}]"#),
+        &[
+            "test.json:1:",
+            "shapes[0].type",
+            "unknown variant `spehre`",
+            "`sphere`",
+        ],
+    );
+}
+
+#[test]
+fn unknown_material_type() {
+    check(
+        &with(r#""materials": [{"name": "g", "type": "glass"}]"#),
+        &[
+            "materials[0].type",
+            "unknown variant `glass`",
+            "`dielectric`",
+        ],
+    );
+}
+
+#[test]
+fn rgb_with_two_components() {
+    check(
+        &with(
+            r#""shapes": [{"type": "sphere", "material": {"type": "diffuse", "albedo": [1, 0.5]}}]"#,
+        ),
+        &[
+            "test.json:1:",
+            "shapes[0].material.albedo",
+            "invalid length 2",
+            "3 numbers",
+        ],
+    );
+}
+
+#[test]
+fn unknown_material_name_lists_the_known_ones() {
+    check(
+        &with(
+            r#""materials": [{"name": "white", "type": "diffuse"}, {"name": "red", "type": "diffuse"}],
+                "shapes": [{"type": "sphere", "material": "whit"}]"#,
+        ),
+        &["shapes[0].material", "`white`, `red`", "found `whit`"],
+    );
+}
+
+#[test]
+fn material_name_without_materials() {
+    check(
+        &with(r#""shapes": [{"type": "sphere", "material": "white"}]"#),
+        &["shapes[0].material", "there are none", "`white`"],
+    );
+}
+
+#[test]
+fn duplicate_material_name() {
+    check(
+        &with(
+            r#""materials": [{"name": "w", "type": "diffuse"}, {"name": "w", "type": "mirror"}]"#,
+        ),
+        &[
+            "materials[1].name",
+            "not used by an earlier material",
+            "`w` again",
+        ],
+    );
+}
+
+#[test]
+fn albedo_above_one() {
+    check(
+        &with(r#""materials": [{"name": "w", "type": "diffuse", "albedo": [0.5, 1.5, 0.5]}]"#),
+        &["materials[0].albedo", "[0, 1]", "[0.5, 1.5, 0.5]"],
+    );
+}
+
+#[test]
+fn negative_emission() {
+    check(
+        &with(r#""shapes": [{"type": "sphere", "emission": -1}]"#),
+        &["shapes[0].emission", ">= 0", "[-1, -1, -1]"],
+    );
+}
+
+#[test]
+fn non_positive_ior() {
+    check(
+        &with(r#""materials": [{"name": "g", "type": "dielectric", "ior": 0}]"#),
+        &["materials[0].ior", "> 0", "found 0"],
+    );
+}
+
+#[test]
+fn field_of_another_material_type() {
+    check(
+        &with(r#""materials": [{"name": "m", "type": "mirror", "albedo": 0.5}]"#),
+        &[
+            "materials[0].albedo",
+            "mirror material",
+            "`reflectance`",
+            "found `albedo`",
+        ],
+    );
+}
+
+#[test]
+fn field_of_another_shape_type() {
+    check(
+        &with(r#""shapes": [{"type": "quad", "radius": 1, "material": {"type": "diffuse"}}]"#),
+        &["shapes[0].radius", "quad", "`corner`", "found `radius`"],
+    );
+}
+
+#[test]
+fn negative_radius() {
+    check(
+        &with(r#""shapes": [{"type": "sphere", "radius": -1, "material": {"type": "diffuse"}}]"#),
+        &["shapes[0].radius", "radius > 0", "found -1"],
+    );
+}
+
+#[test]
+fn sphere_with_non_uniform_scale() {
+    check(
+        &with(
+            r#""shapes": [{"type": "sphere", "material": {"type": "diffuse"}, "transform": {"scale": [1, 2, 1]}}]"#,
+        ),
+        &[
+            "shapes[0].transform",
+            "uniform scale for a sphere",
+            "axis scales 1, 2, 1",
+        ],
+    );
+}
+
+#[test]
+fn shape_without_material() {
+    check(
+        &with(r#""shapes": [{"type": "sphere"}]"#),
+        &[
+            "shapes[0].material",
+            "a material name or an inline material",
+            "missing",
+        ],
+    );
+}
+
+#[test]
+fn box_with_min_not_below_max() {
+    check(
+        &with(
+            r#""shapes": [{"type": "box", "min": [0, 0, 0], "max": [1, 0, 1], "material": {"type": "diffuse"}}]"#,
+        ),
+        &["shapes[0].max", "greater than `min`", "[1, 0, 1]"],
+    );
+}
+
+#[test]
+fn quad_with_parallel_edges() {
+    check(
+        &with(
+            r#""shapes": [{"type": "quad", "corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [2, 0, 0],
+                 "material": {"type": "diffuse"}}]"#,
+        ),
+        &[
+            "shapes[0].edge_v",
+            "not parallel",
+            "[1, 0, 0] and [2, 0, 0]",
+        ],
+    );
+}
+
+#[test]
+fn quad_missing_an_edge() {
+    check(
+        &with(
+            r#""shapes": [{"type": "quad", "corner": [0, 0, 0], "edge_u": [1, 0, 0], "material": {"type": "diffuse"}}]"#,
+        ),
+        &["shapes[0].edge_v", "an edge vector", "missing"],
+    );
+}
+
+#[test]
+fn zero_resolution() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "resolution": [0, 10]}}"#,
+        &["camera.resolution", "width in 1..=32768", "[0, 10]"],
+    );
+}
+
+#[test]
+fn negative_resolution_is_a_type_error() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "resolution": [-3, 10]}}"#,
+        &["test.json:1:", "camera.resolution[0]", "-3", "expected u32"],
+    );
+}
+
+#[test]
+fn number_overflowing_f32() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1e39], "look_at": [0, 0, 0]}}"#,
+        &["camera.position", "finite", "inf"],
+    );
+}
+
+#[test]
+fn field_of_view_out_of_range() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "fov": 180}}"#,
+        &["camera.fov", "(0, 180)", "found 180"],
+    );
+}
+
+#[test]
+fn camera_up_parallel_to_view() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "up": [0, 0, 2]}}"#,
+        &["camera.up", "not parallel", "[0, 0, 1]"],
+    );
+}
+
+#[test]
+fn camera_matrix_and_position() {
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "matrix": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}}"#,
+        &["camera.matrix", "either `matrix` or `position`", "both"],
+    );
+}
+
+#[test]
+fn matrix_with_fifteen_numbers() {
+    check(
+        r#"{"camera": {"matrix": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0]}}"#,
+        &["camera.matrix", "16 numbers", "15 numbers"],
+    );
+}
+
+#[test]
+fn non_affine_shape_matrix() {
+    check(
+        &with(
+            r#""shapes": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": {"type": "diffuse"},
+                 "transform": {"matrix": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,1,1]}}]"#,
+        ),
+        &["shapes[0].transform.matrix", "affine", "[0, 0, 1, 1]"],
+    );
+}
+
+#[test]
+fn zero_scale() {
+    check(
+        &with(
+            r#""shapes": [{"type": "box", "min": [0, 0, 0], "max": [1, 1, 1], "material": {"type": "diffuse"},
+                 "transform": {"scale": [1, 0, 1]}}]"#,
+        ),
+        &["shapes[0].transform.scale", "non-zero", "[1, 0, 1]"],
+    );
+}
+
+#[test]
+fn point_light_without_intensity() {
+    check(
+        &with(r#""lights": [{"type": "point", "position": [0, 1, 0]}]"#),
+        &["lights[0].intensity", "W/sr", "missing"],
+    );
+}
+
+#[test]
+fn spot_falloff_outside_the_cone() {
+    check(
+        &with(
+            r#""lights": [{"type": "spot", "position": [0, 1, 0], "direction": [0, -1, 0], "intensity": 1,
+                 "cone_angle": 20, "falloff_start": 30}]"#,
+        ),
+        &[
+            "lights[0].falloff_start",
+            "[0, cone_angle = 20]",
+            "found 30",
+        ],
+    );
+}
+
+#[test]
+fn directional_light_with_zero_direction() {
+    check(
+        &with(r#""lights": [{"type": "directional", "direction": [0, 0, 0], "irradiance": 1}]"#),
+        &["lights[0].direction", "non-zero direction", "[0, 0, 0]"],
+    );
+}
+
+#[test]
+fn two_sided_without_emission() {
+    check(
+        &with(
+            r#""shapes": [{"type": "sphere", "material": {"type": "diffuse"}, "two_sided": true}]"#,
+        ),
+        &[
+            "shapes[0].two_sided",
+            "together with `emission`",
+            "no `emission`",
+        ],
+    );
+}
+
+#[test]
+fn zero_samples_per_pixel() {
+    check(
+        &with(r#""render": {"spp": 0}"#),
+        &["render.spp", "at least 1", "found 0"],
+    );
+}
+
+fn temp_scene(files: &[(&str, &[u8])]) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, data) in files {
+        std::fs::write(dir.path().join(name), data).unwrap();
+    }
+    let scene = dir.path().join("scene.json");
+    (dir, scene)
+}
+
+#[test]
+fn missing_obj_file() {
+    let (_d, scene) = temp_scene(&[]);
+    let msg = err_at(
+        &with(
+            r#""shapes": [{"type": "mesh", "file": "nope.obj", "material": {"type": "diffuse"}}]"#,
+        ),
+        &scene,
+    );
+    assert!(msg.contains("scene.json: field `shapes[0].file`"), "{msg}");
+    assert!(
+        msg.contains("nope.obj") && msg.contains("No such file"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn malformed_obj_names_its_line() {
+    let (_d, scene) = temp_scene(&[("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n")]);
+    let msg = err_at(
+        &with(
+            r#""shapes": [{"type": "mesh", "file": "bad.obj", "material": {"type": "diffuse"}}]"#,
+        ),
+        &scene,
+    );
+    assert!(msg.contains("scene.json: field `shapes[0].file`"), "{msg}");
+    assert!(msg.contains("bad.obj:4:"), "{msg}");
+    assert!(msg.contains("expected a valid OBJ statement"), "{msg}");
+}
+
+#[test]
+fn obj_without_faces() {
+    let (_d, scene) = temp_scene(&[("empty.obj", b"v 0 0 0\nv 1 0 0\n")]);
+    let msg = err_at(
+        &with(
+            r#""shapes": [{"type": "mesh", "file": "empty.obj", "material": {"type": "diffuse"}}]"#,
+        ),
+        &scene,
+    );
+    assert!(
+        msg.contains("empty.obj")
+            && msg.contains("at least one face")
+            && msg.contains("found none"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn obj_face_index_out_of_range() {
+    let (_d, scene) = temp_scene(&[("oob.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")]);
+    let msg = err_at(
+        &with(
+            r#""shapes": [{"type": "mesh", "file": "oob.obj", "material": {"type": "diffuse"}}]"#,
+        ),
+        &scene,
+    );
+    assert!(
+        msg.contains("oob.obj") && msg.contains("shapes[0].file"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn scene_file_not_utf8_or_missing() {
+    let (_d, scene) = temp_scene(&[("scene.json", b"{\"camera\": \xff}")]);
+    let msg = Scene::load(&scene).unwrap_err().to_string();
+    assert!(
+        msg.contains("scene.json") && msg.contains("UTF-8") && msg.contains("offset 11"),
+        "{msg}"
+    );
+    let msg = Scene::load(Path::new("/nonexistent/x.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("/nonexistent/x.json") && msg.contains("No such file"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn obj_loads_with_normals_relative_to_the_scene() {
+    // the positive case next to the failures: a quad with normals loads and is found
+    let obj = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1 4//1\n";
+    let (_d, scene) = temp_scene(&[("q.obj", obj)]);
+    let s = Scene::from_json(
+        &with(
+            r#""shapes": [{"type": "mesh", "file": "q.obj", "material": {"type": "diffuse"},
+                 "transform": {"translate": [0, 0, 1]}}]"#,
+        ),
+        &scene,
+    )
+    .unwrap();
+    assert_eq!(s.geometry.triangle_count(), 2);
+    let b = s.bounds();
+    assert_eq!((b.min.z, b.max.z), (1.0, 1.0));
+}
