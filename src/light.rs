@@ -24,7 +24,7 @@
 //! [`Light::sample_emission`] starts a photon: a ray and the power weight
 //! `Le cos / (pdf_pos pdf_dir)` (divide by the light's selection probability).
 
-use crate::geometry::{Shape, offset_ray_origin};
+use crate::geometry::{Shape, Sphere, gamma, offset_ray_origin};
 use crate::math::{Frame, Ray, Vec2, Vec3};
 use crate::sampling::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere};
 use crate::spectrum::Rgb;
@@ -291,6 +291,29 @@ impl Light {
                     return None;
                 }
                 let s = &shapes[*shape as usize];
+                if let Shape::Sphere(sp) = s
+                    && let Some(cone) = SphereCone::new(sp, p)
+                {
+                    // sample the cone of directions the sphere subtends
+                    let (pl, n) = cone.sample(sp, u);
+                    let d = pl - p;
+                    let dist = d.length();
+                    if dist == 0.0 {
+                        return None;
+                    }
+                    let wi = d / dist;
+                    if n.dot(-wi) <= 0.0 && !*two_sided {
+                        return None;
+                    }
+                    return Some(LightSample {
+                        wi,
+                        li: *radiance,
+                        pdf: cone.pdf(),
+                        dist,
+                        p: offset_ray_origin(pl, pl.abs() * gamma(5), n, -wi),
+                        is_delta: false,
+                    });
+                }
                 let (prim, ux) = Self::pick_prim(prim_cdf, u.x);
                 let ps = s.sample_prim(prim, Vec2::new(ux, u.y));
                 let d = ps.p - p;
@@ -340,13 +363,21 @@ impl Light {
 
     /// Solid-angle density with which [`Light::sample_li`] from `p_ref` picks the point
     /// `p_light` (with geometric normal `n_light`) of this area light; 0 for delta lights.
-    pub fn pdf_li(&self, p_ref: Vec3, p_light: Vec3, n_light: Vec3) -> f32 {
+    pub fn pdf_li(&self, shapes: &[Shape], p_ref: Vec3, p_light: Vec3, n_light: Vec3) -> f32 {
         match self {
             Light::Area {
-                area, two_sided, ..
+                shape,
+                area,
+                two_sided,
+                ..
             } => {
                 if *area <= 0.0 {
                     return 0.0;
+                }
+                if let Shape::Sphere(sp) = &shapes[*shape as usize]
+                    && let Some(cone) = SphereCone::new(sp, p_ref)
+                {
+                    return cone.pdf();
                 }
                 let d = p_light - p_ref;
                 let dist_sq = d.length_squared();
@@ -464,6 +495,65 @@ impl Light {
     }
 }
 
+/// The cone of directions a sphere subtends from an outside point (pbrt-v4's sphere
+/// sampling): uniform directions in the cone, mapped to the visible cap.
+struct SphereCone {
+    frame: Frame,
+    sin2_max: f32,
+    cos_max: f32,
+    one_minus_cos_max: f32,
+}
+
+impl SphereCone {
+    /// `None` when `p` is inside (or on) the sphere.
+    fn new(sp: &Sphere, p: Vec3) -> Option<Self> {
+        let dc2 = (p - sp.center).length_squared();
+        let r2 = sp.radius * sp.radius;
+        if dc2 <= r2 * 1.0001 {
+            return None;
+        }
+        let sin2_max = r2 / dc2;
+        let cos_max = (1.0 - sin2_max).max(0.0).sqrt();
+        // a tiny cone: 1 - cos loses its digits, use the Taylor expansion
+        let one_minus_cos_max = if sin2_max < 0.000_685_23 {
+            sin2_max / 2.0
+        } else {
+            1.0 - cos_max
+        };
+        Some(Self {
+            frame: Frame::from_normal((p - sp.center) / dc2.sqrt()),
+            sin2_max,
+            cos_max,
+            one_minus_cos_max,
+        })
+    }
+
+    fn pdf(&self) -> f32 {
+        1.0 / (2.0 * PI * self.one_minus_cos_max)
+    }
+
+    /// A point on the visible cap and its (outward) normal.
+    fn sample(&self, sp: &Sphere, u: Vec2) -> (Vec3, Vec3) {
+        let (mut cos_t, mut sin2_t) = {
+            let c = (self.cos_max - 1.0) * u.x + 1.0;
+            (c, (1.0 - c * c).max(0.0))
+        };
+        if self.sin2_max < 0.000_685_23 {
+            sin2_t = self.sin2_max * u.x;
+            cos_t = (1.0 - sin2_t).sqrt();
+        }
+        // angle alpha from the centre to the sampled point, seen from the sphere centre
+        let sin_max = self.sin2_max.sqrt();
+        let cos_a = sin2_t / sin_max + cos_t * (1.0 - sin2_t / self.sin2_max).max(0.0).sqrt();
+        let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
+        let phi = 2.0 * PI * u.y;
+        let n = self
+            .frame
+            .to_world(Vec3::new(sin_a * phi.cos(), sin_a * phi.sin(), cos_a));
+        (sp.center + n * sp.radius, n)
+    }
+}
+
 /// Picks lights with probability proportional to their power (average over channels);
 /// lights without power are never picked.
 #[derive(Clone, Debug, Default)]
@@ -575,13 +665,44 @@ mod tests {
             s1 += x;
             s2 += x * x;
             // pdf_li agrees with the sample's pdf
-            let pl = l.pdf_li(Vec3::ZERO, ls.wi * ls.dist, -Vec3::Y);
+            let pl = l.pdf_li(&shapes, Vec3::ZERO, ls.wi * ls.dist, -Vec3::Y);
             assert!((pl - ls.pdf).abs() <= 1e-3 * ls.pdf);
         }
         let mean = s1 / n as f64;
         let sd = ((s2 / n as f64 - mean * mean) / n as f64).sqrt();
         let want = 2.0 * std::f64::consts::PI * (1.0 - h as f64 / ((h * h + r * r) as f64).sqrt());
         assert!((mean - want).abs() < 5.0 * sd, "{mean} vs {want} (sd {sd})");
+    }
+
+    /// Cone sampling of a sphere light: `1 / pdf` is the subtended solid angle
+    /// `2 pi (1 - sqrt(1 - (R / d)^2))` for every sample (the pdf is constant), the points
+    /// lie on the sphere's visible cap, and `pdf_li` agrees.
+    #[test]
+    fn sphere_cone_sampling() {
+        let c = Vec3::new(0.0, 0.0, 3.0);
+        let shapes = vec![Shape::Sphere(Sphere {
+            center: c,
+            radius: 1.0,
+        })];
+        let l = Light::area(&shapes, 0, Rgb::WHITE, false);
+        let want = 2.0 * PI * (1.0 - (1.0f32 - 1.0 / 9.0).sqrt());
+        let mut rng = Rng::keyed(&[23]);
+        let mut mean_dir = Vec3::ZERO;
+        for _ in 0..10_000 {
+            let ls = l.sample_li(&shapes, Vec3::ZERO, rng.uniform2()).unwrap();
+            assert!((1.0 / ls.pdf - want).abs() < 1e-4 * want);
+            let pl = ls.wi * ls.dist;
+            assert!(((pl - c).length() - 1.0).abs() < 1e-4);
+            assert!((pl - c).dot(-ls.wi) > -1e-4, "point not on the visible cap");
+            let n = (pl - c).normalize();
+            assert_eq!(l.pdf_li(&shapes, Vec3::ZERO, pl, n), ls.pdf);
+            mean_dir += ls.wi;
+        }
+        // uniform in the cone: the mean direction is the axis, |mean| = (1 + cos_max) / 2
+        let m = mean_dir / 10_000.0;
+        let cos_max = (1.0f32 - 1.0 / 9.0).sqrt();
+        assert!(m.normalize().dot(Vec3::Z) > 0.9999);
+        assert!((m.length() - (1.0 + cos_max) / 2.0).abs() < 2e-3);
     }
 
     /// Emission from a one-sided quad: the mean power weight is the light's power.

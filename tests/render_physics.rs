@@ -164,6 +164,25 @@ fn disk_area_light_over_diffuse_plane() {
     check_plane("disk", &json, 10.0, 16, 64, &e);
 }
 
+/// A diffuse plane under an emissive sphere entirely above its horizon:
+/// `E = pi L (R / d)^2 cos(theta)` (a uniform sphere acts like a point of intensity
+/// `pi R^2 L` for irradiance). Lit by cone sampling of the sphere and BSDF sampling.
+#[test]
+fn sphere_area_light_over_diffuse_plane() {
+    let (cx, cy, cz, r, l) = (0.8f64, 1.2f64, 0.3f64, 0.4f64, 3.0f64);
+    let json = plane_scene("", 10.0, 16).replace(
+        r#""shapes": ["#,
+        &format!(
+            r#""shapes": [{{"type": "sphere", "center": [{cx}, {cy}, {cz}], "radius": {r}, "emission": {l}}},"#
+        ),
+    );
+    let e = move |x: f64, z: f64| {
+        let d2 = (x - cx).powi(2) + cy * cy + (z - cz).powi(2);
+        PI * l * r * r / d2 * (cy / d2.sqrt())
+    };
+    check_plane("sphere", &json, 10.0, 16, 32, &e);
+}
+
 /// A closed box whose walls emit `Le` (both sides) with diffuse albedo `a`, and an
 /// emissive sphere with the same `Le` and `a` inside: the radiance is `Le / (1 - a)`
 /// everywhere (L = Le + a L). Tests area-light sampling of meshes and spheres, MIS and

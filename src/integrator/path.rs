@@ -65,8 +65,8 @@ impl PathTracer {
                     if specular {
                         l += beta * le;
                     } else {
-                        let pdf_l =
-                            scene.light_sampler.pmf(li) * light.pdf_li(prev_p, hit.p, hit.ng);
+                        let pdf_l = scene.light_sampler.pmf(li)
+                            * light.pdf_li(scene.geometry.shapes(), prev_p, hit.p, hit.ng);
                         l += beta * le * power_heuristic(prev_pdf, pdf_l);
                     }
                 }
