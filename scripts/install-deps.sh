@@ -7,7 +7,7 @@ need=()
 command -v cc >/dev/null 2>&1 || need+=(gcc)
 command -v pkg-config >/dev/null 2>&1 || true
 if [[ "${1:-}" == "--volumes" ]]; then
-  python3 -c 'import openvdb' 2>/dev/null || need+=(python3-openvdb python3-numpy)
+  /usr/bin/python3 -c 'import pyopenvdb, numpy' 2>/dev/null || need+=(python3-openvdb python3-numpy)
 fi
 if [[ ${#need[@]} -gt 0 ]]; then
   SUDO=""

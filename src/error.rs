@@ -97,3 +97,34 @@ impl Error {
         }
     }
 }
+
+impl Error {
+    /// Places an [`Error::Invalid`] raised by a constructor (which knows only its own field
+    /// names) in the caller's input: sets the file when the error has none, and prefixes
+    /// the field path, e.g. `sigma_s` in `media[2]` becomes `media[2].sigma_s`. Other
+    /// variants pass through unchanged.
+    pub fn in_field(self, file: impl Into<PathBuf>, prefix: &str) -> Error {
+        match self {
+            Error::Invalid {
+                file: f,
+                field,
+                expected,
+                found,
+            } => Error::Invalid {
+                file: if f.as_os_str().is_empty() {
+                    file.into()
+                } else {
+                    f
+                },
+                field: match (prefix.is_empty(), field.is_empty()) {
+                    (true, _) => field,
+                    (false, true) => prefix.to_string(),
+                    (false, false) => format!("{prefix}.{field}"),
+                },
+                expected,
+                found,
+            },
+            other => other,
+        }
+    }
+}

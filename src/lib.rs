@@ -8,8 +8,8 @@
 //! | layer | modules |
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
-//! | 1 | [`sampling`] |
-//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`] |
+//! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants) |
+//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
@@ -18,7 +18,9 @@ pub mod datasets;
 pub mod error;
 pub mod index;
 pub mod math;
+pub mod medium;
 pub mod sampling;
 pub mod spectrum;
+pub mod volume;
 
 pub use error::{Error, Result};

@@ -1,0 +1,210 @@
+#!/usr/bin/python3
+"""Writes hashbeam's test volumes into volumes/ with real OpenVDB (Debian's python3-openvdb).
+
+Run from the repository root, with Debian's python (pyopenvdb is a Debian package, not a
+pip one):
+
+    bash scripts/install-deps.sh --volumes
+    /usr/bin/python3 scripts/make_volumes.py
+
+It writes
+  volumes/smoke.vdb    grid "density" (float): a noise-displaced sphere of
+                       smoke in index space [-28, 27]^3 with a dense core of 8 active
+                       internal-node tiles (8^3 voxels each); voxel size 0.04, translated.
+  volumes/ramp.vdb     grid "density" (float, full precision): the affine field
+                       alpha + beta . x (x in world units) on 24^3 voxels, voxel size 0.1,
+                       translated: trilinear interpolation reproduces it exactly, so the
+                       optical depth along any ray inside it has a closed form;
+                       grid "tiles" (float): a level-5 tile (128^3 voxels), a level-4 tile
+                       (8^3 voxels) and a few single voxels;
+                       grid "velocity" (vec3s): a wrong-type grid for the error tests;
+                       grid "density_half" (float saved as half): the ramp again, saved
+                       with half-float compression, which the reader refuses (vdb-rs 0.6
+                       misparses it) with a clear error.
+  volumes/expected.json what OpenVDB itself reads back from those files: transforms, active
+                       voxel counts, bounding boxes, value ranges, tiles and sample voxels,
+                       so the Rust tests compare vdb-rs against OpenVDB, not against
+                       themselves.
+The voxel data are deterministic (no random numbers; OpenVDB itself writes a fresh file
+UUID each run) and small (about 0.5 MB in all).
+"""
+
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import pyopenvdb as vdb
+
+OUT = "volumes"
+
+
+def smoke_grid():
+    """A sphere of radius ~20 voxels, its surface displaced by smooth angular noise, with
+    density falling off over 6 voxels inside the surface and modulated by 3D noise."""
+    lo, n = -28, 56
+    idx = np.arange(lo, lo + n, dtype=np.float64)
+    x, y, z = np.meshgrid(idx, idx, idx, indexing="ij")
+    r = np.sqrt(x * x + y * y + z * z) + 1e-9
+    ux, uy, uz = x / r, y / r, z / r
+    # smooth "noise": a sum of a few incommensurate sinusoids (deterministic everywhere)
+    ang = (
+        0.5 * np.sin(3.1 * ux + 1.7 * uy + 0.3)
+        + 0.3 * np.sin(5.3 * uy - 2.9 * uz + 1.1)
+        + 0.2 * np.sin(7.7 * uz + 4.1 * ux - 0.7)
+    )
+    radius = 20.0 * (1.0 + 0.18 * ang)
+    shell = np.clip((radius - r) / 6.0, 0.0, 1.0)
+    detail = 0.65 + 0.35 * np.sin(0.37 * x + 0.21 * y) * np.cos(0.29 * z - 0.17 * x)
+    dens = (shell * detail).astype(np.float32)
+    g = vdb.FloatGrid()
+    g.name = "density"
+    g.copyFromArray(dens, ijk=(lo, lo, lo), tolerance=0.0)
+    # a dense core of active tiles: 16^3 voxels aligned to leaf boundaries -> 8 tiles
+    g.fill((-8, -8, -8), (7, 7, 7), 1.25, True)
+    t = vdb.createLinearTransform(voxelSize=0.04)
+    t.translate((0.3, 1.2, -0.5))
+    g.transform = t
+    g.gridClass = vdb.GridClass.FOG_VOLUME
+    return g
+
+
+RAMP_ALPHA = 0.2
+RAMP_BETA = (0.8, 0.1, -0.05)
+RAMP_VOXEL = 0.1
+RAMP_TRANSLATION = (-1.0, -1.15, -1.15)
+RAMP_N = 24
+
+
+def ramp_grid():
+    """alpha + beta . x_world sampled at the voxel centres (index i -> world i*h + t)."""
+    idx = np.arange(RAMP_N, dtype=np.float64)
+    i, j, k = np.meshgrid(idx, idx, idx, indexing="ij")
+    wx = i * RAMP_VOXEL + RAMP_TRANSLATION[0]
+    wy = j * RAMP_VOXEL + RAMP_TRANSLATION[1]
+    wz = k * RAMP_VOXEL + RAMP_TRANSLATION[2]
+    f = RAMP_ALPHA + RAMP_BETA[0] * (wx + 1.0) + RAMP_BETA[1] * (wy + 1.15) + RAMP_BETA[2] * (wz + 1.15)
+    g = vdb.FloatGrid()
+    g.name = "density"
+    g.copyFromArray(f.astype(np.float32), ijk=(0, 0, 0), tolerance=0.0)
+    t = vdb.createLinearTransform(voxelSize=RAMP_VOXEL)
+    t.translate(RAMP_TRANSLATION)
+    g.transform = t
+    g.gridClass = vdb.GridClass.FOG_VOLUME
+    return g
+
+
+def tiles_grid():
+    g = vdb.FloatGrid()
+    g.name = "tiles"
+    g.fill((0, 0, 0), (127, 127, 127), 0.5, True)  # one level-5 tile (128^3)
+    g.fill((-16, 0, 0), (-9, 7, 7), 2.0, True)  # one level-4 tile (8^3)
+    acc = g.getAccessor()
+    acc.setValueOn((-3, 5, 9), 3.5)
+    acc.setValueOn((-2, 5, 9), 1.5)
+    acc.setValueOn((130, 2, 2), 0.75)
+    t = vdb.createLinearTransform(voxelSize=0.01)
+    g.transform = t
+    return g
+
+
+def velocity_grid():
+    g = vdb.Vec3SGrid()
+    g.name = "velocity"
+    g.fill((0, 0, 0), (3, 3, 3), (1.0, 0.0, 0.0), True)
+    g.transform = vdb.createLinearTransform(voxelSize=RAMP_VOXEL)
+    return g
+
+
+def describe(grid, samples):
+    """What OpenVDB reads back: transform, counts, bbox, range, tiles, sample voxels."""
+    t = grid.transform
+    o = t.indexToWorld((0, 0, 0))
+    vs = t.voxelSize()
+    info = {
+        "type": grid.valueTypeName,
+        "voxel_size": list(vs),
+        "index_to_world_origin": list(o),
+        "active_voxels": int(grid.activeVoxelCount()),
+        "leaf_count": int(grid.leafCount()),
+        "background": grid.background if grid.valueTypeName == "float" else None,
+    }
+    if grid.valueTypeName != "float":
+        return info
+    bmin, bmax = grid.evalActiveVoxelBoundingBox()
+    vmin, vmax = grid.evalMinMax()
+    info.update(
+        {
+            "bbox_min": list(bmin),
+            "bbox_max": list(bmax),
+            "min": vmin,
+            "max": vmax,
+        }
+    )
+    tiles = []
+    for it in grid.iterOnValues():
+        if it.count > 1:
+            tiles.append({"min": list(it.min), "max": list(it.max), "value": it.value, "depth": it.depth})
+    info["tiles"] = tiles
+    acc = grid.getConstAccessor()
+    info["samples"] = [
+        {"ijk": list(c), "value": acc.getValue(c), "active": acc.isValueOn(c)} for c in samples
+    ]
+    return info
+
+
+def sample_coords(lo, hi, count, salt):
+    """Deterministic spread of integer coordinates in [lo, hi]^3 (a Weyl sequence)."""
+    out = []
+    span = hi - lo + 1
+    a = (0.7548776662466927, 0.5698402909980532, 0.4265019972167577)
+    for s in range(count):
+        c = tuple(lo + int(math.floor(((s + salt) * a[d]) % 1.0 * span)) for d in range(3))
+        out.append(c)
+    return out
+
+
+def main():
+    if not os.path.isdir(OUT):
+        sys.exit(f"run from the repository root (no {OUT}/ here)")
+    smoke = smoke_grid()
+    vdb.write(os.path.join(OUT, "smoke.vdb"), grids=[smoke])
+    ramp, tiles, vel = ramp_grid(), tiles_grid(), velocity_grid()
+    half = ramp_grid()
+    half.name = "density_half"
+    half.saveFloatAsHalf = True
+    vdb.write(os.path.join(OUT, "ramp.vdb"), grids=[ramp, tiles, vel, half])
+
+    # read back with OpenVDB and record what it sees
+    expected = {"smoke.vdb": {}, "ramp.vdb": {}}
+    for g in vdb.readAll(os.path.join(OUT, "smoke.vdb"))[0]:
+        extra = [(0, 0, 0), (-8, -8, -8), (7, 7, 7), (-9, 0, 0), (8, 3, -2), (27, 27, 27)]
+        expected["smoke.vdb"][g.name] = describe(g, sample_coords(-30, 29, 300, 1) + extra)
+    for g in vdb.readAll(os.path.join(OUT, "ramp.vdb"))[0]:
+        if g.name == "tiles":
+            samples = [(0, 0, 0), (127, 127, 127), (64, 3, 100), (128, 0, 0), (-16, 0, 0),
+                       (-9, 7, 7), (-17, 0, 0), (-3, 5, 9), (-2, 5, 9), (-4, 5, 9), (130, 2, 2)]
+        else:
+            samples = sample_coords(0, RAMP_N - 1, 100, 7)
+        expected["ramp.vdb"][g.name] = describe(g, samples)
+    expected["ramp.vdb"]["density"]["field"] = {
+        "alpha": RAMP_ALPHA,
+        "beta": list(RAMP_BETA),
+        "origin": [-1.0, -1.15, -1.15],
+        "formula": "alpha + beta . (x - origin), x in world units",
+    }
+    expected["generator"] = {
+        "script": "scripts/make_volumes.py",
+        "openvdb": ".".join(str(v) for v in vdb.LIBRARY_VERSION),
+        "file_format": vdb.FILE_FORMAT_VERSION,
+    }
+    with open(os.path.join(OUT, "expected.json"), "w") as f:
+        json.dump(expected, f, indent=1, sort_keys=True)
+        f.write("\n")
+    for name in ("smoke.vdb", "ramp.vdb", "expected.json"):
+        print(name, os.path.getsize(os.path.join(OUT, name)), "bytes")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,514 @@
+//! Participating media: homogeneous and grid (a [`DensityGrid`] scaled by coefficients),
+//! with free-flight sampling (delta tracking), transmittance (ratio tracking), a
+//! transmittance *track* for the photon beam estimate, and deterministic optical depths.
+//!
+//! Following Mitsuba 3, the density field ([`crate::volume`]), the phase function
+//! ([`Phase`]) and the medium are separate ideas; following pbrt-v4, every stochastic
+//! walk through a grid is one loop over majorant segments (from a [`MajorantGrid`] and
+//! its DDA) and the tentative collisions sampled in them.
+//!
+//! # Parameters (scene-facing)
+//! | medium | field | unit | range | meaning |
+//! |---|---|---|---|---|
+//! | homogeneous | `sigma_a` | 1 / scene unit, RGB | `>= 0`, finite | absorption coefficient |
+//! | homogeneous | `sigma_s` | 1 / scene unit, RGB | `>= 0`, finite | scattering coefficient |
+//! | grid | `sigma_a` | 1 / scene unit per unit density, RGB | `>= 0`, finite | `sigma_a(p) = density(p) * sigma_a` |
+//! | grid | `sigma_s` | 1 / scene unit per unit density, RGB | `>= 0`, finite | `sigma_s(p) = density(p) * sigma_s` |
+//! | both | `phase` | - | see [`Phase`] | phase function |
+//!
+//! # Rays
+//! Every method takes a ray with a **unit** direction and works on `t` in `[0, t_max]`,
+//! in world units (`t_max` may be infinite for a homogeneous medium).
+//!
+//! # Estimators (all unbiased, per RGB channel)
+//! * **Free flight** ([`Medium::sample_interaction`]), homogeneous: analytic, by the
+//!   one-sample channel mixture `pdf(t) = mean_c sigma_t,c exp(-sigma_t,c t)` (a channel
+//!   picked uniformly, then an exponential distance in it); a collision returns
+//!   `Scatter` with weight `sigma_s T(t) / pdf(t)`, reaching `t_max` returns `Escape` with
+//!   weight `T(t_max) / mean_c T_c(t_max)`. Absorption is folded into the weight (a grey
+//!   medium gives weight = albedo), never a separate event, except that a medium with
+//!   `sigma_s = 0` returns `Absorb` instead of a zero-weight scatter.
+//! * **Free flight**, grid: delta tracking with spectral tracking's event probabilities
+//!   (Kutz et al. 2017, as in pbrt-v4). Tentative collisions are a Poisson process of the
+//!   *scalar* rate `m = max_c sigma_maj,c` per majorant segment: the maximum channel, so
+//!   the null coefficient `sigma_n = m - sigma_t` is `>= 0` in every channel and all weights
+//!   stay non-negative. At a tentative collision the event (absorb / scatter / null) is
+//!   chosen with probability proportional to `mean_c(beta_c sigma_x,c)` where `beta` is the
+//!   walk's running weight (history-aware), and `beta` is multiplied by
+//!   `sigma_x / (m P_x)`. Absorption ends the walk (`Absorb`, contributing nothing, as the
+//!   media have no emission); scattering returns `Scatter` with weight
+//!   `beta * sigma_s / (m P_s)`; passing `t_max` returns `Escape` with weight `beta`. For a
+//!   grey medium `beta` stays 1 and this is exactly Woodcock tracking: `P(Escape) = T`,
+//!   scatter weight 1.
+//! * **Transmittance** ([`Medium::transmittance`]): exact `exp(-sigma_t t_max)` for
+//!   homogeneous media; ratio tracking for grids, `T^ = prod_i (1 - sigma_t(x_i) / m)` over
+//!   the same tentative collisions (no Russian roulette, so the second moment has the
+//!   closed form `exp(-int (2 sigma_t - sigma_t^2 / m))`, tested).
+//! * **Transmittance track** ([`Medium::transmittance_track`]): one ratio-tracking walk
+//!   recording the step function `T^(t)`, an unbiased estimate of `T(t)` for every `t` at
+//!   once (the Poisson process restricted to `[0, t]` is the process on `[0, t]`).
+//!
+//! In every case `E[Escape.weight] L(t_max) + E[Scatter.weight L_in(t)]` equals the
+//! RTE's surface and in-scattering terms, with `L_in` the phase-weighted incident
+//! radiance (the phase function is *not* in the weight).
+//!
+//! # Cost and memory
+//! Homogeneous: O(1). Grid: O(DDA cells crossed + tentative collisions), each collision
+//! one trilinear lookup; no allocation except the track's reusable buffer.
+
+mod phase;
+
+pub use phase::{Phase, PhaseSample, henyey_greenstein};
+
+use crate::error::{Error, Result};
+use crate::math::{Aabb, Ray, Vec3};
+use crate::sampling::Rng;
+use crate::spectrum::Rgb;
+use crate::volume::{DEFAULT_MAJORANT_CELL, DensityGrid, MajorantGrid};
+
+/// What happened along a ray segment (see the module documentation for the weights).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MediumEvent {
+    /// A real scattering event at `p = ray.at(t)`; multiply the path throughput by
+    /// `weight` (which includes `sigma_s / pdf`, not the phase function) and scatter.
+    Scatter {
+        /// Distance along the ray (world units).
+        t: f32,
+        /// Position.
+        p: Vec3,
+        /// Throughput multiplier.
+        weight: Rgb,
+    },
+    /// The walk reached `t_max`; multiply the throughput by `weight` and continue there.
+    Escape {
+        /// Throughput multiplier.
+        weight: Rgb,
+    },
+    /// The walk ended in absorption: the path carries nothing further.
+    Absorb {
+        /// Distance along the ray (world units).
+        t: f32,
+    },
+}
+
+/// A homogeneous medium (constant coefficients everywhere; unbounded).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HomogeneousMedium {
+    sigma_a: Rgb,
+    sigma_s: Rgb,
+    sigma_t: Rgb,
+    phase: Phase,
+}
+
+/// A heterogeneous medium: `sigma_x(p) = density(p) * sigma_x` for a density grid.
+#[derive(Clone, Debug)]
+pub struct GridMedium {
+    density: DensityGrid,
+    sigma_a: Rgb,
+    sigma_s: Rgb,
+    sigma_t: Rgb,
+    /// `max_c sigma_t,c`: the scalar rate per unit density majorant.
+    sigma_t_max: f32,
+    phase: Phase,
+    majorant: MajorantGrid,
+}
+
+/// A participating medium (closed set; dispatched by `match`).
+#[derive(Clone, Debug)]
+pub enum Medium {
+    /// Constant coefficients.
+    Homogeneous(HomogeneousMedium),
+    /// A density grid times coefficients (boxed: the variant is large).
+    Grid(Box<GridMedium>),
+}
+
+/// Checks that a coefficient is finite and non-negative in every channel.
+fn check_coefficient(field: &str, v: Rgb) -> Result<()> {
+    if v.is_finite() && v.r >= 0.0 && v.g >= 0.0 && v.b >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(
+            "",
+            field,
+            "finite values >= 0 in every channel (1 / scene unit)",
+            format!("[{}, {}, {}]", v.r, v.g, v.b),
+        ))
+    }
+}
+
+impl Medium {
+    /// A homogeneous medium.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] with field `sigma_a`, `sigma_s` or `phase.g` (and no file) when a
+    /// coefficient is negative or not finite, or the phase function is invalid; the caller
+    /// adds the file and the field's prefix with [`Error::in_field`].
+    pub fn homogeneous(sigma_a: Rgb, sigma_s: Rgb, phase: Phase) -> Result<Medium> {
+        check_coefficient("sigma_a", sigma_a)?;
+        check_coefficient("sigma_s", sigma_s)?;
+        phase.validate().map_err(|e| e.in_field("", "phase"))?;
+        Ok(Medium::Homogeneous(HomogeneousMedium {
+            sigma_a,
+            sigma_s,
+            sigma_t: sigma_a + sigma_s,
+            phase,
+        }))
+    }
+
+    /// A grid medium with the default majorant grid (cells of
+    /// [`DEFAULT_MAJORANT_CELL`] voxels).
+    ///
+    /// # Errors
+    /// As [`Medium::homogeneous`].
+    pub fn grid(density: DensityGrid, sigma_a: Rgb, sigma_s: Rgb, phase: Phase) -> Result<Medium> {
+        let majorant = MajorantGrid::new(&density, DEFAULT_MAJORANT_CELL);
+        Self::grid_with_majorant(density, sigma_a, sigma_s, phase, majorant)
+    }
+
+    /// A grid medium with a given majorant grid (built from the same `density`; a
+    /// [`MajorantGrid::scaled`] one below 1 makes the estimators biased, which the tests
+    /// use to show that they would notice).
+    ///
+    /// # Errors
+    /// As [`Medium::homogeneous`].
+    pub fn grid_with_majorant(
+        density: DensityGrid,
+        sigma_a: Rgb,
+        sigma_s: Rgb,
+        phase: Phase,
+        majorant: MajorantGrid,
+    ) -> Result<Medium> {
+        check_coefficient("sigma_a", sigma_a)?;
+        check_coefficient("sigma_s", sigma_s)?;
+        phase.validate().map_err(|e| e.in_field("", "phase"))?;
+        let sigma_t = sigma_a + sigma_s;
+        Ok(Medium::Grid(Box::new(GridMedium {
+            density,
+            sigma_a,
+            sigma_s,
+            sigma_t,
+            sigma_t_max: sigma_t.max_channel(),
+            phase,
+            majorant,
+        })))
+    }
+
+    /// Absorption coefficient at a world point (1 / scene unit).
+    #[inline]
+    pub fn sigma_a(&self, p: Vec3) -> Rgb {
+        match self {
+            Medium::Homogeneous(h) => h.sigma_a,
+            Medium::Grid(g) => g.sigma_a * g.density.density(p),
+        }
+    }
+
+    /// Scattering coefficient at a world point (1 / scene unit).
+    #[inline]
+    pub fn sigma_s(&self, p: Vec3) -> Rgb {
+        match self {
+            Medium::Homogeneous(h) => h.sigma_s,
+            Medium::Grid(g) => g.sigma_s * g.density.density(p),
+        }
+    }
+
+    /// Extinction coefficient at a world point (1 / scene unit).
+    #[inline]
+    pub fn sigma_t(&self, p: Vec3) -> Rgb {
+        match self {
+            Medium::Homogeneous(h) => h.sigma_t,
+            Medium::Grid(g) => g.sigma_t * g.density.density(p),
+        }
+    }
+
+    /// The phase function.
+    #[inline]
+    pub fn phase(&self) -> Phase {
+        match self {
+            Medium::Homogeneous(h) => h.phase,
+            Medium::Grid(g) => g.phase,
+        }
+    }
+
+    /// World bounds outside which the medium is empty; `None` for a homogeneous
+    /// (unbounded) medium.
+    pub fn bounds(&self) -> Option<Aabb> {
+        match self {
+            Medium::Homogeneous(_) => None,
+            Medium::Grid(g) => Some(g.density.bounds()),
+        }
+    }
+
+    /// The density grid of a grid medium.
+    pub fn density(&self) -> Option<&DensityGrid> {
+        match self {
+            Medium::Homogeneous(_) => None,
+            Medium::Grid(g) => Some(&g.density),
+        }
+    }
+
+    /// The majorant grid of a grid medium.
+    pub fn majorant(&self) -> Option<&MajorantGrid> {
+        match self {
+            Medium::Homogeneous(_) => None,
+            Medium::Grid(g) => Some(&g.majorant),
+        }
+    }
+
+    /// Samples the first real interaction along `ray` (unit direction) in `[0, t_max]`;
+    /// see the module documentation for the estimator and the weights.
+    pub fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
+        debug_assert!(
+            (ray.d.length() - 1.0).abs() < 1e-3,
+            "unit direction expected"
+        );
+        match self {
+            Medium::Homogeneous(h) => h.sample_interaction(ray, t_max, rng),
+            Medium::Grid(g) => g.sample_interaction(ray, t_max, rng),
+        }
+    }
+
+    /// Transmittance along `ray` over `[0, t_max]`: exact for homogeneous media, an
+    /// unbiased ratio-tracking estimate for grids.
+    pub fn transmittance(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> Rgb {
+        match self {
+            Medium::Homogeneous(h) => (h.sigma_t * t_max.max(0.0)).exp_neg(),
+            Medium::Grid(g) => {
+                let mut tr = Rgb::WHITE;
+                g.ratio_track(ray, t_max, rng, |_, f| {
+                    tr *= f;
+                    !tr.is_black()
+                });
+                tr
+            }
+        }
+    }
+
+    /// One ratio-tracking walk along `ray` over `[0, t_max]`, stored in `out` (its buffer
+    /// is reused): afterwards `out.eval(t)` is an unbiased estimate of `T(0, t)` for every
+    /// `t` in `[0, t_max]`, all from the same walk (exact for homogeneous media, where
+    /// nothing is recorded).
+    pub fn transmittance_track(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Rng,
+        out: &mut Transmittance,
+    ) {
+        out.steps.clear();
+        out.t_max = t_max;
+        match self {
+            Medium::Homogeneous(h) => out.sigma_t = Some(h.sigma_t),
+            Medium::Grid(g) => {
+                out.sigma_t = None;
+                let mut tr = Rgb::WHITE;
+                let steps = &mut out.steps;
+                g.ratio_track(ray, t_max, rng, |t, f| {
+                    tr *= f;
+                    steps.push((t, tr));
+                    !tr.is_black()
+                });
+            }
+        }
+    }
+
+    /// Optical depth `int_t0^t1 sigma_t(ray.at(t)) dt`, deterministic: exact for
+    /// homogeneous media; for grids the exact integral of the trilinear field (per lattice
+    /// cell, 2-point Gauss-Legendre, exact for its cubic; see
+    /// [`DensityGrid::integrate`]).
+    pub fn optical_depth(&self, ray: &Ray, t0: f32, t1: f32) -> Rgb {
+        if t1.is_nan() || t0.is_nan() || t1 <= t0 {
+            return Rgb::BLACK;
+        }
+        match self {
+            Medium::Homogeneous(h) => h.sigma_t * (t1 - t0),
+            Medium::Grid(g) => g.sigma_t * g.density.integrate(ray.o, ray.d, t0, t1) as f32,
+        }
+    }
+}
+
+impl HomogeneousMedium {
+    fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
+        let st = self.sigma_t;
+        let channel = rng.below(3) as usize;
+        let u = rng.uniform();
+        let rate = st[channel];
+        let t = if rate > 0.0 {
+            -(1.0 - u).ln() / rate
+        } else {
+            f32::INFINITY
+        };
+        if t < t_max {
+            let tr = (st * t).exp_neg();
+            let pdf = (st * tr).average();
+            if self.sigma_s.is_black() {
+                return MediumEvent::Absorb { t };
+            }
+            MediumEvent::Scatter {
+                t,
+                p: ray.at(t),
+                weight: self.sigma_s * tr / pdf,
+            }
+        } else {
+            let tr = (st * t_max).exp_neg();
+            let p_escape = tr.average();
+            MediumEvent::Escape {
+                weight: if p_escape > 0.0 {
+                    tr / p_escape
+                } else {
+                    Rgb::BLACK
+                },
+            }
+        }
+    }
+}
+
+impl GridMedium {
+    /// The ray in index space (unnormalised direction: `t` stays in world units).
+    #[inline]
+    fn to_index(&self, ray: &Ray) -> (Vec3, Vec3) {
+        let m = self.density.world_to_index();
+        (m.transform_point3(ray.o), m.transform_vector3(ray.d))
+    }
+
+    /// Walks the tentative collisions of `ray` over `[0, t_max]` (a Poisson process of
+    /// rate `m = density majorant * sigma_t_max` per segment), calling
+    /// `f(t, m, density(t), rng)` at each until it returns false.
+    #[inline]
+    fn tentative_collisions(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Rng,
+        mut f: impl FnMut(f32, f32, f32, &mut Rng) -> bool,
+    ) {
+        let (o, d) = self.to_index(ray);
+        self.majorant.walk(o, d, 0.0, t_max, |t0, t1, maj| {
+            let m = maj * self.sigma_t_max;
+            if m.is_nan() || m <= 0.0 {
+                return true;
+            }
+            let mut t = t0;
+            loop {
+                t -= (1.0 - rng.uniform()).ln() / m;
+                if t >= t1 {
+                    return true;
+                }
+                let density = self.density.density_index(o + d * t);
+                debug_assert!(
+                    !self.majorant.is_conservative() || density <= maj * (1.0 + 1e-5) + 1e-30,
+                    "majorant {maj} below density {density}"
+                );
+                if !f(t, m, density, rng) {
+                    return false;
+                }
+            }
+        });
+    }
+
+    /// Ratio tracking: calls `f(t, 1 - sigma_t / m)` at each tentative collision where
+    /// the factor differs from 1, until `f` returns false.
+    #[inline]
+    fn ratio_track(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Rng,
+        mut f: impl FnMut(f32, Rgb) -> bool,
+    ) {
+        let st = self.sigma_t;
+        self.tentative_collisions(ray, t_max, rng, |t, m, density, _| {
+            if density == 0.0 {
+                return true;
+            }
+            // 1 - sigma_t / m, negative only for a non-conservative majorant
+            let factor = Rgb::WHITE - st * (density / m);
+            f(t, factor)
+        });
+    }
+
+    fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
+        let mut beta = Rgb::WHITE;
+        let mut event = None;
+        let (sa, ss) = (self.sigma_a, self.sigma_s);
+        self.tentative_collisions(ray, t_max, rng, |t, m, density, rng| {
+            if density == 0.0 {
+                return true;
+            }
+            let sigma_a = sa * density;
+            let sigma_s = ss * density;
+            let sigma_n = (Rgb::splat(m) - sigma_a - sigma_s).map(|v| v.max(0.0));
+            let wa = (beta * sigma_a).average();
+            let ws = (beta * sigma_s).average();
+            let wn = (beta * sigma_n).average();
+            let total = wa + ws + wn;
+            if total.is_nan() || total <= 0.0 {
+                event = Some(MediumEvent::Absorb { t });
+                return false;
+            }
+            let u = rng.uniform() * total;
+            if u < wa {
+                event = Some(MediumEvent::Absorb { t });
+                false
+            } else if u < wa + ws {
+                event = Some(MediumEvent::Scatter {
+                    t,
+                    p: ray.at(t),
+                    weight: beta * sigma_s * (total / (m * ws)),
+                });
+                false
+            } else {
+                beta *= sigma_n * (total / (m * wn));
+                true
+            }
+        });
+        event.unwrap_or(MediumEvent::Escape { weight: beta })
+    }
+}
+
+/// The result of [`Medium::transmittance_track`]: a step function of `t` (grids) or the
+/// exact exponential (homogeneous media). Keep one per thread and reuse it.
+#[derive(Clone, Debug, Default)]
+pub struct Transmittance {
+    /// `Some(sigma_t)` for a homogeneous medium: `T(t) = exp(-sigma_t t)` exactly.
+    sigma_t: Option<Rgb>,
+    /// `(t_i, T^ after collision i)`, `t_i` increasing.
+    steps: Vec<(f32, Rgb)>,
+    t_max: f32,
+}
+
+impl Transmittance {
+    /// An empty track (`eval` gives 1 until filled).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The estimate of `T(0, t)` for `t` in `[0, t_max]` (clamped to that range): the
+    /// product of the ratio-tracking factors of the collisions before `t` (binary search,
+    /// O(log n)), or `exp(-sigma_t t)` for a homogeneous medium.
+    #[inline]
+    pub fn eval(&self, t: f32) -> Rgb {
+        let t = t.min(self.t_max);
+        if let Some(st) = self.sigma_t {
+            return (st * t.max(0.0)).exp_neg();
+        }
+        eval_steps(&self.steps, t)
+    }
+
+    /// The recorded steps `(t_i, T^(t) for t > t_i)`, `t_i` increasing (empty for a
+    /// homogeneous medium).
+    pub fn steps(&self) -> &[(f32, Rgb)] {
+        &self.steps
+    }
+
+    /// The `t_max` of the walk.
+    pub fn t_max(&self) -> f32 {
+        self.t_max
+    }
+}
+
+/// Evaluates a recorded step function: the value of the last step with `t_i < t`, or 1.
+#[inline]
+pub fn eval_steps(steps: &[(f32, Rgb)], t: f32) -> Rgb {
+    let k = steps.partition_point(|s| s.0 < t);
+    if k == 0 { Rgb::WHITE } else { steps[k - 1].1 }
+}
