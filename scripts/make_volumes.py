@@ -10,7 +10,8 @@ pip one):
 It writes
   volumes/smoke.vdb    grid "density" (float): a noise-displaced sphere of
                        smoke in index space [-28, 27]^3 with a dense core of 8 active
-                       internal-node tiles (8^3 voxels each); voxel size 0.04, translated.
+                       internal-node tiles (8^3 voxels each); voxel size 0.04, translated;
+                       grid "density_half": the same saved with half-float compression.
   volumes/ramp.vdb     grid "density" (float, full precision): the affine field
                        alpha + beta . x (x in world units) on 24^3 voxels, voxel size 0.1,
                        translated: trilinear interpolation reproduces it exactly, so the
@@ -19,8 +20,7 @@ It writes
                        (8^3 voxels) and a few single voxels;
                        grid "velocity" (vec3s): a wrong-type grid for the error tests;
                        grid "density_half" (float saved as half): the ramp again, saved
-                       with half-float compression, which the reader refuses (vdb-rs 0.6
-                       misparses it) with a clear error.
+                       with half-float compression (which vdb-rs 0.6 alone misparses).
   volumes/expected.json what OpenVDB itself reads back from those files: transforms, active
                        voxel counts, bounding boxes, value ranges, tiles and sample voxels,
                        so the Rust tests compare vdb-rs against OpenVDB, not against
@@ -169,7 +169,10 @@ def main():
     if not os.path.isdir(OUT):
         sys.exit(f"run from the repository root (no {OUT}/ here)")
     smoke = smoke_grid()
-    vdb.write(os.path.join(OUT, "smoke.vdb"), grids=[smoke])
+    smoke_half = smoke_grid()
+    smoke_half.name = "density_half"
+    smoke_half.saveFloatAsHalf = True
+    vdb.write(os.path.join(OUT, "smoke.vdb"), grids=[smoke, smoke_half])
     ramp, tiles, vel = ramp_grid(), tiles_grid(), velocity_grid()
     half = ramp_grid()
     half.name = "density_half"

@@ -61,6 +61,10 @@ fn iv3(v: &Value) -> IVec3 {
 /// Asserts `|mean - reference| <= Z * sqrt(var / n)`.
 fn assert_mean(what: &str, mean: f64, reference: f64, var: f64, n: usize) {
     let tol = Z * (var / n as f64).sqrt();
+    println!(
+        "{what}: mean {mean:.7} reference {reference:.7} |diff| {:.2e} tolerance {tol:.2e}",
+        (mean - reference).abs()
+    );
     assert!(
         (mean - reference).abs() <= tol,
         "{what}: mean {mean} vs reference {reference}: |diff| {} > tolerance {tol}",
@@ -194,6 +198,19 @@ fn beer_lambert_homogeneous_is_exact() {
         assert!(track.steps().is_empty());
     }
     assert_eq!(m.bounds(), None);
+    // unbounded rays: no NaN from 0 * inf in a channel without extinction
+    let clear = Medium::homogeneous(Rgb::new(0.0, 1.0, 0.0), Rgb::BLACK, Phase::Isotropic).unwrap();
+    assert_eq!(
+        clear.transmittance(&ray, f32::INFINITY, &mut r),
+        Rgb::new(1.0, 0.0, 1.0)
+    );
+    for _ in 0..100 {
+        match clear.sample_interaction(&ray, f32::INFINITY, &mut r) {
+            MediumEvent::Escape { weight } => assert!(weight.is_finite(), "{weight:?}"),
+            MediumEvent::Absorb { t } => assert!(t.is_finite()),
+            MediumEvent::Scatter { .. } => panic!("sigma_s = 0 never scatters"),
+        }
+    }
 }
 
 #[test]
@@ -455,6 +472,10 @@ fn delta_tracking_escape_fraction_and_free_flight_distribution() {
             N,
         );
         let ks = ks_uniform(&us, 1.0 - t_ref);
+        println!(
+            "{name}: KS sqrt(n) D = {ks:.3} (critical {KS_CRIT}, n = {})",
+            us.len()
+        );
         assert!(ks < KS_CRIT, "{name}: KS sqrt(n) D = {ks} >= {KS_CRIT}");
     }
 }
@@ -707,6 +728,9 @@ fn vdb_values_bounds_and_counts_match_openvdb() {
     check_grid_against_openvdb("smoke.vdb", "density", Mat4::IDENTITY);
     check_grid_against_openvdb("ramp.vdb", "density", Mat4::IDENTITY);
     check_grid_against_openvdb("ramp.vdb", "tiles", Mat4::IDENTITY);
+    // half-float compression (vdb-rs 0.6 alone misparses it: see volume/vdb.rs)
+    check_grid_against_openvdb("ramp.vdb", "density_half", Mat4::IDENTITY);
+    check_grid_against_openvdb("smoke.vdb", "density_half", Mat4::IDENTITY);
 }
 
 #[test]
@@ -778,13 +802,6 @@ fn vdb_bad_input_is_an_error_not_a_panic() {
     // wrong type
     let msg = format_message(DensityGrid::from_vdb(&ramp, "velocity", Mat4::IDENTITY).unwrap_err());
     assert!(msg.contains("vec3s") && msg.contains("float"), "{msg}");
-    // half-float compression: refused with advice (vdb-rs 0.6 misparses it)
-    let msg =
-        format_message(DensityGrid::from_vdb(&ramp, "density_half", Mat4::IDENTITY).unwrap_err());
-    assert!(
-        msg.contains("half-float") && msg.contains("full float"),
-        "{msg}"
-    );
     // missing file: Io with the path
     let missing = volumes().join("no_such.vdb");
     match DensityGrid::from_vdb(&missing, "density", Mat4::IDENTITY).unwrap_err() {
@@ -803,6 +820,7 @@ fn vdb_bad_input_is_an_error_not_a_panic() {
     std::fs::create_dir_all(&dir).unwrap();
     for (file, grid) in [
         ("smoke.vdb", "density"),
+        ("smoke.vdb", "density_half"),
         ("ramp.vdb", "density"),
         ("ramp.vdb", "tiles"),
     ] {
@@ -1119,6 +1137,7 @@ fn phase_sampling_passes_chi_square() {
     assert!((gamma_q(50.0, 60.0) - 0.084_406_681_093_690_5).abs() < 1e-9);
     for (k, p) in phases().into_iter().enumerate() {
         let pv = phase_chi2(p, wo, |wi| p.pdf(wo, wi) as f64, 400_000, 60 + k as u64);
+        println!("{p:?}: chi-square p-value {pv:.4}");
         assert!(pv > ALPHA, "{p:?}: chi-square p-value {pv} <= {ALPHA}");
     }
     // power: the same test rejects a sampler whose pdf is off (g flipped, or 0.7 vs 0.6)

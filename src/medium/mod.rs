@@ -271,7 +271,7 @@ impl Medium {
     /// unbiased ratio-tracking estimate for grids.
     pub fn transmittance(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> Rgb {
         match self {
-            Medium::Homogeneous(h) => (h.sigma_t * t_max.max(0.0)).exp_neg(),
+            Medium::Homogeneous(h) => beer_lambert(h.sigma_t, t_max),
             Medium::Grid(g) => {
                 let mut tr = Rgb::WHITE;
                 g.ratio_track(ray, t_max, rng, |_, f| {
@@ -338,7 +338,7 @@ impl HomogeneousMedium {
             f32::INFINITY
         };
         if t < t_max {
-            let tr = (st * t).exp_neg();
+            let tr = beer_lambert(st, t);
             let pdf = (st * tr).average();
             if self.sigma_s.is_black() {
                 return MediumEvent::Absorb { t };
@@ -349,7 +349,7 @@ impl HomogeneousMedium {
                 weight: self.sigma_s * tr / pdf,
             }
         } else {
-            let tr = (st * t_max).exp_neg();
+            let tr = beer_lambert(st, t_max);
             let p_escape = tr.average();
             MediumEvent::Escape {
                 weight: if p_escape > 0.0 {
@@ -489,7 +489,7 @@ impl Transmittance {
     pub fn eval(&self, t: f32) -> Rgb {
         let t = t.min(self.t_max);
         if let Some(st) = self.sigma_t {
-            return (st * t.max(0.0)).exp_neg();
+            return beer_lambert(st, t);
         }
         eval_steps(&self.steps, t)
     }
@@ -504,6 +504,14 @@ impl Transmittance {
     pub fn t_max(&self) -> f32 {
         self.t_max
     }
+}
+
+/// `exp(-sigma_t t)` per channel for `t >= 0` (possibly infinite), with `0 * inf = 0`: a
+/// channel without extinction transmits everything.
+#[inline]
+pub fn beer_lambert(sigma_t: Rgb, t: f32) -> Rgb {
+    let t = t.max(0.0);
+    sigma_t.map(|s| if s == 0.0 { 1.0 } else { (-s * t).exp() })
 }
 
 /// Evaluates a recorded step function: the value of the last step with `t_i < t`, or 1.

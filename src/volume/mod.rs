@@ -55,7 +55,7 @@ const CONST_BIT: u32 = 1 << 31;
 const MAX_BRICKS: u64 = 1 << 24;
 
 /// A scalar density field on a voxel grid (see the module documentation).
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct DensityGrid {
     name: String,
     index_to_world: Mat4,
@@ -577,6 +577,21 @@ impl DensityGrid {
             clamped_negative: self.clamped_negative,
             memory_bytes: self.memory_bytes(),
         }
+    }
+}
+
+impl std::fmt::Debug for DensityGrid {
+    /// A summary (the voxel data would be megabytes).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DensityGrid")
+            .field("name", &self.name)
+            .field("dims", &self.dims())
+            .field("support", &(self.support_lo, self.support_hi))
+            .field("index_to_world", &self.index_to_world)
+            .field("data_bricks", &(self.bricks.len() / BRICK_VOXELS))
+            .field("max_value", &self.max_value)
+            .field("active_voxels", &self.active_voxels)
+            .finish_non_exhaustive()
     }
 }
 

@@ -8,30 +8,37 @@
 //! missing file is [`Error::Io`]; everything else a file can do wrong is
 //! [`Error::Format`] naming the file: an unknown grid (the message lists the names the
 //! file holds), a grid that is not a scalar float grid (vec3s, int, bool, a native half
-//! grid), a float grid saved with half-float compression, an unsupported transform or
-//! file version, a non-zero background, non-finite values, truncation or corruption.
+//! grid), an unsupported transform or file version, a non-zero background, non-finite values, truncation or corruption.
 //!
 //! # Robustness
 //! `vdb-rs` contains `panic!`, `todo!`, `assert!` and unchecked indexing reachable from bad
 //! input. Two defences, both needed:
 //! 1. Before `vdb-rs` sees the file, a small bounds-checked parser of our own reads the
-//!    archive header, every grid descriptor and the chosen grid's header up to the root
-//!    node's tiles (which `vdb-rs` reads and discards: we keep them, and the background)
-//!    and rejects what `vdb-rs` would panic on (file versions it `todo!`s, maps it
-//!    `panic!`s on, multi-buffer trees, instanced grids).
+//!    archive header, every grid descriptor, the chosen grid's header and root node
+//!    (whose tiles `vdb-rs` reads and discards: we keep them, and the background) and
+//!    the structure of its tree, and rejects what `vdb-rs` would panic on (file versions
+//!    it `todo!`s, maps it `panic!`s on, multi-buffer trees, instanced grids, blocks
+//!    whose sizes disagree).
 //! 2. Every `vdb-rs` call runs under [`std::panic::catch_unwind`], with a panic hook that is
 //!    silent only on the thread and for the duration of that call (other panics still
 //!    print through the previous hook).
 //!
-//! Half-float compression (`saveFloatAsHalf`, type suffix `_HalfFloat`) is refused before
-//! `vdb-rs` sees it: OpenVDB writes *no* data block for a zero-count half buffer (every
-//! internal node without active tiles), while `vdb-rs` 0.6 always reads a block length
-//! there, so it misparses such grids and can then request a multi-gigabyte allocation,
-//! which aborts the process (an allocation failure is not a panic and cannot be caught).
+//! 3. Half-float compression (`saveFloatAsHalf`, type suffix `_HalfFloat`): OpenVDB writes
+//!    *no* data block for a zero-count half buffer (every internal node without active
+//!    tiles), while `vdb-rs` 0.6 always reads a block length there, misparses, and can
+//!    then request a multi-gigabyte allocation, which aborts the process (an allocation
+//!    failure is not a panic). The structural pass records those places and the bytes
+//!    handed to `vdb-rs` get the empty block (length 0) inserted, with every grid
+//!    descriptor's offsets shifted to match.
 //!
-//! Known limitation: `vdb-rs` hands Blosc-compressed blocks to the C decompressor without
-//! their length, so a file whose Blosc headers are *corrupted* (not merely truncated:
-//! truncation is caught before decompression) can make the C code read out of bounds.
+//! The structural pass (1) walks the whole tree, every mask and every compressed block
+//! (length checked against the file, Blosc header sizes checked against the block and
+//! the expected value count), without decompressing, so a corrupt length never reaches
+//! `vdb-rs`'s allocations.
+//!
+//! Remaining limitation: the *contents* of compressed blocks are not checked before the
+//! decompressors see them (Blosc, in C, is told the sizes validated above; zlib is
+//! memory-safe); a corrupted Blosc stream can still make it misbehave.
 //!
 //! # Cost
 //! The whole file is read into memory once (it is compressed; the tree `vdb-rs` builds is
@@ -62,16 +69,10 @@ pub struct VdbGridEntry {
 }
 
 impl VdbGridEntry {
-    /// True for the grids [`read_grid`] can read: scalar float grids stored in full
-    /// precision.
+    /// True for the grids [`read_grid`] can read: scalar float grids, stored in full
+    /// precision or with half-float compression (type suffix `_HalfFloat`).
     pub fn is_scalar_float(&self) -> bool {
-        self.grid_type == "Tree_float_5_4_3"
-    }
-
-    /// True for scalar float grids saved with half-float compression (type suffix
-    /// `_HalfFloat`), which are refused: see the module documentation.
-    pub fn is_half_float(&self) -> bool {
-        self.grid_type == "Tree_float_5_4_3_HalfFloat"
+        self.grid_type == "Tree_float_5_4_3" || self.grid_type == "Tree_float_5_4_3_HalfFloat"
     }
 }
 
@@ -154,23 +155,13 @@ pub(crate) fn read_grid(path: &Path, grid_name: &str) -> Result<VdbGrid> {
         name: desc.name.clone(),
         grid_type: desc.grid_type.clone(),
     };
-    if entry.is_half_float() {
-        return Err(Error::format(
-            path,
-            format!(
-                "grid `{grid_name}` was saved with half-float compression, which this reader \
-                 does not support; re-save it in full float precision (OpenVDB: \
-                 grid.saveFloatAsHalf = False; Blender: cache precision Full; Houdini: turn \
-                 off 16-bit float in the VDB output)"
-            ),
-        ));
-    }
     if !entry.is_scalar_float() {
         return Err(Error::format(
             path,
             format!(
                 "grid `{grid_name}` has type {}; expected a scalar float grid \
-                 (Tree_float_5_4_3); convert it to a float density grid first",
+                 (Tree_float_5_4_3, optionally saved as half); convert it to a float \
+                 density grid first",
                 desc.grid_type
             ),
         ));
@@ -196,6 +187,12 @@ pub(crate) fn read_grid(path: &Path, grid_name: &str) -> Result<VdbGrid> {
             ),
         ));
     }
+
+    let bytes = if root.missing_blocks.is_empty() {
+        bytes
+    } else {
+        patch_half_blocks(&bytes, &header.grids, &root.missing_blocks)
+    };
 
     // vdb-rs parses the rest, under catch_unwind
     let name = grid_name.to_string();
@@ -443,6 +440,12 @@ struct Descriptor {
     grid_type: String,
     instance_parent: String,
     grid_pos: u64,
+    block_pos: u64,
+    end_pos: u64,
+    /// File offset of the three `u64` position fields (grid, blocks, end).
+    pos_field: usize,
+    /// The grid's compression flags (ZIP 1, ACTIVE_MASK 2, BLOSC 4).
+    compression: u32,
 }
 
 /// What the pre-parser learns from the archive header.
@@ -454,6 +457,9 @@ struct Archive {
 struct RootInfo {
     background: f32,
     tiles: Vec<VdbTile>,
+    /// Offsets where a half-float grid omits a zero-count data block that `vdb-rs`
+    /// expects (see [`patch_half_blocks`]).
+    missing_blocks: Vec<usize>,
 }
 
 /// Little-endian reader over a byte slice that fails instead of panicking.
@@ -568,21 +574,32 @@ fn parse_archive(path: &Path, data: &[u8]) -> Result<Archive> {
         let name = r.string(&what)?;
         let grid_type = r.string(&what)?;
         let instance_parent = r.string(&what)?;
+        let pos_field = r.pos;
         let grid_pos = r.u64(&what)?;
-        let _block_pos = r.u64(&what)?;
+        let block_pos = r.u64(&what)?;
         let end_pos = r.u64(&what)?;
         if grids.iter().any(|d| d.name == name) {
             return Err(Error::format(path, format!("two grids are named `{name}`")));
         }
         // the descriptor's compression flags and metadata follow at grid_pos
         r.seek(grid_pos, &what)?;
-        r.u32(&what)?;
+        let compression = r.u32(&what)?;
+        if compression & !7 != 0 {
+            return Err(Error::format(
+                path,
+                format!("{what}: unknown compression flags {compression:#x}"),
+            ));
+        }
         r.skip_metadata(&what)?;
         grids.push(Descriptor {
             name,
             grid_type,
             instance_parent,
             grid_pos,
+            block_pos,
+            end_pos,
+            pos_field,
+            compression,
         });
         r.seek(end_pos, &what)?;
     }
@@ -626,7 +643,7 @@ fn parse_grid_header(path: &Path, data: &[u8], d: &Descriptor) -> Result<RootInf
     }
     let background = r.f32(&what)?;
     let num_tiles = r.u32(&what)?;
-    let _num_children = r.u32(&what)?;
+    let num_children = r.u32(&what)?;
     // each root tile: 3 x i32 origin, f32 value, u8 active
     if (num_tiles as u64) * 17 > (data.len() - r.pos) as u64 {
         return Err(Error::format(
@@ -648,5 +665,188 @@ fn parse_grid_header(path: &Path, data: &[u8], d: &Descriptor) -> Result<RootInf
             active,
         });
     }
-    Ok(RootInfo { background, tiles })
+    // the tree's topology: every internal node and leaf mask, every compressed block
+    let mut w = Walk {
+        r,
+        half: d.grid_type.ends_with("_HalfFloat"),
+        compression: d.compression,
+        missing: Vec::new(),
+        what,
+    };
+    let mut leaves = 0usize;
+    for _ in 0..num_children {
+        w.r.take(12, &w.what)?;
+        let child5 = w.mask(32768)?;
+        let value5 = w.mask(32768)?;
+        w.values(32768, &value5)?;
+        for _ in 0..count_ones(&child5) {
+            let child4 = w.mask(4096)?;
+            let value4 = w.mask(4096)?;
+            w.values(4096, &value4)?;
+            let n = count_ones(&child4);
+            w.r.take(64 * n, &w.what)?;
+            leaves += n;
+        }
+    }
+    // the leaves' buffers
+    w.r.seek(d.block_pos, &w.what)?;
+    for _ in 0..leaves {
+        let mask = w.mask(512)?;
+        w.values(512, &mask)?;
+    }
+    if w.r.pos as u64 > d.end_pos {
+        return Err(Error::format(
+            path,
+            format!(
+                "{}: the tree runs past the grid's end (corrupt file)",
+                w.what
+            ),
+        ));
+    }
+    Ok(RootInfo {
+        background,
+        tiles,
+        missing_blocks: w.missing,
+    })
+}
+
+fn count_ones(words: &[u64]) -> usize {
+    words.iter().map(|w| w.count_ones() as usize).sum()
+}
+
+/// A structural pass over a grid's tree: reads every mask and skips every compressed
+/// block after checking its length against the file, without decompressing. It is what
+/// keeps corrupt lengths from reaching `vdb-rs` (which would allocate them).
+struct Walk<'a> {
+    r: Bytes<'a>,
+    half: bool,
+    compression: u32,
+    missing: Vec<usize>,
+    what: String,
+}
+
+impl Walk<'_> {
+    /// A node mask of `bits` bits.
+    fn mask(&mut self, bits: usize) -> Result<Vec<u64>> {
+        let b = self.r.take(bits / 8, &self.what)?;
+        Ok(b.chunks_exact(8)
+            .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect())
+    }
+
+    /// One block of `num` node values written by OpenVDB's `writeCompressedValues`.
+    fn values(&mut self, num: usize, mask: &[u64]) -> Result<()> {
+        let meta = self.r.u8(&self.what)?;
+        if meta > 6 {
+            return Err(Error::format(
+                self.r.path,
+                format!(
+                    "{}: invalid node metadata {meta} at offset {} (corrupt file?)",
+                    self.what,
+                    self.r.pos - 1
+                ),
+            ));
+        }
+        // inactive values are stored in full precision even for half grids
+        match meta {
+            2 | 4 => {
+                self.r.take(4, &self.what)?;
+            }
+            5 => {
+                self.r.take(8, &self.what)?;
+            }
+            _ => {}
+        }
+        if (3..=5).contains(&meta) {
+            self.r.take(num / 8, &self.what)?;
+        }
+        let count = if self.compression & 2 != 0 && meta != 6 {
+            count_ones(mask)
+        } else {
+            num
+        };
+        let vsize = if self.half { 2 } else { 4 };
+        let compressed = self.compression & 5 != 0;
+        if self.half && count == 0 {
+            // OpenVDB's HalfWriter writes nothing for an empty block
+            if compressed {
+                self.missing.push(self.r.pos);
+            }
+            return Ok(());
+        }
+        if !compressed {
+            self.r.take(count * vsize, &self.what)?;
+            return Ok(());
+        }
+        let at = self.r.pos;
+        let n = self.r.u64(&self.what)? as i64;
+        let (path, what) = (self.r.path, self.what.clone());
+        let bad = move |why: String| {
+            Error::format(
+                path,
+                format!("{what}: block at offset {at}: {why} (corrupt file?)"),
+            )
+        };
+        if n <= 0 {
+            let raw = n.unsigned_abs();
+            if raw != (count * vsize) as u64 {
+                return Err(bad(format!("{raw} raw bytes, expected {}", count * vsize)));
+            }
+            self.r.take(raw as usize, &self.what)?;
+            return Ok(());
+        }
+        if n as u64 > (self.r.data.len() - self.r.pos) as u64 {
+            return Err(Error::format(
+                self.r.path,
+                format!(
+                    "{}: truncated: a block of {n} bytes at offset {at} runs past the end \
+                     of the file ({} bytes)",
+                    self.what,
+                    self.r.data.len()
+                ),
+            ));
+        }
+        let block = self.r.take(n as usize, &self.what)?;
+        if self.compression & 4 != 0 && count > 0 {
+            // Blosc header: nbytes at 4..8, cbytes at 12..16 (vdb-rs trusts both)
+            if block.len() < 16 {
+                return Err(bad("Blosc block shorter than its header".into()));
+            }
+            let nbytes = u32::from_le_bytes([block[4], block[5], block[6], block[7]]) as usize;
+            let cbytes = u32::from_le_bytes([block[12], block[13], block[14], block[15]]) as usize;
+            if nbytes != count * vsize || cbytes > block.len() {
+                return Err(bad(format!(
+                    "Blosc sizes {nbytes}/{cbytes} for {} values in {} bytes",
+                    count,
+                    block.len()
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Makes a half-float grid readable by `vdb-rs` 0.6: inserts the empty 8-byte block
+/// length (`0`) that `vdb-rs` expects where OpenVDB wrote nothing, and shifts every grid
+/// descriptor's file offsets to match.
+fn patch_half_blocks(data: &[u8], grids: &[Descriptor], missing: &[usize]) -> Vec<u8> {
+    debug_assert!(missing.windows(2).all(|w| w[0] < w[1]));
+    // every insertion ends the block before it, so a position at or after it moves
+    let shift = |v: u64| v + 8 * missing.iter().filter(|&&m| (m as u64) <= v).count() as u64;
+    let mut src = data.to_vec();
+    for d in grids {
+        for (k, v) in [d.grid_pos, d.block_pos, d.end_pos].into_iter().enumerate() {
+            let at = d.pos_field + 8 * k;
+            src[at..at + 8].copy_from_slice(&shift(v).to_le_bytes());
+        }
+    }
+    let mut out = Vec::with_capacity(src.len() + 8 * missing.len());
+    let mut last = 0;
+    for &m in missing {
+        out.extend_from_slice(&src[last..m]);
+        out.extend_from_slice(&0u64.to_le_bytes());
+        last = m;
+    }
+    out.extend_from_slice(&src[last..]);
+    out
 }
