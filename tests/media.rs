@@ -840,6 +840,22 @@ fn vdb_bad_input_is_an_error_not_a_panic() {
             std::fs::remove_file(&p).unwrap();
         }
     }
+    // every byte of the header, the descriptors, the metadata and the start of the first
+    // tree flipped in turn: an error or a successful read, never a panic or an abort
+    let bytes = std::fs::read(&ramp).unwrap();
+    let p = dir.join("flipped.vdb");
+    let (mut errors, mut reads) = (0, 0);
+    for at in 0..1200.min(bytes.len()) {
+        let mut b = bytes.clone();
+        b[at] ^= 0xff;
+        std::fs::write(&p, &b).unwrap();
+        match DensityGrid::from_vdb(&p, "density", Mat4::IDENTITY) {
+            Ok(_) => reads += 1,
+            Err(Error::Format { .. }) => errors += 1,
+            Err(other) => panic!("flip at {at}: expected Format, got {other:?}"),
+        }
+    }
+    assert!(errors > 100, "{errors} errors, {reads} reads");
     // not a VDB at all; a VDB with a bad version
     let p = dir.join("garbage.vdb");
     std::fs::write(&p, b"this is not an OpenVDB file, just text").unwrap();

@@ -8,33 +8,30 @@
 //! missing file is [`Error::Io`]; everything else a file can do wrong is
 //! [`Error::Format`] naming the file: an unknown grid (the message lists the names the
 //! file holds), a grid that is not a scalar float grid (vec3s, int, bool, a native half
-//! grid), an unsupported transform or file version, a non-zero background, non-finite values, truncation or corruption.
+//! grid), an unsupported transform or file version, a non-zero background, non-finite
+//! values, truncation or corruption.
 //!
 //! # Robustness
-//! `vdb-rs` contains `panic!`, `todo!`, `assert!` and unchecked indexing reachable from bad
-//! input. Two defences, both needed:
-//! 1. Before `vdb-rs` sees the file, a small bounds-checked parser of our own reads the
-//!    archive header, every grid descriptor, the chosen grid's header and root node
-//!    (whose tiles `vdb-rs` reads and discards: we keep them, and the background) and
-//!    the structure of its tree, and rejects what `vdb-rs` would panic on (file versions
-//!    it `todo!`s, maps it `panic!`s on, multi-buffer trees, instanced grids, blocks
-//!    whose sizes disagree).
-//! 2. Every `vdb-rs` call runs under [`std::panic::catch_unwind`], with a panic hook that is
-//!    silent only on the thread and for the duration of that call (other panics still
-//!    print through the previous hook).
-//!
-//! 3. Half-float compression (`saveFloatAsHalf`, type suffix `_HalfFloat`): OpenVDB writes
+//! `vdb-rs` contains `panic!`, `todo!`, `assert!`, unchecked indexing and allocations of
+//! sizes read from the file, all reachable from bad input. Three defences:
+//! 1. **Structural pre-pass.** Before `vdb-rs` sees the file, a bounds-checked parser of
+//!    our own reads the archive header, every grid descriptor and metadata table (sizes
+//!    of fixed-size types checked: `vdb-rs` ignores them), the chosen grid's transform and
+//!    root node (whose tiles `vdb-rs` reads and discards: we keep them, and the
+//!    background), and walks its whole tree: every mask and every compressed block, its
+//!    length checked against the file and its Blosc header sizes against the block and
+//!    the expected value count, without decompressing. It rejects what `vdb-rs` would
+//!    panic on (file versions it `todo!`s, maps it `panic!`s on, multi-buffer trees,
+//!    instanced grids), and no corrupt length reaches an allocation (an allocation
+//!    failure aborts the process; it is not a panic).
+//! 2. **Half-float grids** (`saveFloatAsHalf`, type suffix `_HalfFloat`): OpenVDB writes
 //!    *no* data block for a zero-count half buffer (every internal node without active
-//!    tiles), while `vdb-rs` 0.6 always reads a block length there, misparses, and can
-//!    then request a multi-gigabyte allocation, which aborts the process (an allocation
-//!    failure is not a panic). The structural pass records those places and the bytes
-//!    handed to `vdb-rs` get the empty block (length 0) inserted, with every grid
-//!    descriptor's offsets shifted to match.
-//!
-//! The structural pass (1) walks the whole tree, every mask and every compressed block
-//! (length checked against the file, Blosc header sizes checked against the block and
-//! the expected value count), without decompressing, so a corrupt length never reaches
-//! `vdb-rs`'s allocations.
+//!    tiles), while `vdb-rs` 0.6 always reads a block length there and misparses. The
+//!    pre-pass records those places, and the bytes handed to `vdb-rs` get the empty
+//!    block (length 0) inserted, with every grid descriptor's offsets shifted to match.
+//! 3. **`catch_unwind`** around every `vdb-rs` call, with a panic hook that is silent only
+//!    on that thread and for the duration of the call (other panics still print through
+//!    the previous hook).
 //!
 //! Remaining limitation: the *contents* of compressed blocks are not checked before the
 //! decompressors see them (Blosc, in C, is told the sizes validated above; zlib is
@@ -69,7 +66,7 @@ pub struct VdbGridEntry {
 }
 
 impl VdbGridEntry {
-    /// True for the grids [`read_grid`] can read: scalar float grids, stored in full
+    /// True for the grids [`crate::volume::DensityGrid::from_vdb`] can read: scalar float grids, stored in full
     /// precision or with half-float compression (type suffix `_HalfFloat`).
     pub fn is_scalar_float(&self) -> bool {
         self.grid_type == "Tree_float_5_4_3" || self.grid_type == "Tree_float_5_4_3_HalfFloat"
@@ -523,13 +520,32 @@ impl<'a> Bytes<'a> {
         self.pos = pos as usize;
         Ok(())
     }
-    /// Skips a metadata table (count, then name, type name, byte size and bytes each).
+    /// Skips a metadata table (count, then name, type name, byte size and bytes each),
+    /// checking the sizes of the types `vdb-rs` reads with a fixed size (it ignores the
+    /// stored size for them, so a wrong one would make it lose its place).
     fn skip_metadata(&mut self, what: &str) -> Result<()> {
         let count = self.u32(what)?;
         for _ in 0..count {
-            self.string(what)?;
-            self.string(what)?;
+            let name = self.string(what)?;
+            let ty = self.string(what)?;
+            let at = self.pos;
             let n = self.u32(what)? as usize;
+            let fixed = match ty.as_str() {
+                "bool" => Some(1),
+                "int32" | "float" => Some(4),
+                "int64" => Some(8),
+                "vec3i" => Some(12),
+                _ => None,
+            };
+            if fixed.is_some_and(|f| f != n) {
+                return Err(Error::format(
+                    self.path,
+                    format!(
+                        "{what}: metadata `{name}` of type {ty} has size {n} at offset {at} \
+                         (corrupt file?)"
+                    ),
+                ));
+            }
             self.take(n, what)?;
         }
         Ok(())
