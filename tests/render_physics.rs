@@ -258,21 +258,26 @@ fn black_furnace_is_exact_through_mirror_and_glass() {
     }
 }
 
-/// The image is the same, bit for bit, on 1 and 2 threads.
+/// The image is the same, bit for bit, on 1 and 2 threads (with and without media).
 #[test]
 fn image_is_thread_count_independent() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.json");
-    let mut s = hashbeam::scene::Scene::load(std::path::Path::new(path)).unwrap();
-    s.camera = s.camera.clone().with_resolution(40, 40);
-    let a = render_path(&s, 3, 11, Some(1));
-    let b = render_path(&s, 3, 11, Some(2));
-    let (ia, ib) = (a.image(), b.image());
-    assert!(
-        ia.iter()
-            .zip(&ib)
-            .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits))
-    );
-    // and the seed matters
-    let c = render_path(&s, 3, 12, Some(2));
-    assert!(ia != c.image());
+    for name in ["cornell.json", "cornell_fog.json"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(name);
+        let mut s = hashbeam::scene::Scene::load(&path).unwrap();
+        s.camera = s.camera.clone().with_resolution(40, 40);
+        let a = render_path(&s, 3, 11, Some(1));
+        let b = render_path(&s, 3, 11, Some(2));
+        let (ia, ib) = (a.image(), b.image());
+        assert!(
+            ia.iter()
+                .zip(&ib)
+                .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)),
+            "{name}"
+        );
+        // and the seed matters
+        let c = render_path(&s, 3, 12, Some(2));
+        assert!(ia != c.image(), "{name}");
+    }
 }

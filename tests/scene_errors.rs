@@ -527,3 +527,210 @@ fn obj_loads_with_normals_relative_to_the_scene() {
     let b = s.bounds();
     assert_eq!((b.min.z, b.max.z), (1.0, 1.0));
 }
+
+// ---- media ----
+
+fn media(body: &str) -> String {
+    with(&format!(r#""media": [{body}]"#))
+}
+
+#[test]
+fn negative_sigma() {
+    check(
+        &media(r#"{"name": "f", "type": "homogeneous", "sigma_s": [1, -1, 0]}"#),
+        &["media[0].sigma_s", ">= 0", "[1, -1, 0]"],
+    );
+}
+
+#[test]
+fn hg_g_out_of_range() {
+    check(
+        &media(
+            r#"{"name": "f", "type": "homogeneous", "sigma_s": 1, "phase": {"type": "hg", "g": 1}}"#,
+        ),
+        &["media[0].phase.g", "(-1, 1)", "found 1"],
+    );
+}
+
+#[test]
+fn g_on_an_isotropic_phase() {
+    check(
+        &media(
+            r#"{"name": "f", "type": "homogeneous", "sigma_s": 1, "phase": {"type": "isotropic", "g": 0.5}}"#,
+        ),
+        &["media[0].phase.g", "no `g` for an isotropic", "`g`"],
+    );
+}
+
+#[test]
+fn unknown_phase_type() {
+    check(
+        &media(
+            r#"{"name": "f", "type": "homogeneous", "sigma_s": 1, "phase": {"type": "rayleigh"}}"#,
+        ),
+        &[
+            "test.json:1:",
+            "media[0].phase.type",
+            "unknown variant `rayleigh`",
+            "`hg`",
+        ],
+    );
+}
+
+#[test]
+fn medium_that_does_nothing() {
+    check(
+        &media(r#"{"name": "f", "type": "homogeneous"}"#),
+        &["media[0].sigma_s", "above 0", "both zero"],
+    );
+}
+
+#[test]
+fn grid_field_on_a_homogeneous_medium() {
+    check(
+        &media(r#"{"name": "f", "type": "homogeneous", "sigma_s": 1, "file": "x.vdb"}"#),
+        &["media[0].file", "homogeneous medium", "found `file`"],
+    );
+}
+
+#[test]
+fn duplicate_and_reserved_medium_names() {
+    check(
+        &media(
+            r#"{"name": "f", "type": "homogeneous", "sigma_s": 1}, {"name": "f", "type": "homogeneous", "sigma_s": 2}"#,
+        ),
+        &[
+            "media[1].name",
+            "not used by an earlier medium",
+            "`f` again",
+        ],
+    );
+    check(
+        &media(r#"{"name": "vacuum", "type": "homogeneous", "sigma_s": 1}"#),
+        &["media[0].name", "reserved", "`vacuum`"],
+    );
+}
+
+#[test]
+fn unknown_medium_names_list_the_known_ones() {
+    let m = r#""media": [{"name": "fog", "type": "homogeneous", "sigma_s": 1}]"#;
+    check(
+        &with(&format!(
+            r#"{m}, "shapes": [{{"type": "sphere", "material": {{"type": "null"}}, "interior": "fgo"}}]"#
+        )),
+        &["shapes[0].interior", "`fog`, `vacuum`", "found `fgo`"],
+    );
+    check(
+        &with(&format!(r#"{m}, "medium": "hze""#)),
+        &["field `medium`", "`fog`", "found `hze`"],
+    );
+    check(
+        &format!(
+            r#"{{"camera": {{"position": [0, 0, 1], "look_at": [0, 0, 0], "medium": "smoke"}}, {m}}}"#
+        ),
+        &["camera.medium", "`fog`", "found `smoke`"],
+    );
+}
+
+#[test]
+fn negative_density_scale() {
+    check(
+        &media(
+            r#"{"name": "s", "type": "grid", "file": "volumes/ramp.vdb", "sigma_s": 1, "density_scale": -2}"#,
+        ),
+        &["media[0].density_scale", "> 0", "found -2"],
+    );
+}
+
+fn vdb_error(grid_json: &str, extra: &[(&str, &[u8])]) -> String {
+    let ramp = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/ramp.vdb")).unwrap();
+    let mut files: Vec<(&str, &[u8])> = vec![("ramp.vdb", &ramp)];
+    files.extend_from_slice(extra);
+    let (_d, scene) = temp_scene(&files);
+    err_at(&media(grid_json), &scene)
+}
+
+#[test]
+fn missing_vdb_file() {
+    let msg = vdb_error(
+        r#"{"name": "s", "type": "grid", "file": "nope.vdb", "sigma_s": 1}"#,
+        &[],
+    );
+    assert!(
+        msg.contains("scene.json: field `media[0].file`") && msg.contains("nope.vdb"),
+        "{msg}"
+    );
+    assert!(msg.contains("No such file"), "{msg}");
+}
+
+#[test]
+fn unknown_grid_name_lists_the_grids() {
+    let msg = vdb_error(
+        r#"{"name": "s", "type": "grid", "file": "ramp.vdb", "grid": "dens", "sigma_s": 1}"#,
+        &[],
+    );
+    assert!(
+        msg.contains("media[0].file") && msg.contains("ramp.vdb"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("no grid named `dens`")
+            && msg.contains("`density`")
+            && msg.contains("`tiles`"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn grid_of_the_wrong_type() {
+    let msg = vdb_error(
+        r#"{"name": "s", "type": "grid", "file": "ramp.vdb", "grid": "velocity", "sigma_s": 1}"#,
+        &[],
+    );
+    assert!(
+        msg.contains("media[0].file") && msg.contains("`velocity`"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("vec3s") && msg.contains("expected a scalar float grid"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn truncated_vdb_file() {
+    let ramp = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/ramp.vdb")).unwrap();
+    let cut = &ramp[..3000];
+    let msg = vdb_error(
+        r#"{"name": "s", "type": "grid", "file": "cut.vdb", "sigma_s": 1}"#,
+        &[("cut.vdb", cut)],
+    );
+    assert!(
+        msg.contains("media[0].file") && msg.contains("cut.vdb"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("truncated") && msg.contains("3000 bytes"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn media_load_and_nest() {
+    // the positive case: a grid medium inside a box in global haze
+    let json = with(
+        r#""media": [{"name": "haze", "type": "homogeneous", "sigma_s": 0.1},
+                     {"name": "smoke", "type": "grid", "file": "volumes/smoke.vdb", "sigma_s": 5, "phase": {"type": "hg", "g": 0.2}}],
+           "medium": "haze",
+           "shapes": [{"type": "box", "min": [-1, -1, -1], "max": [1, 1, 1], "material": {"type": "null"}, "interior": "smoke"},
+                      {"type": "sphere", "material": {"type": "dielectric"}, "interior": "vacuum"}]"#,
+    );
+    let s = Scene::from_json(&json, &Path::new(env!("CARGO_MANIFEST_DIR")).join("t.json")).unwrap();
+    assert_eq!(s.media.len(), 2);
+    assert_eq!(s.global_medium, Some(0));
+    assert_eq!(s.camera.medium, Some(0));
+    let b = s.shapes[0].media.unwrap();
+    assert_eq!((b.interior, b.exterior), (Some(1), Some(0)));
+    let g = s.shapes[1].media.unwrap();
+    assert_eq!((g.interior, g.exterior), (None, Some(0)));
+}

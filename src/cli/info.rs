@@ -5,6 +5,8 @@ use hashbeam::Result;
 use hashbeam::geometry::Shape;
 use hashbeam::light::Light;
 use hashbeam::material::Material;
+use hashbeam::math::Vec3;
+use hashbeam::medium::Phase;
 use hashbeam::scene::Scene;
 use std::path::PathBuf;
 
@@ -65,7 +67,18 @@ pub fn run(args: InfoArgs) -> Result<()> {
         } else {
             ""
         };
-        println!("  [{i}] {}{kind}; {mat}{name}{emits}", label(&info.name));
+        let media = match info.media {
+            Some(mi) => format!(
+                "; inside {}, outside {}",
+                medium_name(&scene, mi.interior),
+                medium_name(&scene, mi.exterior)
+            ),
+            None => String::new(),
+        };
+        println!(
+            "  [{i}] {}{kind}; {mat}{name}{emits}{media}",
+            label(&info.name)
+        );
     }
     println!("lights     {}", scene.lights.len());
     for (i, l) in scene.lights.iter().enumerate() {
@@ -85,6 +98,45 @@ pub fn run(args: InfoArgs) -> Result<()> {
         );
     }
     println!("materials  {}", scene.materials.len());
+    println!("media      {}", scene.media.len());
+    for (i, m) in scene.media.iter().enumerate() {
+        let name = &scene.medium_names[i];
+        let phase = match m.phase() {
+            Phase::Isotropic => "isotropic".to_string(),
+            Phase::HenyeyGreenstein { g } => format!("hg g = {g}"),
+        };
+        match m.density() {
+            None => {
+                let (sa, ss) = (m.sigma_a(Vec3::ZERO), m.sigma_s(Vec3::ZERO));
+                println!(
+                    "  [{i}] `{name}`: homogeneous, sigma_a [{}, {}, {}], sigma_s [{}, {}, {}] per unit, {phase}",
+                    sa.r, sa.g, sa.b, ss.r, ss.g, ss.b
+                )
+            }
+            Some(d) => {
+                let gi = d.info();
+                println!(
+                    "  [{i}] `{name}`: grid `{}`, {}x{}x{} voxels ({} active, density {}..{}), voxel {:?}, bounds {:?} .. {:?}, {:.2} MiB, {phase}",
+                    gi.name,
+                    gi.dims.x,
+                    gi.dims.y,
+                    gi.dims.z,
+                    gi.active_voxels,
+                    gi.min,
+                    gi.max,
+                    gi.voxel_size.to_array(),
+                    gi.bounds.min.to_array(),
+                    gi.bounds.max.to_array(),
+                    gi.memory_bytes as f64 / (1 << 20) as f64
+                );
+            }
+        }
+    }
+    println!(
+        "           global medium {}, camera in {}",
+        medium_name(&scene, scene.global_medium),
+        medium_name(&scene, scene.camera.medium)
+    );
     if b.is_empty() {
         println!("bounds     (empty)");
     } else {
@@ -106,6 +158,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
         scene.settings.spp, scene.settings.max_depth
     );
     Ok(())
+}
+
+fn medium_name(scene: &Scene, m: Option<u32>) -> String {
+    match m {
+        Some(i) => format!("`{}`", scene.medium_names[i as usize]),
+        None => "vacuum".to_string(),
+    }
 }
 
 fn label(name: &str) -> String {

@@ -26,7 +26,7 @@ pub struct Cli {
 pub enum Commands {
     /// Render a scene to an EXR image (and a PNG preview beside it).
     Render(render::RenderArgs),
-    /// Print what a scene holds: shapes, triangles, lights, bounds.
+    /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
     Info(info::InfoArgs),
 }
 

@@ -1,24 +1,37 @@
-//! The unbiased path tracer: the reference the photon integrators are checked against.
+//! The unbiased volumetric path tracer: the reference the photon integrators are
+//! checked against.
 //!
-//! At every non-specular surface it samples one light (chosen in proportion to power)
-//! for next-event estimation, with a shadow ray that passes through null (medium
-//! boundary) surfaces, then samples the BSDF to continue. Area lights are reached both
-//! ways and combined by multiple importance sampling with the power heuristic; delta
-//! lights only by light sampling, specular surfaces only by BSDF sampling. After
-//! `rr_depth` scattering events the path survives with probability
-//! `min(1, max_channel(beta) * eta_scale)` (Russian roulette; `eta_scale` undoes the
-//! `1 / eta^2` radiance scaling of refractions so glass does not kill paths). Null
-//! surfaces do not count as scattering events (at most [`MAX_NULL_CROSSINGS`] per path
-//! segment chain, a guard against degenerate geometry).
+//! The path carries the medium it travels in (the camera's, then changed at every
+//! surface with media on its sides, by the side the path leaves to). In a medium,
+//! free-flight sampling (analytic for homogeneous media, delta tracking for grids)
+//! either scatters (a real event: light sampling with the phase function, then phase
+//! sampling), absorbs (the path ends) or reaches the surface with its weight. The global
+//! medium ends at the scene's box (`Scene::world_bounds`).
+//!
+//! At every non-specular surface and real medium event it samples one light (chosen in
+//! proportion to power) for next-event estimation, with a shadow ray that passes
+//! through null (medium boundary) surfaces and is weighted by the media's transmittance
+//! (exact in homogeneous media, ratio tracking in grids), then samples the BSDF or the
+//! phase function to continue. Area lights are reached both ways and combined by
+//! multiple importance sampling with the power heuristic; delta lights only by light
+//! sampling, specular surfaces only by BSDF sampling. After `rr_depth` scattering events
+//! the path survives with probability `min(1, max_channel(beta) * eta_scale)` (Russian
+//! roulette; `eta_scale` undoes the `1 / eta^2` radiance scaling of refractions so glass
+//! does not kill paths). Null surfaces are not scattering events (at most
+//! [`MAX_NULL_CROSSINGS`] in a row, a guard against degenerate geometry).
+//!
+//! Cost per sample: one BVH query per segment and one shadow ray per scattering event
+//! (more through null surfaces), plus the media's tracking cost; no allocation.
 //!
 //! | option | meaning | default |
 //! |---|---|---|
 //! | `max_depth` | largest number of scattering events on a path (0: emitters seen directly only) | 64 (scene `render.max_depth`) |
 //! | `rr_depth` | scattering events before Russian roulette starts | 3 |
 
-use crate::geometry::{SHADOW_EPSILON, SurfaceHit};
+use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
+use crate::medium::{MediumEvent, Phase};
 use crate::sampling::{Rng, power_heuristic};
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
@@ -49,6 +62,7 @@ impl PathTracer {
         let mut l = Rgb::BLACK;
         let mut beta = Rgb::WHITE;
         let mut ray = *ray;
+        let mut medium = scene.camera.medium;
         // state of the last scattering event, for MIS on emitters hit afterwards
         let mut specular = true;
         let mut prev_pdf = 0.0f32;
@@ -56,8 +70,49 @@ impl PathTracer {
         let mut eta_scale = 1.0f32;
         let mut depth = 0u32;
         let mut nulls = 0u32;
-        while let Some(hit) = scene.intersect(&ray, f32::INFINITY) {
-            let wo = -ray.d.normalize();
+        loop {
+            let hit = scene.intersect(&ray, f32::INFINITY);
+            // the medium up to the surface (or the end of the global medium)
+            if let Some(m) = medium {
+                let t_end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
+                match scene.media[m as usize].sample_interaction(&ray, t_end, rng) {
+                    MediumEvent::Scatter { p, weight, .. } => {
+                        beta *= weight;
+                        if depth >= self.max_depth || beta.is_black() {
+                            break;
+                        }
+                        depth += 1;
+                        let wo = -ray.d;
+                        let phase = scene.media[m as usize].phase();
+                        let v = Vertex::Medium { p, phase };
+                        l += beta * self.sample_light(scene, &v, wo, medium, rng);
+                        let Some(ps) = phase.sample(wo, rng.uniform2()) else {
+                            break;
+                        };
+                        beta *= ps.value / ps.pdf;
+                        specular = false;
+                        prev_pdf = ps.pdf;
+                        prev_p = p;
+                        ray = Ray::new(p, ps.wi);
+                        nulls = 0;
+                        if !self.survives(&mut beta, eta_scale, depth, rng) {
+                            break;
+                        }
+                        continue;
+                    }
+                    MediumEvent::Absorb { .. } => break,
+                    MediumEvent::Escape { weight } => {
+                        beta *= weight;
+                        if beta.is_black() {
+                            break;
+                        }
+                    }
+                }
+            }
+            let Some(hit) = hit else {
+                break;
+            };
+            let wo = -ray.d;
             // emission of an area light, MIS-weighted against light sampling
             if let Some((li, light)) = scene.area_light(&hit) {
                 let le = light.radiance(hit.ng, wo);
@@ -73,10 +128,12 @@ impl PathTracer {
             }
             let mat = scene.material(&hit);
             if mat.is_null() {
+                // a medium boundary: pass through, not a scattering event
                 nulls += 1;
                 if nulls > MAX_NULL_CROSSINGS {
                     break;
                 }
+                medium = scene.medium_after(&hit, ray.d, medium);
                 ray = hit.spawn(ray.d);
                 continue;
             }
@@ -87,7 +144,8 @@ impl PathTracer {
             depth += 1;
             // next-event estimation
             if !mat.is_specular() {
-                l += beta * self.sample_light(scene, &hit, wo, mat, rng);
+                let v = Vertex::Surface { hit: &hit, mat };
+                l += beta * self.sample_light(scene, &v, wo, medium, rng);
             }
             // continue the path by sampling the BSDF
             let u_lobe = rng.uniform();
@@ -105,27 +163,38 @@ impl PathTracer {
             if beta.is_black() || !beta.is_finite() {
                 break;
             }
+            medium = scene.medium_after(&hit, bs.wi, medium);
             ray = hit.spawn(bs.wi);
-            // Russian roulette
-            let rr = beta.max_channel() * eta_scale;
-            if depth >= self.rr_depth && rr < 1.0 {
-                let q = (1.0 - rr).max(0.0);
-                if rng.uniform() < q {
-                    break;
-                }
-                beta /= 1.0 - q;
+            if !self.survives(&mut beta, eta_scale, depth, rng) {
+                break;
             }
         }
         l
     }
 
-    /// One light sample at a non-specular surface, MIS-weighted for area lights.
+    /// Russian roulette after `rr_depth` events: survive with probability
+    /// `min(1, max_channel(beta) eta_scale)`, dividing `beta` by it.
+    #[inline]
+    fn survives(&self, beta: &mut Rgb, eta_scale: f32, depth: u32, rng: &mut Rng) -> bool {
+        let rr = beta.max_channel() * eta_scale;
+        if depth >= self.rr_depth && rr < 1.0 {
+            let q = (1.0 - rr).max(0.0);
+            if rng.uniform() < q {
+                return false;
+            }
+            *beta /= 1.0 - q;
+        }
+        true
+    }
+
+    /// One light sample at a scattering vertex (non-specular surface or medium point),
+    /// MIS-weighted for area lights; `medium` is the medium on the incoming side.
     fn sample_light(
         &self,
         scene: &Scene,
-        hit: &SurfaceHit,
+        v: &Vertex,
         wo: Vec3,
-        mat: &Material,
+        medium: Option<u32>,
         rng: &mut Rng,
     ) -> Rgb {
         let u_light = rng.uniform();
@@ -134,17 +203,25 @@ impl PathTracer {
             return Rgb::BLACK;
         };
         let light = &scene.lights[li];
-        let Some(ls) = light.sample_li(scene.geometry.shapes(), hit.p, u) else {
+        let p = v.position();
+        let Some(ls) = light.sample_li(scene.geometry.shapes(), p, u) else {
             return Rgb::BLACK;
         };
         if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
             return Rgb::BLACK;
         }
-        let f = mat.eval(wo, ls.wi, hit, TransportMode::Radiance) * ls.wi.dot(hit.ns).abs();
+        let (f, scatter_pdf) = v.eval(wo, ls.wi);
         if f.is_black() {
             return Rgb::BLACK;
         }
-        let tr = transmittance(scene, hit, ls.p);
+        let (origin, shadow_medium) = match v {
+            Vertex::Surface { hit, .. } => (
+                offset_ray_origin(hit.p, hit.err, hit.ng, ls.p - hit.p),
+                scene.medium_after(hit, ls.wi, medium),
+            ),
+            Vertex::Medium { p, .. } => (*p, medium),
+        };
+        let tr = transmittance(scene, origin, ls.p, shadow_medium, rng);
         if tr.is_black() {
             return Rgb::BLACK;
         }
@@ -152,32 +229,94 @@ impl PathTracer {
         let w = if ls.is_delta {
             1.0
         } else {
-            power_heuristic(pdf_light, mat.pdf(wo, ls.wi, hit))
+            power_heuristic(pdf_light, scatter_pdf)
         };
         f * ls.li * tr * (w / pdf_light)
     }
 }
 
-/// Visibility (and, with media, transmittance) from a surface point to `target`:
-/// the shadow ray passes through null surfaces and is blocked by any other.
-pub fn transmittance(scene: &Scene, from: &SurfaceHit, target: Vec3) -> Rgb {
-    let t_max = 1.0 - SHADOW_EPSILON;
-    let mut ray = from.spawn_to(target);
-    if !scene.has_null_surfaces {
-        return if scene.geometry.occluded(&ray, t_max) {
-            Rgb::BLACK
-        } else {
-            Rgb::WHITE
-        };
+/// A scattering vertex for next-event estimation.
+enum Vertex<'a> {
+    /// A non-specular surface point.
+    Surface {
+        hit: &'a SurfaceHit,
+        mat: &'a Material,
+    },
+    /// A real scattering event in a medium.
+    Medium { p: Vec3, phase: Phase },
+}
+
+impl Vertex<'_> {
+    #[inline]
+    fn position(&self) -> Vec3 {
+        match self {
+            Vertex::Surface { hit, .. } => hit.p,
+            Vertex::Medium { p, .. } => *p,
+        }
     }
+
+    /// The scattering function times the cosine (surfaces) and its sampling pdf.
+    #[inline]
+    fn eval(&self, wo: Vec3, wi: Vec3) -> (Rgb, f32) {
+        match self {
+            Vertex::Surface { hit, mat } => (
+                mat.eval(wo, wi, hit, TransportMode::Radiance) * wi.dot(hit.ns).abs(),
+                mat.pdf(wo, wi, hit),
+            ),
+            Vertex::Medium { phase, .. } => {
+                let p = phase.eval(wo, wi);
+                (Rgb::splat(p), phase.pdf(wo, wi))
+            }
+        }
+    }
+}
+
+/// Transmittance from `origin` (already offset off any surface) to `target`, starting
+/// in `medium`: the shadow ray passes through null surfaces (changing medium at their
+/// boundaries), is blocked by any other surface, and is attenuated in media (exactly in
+/// homogeneous media, by ratio tracking in grids).
+pub fn transmittance(
+    scene: &Scene,
+    origin: Vec3,
+    target: Vec3,
+    mut medium: Option<u32>,
+    rng: &mut Rng,
+) -> Rgb {
+    let mut tr = Rgb::WHITE;
+    let mut o = origin;
     for _ in 0..MAX_NULL_CROSSINGS {
-        match scene.intersect(&ray, t_max) {
-            None => return Rgb::WHITE,
+        let d = target - o;
+        let dist = d.length();
+        if dist == 0.0 || !dist.is_finite() {
+            return tr;
+        }
+        let dir = d / dist;
+        let ray = Ray::new(o, dir);
+        let t_end = dist * (1.0 - SHADOW_EPSILON);
+        let hit = if scene.has_null_surfaces {
+            scene.intersect(&ray, t_end)
+        } else if scene.geometry.occluded(&ray, t_end) {
+            return Rgb::BLACK;
+        } else {
+            None
+        };
+        if let Some(m) = medium {
+            let seg = scene.medium_end(m, &ray, hit.map_or(t_end, |h| h.t));
+            if seg > 0.0 {
+                tr *= scene.media[m as usize].transmittance(&ray, seg, rng);
+            }
+            if tr.is_black() {
+                return tr;
+            }
+        }
+        match hit {
+            None => return tr,
             Some(h) => {
                 if !scene.material(&h).is_null() {
                     return Rgb::BLACK;
                 }
-                ray = h.spawn_to(target);
+                medium = scene.medium_after(&h, dir, medium);
+                o = offset_ray_origin(h.p, h.err, h.ng, dir);
             }
         }
     }

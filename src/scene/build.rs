@@ -2,14 +2,16 @@
 //! file, the field path (`shapes[3].radius`), what is allowed and what was found.
 
 use super::desc::*;
-use super::{RenderSettings, Scene, ShapeInfo};
+use super::{MediumInterface, RenderSettings, Scene, ShapeInfo};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightSampler};
 use crate::material::Material;
-use crate::math::{Frame, Mat3, Mat4, Vec3, Vec4};
+use crate::math::{Aabb, Frame, Mat3, Mat4, Vec3, Vec4};
+use crate::medium::{Medium, Phase};
 use crate::spectrum::Rgb;
+use crate::volume::DensityGrid;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 
@@ -417,6 +419,121 @@ fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
     }
 }
 
+/// The reserved medium name meaning "no medium".
+pub const VACUUM: &str = "vacuum";
+
+struct Media {
+    list: Vec<Medium>,
+    names: Vec<String>,
+}
+
+impl Media {
+    /// Resolves a medium name (`vacuum` is no medium).
+    fn lookup(&self, ctx: &Ctx, name: &str, field: &str) -> Result<Option<u32>> {
+        if name == VACUUM {
+            return Ok(None);
+        }
+        if let Some(i) = self.names.iter().position(|n| n == name) {
+            return Ok(Some(i as u32));
+        }
+        let mut known: Vec<&str> = self.names.iter().map(|s| s.as_str()).collect();
+        known.push(VACUUM);
+        Err(ctx.invalid(
+            field,
+            format!("one of the media {} (defined in `media`)", list(&known)),
+            format!("`{name}`"),
+        ))
+    }
+}
+
+fn build_phase(ctx: &Ctx, p: &Option<PhaseDesc>, field: &str) -> Result<Phase> {
+    let Some(p) = p else {
+        return Ok(Phase::Isotropic);
+    };
+    match p.kind {
+        PhaseType::Isotropic => {
+            if p.g.is_some() {
+                return Err(ctx.invalid(
+                    format!("{field}.g"),
+                    "no `g` for an isotropic phase function (use \"type\": \"hg\")",
+                    "`g`",
+                ));
+            }
+            Ok(Phase::Isotropic)
+        }
+        PhaseType::Hg => {
+            let f = format!("{field}.g");
+            let g = ctx.require(p.g, &f, "the mean cosine g in (-1, 1)")?;
+            if !(g.is_finite() && g.abs() < 1.0) {
+                return Err(ctx.invalid(f, "a mean cosine g in (-1, 1)", g));
+            }
+            Phase::henyey_greenstein(g).map_err(|e| e.in_field(ctx.file, field))
+        }
+    }
+}
+
+fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
+    let f = |name: &str| format!("{field}.{name}");
+    let sigma_a = match m.sigma_a {
+        Some(t) => ctx.rgb(t, &f("sigma_a"), 0.0, None)?,
+        None => Rgb::BLACK,
+    };
+    let sigma_s = match m.sigma_s {
+        Some(t) => ctx.rgb(t, &f("sigma_s"), 0.0, None)?,
+        None => Rgb::BLACK,
+    };
+    if (sigma_a + sigma_s).is_black() {
+        return Err(ctx.invalid(
+            f("sigma_s"),
+            "`sigma_a` or `sigma_s` above 0 in some channel (a medium that does something)",
+            "both zero",
+        ));
+    }
+    let phase = build_phase(ctx, &m.phase, &f("phase"))?;
+    let present = [
+        ("file", m.file.is_some()),
+        ("grid", m.grid.is_some()),
+        ("density_scale", m.density_scale.is_some()),
+        ("transform", m.transform.is_some()),
+    ];
+    match m.kind {
+        MediumType::Homogeneous => {
+            ctx.only(field, "homogeneous medium", &present, &[])?;
+            Medium::homogeneous(sigma_a, sigma_s, phase).map_err(|e| e.in_field(ctx.file, field))
+        }
+        MediumType::Grid => {
+            ctx.only(
+                field,
+                "grid medium",
+                &present,
+                &["file", "grid", "density_scale", "transform"],
+            )?;
+            let file = m.file.as_deref().ok_or_else(|| {
+                ctx.invalid(
+                    f("file"),
+                    "the path of an OpenVDB file",
+                    "nothing (the field is missing)",
+                )
+            })?;
+            let scale = ctx.num(m.density_scale.unwrap_or(1.0), &f("density_scale"))?;
+            if scale <= 0.0 {
+                return Err(ctx.invalid(f("density_scale"), "a factor > 0", scale));
+            }
+            let transform = ctx.transform(&m.transform, &f("transform"))?;
+            let path = ctx.resolve(file);
+            let grid_name = m.grid.as_deref().unwrap_or("density");
+            let density =
+                DensityGrid::from_vdb(&path, grid_name, transform).map_err(|e| Error::Within {
+                    file: ctx.file.to_path_buf(),
+                    field: f("file"),
+                    source: Box::new(e),
+                })?;
+            Medium::grid(density, sigma_a * scale, sigma_s * scale, phase)
+                .map_err(|e| e.in_field(ctx.file, field))
+        }
+    }
+}
+
 fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
     let present = [
         ("position", l.position.is_some()),
@@ -615,6 +732,41 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
 
 /// Validates a description and builds the runtime scene.
 pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
+    // media
+    let mut media = Media {
+        list: Vec::new(),
+        names: Vec::new(),
+    };
+    for (i, m) in desc.media.iter().enumerate() {
+        let field = format!("media[{i}]");
+        let name = match m.name.as_deref() {
+            Some(n) if !n.is_empty() && n != VACUUM => n.to_string(),
+            Some(VACUUM) => {
+                return Err(ctx.invalid(
+                    format!("{field}.name"),
+                    "a name other than `vacuum` (reserved for no medium)",
+                    "`vacuum`",
+                ));
+            }
+            _ => {
+                return Err(ctx.invalid(format!("{field}.name"), "a non-empty name", "nothing"));
+            }
+        };
+        if media.names.contains(&name) {
+            return Err(ctx.invalid(
+                format!("{field}.name"),
+                "a name not used by an earlier medium",
+                format!("`{name}` again"),
+            ));
+        }
+        media.list.push(build_medium(ctx, m, &field)?);
+        media.names.push(name);
+    }
+    let global_medium = match &desc.medium {
+        Some(n) => media.lookup(ctx, n, "medium")?,
+        None => None,
+    };
+
     // materials
     let mut mats = Materials {
         list: Vec::new(),
@@ -691,10 +843,24 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         {
             emission.push((i as u32, r, s.two_sided.unwrap_or(false)));
         }
+        // media on both sides: an omitted side is the global medium
+        let media_iface = if s.interior.is_none() && s.exterior.is_none() {
+            None
+        } else {
+            let side = |v: &Option<String>, name: &str| match v {
+                Some(n) => media.lookup(ctx, n, &format!("{field}.{name}")),
+                None => Ok(global_medium),
+            };
+            Some(MediumInterface {
+                interior: side(&s.interior, "interior")?,
+                exterior: side(&s.exterior, "exterior")?,
+            })
+        };
         infos.push(ShapeInfo {
             name: s.name.clone().unwrap_or_default(),
             material,
             light: None,
+            media: media_iface,
         });
         shapes.push(shape);
     }
@@ -728,7 +894,29 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         }
     }
     let light_sampler = LightSampler::new(&lights);
-    let camera = build_camera(ctx, &desc.camera)?;
+    let mut camera = build_camera(ctx, &desc.camera)?;
+    camera.medium = match &desc.camera.medium {
+        Some(n) => media.lookup(ctx, n, "camera.medium")?,
+        None => global_medium,
+    };
+    // the global medium's box: shapes, camera, point and spot lights, grid media
+    let mut world = bounds;
+    world.grow(camera.position);
+    for l in &lights {
+        if let Light::Point { position, .. } | Light::Spot { position, .. } = l {
+            world.grow(*position);
+        }
+    }
+    for m in &media.list {
+        if let Some(b) = m.bounds() {
+            world = world.union(&b);
+        }
+    }
+    let pad = (world.extent().max_element() * 1e-3).max(1e-4);
+    let world_bounds = Aabb {
+        min: world.min - Vec3::splat(pad),
+        max: world.max + Vec3::splat(pad),
+    };
     let settings = RenderSettings {
         spp: match desc.render.spp {
             Some(0) => return Err(ctx.invalid("render.spp", "at least 1 sample per pixel", 0)),
@@ -741,6 +929,10 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         .iter()
         .any(|i| mats.list[i.material as usize].is_null());
     Ok(Scene {
+        media: media.list,
+        medium_names: media.names,
+        global_medium,
+        world_bounds,
         has_null_surfaces,
         file: ctx.file.to_path_buf(),
         geometry,

@@ -28,6 +28,67 @@ pub struct SceneDesc {
     /// Point, spot and directional lights (area lights are shapes with `emission`).
     #[serde(default)]
     pub lights: Vec<LightDesc>,
+    /// Named participating media.
+    #[serde(default)]
+    pub media: Vec<MediumDesc>,
+    /// The global medium: fills the scene's box wherever no shape says otherwise.
+    pub medium: Option<String>,
+}
+
+/// Medium kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MediumType {
+    /// Constant coefficients.
+    Homogeneous,
+    /// An OpenVDB density grid times the coefficients.
+    Grid,
+}
+
+/// A participating medium.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MediumDesc {
+    /// Name (required, unique, not `vacuum`).
+    pub name: Option<String>,
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: MediumType,
+    /// Absorption coefficient (1 / scene unit; per unit density for grids).
+    pub sigma_a: Option<Triple>,
+    /// Scattering coefficient (1 / scene unit; per unit density for grids).
+    pub sigma_s: Option<Triple>,
+    /// Phase function.
+    pub phase: Option<PhaseDesc>,
+    /// Grid: OpenVDB file, relative to the scene file.
+    pub file: Option<String>,
+    /// Grid: name of the float grid in the file.
+    pub grid: Option<String>,
+    /// Grid: factor on the densities.
+    pub density_scale: Option<f32>,
+    /// Grid: placement in the scene, after the file's own index-to-world map.
+    pub transform: Option<TransformDesc>,
+}
+
+/// Phase function kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PhaseType {
+    /// Uniform over the sphere.
+    Isotropic,
+    /// Henyey-Greenstein.
+    Hg,
+}
+
+/// A phase function.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseDesc {
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: PhaseType,
+    /// Henyey-Greenstein mean cosine.
+    pub g: Option<f32>,
 }
 
 /// Render settings stored in the scene (command-line options override them).
@@ -56,6 +117,8 @@ pub struct CameraDesc {
     pub fov: Option<f32>,
     /// `[width, height]` in pixels.
     pub resolution: Option<[u32; 2]>,
+    /// The medium the camera sits in (default: the global medium).
+    pub medium: Option<String>,
 }
 
 /// Material kinds.
@@ -171,6 +234,10 @@ pub struct ShapeDesc {
     pub two_sided: Option<bool>,
     /// Object-to-world transform.
     pub transform: Option<TransformDesc>,
+    /// Medium inside the shape (the side opposite its normal).
+    pub interior: Option<String>,
+    /// Medium outside the shape.
+    pub exterior: Option<String>,
 }
 
 /// An object-to-world transform: `translate * rotate * scale`, or a matrix.

@@ -1,5 +1,6 @@
 //! Scene files: JSON descriptions ([`desc`]) validated into a runtime [`Scene`]
-//! (shapes with their BVH, materials, lights, camera, render settings).
+//! (shapes with their BVH, materials, lights, participating media with the media on the
+//! two sides of every shape, camera, render settings).
 //!
 //! # Contract
 //!
@@ -16,20 +17,23 @@
 //!
 //! # Cost
 //!
-//! Loading is dominated by OBJ parsing and the BVH build (`O(n log n)` in the number of
-//! triangles, parallel).
+//! Loading is dominated by OBJ and VDB parsing and the BVH build (`O(n log n)` in the
+//! number of triangles, parallel).
 
 mod build;
 pub mod desc;
 
-pub use build::{DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION};
+pub use build::{
+    DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION, VACUUM,
+};
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Geometry, SurfaceHit};
 use crate::light::{Light, LightSampler};
 use crate::material::Material;
-use crate::math::{Aabb, Ray};
+use crate::math::{Aabb, Ray, Vec3};
+use crate::medium::Medium;
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
@@ -50,6 +54,17 @@ pub struct ShapeInfo {
     pub material: u32,
     /// Index into [`Scene::lights`] when the shape emits.
     pub light: Option<u32>,
+    /// The media on its two sides; `None`: crossing it does not change the medium.
+    pub media: Option<MediumInterface>,
+}
+
+/// The media on the two sides of a surface (`None`: vacuum).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MediumInterface {
+    /// Inside: the side opposite the geometric normal.
+    pub interior: Option<u32>,
+    /// Outside: the side of the geometric normal.
+    pub exterior: Option<u32>,
 }
 
 /// A validated scene, ready to render.
@@ -75,6 +90,15 @@ pub struct Scene {
     pub settings: RenderSettings,
     /// True when some shape has the null material (shadow rays must look through).
     pub has_null_surfaces: bool,
+    /// Participating media.
+    pub media: Vec<Medium>,
+    /// Medium names, parallel to `media`.
+    pub medium_names: Vec<String>,
+    /// The global medium (index into `media`), filling [`Scene::world_bounds`].
+    pub global_medium: Option<u32>,
+    /// The box the global medium fills: shapes, camera, point and spot lights and grid
+    /// media, padded by 0.1 %. Outside it is vacuum.
+    pub world_bounds: Aabb,
 }
 
 impl Scene {
@@ -133,6 +157,37 @@ impl Scene {
     /// Bounds of all shapes.
     pub fn bounds(&self) -> Aabb {
         self.geometry.bounds()
+    }
+
+    /// The medium a ray leaving `hit` in direction `w` travels in, when it was in
+    /// `current` before: the interior or exterior by the side of `w`, or `current` when
+    /// the surface has no media.
+    #[inline]
+    pub fn medium_after(&self, hit: &SurfaceHit, w: Vec3, current: Option<u32>) -> Option<u32> {
+        match self.shapes[hit.shape as usize].media {
+            None => current,
+            Some(mi) => {
+                if w.dot(hit.ng) < 0.0 {
+                    mi.interior
+                } else {
+                    mi.exterior
+                }
+            }
+        }
+    }
+
+    /// The end of medium `m` along `ray` (unit direction) before `t_max`: the global
+    /// medium ends where the ray leaves [`Scene::world_bounds`]; other media end at the
+    /// next surface (`t_max`).
+    #[inline]
+    pub fn medium_end(&self, m: u32, ray: &Ray, t_max: f32) -> f32 {
+        if Some(m) != self.global_medium {
+            return t_max;
+        }
+        match self.world_bounds.clip(ray.o, ray.d.recip(), 0.0, t_max) {
+            Some((_, t1)) => t1,
+            None => 0.0,
+        }
     }
 }
 
