@@ -13,7 +13,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell.json"
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n\nScene files are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.

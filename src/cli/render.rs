@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 /// Arguments of `hashbeam render`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam render scenes/cornell.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
 )]
 pub struct RenderArgs {
     /// The scene file (JSON, see scenes/README.md).
@@ -36,7 +36,7 @@ pub struct RenderArgs {
     /// Seed of the random numbers.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The integrator.
+    /// The integrator: `path` (unbiased volumetric path tracer).
     #[arg(long, default_value = "path", value_parser = parse_integrator)]
     pub integrator: IntegratorKind,
     /// Override the camera resolution, WIDTHxHEIGHT.
