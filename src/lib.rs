@@ -11,7 +11,7 @@
 //! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
 //! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene) |
-//! | 4 | [`integrator`] (the path tracer), [`render`] (the parallel render loop) |
+//! | 4 | [`integrator`] (the path tracer, progressive photon mapping), [`render`] (the parallel render loop), [`profile`] (stage profile) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
@@ -27,6 +27,7 @@ pub mod light;
 pub mod material;
 pub mod math;
 pub mod medium;
+pub mod profile;
 pub mod render;
 pub mod sampling;
 pub mod scene;

@@ -25,7 +25,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Commands {
     /// Render a scene to an EXR image (and a PNG preview beside it).
-    Render(render::RenderArgs),
+    Render(Box<render::RenderArgs>),
     /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
     Info(info::InfoArgs),
 }
@@ -33,7 +33,7 @@ pub enum Commands {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> hashbeam::Result<()> {
     match cli.command {
-        Commands::Render(a) => render::run(a),
+        Commands::Render(a) => render::run(*a),
         Commands::Info(a) => info::run(a),
     }
 }

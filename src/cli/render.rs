@@ -1,13 +1,17 @@
 //! `hashbeam render`: render a scene file to EXR + PNG.
 
 use clap::Args;
-use hashbeam::film::{ExrMetadata, write_exr, write_png};
+use hashbeam::film::{ExrMetadata, Film, write_exr, write_png};
+use hashbeam::index::IndexKind;
+use hashbeam::integrator::photon::{
+    self, Kernel, MapKind, PassReport, PhotonOptions, PhotonStats, RadiusMode, SingleScatter,
+};
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{Progress, RenderOptions, render};
 use hashbeam::scene::Scene;
 use hashbeam::{Error, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -15,7 +19,7 @@ use std::time::{Duration, Instant};
 /// Arguments of `hashbeam render`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
 )]
 pub struct RenderArgs {
     /// The scene file (JSON, see scenes/README.md).
@@ -36,9 +40,10 @@ pub struct RenderArgs {
     /// Seed of the random numbers.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The integrator: `path` (unbiased volumetric path tracer).
+    /// The integrator: `path` (unbiased volumetric path tracer) or `photon`
+    /// (progressive volumetric photon mapping; the options below marked "photon").
     #[arg(long, default_value = "path", value_parser = parse_integrator)]
-    pub integrator: IntegratorKind,
+    pub integrator: Method,
     /// Override the camera resolution, WIDTHxHEIGHT.
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
@@ -49,10 +54,88 @@ pub struct RenderArgs {
     /// `render.max_depth`, else 64).
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// photon: passes (photon tracing, map build, camera pass), an upper bound with
+    /// `--time` [default: 16].
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// photon: photons emitted per pass [default: 200000].
+    #[arg(long)]
+    pub photons: Option<u64>,
+    /// photon: camera samples per pixel per pass [default: 1].
+    #[arg(long)]
+    pub pass_spp: Option<u32>,
+    /// photon: write the image so far every this many seconds (atomically).
+    #[arg(long)]
+    pub write_every: Option<f64>,
+    /// photon: the index of every photon map: brute, kdtree, grid, bvh, hashtree
+    /// [default: brute].
+    #[arg(long, value_parser = parse_index)]
+    pub index: Option<IndexKind>,
+    /// photon: print the stage profile (the paper's Table 1 layout), photons stored per
+    /// map, radius range and index memory.
+    #[arg(long)]
+    pub stats: bool,
+    /// photon: write the last pass's photon maps as PLY spheres: FILE.ply becomes
+    /// FILE-volume.ply, FILE-caustic.ply and FILE-global.ply (maps of one kind together).
+    #[arg(long)]
+    pub dump_photons: Option<PathBuf>,
+    /// photon: density-estimation kernel, constant or biweight [default: biweight].
+    #[arg(long)]
+    pub kernel: Option<Kernel>,
+    /// photon: progressive radius parameter alpha in (0, 1) [default: 0.6667].
+    #[arg(long)]
+    pub alpha: Option<f32>,
+    /// photon: neighbours for the density radius [default: 16].
+    #[arg(long)]
+    pub k: Option<usize>,
+    /// photon: largest density radius (scene units) [default: 5% of the scene diagonal].
+    #[arg(long)]
+    pub r_max: Option<f32>,
+    /// photon: one fixed first-pass radius (scene units) instead of density radii.
+    #[arg(long, conflicts_with_all = ["k", "r_max"])]
+    pub radius: Option<f32>,
+    /// photon: single scattering of direct light from photons, or by next-event
+    /// estimation along camera rays (nee) [default: photons].
+    #[arg(long)]
+    pub single_scatter: Option<SingleScatter>,
+    /// photon: one final-gather ray at the first diffuse hit.
+    #[arg(long)]
+    pub final_gather: bool,
+    /// photon: build the maps of a pass one after the other instead of concurrently
+    /// (largest first).
+    #[arg(long)]
+    pub sequential_build: bool,
 }
 
-fn parse_integrator(s: &str) -> std::result::Result<IntegratorKind, String> {
+/// The integrators of the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Unbiased path tracer.
+    Path,
+    /// Progressive photon mapping.
+    Photon,
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            Method::Path => "path",
+            Method::Photon => "photon",
+        })
+    }
+}
+
+fn parse_integrator(s: &str) -> std::result::Result<Method, String> {
+    match s {
+        "path" => Ok(Method::Path),
+        "photon" => Ok(Method::Photon),
+        _ => Err(format!("expected one of path, photon, found `{s}`")),
+    }
+}
+
+fn parse_index(s: &str) -> std::result::Result<IndexKind, String> {
     s.parse()
+        .map_err(|e: hashbeam::index::IndexError| e.to_string())
 }
 
 fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
@@ -114,6 +197,47 @@ pub fn run(args: RenderArgs) -> Result<()> {
             found: output.display().to_string(),
         });
     }
+    if args.integrator == Method::Path {
+        let photon_only = [
+            ("--passes", args.passes.is_some()),
+            ("--photons", args.photons.is_some()),
+            ("--pass-spp", args.pass_spp.is_some()),
+            ("--write-every", args.write_every.is_some()),
+            ("--index", args.index.is_some()),
+            ("--stats", args.stats),
+            ("--dump-photons", args.dump_photons.is_some()),
+            ("--kernel", args.kernel.is_some()),
+            ("--alpha", args.alpha.is_some()),
+            ("--k", args.k.is_some()),
+            ("--r-max", args.r_max.is_some()),
+            ("--radius", args.radius.is_some()),
+            ("--single-scatter", args.single_scatter.is_some()),
+            ("--final-gather", args.final_gather),
+            ("--sequential-build", args.sequential_build),
+        ];
+        if let Some((name, _)) = photon_only.iter().find(|(_, on)| *on) {
+            return Err(Error::Argument {
+                arg: (*name).into(),
+                expected: "this option only with --integrator photon".into(),
+                found: "--integrator path".into(),
+            });
+        }
+    } else if args.spp.is_some() {
+        return Err(Error::Argument {
+            arg: "--spp".into(),
+            expected: "--passes and --pass-spp with --integrator photon".into(),
+            found: "--spp".into(),
+        });
+    }
+    if let Some(w) = args.write_every
+        && !(w.is_finite() && w > 0.0)
+    {
+        return Err(Error::Argument {
+            arg: "--write-every".into(),
+            expected: "a positive number of seconds".into(),
+            found: w.to_string(),
+        });
+    }
     let t_load = Instant::now();
     let mut scene = Scene::load(&args.scene)?;
     if let Some((w, h)) = args.resolution {
@@ -123,18 +247,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
         scene.settings.max_depth = d;
     }
     let load_time = t_load.elapsed();
-    let spp = match (args.spp, args.time) {
-        (Some(n), _) => n,
-        (None, Some(_)) => u32::MAX,
-        (None, None) => scene.settings.spp,
-    };
-    let opts = RenderOptions {
-        spp,
-        time_limit: args.time.map(Duration::from_secs_f64),
-        seed: args.seed,
-        threads: args.threads,
-        integrator: Integrator::new(args.integrator, &scene),
-    };
     let (w, h) = (scene.camera.width, scene.camera.height);
     eprintln!(
         "{}: {} shapes, {} triangles, {} lights; {w}x{h}; loaded in {:.2} s",
@@ -160,6 +272,21 @@ pub fn run(args: RenderArgs) -> Result<()> {
             eprintln!("\ninterrupted: finishing the current pass, then writing the image");
         });
     }
+    if args.integrator == Method::Photon {
+        return run_photon(&args, &scene, &output, &cancel);
+    }
+    let spp = match (args.spp, args.time) {
+        (Some(n), _) => n,
+        (None, Some(_)) => u32::MAX,
+        (None, None) => scene.settings.spp,
+    };
+    let opts = RenderOptions {
+        spp,
+        time_limit: args.time.map(Duration::from_secs_f64),
+        seed: args.seed,
+        threads: args.threads,
+        integrator: Integrator::new(IntegratorKind::Path, &scene),
+    };
 
     let bar = match args.time {
         Some(t) => {
@@ -236,4 +363,235 @@ pub fn run(args: RenderArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The photon options from the command line.
+fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
+    let mut o = PhotonOptions::new(scene);
+    if let Some(n) = args.passes {
+        o.passes = n;
+    } else if args.time.is_some() {
+        o.passes = u32::MAX;
+    }
+    if let Some(n) = args.photons {
+        o.photons = n;
+    }
+    if let Some(n) = args.pass_spp {
+        o.pass_spp = n;
+    }
+    o.time_limit = args.time.map(Duration::from_secs_f64);
+    o.seed = args.seed;
+    o.threads = args.threads;
+    if let Some(k) = args.index {
+        o.index = k;
+    }
+    if let Some(k) = args.kernel {
+        o.kernel = k;
+    }
+    if let Some(a) = args.alpha {
+        o.alpha = a;
+    }
+    if let RadiusMode::Density { k, r_max } = o.radius {
+        o.radius = RadiusMode::Density {
+            k: args.k.unwrap_or(k),
+            r_max: args.r_max.unwrap_or(r_max),
+        };
+    }
+    if let Some(r) = args.radius {
+        o.radius = RadiusMode::Fixed(r);
+    }
+    if let Some(s) = args.single_scatter {
+        o.single_scatter = s;
+    }
+    o.final_gather = args.final_gather;
+    o.parallel_build = !args.sequential_build;
+    o.max_depth = scene.settings.max_depth;
+    o.profile = args.stats;
+    o
+}
+
+/// `--dump-photons FILE.ply`: the file for maps of `kind` (`FILE-volume.ply`, ...).
+fn dump_path(base: &Path, kind: MapKind) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "photons".into());
+    base.with_file_name(format!("{stem}-{}.ply", kind.name()))
+}
+
+fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBool) -> Result<()> {
+    let opts = photon_options(args, scene);
+    opts.validate()?;
+    if opts.passes == 0 {
+        return Err(Error::Argument {
+            arg: "--passes".into(),
+            expected: "at least 1".into(),
+            found: "0".into(),
+        });
+    }
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let command_line: Vec<String> = std::env::args().collect();
+    let meta = |spp: u64, secs: f64| ExrMetadata {
+        command_line: command_line.join(" "),
+        scene: args.scene.display().to_string(),
+        integrator: "photon".into(),
+        spp,
+        seed: args.seed,
+        render_time_s: secs,
+    };
+    let bar = match args.time {
+        Some(t) => ProgressBar::new((t * 1000.0) as u64),
+        None => ProgressBar::new(opts.passes as u64),
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let write_every = args.write_every.map(Duration::from_secs_f64);
+    let mut last_write = Duration::ZERO;
+    let timed = args.time.is_some();
+    let mut on_pass = |r: &PassReport| -> Result<()> {
+        if timed {
+            bar.set_position(r.elapsed.as_millis() as u64);
+        } else {
+            bar.set_position(r.pass as u64);
+        }
+        bar.set_message(format!(
+            "pass {}, {} photons stored, {:.2} s/pass",
+            r.pass,
+            r.stored,
+            r.elapsed.as_secs_f64() / r.pass as f64
+        ));
+        if let Some(every) = write_every
+            && r.elapsed - last_write >= every
+        {
+            write_exr(
+                output,
+                w,
+                h,
+                &r.film.image(),
+                &meta(r.film.samples(), r.elapsed.as_secs_f64()),
+            )?;
+            last_write = r.elapsed;
+        }
+        Ok(())
+    };
+    let result = photon::render(scene, &opts, &mut on_pass, cancel)?;
+    bar.finish_and_clear();
+    let stats = &result.stats;
+    if stats.passes == 0 {
+        return Err(Error::Argument {
+            arg: if timed {
+                "--time".into()
+            } else {
+                "--passes".into()
+            },
+            expected: "time for at least one pass".into(),
+            found: "the render was stopped before the first pass ended".into(),
+        });
+    }
+    write_outputs(
+        &result.film,
+        output,
+        args.exposure,
+        &meta(stats.spp, stats.elapsed.as_secs_f64()),
+    )?;
+    eprintln!(
+        "{} passes in {:.2} s ({:.3} s/pass, {} photons/pass, {} spp){}; wrote {} and {}",
+        stats.passes,
+        stats.elapsed.as_secs_f64(),
+        stats.elapsed.as_secs_f64() / stats.passes as f64,
+        opts.photons,
+        stats.spp,
+        if stats.cancelled { ", interrupted" } else { "" },
+        output.display(),
+        output.with_extension("png").display()
+    );
+    if stats.rejected > 0 {
+        eprintln!(
+            "warning: {} samples with a non-finite value were dropped",
+            stats.rejected
+        );
+    }
+    if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
+        for kind in MapKind::ALL {
+            let of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
+            if of_kind.is_empty() {
+                continue;
+            }
+            let path = dump_path(base, kind);
+            let n: usize = of_kind.iter().map(|m| m.len()).sum();
+            photon::map::write_ply_maps(
+                &path,
+                &of_kind,
+                &format!("{} map, pass {}", kind.name(), stats.passes),
+            )?;
+            eprintln!("wrote {} ({n} photons)", path.display());
+        }
+    }
+    if args.stats {
+        print_stats(&opts, stats);
+    }
+    Ok(())
+}
+
+fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
+    let (w, h) = (film.width(), film.height());
+    let image = film.image();
+    write_exr(output, w, h, &image, meta)?;
+    write_png(&output.with_extension("png"), w, h, &image, exposure)
+}
+
+fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {
+    println!(
+        "photon mapping: {} passes, {:.3} s, {:.3} s/pass; index {}; {} photons emitted per pass",
+        s.passes,
+        s.elapsed.as_secs_f64(),
+        s.elapsed.as_secs_f64() / s.passes.max(1) as f64,
+        opts.index,
+        opts.photons
+    );
+    println!();
+    print!("{}", s.profile.table());
+    println!();
+    println!(
+        "{:<8} {:>14} {:>14} {:>12} {:>12}",
+        "map", "stored/pass", "stored total", "radius min", "radius max"
+    );
+    for kind in MapKind::ALL {
+        let k = kind as usize;
+        println!(
+            "{:<8} {:>14} {:>14} {:>12.5} {:>12.5}",
+            kind.name(),
+            s.stored[k] / s.passes.max(1) as u64,
+            s.stored[k],
+            s.radius_range[k].0,
+            s.radius_range[k].1
+        );
+    }
+    println!(
+        "index memory: {:.2} MiB (largest pass, all maps); map builds {:.3} s wall in all",
+        s.index_bytes as f64 / (1024.0 * 1024.0),
+        s.build_wall.as_secs_f64()
+    );
+    println!();
+    println!("last pass's maps:");
+    println!(
+        "{:<28} {:>10} {:>10} {:>10} {:>10} {:>12} {:>10}",
+        "map", "photons", "r min", "r mean", "r max", "index bytes", "build ms"
+    );
+    let mut maps = s.last_maps.clone();
+    maps.sort_by_key(|m| std::cmp::Reverse(m.photons));
+    for m in &maps {
+        println!(
+            "{:<28} {:>10} {:>10.5} {:>10.5} {:>10.5} {:>12} {:>10.2}",
+            m.name,
+            m.photons,
+            m.r_min,
+            m.r_mean,
+            m.r_max,
+            m.index_bytes,
+            m.build_time.as_secs_f64() * 1e3
+        );
+    }
 }

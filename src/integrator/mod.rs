@@ -4,13 +4,16 @@
 //! | name | what | options |
 //! |---|---|---|
 //! | `path` | unbiased (volumetric) path tracer: next-event estimation, MIS with area lights, Russian roulette | `max_depth`, `rr_depth` |
+//! | `photon` | progressive volumetric photon mapping ([`photon`]): beam radiance estimate in media, caustic and global surface maps, any index structure | see [`photon::PhotonOptions`] |
 //!
 //! An integrator's [`Integrator::li`] draws every random number it needs from the
 //! `Rng` it is handed, which the renderer keys by `(seed, pixel, sample)`; it holds no
-//! other state, so images do not depend on the thread count. Photon-mapping
-//! integrators (later) add a per-pass preparation step to this enum.
+//! other state, so images do not depend on the thread count. The photon integrator
+//! needs a per-pass preparation (photon tracing, map builds), so it has its own
+//! progressive loop ([`photon::render`]) instead of a variant of [`Integrator`].
 
 pub mod path;
+pub mod photon;
 
 pub use path::PathTracer;
 

@@ -2,13 +2,13 @@
 //! file, the field path (`shapes[3].radius`), what is allowed and what was found.
 
 use super::desc::*;
-use super::{MediumInterface, RenderSettings, Scene, ShapeInfo};
+use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightSampler};
 use crate::material::Material;
-use crate::math::{Aabb, Frame, Mat3, Mat4, Vec3, Vec4};
+use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Medium, Phase};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
@@ -543,11 +543,17 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
         ("cone_angle", l.cone_angle.is_some()),
         ("falloff_start", l.falloff_start.is_some()),
         ("irradiance", l.irradiance.is_some()),
+        ("medium", l.medium.is_some()),
     ];
     let f = |name: &str| format!("{field}.{name}");
     match l.kind {
         LightType::Point => {
-            ctx.only(field, "point light", &present, &["position", "intensity"])?;
+            ctx.only(
+                field,
+                "point light",
+                &present,
+                &["position", "intensity", "medium"],
+            )?;
             let position = ctx.vec3(
                 ctx.require(l.position, &f("position"), "a position [x, y, z]")?,
                 &f("position"),
@@ -574,6 +580,7 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
                     "look_at",
                     "cone_angle",
                     "falloff_start",
+                    "medium",
                 ],
             )?;
             let position = ctx.vec3(
@@ -643,7 +650,7 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
                 field,
                 "directional light",
                 &present,
-                &["direction", "irradiance"],
+                &["direction", "irradiance", "medium"],
             )?;
             let d = ctx.require(
                 l.direction,
@@ -865,10 +872,16 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         shapes.push(shape);
     }
 
-    // lights
+    // lights, and the media named for them
     let mut lights = Vec::new();
+    let mut named_media = Vec::new();
     for (i, l) in desc.lights.iter().enumerate() {
-        lights.push(build_light(ctx, l, &format!("lights[{i}]"))?);
+        let field = format!("lights[{i}]");
+        lights.push(build_light(ctx, l, &field)?);
+        named_media.push(match &l.medium {
+            Some(n) => Some(media.lookup(ctx, n, &format!("{field}.medium"))?),
+            None => None,
+        });
     }
     for (shape, radiance, two_sided) in emission {
         infos[shape as usize].light = Some(lights.len() as u32);
@@ -928,7 +941,7 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
     let has_null_surfaces = infos
         .iter()
         .any(|i| mats.list[i.material as usize].is_null());
-    Ok(Scene {
+    let mut scene = Scene {
         media: media.list,
         medium_names: media.names,
         global_medium,
@@ -943,5 +956,43 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         light_sampler,
         camera,
         settings,
-    })
+        light_media: Vec::new(),
+    };
+    scene.light_media = light_media(&scene, &named_media);
+    Ok(scene)
+}
+
+/// The medium each light emits into: the one named in the file, else the interface of
+/// an emissive shape that has media on its sides, else the medium found by point
+/// location ([`Scene::medium_at`]) at the light (point and spot lights: their position;
+/// area lights: a point on the emitter's front; directional lights: the global medium).
+fn light_media(scene: &Scene, named: &[Option<Option<u32>>]) -> Vec<LightMedium> {
+    // an arbitrary direction, unlikely to graze edges of axis-aligned geometry
+    let probe = Vec3::new(0.267_261_24, 0.801_783_7, 0.534_522_5);
+    scene
+        .lights
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            if let Some(Some(m)) = named.get(i) {
+                return LightMedium::Fixed(*m);
+            }
+            match l {
+                Light::Point { position, .. } | Light::Spot { position, .. } => {
+                    LightMedium::Fixed(scene.medium_at(*position, probe))
+                }
+                Light::Directional { .. } => LightMedium::Fixed(scene.global_medium),
+                Light::Area { shape, .. } => {
+                    if let Some(mi) = scene.shapes[*shape as usize].media {
+                        return LightMedium::Sides(mi);
+                    }
+                    let shapes = scene.geometry.shapes();
+                    match l.sample_emission(shapes, Vec2::splat(0.5), Vec2::splat(0.5)) {
+                        Some(e) => LightMedium::Fixed(scene.medium_at(e.ray.o, e.ray.d)),
+                        None => LightMedium::Fixed(scene.global_medium),
+                    }
+                }
+            }
+        })
+        .collect()
 }

@@ -289,6 +289,8 @@ pub struct LightDesc {
     pub falloff_start: Option<f32>,
     /// Directional: irradiance (W/m^2).
     pub irradiance: Option<Triple>,
+    /// The medium the light sits in (default: found by point location).
+    pub medium: Option<String>,
 }
 
 /// Three numbers given as one number (all equal) or an array of three.

@@ -67,6 +67,19 @@ pub struct MediumInterface {
     pub exterior: Option<u32>,
 }
 
+/// The medium a light emits into (photon tracing starts its paths there).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LightMedium {
+    /// Always this medium (`None`: vacuum).
+    Fixed(Option<u32>),
+    /// An emissive shape with media on its sides: the medium of the side the photon
+    /// leaves to.
+    Sides(MediumInterface),
+}
+
+/// Most surfaces a point-location ray passes before giving up ([`Scene::medium_at`]).
+pub const MAX_LOCATE_CROSSINGS: u32 = 256;
+
 /// A validated scene, ready to render.
 #[derive(Debug)]
 pub struct Scene {
@@ -99,6 +112,11 @@ pub struct Scene {
     /// The box the global medium fills: shapes, camera, point and spot lights and grid
     /// media, padded by 0.1 %. Outside it is vacuum.
     pub world_bounds: Aabb,
+    /// The medium each light emits into, parallel to `lights`: the light's `medium`
+    /// field, else the media on an emissive shape's sides, else point location
+    /// ([`Scene::medium_at`]) at the light; directional lights default to the global
+    /// medium.
+    pub light_media: Vec<LightMedium>,
 }
 
 impl Scene {
@@ -174,6 +192,34 @@ impl Scene {
                 }
             }
         }
+    }
+
+    /// Point location: the medium at `p`, found by casting a ray from `p` along `dir` to
+    /// the first surface with media on its sides and taking the side `p` is on (its
+    /// interior when the ray leaves through it, else its exterior); the global medium when
+    /// no such surface is in the way. Surfaces without media are passed through. This is
+    /// the medium a path starting at `p` would be in, for scenes whose media boundaries
+    /// are closed and consistently labelled. Cost: one BVH query per surface passed.
+    pub fn medium_at(&self, p: Vec3, dir: Vec3) -> Option<u32> {
+        let d = dir.normalize_or_zero();
+        if d == Vec3::ZERO || !p.is_finite() {
+            return self.global_medium;
+        }
+        let mut ray = Ray::new(p, d);
+        for _ in 0..MAX_LOCATE_CROSSINGS {
+            let Some(hit) = self.intersect(&ray, f32::INFINITY) else {
+                return self.global_medium;
+            };
+            if let Some(mi) = self.shapes[hit.shape as usize].media {
+                return if d.dot(hit.ng) > 0.0 {
+                    mi.interior
+                } else {
+                    mi.exterior
+                };
+            }
+            ray = hit.spawn(d);
+        }
+        self.global_medium
     }
 
     /// The end of medium `m` along `ray` (unit direction) before `t_max`: the global

@@ -1,0 +1,474 @@
+//! The camera pass: radiance along a camera ray from the photon maps of one pass.
+//!
+//! The camera path carries a weight `beta` and its medium, starting in the camera's.
+//! * **Medium segment** (up to the next surface, the global medium clipped to the scene
+//!   box): one `Medium::transmittance_track` walk gives an unbiased `T^(t)` for every `t`
+//!   of the segment (exact in homogeneous media, ratio tracking through the real density
+//!   of grids). The beam radiance estimate adds
+//!   `beta * sum_p K(d_p^2 / r_p^2) / r_p^2 * phase(-d, -w_p) * T^(t_p) * Phi_p` over the
+//!   photons `p` of the medium's volume map reported by `crossing` with `t_p` (the
+//!   projection of the centre) inside the segment, both ends checked. With
+//!   `SingleScatter::Nee` it also adds single scattering of direct light by next-event
+//!   estimation along the segment (equiangular sampling towards point and spot lights,
+//!   free-flight sampling otherwise; a shadow ray with transmittance). Then
+//!   `beta *= T^(end)`.
+//! * **Area light hit** while the path has only specular (and null) events: its
+//!   emission.
+//! * **Null surface**: passed, the medium changes.
+//! * **Diffuse surface**: direct light by next-event estimation (one light chosen by
+//!   power, a shadow ray through null surfaces weighted by the media's transmittance, no
+//!   MIS because emitters are never reached by BSDF sampling here), caustics from the
+//!   shape's caustic map and indirect light from its global map, both with `covering`:
+//!   `sum_p K(|x - x_p|^2 / r_p^2) / r_p^2 * f(wo, -w_p) * Phi_p` over photons whose
+//!   surface normal is within [`NORMAL_COS`] of the hit's. With final gathering, the
+//!   global map is not used at the first diffuse hit: one BSDF-sampled gather ray
+//!   continues the path (emitters it meets are ignored: direct light and caustics are
+//!   counted at the first hit) to the next diffuse hit, where caustic and global maps
+//!   (which then include direct photons) give the reflected radiance; media along the
+//!   gather ray contribute their beam estimates as above.
+//! * **Specular surface**: the BSDF is sampled and the path continues.
+//!
+//! `max_depth` bounds the surface events of the camera path. Each camera sample uses
+//! one buffer for the query hits (reused: no allocation per query once it has grown).
+
+use super::map::{PhotonMap, kernel_weight};
+use super::trace::{intersect, medium_segment};
+use super::{PhotonMaps, PhotonOptions, SingleScatter};
+use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
+use crate::index::{CrossingHit, SphereIndex};
+use crate::integrator::path::MAX_NULL_CROSSINGS;
+use crate::light::Light;
+use crate::material::{Material, TransportMode};
+use crate::math::{Ray, Vec3};
+use crate::medium::{MediumEvent, Phase, Transmittance};
+use crate::profile::{Probe, Stage};
+use crate::sampling::Rng;
+use crate::scene::Scene;
+use crate::spectrum::Rgb;
+use std::f32::consts::FRAC_PI_2;
+
+/// Surface photons count at a hit only when the cosine between their surface normal and
+/// the hit's exceeds this (keeps photons of one face of a box off the adjacent face).
+pub const NORMAL_COS: f32 = 0.8;
+
+/// Per-thread buffers of the camera pass.
+#[derive(Debug)]
+pub struct Scratch {
+    hits: Vec<CrossingHit>,
+    covered: Vec<u32>,
+    track: Transmittance,
+    /// Stage times.
+    pub probe: Probe,
+}
+
+impl Scratch {
+    /// Empty buffers; `profile` enables the probe.
+    pub fn new(profile: bool) -> Self {
+        Self {
+            hits: Vec::new(),
+            covered: Vec::new(),
+            track: Transmittance::new(),
+            probe: Probe::new(profile),
+        }
+    }
+}
+
+/// The camera-side estimator over one pass's maps.
+pub struct Estimator<'a> {
+    /// The scene.
+    pub scene: &'a Scene,
+    /// The pass's maps.
+    pub maps: &'a PhotonMaps,
+    /// Options.
+    pub opts: &'a PhotonOptions,
+}
+
+impl Estimator<'_> {
+    /// Radiance arriving at the camera along `ray` (unit direction), one sample.
+    pub fn li(&self, ray: &Ray, rng: &mut Rng, scratch: &mut Scratch) -> Rgb {
+        self.li_from(ray, self.scene.camera.medium, rng, scratch)
+    }
+
+    /// Radiance arriving at `ray.o` along `-ray.d` for a path that starts in `medium`.
+    pub fn li_from(
+        &self,
+        ray: &Ray,
+        medium: Option<u32>,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let scene = self.scene;
+        let opts = self.opts;
+        let mut l = Rgb::BLACK;
+        let mut beta = Rgb::WHITE;
+        let mut ray = *ray;
+        let mut medium = medium;
+        let mut specular = true;
+        let mut gathered = false;
+        let mut depth = 0u32;
+        let mut nulls = 0u32;
+        loop {
+            let hit = intersect(scene, &ray, &mut scratch.probe);
+            if let Some(m) = medium {
+                let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
+                if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+                    let sub = Ray::new(ray.at(t0), ray.d);
+                    let len = t1 - t0;
+                    l += beta * self.inscatter(&sub, m, len, rng, scratch);
+                    beta *= scratch.track.eval(len);
+                    if beta.is_black() {
+                        break;
+                    }
+                }
+            }
+            let Some(hit) = hit else {
+                break;
+            };
+            let wo = -ray.d;
+            if specular && let Some((_, light)) = scene.area_light(&hit) {
+                l += beta * light.radiance(hit.ng, wo);
+            }
+            let mat = scene.material(&hit);
+            if mat.is_null() {
+                nulls += 1;
+                if nulls > MAX_NULL_CROSSINGS {
+                    break;
+                }
+                medium = scene.medium_after(&hit, ray.d, medium);
+                ray = hit.spawn(ray.d);
+                continue;
+            }
+            nulls = 0;
+            if depth >= opts.max_depth {
+                break;
+            }
+            depth += 1;
+            if !mat.is_specular() {
+                let s = hit.shape;
+                if gathered {
+                    l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                    break;
+                }
+                l += beta * self.direct(&hit, mat, wo, medium, rng, scratch);
+                l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                if !opts.final_gather {
+                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                    break;
+                }
+                gathered = true;
+                specular = false;
+            }
+            let Some(bs) = mat.sample(
+                wo,
+                &hit,
+                rng.uniform(),
+                rng.uniform2(),
+                TransportMode::Radiance,
+            ) else {
+                break;
+            };
+            beta *= bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
+            if beta.is_black() || !beta.is_finite() {
+                break;
+            }
+            medium = scene.medium_after(&hit, bs.wi, medium);
+            ray = hit.spawn(bs.wi);
+        }
+        l
+    }
+
+    /// In-scattered radiance arriving at `ray.o` from the segment `[0, len]` of `ray`
+    /// (unit direction) in medium `m`: the beam radiance estimate of `m`'s volume map
+    /// weighted by one transmittance track (left in `scratch` for the caller), plus
+    /// single scattering by next-event estimation with `SingleScatter::Nee`. This is
+    /// what [`Estimator::li`] adds for every medium segment (before its `beta`).
+    pub fn inscatter(
+        &self,
+        ray: &Ray,
+        m: u32,
+        len: f32,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let med = &self.scene.media[m as usize];
+        med.transmittance_track(ray, len, rng, &mut scratch.track);
+        let mut l = Rgb::BLACK;
+        if let Some(map) = self.maps.volume(m) {
+            l += self.beam(map, med.phase(), ray, len, scratch);
+        }
+        if self.opts.single_scatter == SingleScatter::Nee {
+            l += self.single_scatter(m, ray, len, rng, scratch);
+        }
+        l
+    }
+
+    /// The beam radiance estimate of `map` along `sub` over `[0, len]`, weighted by the
+    /// transmittance track in `scratch`.
+    fn beam(
+        &self,
+        map: &PhotonMap,
+        phase: Phase,
+        sub: &Ray,
+        len: f32,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let Scratch {
+            hits, track, probe, ..
+        } = scratch;
+        hits.clear();
+        let t = probe.start();
+        map.index.crossing(sub.o, sub.d, 0.0, len, |h| hits.push(h));
+        probe.stop(Stage::PhotonSearch, t);
+        let kernel = self.opts.kernel;
+        let wo = -sub.d;
+        let mut sum = Rgb::BLACK;
+        for h in hits.iter() {
+            // projections behind the segment's start or beyond its end do not count
+            if !(h.t_proj >= 0.0 && h.t_proj <= len) {
+                continue;
+            }
+            let i = h.index as usize;
+            let w = kernel_weight(kernel, h.dist_sq, map.radius_sq[i]);
+            if w == 0.0 {
+                continue;
+            }
+            let p = phase.eval(wo, -map.dir[i]);
+            sum += map.power[i] * track.eval(h.t_proj) * (w * p);
+        }
+        sum
+    }
+
+    /// The surface radiance estimate of `map` at `hit` towards `wo`.
+    fn surface(
+        &self,
+        map: Option<&PhotonMap>,
+        hit: &SurfaceHit,
+        wo: Vec3,
+        mat: &Material,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let Some(map) = map else {
+            return Rgb::BLACK;
+        };
+        let Scratch { covered, probe, .. } = scratch;
+        covered.clear();
+        let t = probe.start();
+        map.index.covering(hit.p, |i| covered.push(i));
+        probe.stop(Stage::PhotonSearch, t);
+        let kernel = self.opts.kernel;
+        let mut sum = Rgb::BLACK;
+        for &i in covered.iter() {
+            let i = i as usize;
+            if map.normal[i].dot(hit.ng) < NORMAL_COS {
+                continue;
+            }
+            let w = kernel_weight(
+                kernel,
+                (hit.p - map.position[i]).length_squared(),
+                map.radius_sq[i],
+            );
+            if w == 0.0 {
+                continue;
+            }
+            let f = mat.eval(wo, -map.dir[i], hit, TransportMode::Radiance);
+            sum += f * map.power[i] * w;
+        }
+        sum
+    }
+
+    /// Direct light at a diffuse surface by next-event estimation.
+    fn direct(
+        &self,
+        hit: &SurfaceHit,
+        mat: &Material,
+        wo: Vec3,
+        medium: Option<u32>,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let scene = self.scene;
+        let u_light = rng.uniform();
+        let u = rng.uniform2();
+        let Some((li, pmf)) = scene.light_sampler.sample(u_light) else {
+            return Rgb::BLACK;
+        };
+        let light = &scene.lights[li];
+        let Some(ls) = light.sample_li(scene.geometry.shapes(), hit.p, u) else {
+            return Rgb::BLACK;
+        };
+        if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
+            return Rgb::BLACK;
+        }
+        let f = mat.eval(wo, ls.wi, hit, TransportMode::Radiance) * ls.wi.dot(hit.ns).abs();
+        if f.is_black() {
+            return Rgb::BLACK;
+        }
+        let origin = offset_ray_origin(hit.p, hit.err, hit.ng, ls.p - hit.p);
+        let m = scene.medium_after(hit, ls.wi, medium);
+        let tr = shadow_transmittance(scene, origin, ls.p, m, rng, &mut scratch.probe);
+        if tr.is_black() {
+            return Rgb::BLACK;
+        }
+        f * ls.li * tr / (pmf * ls.pdf)
+    }
+
+    /// Single scattering of direct light along the medium segment `sub`, `[0, len]`, of
+    /// medium `m`, by next-event estimation: one light by power; for point and spot
+    /// lights an equiangular distance (Kulla & Fajardo 2012) weighted by the track's
+    /// `T^(t)` and `sigma_s(x_t)`, otherwise a free-flight distance
+    /// (`Medium::sample_interaction`, whose weight holds `sigma_s T / pdf`).
+    fn single_scatter(
+        &self,
+        m: u32,
+        sub: &Ray,
+        len: f32,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let scene = self.scene;
+        let med = &scene.media[m as usize];
+        let Some((li, pmf)) = scene.light_sampler.sample(rng.uniform()) else {
+            return Rgb::BLACK;
+        };
+        let light = &scene.lights[li];
+        let (x, weight) = match light {
+            Light::Point { position, .. } | Light::Spot { position, .. } => {
+                let Some((t, pdf)) = equiangular(*position, sub, len, rng.uniform()) else {
+                    return Rgb::BLACK;
+                };
+                let x = sub.at(t);
+                (x, scratch.track.eval(t) * med.sigma_s(x) / pdf)
+            }
+            _ => match med.sample_interaction(sub, len, rng) {
+                MediumEvent::Scatter { p, weight, .. } => (p, weight),
+                _ => return Rgb::BLACK,
+            },
+        };
+        if weight.is_black() {
+            return Rgb::BLACK;
+        }
+        let Some(ls) = light.sample_li(scene.geometry.shapes(), x, rng.uniform2()) else {
+            return Rgb::BLACK;
+        };
+        if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
+            return Rgb::BLACK;
+        }
+        let phase = med.phase().eval(-sub.d, ls.wi);
+        let tr = shadow_transmittance(scene, x, ls.p, Some(m), rng, &mut scratch.probe);
+        if tr.is_black() {
+            return Rgb::BLACK;
+        }
+        weight * ls.li * tr * (phase / (pmf * ls.pdf))
+    }
+}
+
+/// Equiangular sampling of `t` in `[0, len]` on `ray` (unit direction) towards the
+/// point `c`: pdf `h / ((theta_b - theta_a) (h^2 + (t - delta)^2))` with `delta` the
+/// projection of `c` and `h` its distance from the line; `None` when the line passes
+/// through `c` (a set of measure zero).
+#[inline]
+pub fn equiangular(c: Vec3, ray: &Ray, len: f32, u: f32) -> Option<(f32, f32)> {
+    let delta = (c - ray.o).dot(ray.d);
+    let h = (c - ray.at(delta)).length();
+    if h.is_nan() || h <= 1e-7 || len.is_nan() || len <= 0.0 {
+        return None;
+    }
+    let theta_a = (-delta / h).atan();
+    let theta_b = if len.is_finite() {
+        ((len - delta) / h).atan()
+    } else {
+        FRAC_PI_2
+    };
+    let span = theta_b - theta_a;
+    if span.is_nan() || span <= 0.0 {
+        return None;
+    }
+    let t = (delta + h * (theta_a + u * span).tan()).clamp(0.0, len);
+    let d = t - delta;
+    let pdf = h / (span * (h * h + d * d));
+    (pdf > 0.0 && pdf.is_finite()).then_some((t, pdf))
+}
+
+/// Transmittance from `origin` (offset off any surface) to `target` starting in
+/// `medium`: through null surfaces (changing medium), blocked by other surfaces,
+/// attenuated in media (exact in homogeneous media, ratio tracking in grids). The same
+/// estimator as the path tracer's, with its intersections timed.
+pub fn shadow_transmittance(
+    scene: &Scene,
+    origin: Vec3,
+    target: Vec3,
+    mut medium: Option<u32>,
+    rng: &mut Rng,
+    probe: &mut Probe,
+) -> Rgb {
+    let mut tr = Rgb::WHITE;
+    let mut o = origin;
+    for _ in 0..MAX_NULL_CROSSINGS {
+        let d = target - o;
+        let dist = d.length();
+        if dist == 0.0 || !dist.is_finite() {
+            return tr;
+        }
+        let dir = d / dist;
+        let ray = Ray::new(o, dir);
+        let t_end = dist * (1.0 - SHADOW_EPSILON);
+        let t = probe.start();
+        let hit = if scene.has_null_surfaces {
+            scene.intersect(&ray, t_end)
+        } else if scene.geometry.occluded(&ray, t_end) {
+            probe.stop(Stage::GeometryIntersection, t);
+            return Rgb::BLACK;
+        } else {
+            None
+        };
+        probe.stop(Stage::GeometryIntersection, t);
+        if let Some(m) = medium {
+            let seg = scene.medium_end(m, &ray, hit.map_or(t_end, |h| h.t));
+            if seg > 0.0 {
+                tr *= scene.media[m as usize].transmittance(&ray, seg, rng);
+            }
+            if tr.is_black() {
+                return tr;
+            }
+        }
+        match hit {
+            None => return tr,
+            Some(h) => {
+                if !scene.material(&h).is_null() {
+                    return Rgb::BLACK;
+                }
+                medium = scene.medium_after(&h, dir, medium);
+                o = offset_ray_origin(h.p, h.err, h.ng, dir);
+            }
+        }
+    }
+    Rgb::BLACK
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The equiangular pdf integrates to 1 over the segment and the sampled `t` follows
+    /// it: the mean of `g(t) / pdf(t)` is the integral of `g` (a 1D quadrature here).
+    #[test]
+    fn equiangular_pdf_is_normalised_and_matches_samples() {
+        let ray = Ray::new(Vec3::ZERO, Vec3::X);
+        let c = Vec3::new(1.5, 0.7, 0.0);
+        let len = 4.0;
+        // pdf integrates to one (midpoint rule)
+        let n = 200_000;
+        let mut s = 0.0f64;
+        for i in 0..n {
+            let u = (i as f32 + 0.5) / n as f32;
+            let (t, pdf) = equiangular(c, &ray, len, u).unwrap();
+            // inverse-cdf samples at midpoints: E[g / pdf] with g = t^2
+            s += (t as f64).powi(2) / pdf as f64;
+        }
+        let est = s / n as f64;
+        let want = (len as f64).powi(3) / 3.0;
+        assert!((est - want).abs() < 1e-3 * want, "{est} vs {want}");
+        assert!(equiangular(Vec3::new(2.0, 0.0, 0.0), &ray, len, 0.5).is_none());
+    }
+}

@@ -1,0 +1,387 @@
+//! Photon maps: the photons of one pass grouped by where they are used, each group with
+//! per-photon radii and an index over its spheres.
+//!
+//! # Grouping
+//!
+//! A map holds the photons of one [`MapKey`]: the volume photons of one medium, or the
+//! caustic or global surface photons of one shape (PAPER.md section 5: "maps are grouped
+//! by scene object parts"). A camera segment in medium `m` queries only the volume map
+//! of `m`, a diffuse hit on shape `s` only the maps of `s`; photons of one medium never
+//! blur into another across a boundary, nor photons of one shape onto a neighbour.
+//! Photons keep the order in which tracing produced them (photon index, then event
+//! order), so maps are deterministic.
+//!
+//! # Radii
+//!
+//! Radius of photon `p` in pass `i` (1-based): `r = s_i * rho_p`, with `rho_p` its
+//! density radius (the distance to its `k`-th nearest neighbour in its map, itself
+//! included, at most `r_max`; `r_max` for every photon of a map with fewer than `k`; or
+//! a fixed radius) and the progressive factor
+//! `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` (Knaus & Zwicker 2011; see
+//! [`progressive_scale_sq`]).
+//!
+//! # Memory
+//!
+//! Per photon: position, direction, power, radius squared (44 bytes), plus the normal
+//! for surface photons (12 bytes), plus the index (see its `IndexStats::bytes`).
+
+use super::{Kernel, RadiusMode};
+use crate::error::{Error, Result};
+use crate::index::{
+    BuildOptions, DensityRadius, Index, IndexError, IndexKind, Sphere, SphereIndex,
+};
+use crate::math::Vec3;
+use crate::spectrum::Rgb;
+use rayon::prelude::*;
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// What a map holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum MapKind {
+    /// Photons at real scattering events in a medium.
+    Volume,
+    /// Photons at diffuse surfaces after only specular bounces since the light
+    /// (light paths `L S+ D`).
+    Caustic,
+    /// Other photons at diffuse surfaces (and, with final gathering, direct ones).
+    Global,
+}
+
+impl MapKind {
+    /// All kinds.
+    pub const ALL: [MapKind; 3] = [MapKind::Volume, MapKind::Caustic, MapKind::Global];
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapKind::Volume => "volume",
+            MapKind::Caustic => "caustic",
+            MapKind::Global => "global",
+        }
+    }
+}
+
+/// Which map a photon goes to: a kind and its owner (a medium index for volume maps, a
+/// shape index for surface maps).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MapKey {
+    /// Kind.
+    pub kind: MapKind,
+    /// Medium (volume) or shape (surface) index.
+    pub owner: u32,
+}
+
+/// A stored photon, as photon tracing produces it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Photon {
+    /// Position.
+    pub p: Vec3,
+    /// Unit direction of travel when it arrived.
+    pub dir: Vec3,
+    /// Power (W per channel); see the module docs of `photon` for what it includes.
+    pub power: Rgb,
+    /// Geometric normal of the surface (surface photons; zero for volume photons).
+    pub normal: Vec3,
+    /// The map it belongs to.
+    pub key: MapKey,
+}
+
+/// The progressive factor `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` of pass `i`
+/// (1-based; `s_1 = 1`): Knaus & Zwicker's `r_{i+1}^2 = r_i^2 (i + alpha) / (i + 1)`.
+/// It falls like `i^(alpha - 1)`.
+pub fn progressive_scale_sq(pass: u32, alpha: f32) -> f64 {
+    let a = alpha as f64;
+    (1..pass.max(1)).fold(1.0f64, |s, j| s * (j as f64 + a) / (j as f64 + 1.0))
+}
+
+/// One photon map: columns of photon data, radii and the index over their spheres.
+pub struct PhotonMap {
+    /// What it holds.
+    pub key: MapKey,
+    /// Positions.
+    pub position: Vec<Vec3>,
+    /// Directions of travel.
+    pub dir: Vec<Vec3>,
+    /// Powers.
+    pub power: Vec<Rgb>,
+    /// Surface normals (empty for volume maps).
+    pub normal: Vec<Vec3>,
+    /// Kernel radius squared per photon.
+    pub radius_sq: Vec<f32>,
+    /// The index over the spheres `(position, sqrt(radius_sq))`.
+    pub index: Index,
+    /// Time of the density radii and the index build.
+    pub build_time: Duration,
+}
+
+/// Facts about a map, for `--stats`.
+#[derive(Clone, Debug)]
+pub struct MapStats {
+    /// Its key.
+    pub key: MapKey,
+    /// Its name (`volume:haze`, `caustic:floor`).
+    pub name: String,
+    /// Photons stored.
+    pub photons: usize,
+    /// Smallest radius.
+    pub r_min: f32,
+    /// Largest radius.
+    pub r_max: f32,
+    /// Mean radius.
+    pub r_mean: f32,
+    /// Bytes of the index.
+    pub index_bytes: usize,
+    /// Bytes of the photon columns.
+    pub photon_bytes: usize,
+    /// Density radii plus index build time.
+    pub build_time: Duration,
+}
+
+impl PhotonMap {
+    /// Number of photons.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when it holds no photon.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Statistics, with `name` for the owner.
+    pub fn stats(&self, name: String) -> MapStats {
+        let (mut lo, mut hi, mut sum) = (f32::INFINITY, 0.0f32, 0.0f64);
+        for &r2 in &self.radius_sq {
+            let r = r2.sqrt();
+            lo = lo.min(r);
+            hi = hi.max(r);
+            sum += r as f64;
+        }
+        let n = self.len();
+        MapStats {
+            key: self.key,
+            name,
+            photons: n,
+            r_min: if n > 0 { lo } else { 0.0 },
+            r_max: hi,
+            r_mean: if n > 0 { (sum / n as f64) as f32 } else { 0.0 },
+            index_bytes: self.index.stats().bytes,
+            photon_bytes: n * (12 + 12 + 12 + 4) + self.normal.len() * 12,
+            build_time: self.build_time,
+        }
+    }
+
+    /// Builds a map over `photons` (all of key `key`): radii from `radius` times the
+    /// progressive factor `scale_sq`, then the index `kind`.
+    ///
+    /// # Errors
+    /// [`Error::Index`] when the index rejects the data (non-finite photons: a bug).
+    pub fn build(
+        key: MapKey,
+        photons: &[Photon],
+        radius: RadiusMode,
+        scale_sq: f64,
+        kind: IndexKind,
+        opts: &BuildOptions,
+    ) -> Result<PhotonMap> {
+        let t0 = Instant::now();
+        let position: Vec<Vec3> = photons.iter().map(|p| p.p).collect();
+        let dir = photons.iter().map(|p| p.dir).collect();
+        let power = photons.iter().map(|p| p.power).collect();
+        let normal = if key.kind == MapKind::Volume {
+            Vec::new()
+        } else {
+            photons.iter().map(|p| p.normal).collect()
+        };
+        let radii = match radius {
+            RadiusMode::Fixed(r) => vec![r; position.len()],
+            // a map of fewer than k photons has no k-th neighbour: r_max for all
+            RadiusMode::Density { k, r_max } if position.len() < k => {
+                vec![r_max; position.len()]
+            }
+            RadiusMode::Density { k, r_max } => density_radii(
+                &position,
+                &DensityRadius {
+                    k,
+                    r_min: 0.0,
+                    r_max,
+                },
+            )
+            .map_err(Error::from)?,
+        };
+        let scale = scale_sq.sqrt() as f32;
+        let spheres: Vec<Sphere> = position
+            .iter()
+            .zip(&radii)
+            .map(|(&c, &r)| Sphere::new(c, r * scale))
+            .collect();
+        let radius_sq = spheres.iter().map(|s| s.radius * s.radius).collect();
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
+        Ok(PhotonMap {
+            key,
+            position,
+            dir,
+            power,
+            normal,
+            radius_sq,
+            index,
+            build_time: t0.elapsed(),
+        })
+    }
+
+    /// Writes the map as PLY spheres (binary little endian, `float` properties
+    /// `x y z radius r g b dx dy dz`: centre, radius, power, direction of travel), the
+    /// layout `hashbeam bench --spheres` reads.
+    ///
+    /// # Errors
+    /// [`Error::Io`] naming `path`.
+    pub fn write_ply(&self, path: &Path, comment: &str) -> Result<()> {
+        write_ply_maps(path, &[self], comment)
+    }
+}
+
+/// Writes the photons of several maps into one PLY file (see [`PhotonMap::write_ply`]).
+///
+/// A minimal writer (header plus packed `f32` records); the lead is to replace it by the
+/// crate's PLY module once that lands (it writes the same layout).
+///
+/// # Errors
+/// [`Error::Io`] naming `path`.
+pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap], comment: &str) -> Result<()> {
+    let n: usize = maps.iter().map(|m| m.len()).sum();
+    crate::film::write_atomic(path, |f| {
+        let io = |e| Error::io(path, e);
+        let mut w = std::io::BufWriter::new(f);
+        let comment: String = comment
+            .chars()
+            .map(|c| if c.is_control() { ' ' } else { c })
+            .collect();
+        write!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment hashbeam photon spheres: {comment}\n\
+             element vertex {n}\n"
+        )
+        .map_err(io)?;
+        for p in ["x", "y", "z", "radius", "r", "g", "b", "dx", "dy", "dz"] {
+            writeln!(w, "property float {p}").map_err(io)?;
+        }
+        writeln!(w, "end_header").map_err(io)?;
+        for m in maps {
+            for i in 0..m.len() {
+                let c = m.position[i];
+                let pw = m.power[i];
+                let d = m.dir[i];
+                let rec = [
+                    c.x,
+                    c.y,
+                    c.z,
+                    m.radius_sq[i].sqrt(),
+                    pw.r,
+                    pw.g,
+                    pw.b,
+                    d.x,
+                    d.y,
+                    d.z,
+                ];
+                for v in rec {
+                    w.write_all(&v.to_le_bytes()).map_err(io)?;
+                }
+            }
+        }
+        w.flush().map_err(io)
+    })
+}
+
+/// The radius of the ball around each centre holding its `opt.k` nearest centres
+/// (itself included), clamped to `[opt.r_min, opt.r_max]`; parallel and deterministic.
+///
+/// Stand-in with the signature of the index module's `density_radii` (branch
+/// `gridbvh`), to be replaced by it when that lands.
+///
+/// # Errors
+/// [`IndexError::Option`] for `k = 0`.
+fn density_radii(
+    centers: &[Vec3],
+    opt: &DensityRadius,
+) -> std::result::Result<Vec<f32>, IndexError> {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    use std::num::NonZeroUsize;
+    if opt.k == 0 {
+        return Err(IndexError::Option {
+            option: "density_radius.k",
+            expected: "an integer >= 1",
+            found: "0".into(),
+        });
+    }
+    if centers.is_empty() {
+        return Ok(Vec::new());
+    }
+    let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
+    let tree: ImmutableKdTree<f32, 3> =
+        ImmutableKdTree::new_from_slice(&points).map_err(|_| IndexError::TooMany {
+            count: centers.len(),
+            max: u32::MAX as usize - 1,
+        })?;
+    let k = NonZeroUsize::new(opt.k.min(points.len())).unwrap_or(NonZeroUsize::MIN);
+    Ok(points
+        .par_iter()
+        .map(|p| {
+            let found = tree
+                .query(p)
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute();
+            let d2 = found.iter().fold(0.0f32, |m, r| m.max(r.distance));
+            d2.sqrt().max(opt.r_min).min(opt.r_max)
+        })
+        .collect())
+}
+
+/// The kernel weight `K(u) / r^2` of a photon at squared distance `dist_sq` with radius
+/// squared `radius_sq`; 0 outside the disk or for a zero radius.
+#[inline(always)]
+pub fn kernel_weight(kernel: Kernel, dist_sq: f32, radius_sq: f32) -> f32 {
+    if radius_sq <= 0.0 || dist_sq > radius_sq {
+        return 0.0;
+    }
+    kernel.eval(dist_sq / radius_sq) / radius_sq
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progressive_factor_follows_the_recurrence() {
+        let a = 2.0 / 3.0;
+        assert_eq!(progressive_scale_sq(1, a), 1.0);
+        for i in 1..50u32 {
+            let r = progressive_scale_sq(i + 1, a) / progressive_scale_sq(i, a);
+            let want = (i as f64 + a as f64) / (i as f64 + 1.0);
+            assert!((r - want).abs() < 1e-12);
+        }
+        // falls like i^(alpha - 1): s_i^2 i^(1 - alpha) tends to 1 / Gamma(1 + alpha)
+        let c = progressive_scale_sq(100_000, a) * 100_000f64.powf(1.0 - a as f64);
+        assert!((c - 1.0 / 0.902_745_292_950_934).abs() < 1e-3, "{c}");
+    }
+
+    #[test]
+    fn density_radii_are_kth_neighbour_distances() {
+        let pts: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect();
+        let opt = DensityRadius {
+            k: 3,
+            r_min: 0.0,
+            r_max: f32::INFINITY,
+        };
+        let r = density_radii(&pts, &opt).unwrap();
+        // itself, then two neighbours at distance 1 (interior) or 1 and 2 (ends)
+        assert_eq!(r[0], 2.0);
+        assert_eq!(r[5], 1.0);
+        assert_eq!(r[9], 2.0);
+    }
+}

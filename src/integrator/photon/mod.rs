@@ -1,0 +1,735 @@
+//! Progressive volumetric photon mapping: photon tracing, photon maps indexed by any
+//! [`IndexKind`], the beam radiance estimate along camera segments in media, caustic and
+//! global surface estimates, progressive radii, and the stage profile.
+//!
+//! # One pass
+//!
+//! Pass `i = 1, 2, ...` (see [`render`]):
+//! 1. **Photon tracing** ([`trace`]): [`PhotonOptions::photons`] photons from the lights,
+//!    keyed by `(seed, pass, photon index)`, stored at real scattering events in media
+//!    (volume photons) and at diffuse hits (caustic and global surface photons).
+//! 2. **Maps** ([`map`]): photons grouped by medium (volume) and by shape (surface); per
+//!    photon a radius `r = s_i * rho` (density radius `rho` from its `k` nearest
+//!    neighbours, or a fixed radius) and one index per map, built in parallel, largest
+//!    map first ([`PhotonOptions::parallel_build`]).
+//! 3. **Camera pass** ([`estimate`]): [`PhotonOptions::pass_spp`] samples per pixel,
+//!    sample `s` of pixel `p` keyed by `(seed, stream::CAMERA, p, s)` with `s` counted
+//!    over all passes (as the path tracer's renderer does).
+//!
+//! The image is the mean of all samples: every pass has the same weight (Knaus & Zwicker
+//! 2011: the passes are independent estimates whose radii shrink, so their mean is
+//! consistent; no per-photon statistics are carried between passes).
+//!
+//! # Conventions (photon bookkeeping, REFERENCES.md section 0)
+//!
+//! * **Photon power** is `beta` of the light path: `Le cos / (pdf_pos pdf_dir)` divided
+//!   by the light's selection probability and by the photons per pass, times the path's
+//!   BSDF and medium weights and Russian roulette. Over one pass, the sum of the emitted
+//!   powers estimates the scenes's total light power.
+//! * **Volume photons store the power after the scattering weight**: at a real event the
+//!   free-flight weight `sigma_s T / pdf` (homogeneous) or `beta sigma_s / (m P_s)`
+//!   (spectral delta tracking) is already in the stored power, so that
+//!   `E[sum_{p in V} Phi_p] = int_V sigma_s phi dV` (photons recorded at scattering
+//!   events). The in-scattered radiance is then
+//!   `sigma_s int p L dw ~ sum_p p(w_p, w) Phi_p / V`, with **no extra `sigma_s`
+//!   factor**. Issue 5 writes the beam estimate as
+//!   `sum K / r^2 * sigma_s * phase * T * Phi'` with `Phi'` the flux *arriving* at the
+//!   event (before `sigma_s`): `Phi_p = sigma_s(x_p) Phi'_p`, so both are the same
+//!   estimator; ours takes `sigma_s` at the photon, which in heterogeneous media is where
+//!   the scattering happened (the other evaluates it at the query point, an `O(r)`
+//!   difference that vanishes with the radius).
+//! * **Surface photons store the power arriving** (before the BSDF); the estimate is
+//!   `sum_p f(wo, -w_p) K / r^2 Phi_p`.
+//! * **Kernels** are normalised over the disk of radius `r` perpendicular to the camera
+//!   ray (beam) or in the tangent plane (surface): `int K(d^2 / r^2) / r^2 dA = 1`:
+//!   constant `K = 1 / pi`, Silverman's biweight `K = 3 / pi (1 - d^2 / r^2)^2`
+//!   ([`Kernel`]).
+//! * **Progressive radii**: `r_i^2 = s_i^2 rho^2` with
+//!   `s_{i+1}^2 = s_i^2 (i + alpha) / (i + 1)`, `alpha = 2/3` by default. Knaus & Zwicker
+//!   derive this for a kernel of dimension `d` from `Var_i ~ 1 / r_i^d` and bias
+//!   `~ r_i^2`, with the rule `r_{i+1}^d = r_i^d (i + alpha) / (i + 1)`. The surface
+//!   estimate has a 2D kernel; so does the beam estimate (photon points, query rays: the
+//!   kernel blurs the two dimensions perpendicular to the ray and none along it, so its
+//!   variance per pass grows like `1 / r^2` exactly as on a surface), hence the same
+//!   `r^2` rule for both. (A 3D point-in-volume estimate would use `r^3`; photon beams
+//!   with 1D kernels `r^1`.)
+//! * **Single scattering of direct light** ([`SingleScatter`]): either photons include
+//!   first-scatter events (`Photons`, the default) or they do not, and the camera pass
+//!   computes it by next-event estimation along every segment (`Nee`). Both count every
+//!   light path exactly once; `tests/photon_single_scatter.rs` shows they agree.
+//! * **Light paths counted where**: `L D` (direct at a diffuse camera hit) by NEE;
+//!   `L S+ D` from the caustic map; other paths ending at a diffuse camera hit from the
+//!   global map (or by final gathering); paths whose last vertex before the camera is a
+//!   medium event from the volume map (plus NEE for `L V` with `Nee`); emitters seen
+//!   through specular chains directly.
+//!
+//! # Determinism
+//!
+//! Photons, maps and camera samples depend only on the seed and their indices; index
+//! builds are deterministic, so an image is bit-identical for any thread count, and
+//! differs between index kinds only by the summation order of the estimates.
+//!
+//! # Options
+//!
+//! | option | meaning | default |
+//! |---|---|---|
+//! | `photons` | photons emitted per pass | 200 000 |
+//! | `passes` | passes (an upper bound with `time_limit`) | 16 |
+//! | `pass_spp` | camera samples per pixel per pass | 1 |
+//! | `index` | the index structure of every map | `brute` |
+//! | `kernel` | `constant` or `biweight` | `biweight` |
+//! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
+//! | `radius` | `Density { k, r_max }` or `Fixed(r)` (scene units) | `Density { k: 16, r_max: 0.05 * scene diagonal }` |
+//! | `single_scatter` | `Photons` or `Nee` | `Photons` |
+//! | `final_gather` | one gather ray at the first diffuse hit | false |
+//! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
+
+pub mod estimate;
+pub mod map;
+pub mod trace;
+
+pub use estimate::{Estimator, Scratch};
+pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap, progressive_scale_sq};
+pub use trace::{TraceSettings, trace_pass};
+
+use crate::error::{Error, Result};
+use crate::film::{Film, Tile, accumulate};
+use crate::index::{BuildOptions, IndexKind};
+use crate::profile::{Probe, Profile, Stage};
+use crate::sampling::{Rng, stream};
+use crate::scene::Scene;
+use rayon::prelude::*;
+use std::f32::consts::FRAC_1_PI;
+use std::fmt;
+use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Tile edge of the camera pass (pixels).
+pub const TILE_SIZE: u32 = 16;
+
+/// A normalised 2D kernel `K(u)`, `u = d^2 / r^2 in [0, 1]`, with
+/// `int_disk K(d^2 / r^2) / r^2 dA = 1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// `1 / pi`.
+    Constant,
+    /// Silverman's biweight `3 / pi (1 - u)^2`.
+    Biweight,
+}
+
+impl Kernel {
+    /// `K(u)` for `u` in `[0, 1]`.
+    #[inline(always)]
+    pub fn eval(self, u: f32) -> f32 {
+        match self {
+            Kernel::Constant => FRAC_1_PI,
+            Kernel::Biweight => {
+                let a = 1.0 - u;
+                3.0 * FRAC_1_PI * a * a
+            }
+        }
+    }
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Constant => "constant",
+            Kernel::Biweight => "biweight",
+        }
+    }
+}
+
+impl FromStr for Kernel {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "constant" => Ok(Kernel::Constant),
+            "biweight" => Ok(Kernel::Biweight),
+            _ => Err(format!("expected constant or biweight, found `{s}`")),
+        }
+    }
+}
+
+impl fmt::Display for Kernel {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How single scattering of direct light in media is counted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SingleScatter {
+    /// Volume photons include first-scatter events.
+    Photons,
+    /// They do not; next-event estimation along camera segments computes it.
+    Nee,
+}
+
+impl FromStr for SingleScatter {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "photons" => Ok(SingleScatter::Photons),
+            "nee" => Ok(SingleScatter::Nee),
+            _ => Err(format!("expected photons or nee, found `{s}`")),
+        }
+    }
+}
+
+impl fmt::Display for SingleScatter {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str(match self {
+            SingleScatter::Photons => "photons",
+            SingleScatter::Nee => "nee",
+        })
+    }
+}
+
+/// The radius of a photon before the progressive factor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RadiusMode {
+    /// The distance to the `k`-th nearest photon of its map (itself included), at most
+    /// `r_max` (scene units).
+    Density {
+        /// Neighbours, `>= 1`.
+        k: usize,
+        /// Largest radius (scene units).
+        r_max: f32,
+    },
+    /// The same radius for every photon (scene units).
+    Fixed(f32),
+}
+
+/// Options of the photon-mapping renderer (see the module docs for the table).
+#[derive(Clone, Debug)]
+pub struct PhotonOptions {
+    /// Photons emitted per pass.
+    pub photons: u64,
+    /// Passes (an upper bound when `time_limit` is set).
+    pub passes: u32,
+    /// Stop starting passes after this long.
+    pub time_limit: Option<Duration>,
+    /// Camera samples per pixel per pass.
+    pub pass_spp: u32,
+    /// Seed of all random numbers.
+    pub seed: u64,
+    /// Worker threads (`None`: one per core).
+    pub threads: Option<usize>,
+    /// The index structure of every map.
+    pub index: IndexKind,
+    /// Index build options (`density_radius` is ignored: radii come from `radius`).
+    pub build: BuildOptions,
+    /// Kernel of the estimates.
+    pub kernel: Kernel,
+    /// Progressive radius parameter in (0, 1).
+    pub alpha: f32,
+    /// Radius before the progressive factor.
+    pub radius: RadiusMode,
+    /// How single scattering of direct light is counted.
+    pub single_scatter: SingleScatter,
+    /// One gather ray at the first diffuse camera hit.
+    pub final_gather: bool,
+    /// Events per photon path; surface events per camera path.
+    pub max_depth: u32,
+    /// Build the maps of a pass concurrently, largest first (else one after the other,
+    /// each build parallel inside).
+    pub parallel_build: bool,
+    /// Measure the stage profile.
+    pub profile: bool,
+}
+
+impl PhotonOptions {
+    /// Defaults for `scene` (see the module docs).
+    pub fn new(scene: &Scene) -> Self {
+        let diag = scene.world_bounds.extent().length();
+        Self {
+            photons: 200_000,
+            passes: 16,
+            time_limit: None,
+            pass_spp: 1,
+            seed: 0,
+            threads: None,
+            index: IndexKind::Brute,
+            build: BuildOptions::default(),
+            kernel: Kernel::Biweight,
+            alpha: 2.0 / 3.0,
+            radius: RadiusMode::Density {
+                k: 16,
+                r_max: if diag.is_finite() && diag > 0.0 {
+                    0.05 * diag
+                } else {
+                    1.0
+                },
+            },
+            single_scatter: SingleScatter::Photons,
+            final_gather: false,
+            max_depth: scene.settings.max_depth,
+            parallel_build: true,
+            profile: false,
+        }
+    }
+
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`Error::Argument`] naming the option (as on the command line).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |arg: &str, expected: &str, found: String| {
+            Err(Error::Argument {
+                arg: arg.into(),
+                expected: expected.into(),
+                found,
+            })
+        };
+        if self.photons == 0 || self.photons > u32::MAX as u64 {
+            return bad(
+                "--photons",
+                "a photon count in 1..=4294967295",
+                self.photons.to_string(),
+            );
+        }
+        if self.pass_spp == 0 {
+            return bad("--pass-spp", "at least 1", "0".into());
+        }
+        if !(self.alpha > 0.0 && self.alpha < 1.0) {
+            return bad("--alpha", "a number in (0, 1)", self.alpha.to_string());
+        }
+        match self.radius {
+            RadiusMode::Density { k, r_max } => {
+                if k == 0 {
+                    return bad("--k", "at least 1 neighbour", "0".into());
+                }
+                if r_max.is_nan() || r_max <= 0.0 {
+                    return bad("--r-max", "a radius > 0", r_max.to_string());
+                }
+            }
+            RadiusMode::Fixed(r) => {
+                if !(r.is_finite() && r > 0.0) {
+                    return bad("--radius", "a finite radius > 0", r.to_string());
+                }
+            }
+        }
+        if let Some(t) = self.time_limit
+            && t.is_zero()
+        {
+            return bad("--time", "a positive number of seconds", "0".into());
+        }
+        Ok(())
+    }
+
+    /// The tracing settings.
+    pub fn trace_settings(&self) -> TraceSettings {
+        TraceSettings {
+            photons: self.photons,
+            seed: self.seed,
+            max_depth: self.max_depth,
+            single_scatter: self.single_scatter,
+            final_gather: self.final_gather,
+        }
+    }
+}
+
+/// The maps of one pass, with lookup by medium and shape.
+pub struct PhotonMaps {
+    /// All maps (volume maps by medium, then caustic and global maps by shape).
+    pub maps: Vec<PhotonMap>,
+    volume_of: Vec<Option<u32>>,
+    caustic_of: Vec<Option<u32>>,
+    global_of: Vec<Option<u32>>,
+    /// Wall time of building all maps.
+    pub build_wall: Duration,
+}
+
+impl PhotonMaps {
+    /// The volume map of medium `m`.
+    #[inline]
+    pub fn volume(&self, m: u32) -> Option<&PhotonMap> {
+        let i = (*self.volume_of.get(m as usize)?)?;
+        Some(&self.maps[i as usize])
+    }
+
+    /// The caustic map of shape `s`.
+    #[inline]
+    pub fn caustic(&self, s: u32) -> Option<&PhotonMap> {
+        let i = (*self.caustic_of.get(s as usize)?)?;
+        Some(&self.maps[i as usize])
+    }
+
+    /// The global map of shape `s`.
+    #[inline]
+    pub fn global(&self, s: u32) -> Option<&PhotonMap> {
+        let i = (*self.global_of.get(s as usize)?)?;
+        Some(&self.maps[i as usize])
+    }
+
+    /// Photons stored in all maps of `kind`.
+    pub fn count(&self, kind: MapKind) -> usize {
+        self.maps
+            .iter()
+            .filter(|m| m.key.kind == kind)
+            .map(|m| m.len())
+            .sum()
+    }
+
+    /// A readable name of a map: `volume:haze`, `caustic:floor` (the shape's index when
+    /// it has no name).
+    pub fn name(&self, scene: &Scene, key: MapKey) -> String {
+        let owner = match key.kind {
+            MapKind::Volume => scene
+                .medium_names
+                .get(key.owner as usize)
+                .cloned()
+                .unwrap_or_default(),
+            _ => match scene.shapes.get(key.owner as usize) {
+                Some(s) if !s.name.is_empty() => s.name.clone(),
+                _ => format!("shape {}", key.owner),
+            },
+        };
+        format!("{}:{}", key.kind.name(), owner)
+    }
+
+    /// Groups `photons` into maps and builds them (radii and indices) for pass `pass`.
+    ///
+    /// # Errors
+    /// [`Error::Index`] when an index rejects the data.
+    pub fn build(
+        scene: &Scene,
+        photons: &[Photon],
+        opts: &PhotonOptions,
+        pass: u32,
+    ) -> Result<PhotonMaps> {
+        let t0 = Instant::now();
+        let n_media = scene.media.len();
+        let n_shapes = scene.shapes.len();
+        let slot = |k: MapKey| -> usize {
+            match k.kind {
+                MapKind::Volume => k.owner as usize,
+                MapKind::Caustic => n_media + k.owner as usize,
+                MapKind::Global => n_media + n_shapes + k.owner as usize,
+            }
+        };
+        let slots = n_media + 2 * n_shapes;
+        // stable counting sort by slot: photons keep their order within a map
+        let mut count = vec![0usize; slots + 1];
+        for p in photons {
+            count[slot(p.key) + 1] += 1;
+        }
+        for i in 0..slots {
+            count[i + 1] += count[i];
+        }
+        let starts = count.clone();
+        let mut sorted = vec![photons.first().copied().unwrap_or(EMPTY); photons.len()];
+        for p in photons {
+            let s = slot(p.key);
+            sorted[count[s]] = *p;
+            count[s] += 1;
+        }
+        let mut groups: Vec<(MapKey, &[Photon])> = (0..slots)
+            .filter(|&s| starts[s + 1] > starts[s])
+            .map(|s| {
+                let g = &sorted[starts[s]..starts[s + 1]];
+                (g[0].key, g)
+            })
+            .collect();
+        let scale_sq = progressive_scale_sq(pass, opts.alpha);
+        let build = |(key, g): &(MapKey, &[Photon])| {
+            PhotonMap::build(*key, g, opts.radius, scale_sq, opts.index, &opts.build)
+        };
+        let maps: Vec<PhotonMap> = if opts.parallel_build {
+            // largest first, so that the last builds to start are the short ones
+            let mut order: Vec<usize> = (0..groups.len()).collect();
+            order.sort_by_key(|&i| (std::cmp::Reverse(groups[i].1.len()), i));
+            let built: Vec<(usize, Result<PhotonMap>)> =
+                order.par_iter().map(|&i| (i, build(&groups[i]))).collect();
+            let mut out: Vec<Option<PhotonMap>> = (0..groups.len()).map(|_| None).collect();
+            for (i, m) in built {
+                out[i] = Some(m?);
+            }
+            out.into_iter().flatten().collect()
+        } else {
+            groups.iter().map(build).collect::<Result<Vec<_>>>()?
+        };
+        groups.clear();
+        let mut volume_of = vec![None; n_media];
+        let mut caustic_of = vec![None; n_shapes];
+        let mut global_of = vec![None; n_shapes];
+        for (i, m) in maps.iter().enumerate() {
+            let o = m.key.owner as usize;
+            let t = match m.key.kind {
+                MapKind::Volume => &mut volume_of[o],
+                MapKind::Caustic => &mut caustic_of[o],
+                MapKind::Global => &mut global_of[o],
+            };
+            *t = Some(i as u32);
+        }
+        Ok(PhotonMaps {
+            maps,
+            volume_of,
+            caustic_of,
+            global_of,
+            build_wall: t0.elapsed(),
+        })
+    }
+}
+
+/// A placeholder photon for the sort buffer.
+const EMPTY: Photon = Photon {
+    p: crate::math::Vec3::ZERO,
+    dir: crate::math::Vec3::ZERO,
+    power: crate::spectrum::Rgb::BLACK,
+    normal: crate::math::Vec3::ZERO,
+    key: MapKey {
+        kind: MapKind::Volume,
+        owner: 0,
+    },
+};
+
+/// What one pass did (handed to the `on_pass` callback of [`render`]).
+pub struct PassReport<'a> {
+    /// The pass just finished (1-based).
+    pub pass: u32,
+    /// Time since the render started.
+    pub elapsed: Duration,
+    /// The film after this pass.
+    pub film: &'a Film,
+    /// This pass's maps.
+    pub maps: &'a PhotonMaps,
+    /// Photons stored this pass.
+    pub stored: usize,
+}
+
+/// What a photon render did.
+#[derive(Clone, Debug, Default)]
+pub struct PhotonStats {
+    /// Passes completed.
+    pub passes: u32,
+    /// Camera samples per pixel in the film.
+    pub spp: u64,
+    /// Wall-clock time.
+    pub elapsed: Duration,
+    /// Samples dropped for a non-finite value.
+    pub rejected: u64,
+    /// True when `cancel` stopped the render early.
+    pub cancelled: bool,
+    /// Photons emitted over all passes.
+    pub emitted: u64,
+    /// Photons stored over all passes, per [`MapKind`] (volume, caustic, global).
+    pub stored: [u64; 3],
+    /// Smallest and largest radius over all passes, per kind.
+    pub radius_range: [(f32, f32); 3],
+    /// Largest index memory of a pass (bytes, all maps).
+    pub index_bytes: usize,
+    /// The last pass's maps.
+    pub last_maps: Vec<MapStats>,
+    /// Total wall time of the map builds.
+    pub build_wall: Duration,
+    /// The stage profile (when `profile` was on).
+    pub profile: Profile,
+}
+
+/// The result of [`render`].
+pub struct PhotonRender {
+    /// The image.
+    pub film: Film,
+    /// What happened.
+    pub stats: PhotonStats,
+    /// The last pass's maps (for `--dump-photons`).
+    pub maps: Option<PhotonMaps>,
+}
+
+/// Renders `scene` progressively: passes until `opts.passes` or `opts.time_limit` or
+/// `cancel`; `on_pass` runs on the calling thread after every pass (progress, partial
+/// images) and may stop the render by returning an error.
+///
+/// # Errors
+/// Invalid options ([`PhotonOptions::validate`]), a thread pool that cannot be created,
+/// index errors, or the error of `on_pass`.
+pub fn render(
+    scene: &Scene,
+    opts: &PhotonOptions,
+    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
+    cancel: &AtomicBool,
+) -> Result<PhotonRender> {
+    opts.validate()?;
+    match opts.threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::Argument {
+                    arg: "--threads".into(),
+                    expected: "a thread count the system can start".into(),
+                    found: format!("{n} ({e})"),
+                })?;
+            pool.install(|| render_in_pool(scene, opts, on_pass, cancel))
+        }
+        None => render_in_pool(scene, opts, on_pass, cancel),
+    }
+}
+
+fn render_in_pool(
+    scene: &Scene,
+    opts: &PhotonOptions,
+    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
+    cancel: &AtomicBool,
+) -> Result<PhotonRender> {
+    let cam = &scene.camera;
+    let mut film = Film::new(cam.width, cam.height);
+    let tiles = film.tiles(TILE_SIZE);
+    let threads = rayon::current_num_threads();
+    let start = Instant::now();
+    let settings = opts.trace_settings();
+    let mut stats = PhotonStats {
+        radius_range: [(f32::INFINITY, 0.0); 3],
+        ..PhotonStats::default()
+    };
+    let mut probe = Probe::new(opts.profile);
+    let mut last: Option<PhotonMaps> = None;
+    for pass in 1..=opts.passes {
+        if cancel.load(Ordering::Relaxed) {
+            stats.cancelled = true;
+            break;
+        }
+        if let Some(limit) = opts.time_limit
+            && start.elapsed() >= limit
+        {
+            break;
+        }
+        drop(last.take());
+        // photons
+        let (photons, p) = trace_pass(scene, &settings, pass, opts.profile);
+        probe.merge(&p);
+        stats.emitted += opts.photons;
+        // maps
+        let maps = PhotonMaps::build(scene, &photons, opts, pass)?;
+        drop(photons);
+        probe.add(Stage::IndexBuild, maps.build_wall * threads as u32);
+        stats.build_wall += maps.build_wall;
+        let mut bytes = 0;
+        let mut stored = 0;
+        for m in &maps.maps {
+            let k = m.key.kind as usize;
+            stats.stored[k] += m.len() as u64;
+            stored += m.len();
+            let st = m.stats(String::new());
+            stats.radius_range[k].0 = stats.radius_range[k].0.min(st.r_min);
+            stats.radius_range[k].1 = stats.radius_range[k].1.max(st.r_max);
+            bytes += st.index_bytes;
+        }
+        stats.index_bytes = stats.index_bytes.max(bytes);
+        // camera pass
+        let first = (pass - 1) * opts.pass_spp;
+        let est = Estimator {
+            scene,
+            maps: &maps,
+            opts,
+        };
+        let results: Vec<(Tile, Vec<[f64; 3]>, u64, Probe)> = tiles
+            .par_iter()
+            .map(|tile| {
+                let mut scratch = Scratch::new(opts.profile);
+                let mut sums = film.tile_sums(tile);
+                let t0 = scratch.probe.start();
+                let snap = scratch.probe.snapshot();
+                let bad = camera_tile(&est, tile, first, opts.pass_spp, &mut sums, &mut scratch);
+                scratch
+                    .probe
+                    .exclusive(Stage::RadianceComputation, t0, snap);
+                (*tile, sums, bad, scratch.probe)
+            })
+            .collect();
+        for (tile, sums, bad, p) in &results {
+            film.set_tile_sums(tile, sums);
+            stats.rejected += bad;
+            probe.merge(p);
+        }
+        film.add_samples(opts.pass_spp as u64);
+        stats.passes = pass;
+        on_pass(&PassReport {
+            pass,
+            elapsed: start.elapsed(),
+            film: &film,
+            maps: &maps,
+            stored,
+        })?;
+        last = Some(maps);
+    }
+    stats.spp = film.samples();
+    stats.elapsed = start.elapsed();
+    stats.profile = Profile {
+        probe,
+        wall: stats.elapsed,
+        threads,
+    };
+    if let Some(maps) = &last {
+        stats.last_maps = maps
+            .maps
+            .iter()
+            .map(|m| m.stats(maps.name(scene, m.key)))
+            .collect();
+    }
+    for r in &mut stats.radius_range {
+        if r.0 > r.1 {
+            *r = (0.0, 0.0);
+        }
+    }
+    Ok(PhotonRender {
+        film,
+        stats,
+        maps: last,
+    })
+}
+
+/// Adds samples `first .. first + n` of every pixel of `tile`; returns the number of
+/// samples dropped for a non-finite value.
+fn camera_tile(
+    est: &Estimator,
+    tile: &Tile,
+    first: u32,
+    n: u32,
+    sums: &mut [[f64; 3]],
+    scratch: &mut Scratch,
+) -> u64 {
+    let cam = &est.scene.camera;
+    let mut bad = 0;
+    let mut i = 0;
+    for y in tile.y0..tile.y1 {
+        for x in tile.x0..tile.x1 {
+            let pixel = y as u64 * cam.width as u64 + x as u64;
+            for s in first..first + n {
+                let mut rng = Rng::keyed(&[est.opts.seed, stream::CAMERA, pixel, s as u64]);
+                let u = rng.uniform2();
+                let ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
+                let l = est.li(&ray, &mut rng, scratch);
+                if l.is_finite() {
+                    accumulate(&mut sums[i], l);
+                } else {
+                    bad += 1;
+                }
+            }
+            i += 1;
+        }
+    }
+    bad
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both kernels integrate to 1 over the unit disk (midpoint rule in `u = d^2`:
+    /// `int_disk K(d^2) dA = pi int_0^1 K(u) du`).
+    #[test]
+    fn kernels_are_normalised() {
+        for k in [Kernel::Constant, Kernel::Biweight] {
+            let n = 100_000;
+            let s: f64 = (0..n)
+                .map(|i| k.eval((i as f32 + 0.5) / n as f32) as f64)
+                .sum::<f64>()
+                * std::f64::consts::PI
+                / n as f64;
+            assert!((s - 1.0).abs() < 1e-5, "{k}: {s}");
+        }
+    }
+}
