@@ -52,8 +52,13 @@ pub struct LightSample {
 pub struct EmissionSample {
     /// The photon's ray (unit direction, origin offset off the emitter).
     pub ray: Ray,
-    /// Surface normal at the origin (zero for point and spot lights).
+    /// Normal of the emitting side at the origin (zero for point and spot lights; the
+    /// direction of travel for directional lights).
     pub n: Vec3,
+    /// Geometric normal of the emitting shape at the origin, oriented like
+    /// `SurfaceHit::ng` (to the shape's outside), whichever side emits; zero for the
+    /// other lights. `ray.d . ng < 0` means the photon leaves into the shape's inside.
+    pub ng: Vec3,
     /// Power weight `Le cos / (pdf_pos pdf_dir)`.
     pub power: Rgb,
     /// Area density of the origin (1 for point and spot lights).
@@ -408,6 +413,7 @@ impl Light {
             } => Some(EmissionSample {
                 ray: Ray::new(*position, uniform_sphere(u_dir)),
                 n: Vec3::ZERO,
+                ng: Vec3::ZERO,
                 power: *intensity * (4.0 * PI),
                 pdf_pos: 1.0,
                 pdf_dir: 1.0 / (4.0 * PI),
@@ -428,6 +434,7 @@ impl Light {
                 Some(EmissionSample {
                     ray: Ray::new(*position, w),
                     n: Vec3::ZERO,
+                    ng: Vec3::ZERO,
                     power: i / pdf_dir,
                     pdf_pos: 1.0,
                     pdf_dir,
@@ -466,6 +473,7 @@ impl Light {
                 Some(EmissionSample {
                     ray: Ray::new(offset_ray_origin(ps.p, ps.err, n, w), w),
                     n,
+                    ng: ps.n,
                     power: *radiance * (local.z / (pdf_pos * pdf_dir)),
                     pdf_pos,
                     pdf_dir,
@@ -486,6 +494,7 @@ impl Light {
                 Some(EmissionSample {
                     ray: Ray::new(o, *direction),
                     n: *direction,
+                    ng: Vec3::ZERO,
                     power: *irradiance / pdf_pos,
                     pdf_pos,
                     pdf_dir: 1.0,

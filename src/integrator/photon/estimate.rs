@@ -239,8 +239,9 @@ impl Estimator<'_> {
         sum
     }
 
-    /// The surface radiance estimate of `map` at `hit` towards `wo`.
-    fn surface(
+    /// The surface radiance estimate of `map` (a caustic or global map) at `hit` towards
+    /// `wo`, for the material `mat` of the hit.
+    pub fn surface(
         &self,
         map: Option<&PhotonMap>,
         hit: &SurfaceHit,

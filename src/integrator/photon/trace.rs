@@ -16,7 +16,7 @@
 //!   phase function is sampled; absorption ends the path; reaching the surface
 //!   multiplies `beta` by the escape weight;
 //! * null surfaces are passed (changing the medium), not counted as events;
-//! * at a diffuse surface a surface photon of power `beta` is stored (caustic map if
+//! * at a diffuse surface (not black) a surface photon of power `beta` is stored (caustic map if
 //!   every event since the light was specular and there was at least one; global map if
 //!   there was a diffuse or medium event; a direct photon, with no event before, is
 //!   stored in the global map only with final gathering, because next-event estimation
@@ -34,8 +34,8 @@ use super::SingleScatter;
 use super::map::{MapKey, MapKind, Photon};
 use crate::geometry::SurfaceHit;
 use crate::integrator::path::MAX_NULL_CROSSINGS;
-use crate::light::Light;
-use crate::material::TransportMode;
+use crate::light::EmissionSample;
+use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
 use crate::profile::{Probe, Stage};
@@ -149,32 +149,15 @@ pub fn trace_pass(
     (photons, probe)
 }
 
-/// The medium a photon from light `li` starting on `ray` travels in.
-fn start_medium(
-    scene: &Scene,
-    li: usize,
-    light: &Light,
-    ray: &Ray,
-    probe: &mut Probe,
-) -> Option<u32> {
+/// The medium a photon from light `li` leaving along `e` travels in.
+fn start_medium(scene: &Scene, li: usize, e: &EmissionSample) -> Option<u32> {
     match scene.light_media.get(li).copied() {
         Some(LightMedium::Fixed(m)) => m,
         Some(LightMedium::Sides(mi)) => {
-            // the emitter's surface just behind the origin tells the side left
-            let back = Ray::new(ray.o, -ray.d);
-            let own = match light {
-                Light::Area { shape, .. } => Some(*shape),
-                _ => None,
-            };
-            match intersect(scene, &back, probe) {
-                Some(h) if Some(h.shape) == own => {
-                    if ray.d.dot(h.ng) < 0.0 {
-                        mi.interior
-                    } else {
-                        mi.exterior
-                    }
-                }
-                _ => mi.exterior,
+            if e.ray.d.dot(e.ng) < 0.0 {
+                mi.interior
+            } else {
+                mi.exterior
             }
         }
         None => scene.global_medium,
@@ -205,7 +188,7 @@ pub fn trace_photon(
         return;
     }
     let mut ray = e.ray;
-    let mut medium = start_medium(scene, li, light, &ray, probe);
+    let mut medium = start_medium(scene, li, &e);
     let mut history = History::Direct;
     let mut depth = 0u32;
     let mut nulls = 0u32;
@@ -271,7 +254,9 @@ pub fn trace_photon(
             continue;
         }
         nulls = 0;
-        if !mat.is_specular() {
+        // a black diffuse surface reflects nothing: no photon to store
+        let reflects = !matches!(mat, Material::Diffuse { albedo } if albedo.is_black());
+        if !mat.is_specular() && reflects {
             let kind = match history {
                 History::Direct if s.final_gather => Some(MapKind::Global),
                 History::Direct => None,
