@@ -9,7 +9,7 @@
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
 //! | 1 | [`sampling`] |
-//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`] |
+//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`ply`] (sphere sets as files) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
@@ -18,6 +18,7 @@ pub mod datasets;
 pub mod error;
 pub mod index;
 pub mod math;
+pub mod ply;
 pub mod sampling;
 pub mod spectrum;
 
