@@ -10,10 +10,14 @@
 //! | 0 | [`math`], [`spectrum`], [`error`] |
 //! | 1 | [`sampling`] |
 //! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`ply`] (sphere sets as files) |
+//! | 3 | [`bench`] (query benchmarks over every structure) |
+//! | 4 | [`cli`] (subcommands of the `hashbeam` tool) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
 
+pub mod bench;
+pub mod cli;
 pub mod datasets;
 pub mod error;
 pub mod index;

@@ -1,0 +1,202 @@
+//! `hashbeam bench` end to end through the binary: a verified run with JSON output, a
+//! run on a PLY file, the scale mode, and clear errors for bad arguments.
+
+use hashbeam::datasets::Dataset;
+use hashbeam::ply::{SphereSet, write_ply};
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn hashbeam(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+        .args(args)
+        .output()
+        .expect("run hashbeam")
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hashbeam-bench-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn verified_run_with_json() {
+    let json = tmp("uniform.json");
+    let o = hashbeam(&[
+        "bench",
+        "--dataset",
+        "uniform",
+        "--size",
+        "20000",
+        "--queries",
+        "2000",
+        "--verify",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(
+        out.contains("verify: every structure matches brute force"),
+        "{out}"
+    );
+    for t in ["== point queries", "short", "quarter", "whole"] {
+        assert!(out.contains(t), "missing table {t}:\n{out}");
+    }
+    assert!(out.contains("photons: input"), "{out}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let tables = v["tables"].as_array().unwrap();
+    assert_eq!(tables.len(), 4);
+    // the point table has brute and kiddo at least; every row reports the same hits
+    let point = &tables[0]["rows"].as_array().unwrap();
+    let names: Vec<&str> = point
+        .iter()
+        .map(|r| r["structure"].as_str().unwrap())
+        .collect();
+    assert!(
+        names.contains(&"brute") && names.contains(&"kiddo"),
+        "{names:?}"
+    );
+    for t in tables {
+        let rows = t["rows"].as_array().unwrap();
+        assert!(!rows.is_empty());
+        let hits: Vec<u64> = rows
+            .iter()
+            .map(|r| r["coherent"]["hits"].as_u64().unwrap())
+            .collect();
+        assert!(hits.iter().all(|h| *h == hits[0] && *h > 0), "{hits:?}");
+        for r in rows {
+            assert_eq!(r["coherent"]["passes_s"].as_array().unwrap().len(), 5);
+            assert_eq!(r["counts"]["hits"].as_u64(), Some(hits[0]));
+        }
+    }
+    assert_eq!(v["verify"]["mismatches"].as_u64(), Some(0));
+    assert_eq!(v["data"]["spheres"].as_u64(), Some(20000));
+}
+
+#[test]
+fn run_on_a_ply_file() {
+    let path = tmp("clustered.ply");
+    write_ply(
+        &path,
+        &SphereSet::from_spheres(Dataset::Clustered.generate(3000, 5)),
+    )
+    .unwrap();
+    let o = hashbeam(&[
+        "bench",
+        "--spheres",
+        path.to_str().unwrap(),
+        "--index",
+        "brute,kiddo",
+        "--queries",
+        "400",
+        "--threads",
+        "2",
+        "--photon-order",
+        "morton",
+        "--verify",
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(
+        out.contains("clustered.ply") && out.contains("3000 spheres"),
+        "{out}"
+    );
+    assert!(out.contains("2thr Mq/s") && out.contains("Morton"), "{out}");
+}
+
+#[test]
+fn scale_mode() {
+    let o = hashbeam(&[
+        "bench",
+        "--scale",
+        "--dataset",
+        "beam",
+        "--sizes",
+        "4e3,1000",
+        "--fixed",
+        "density",
+        "--index",
+        "brute,kiddo",
+        "--queries",
+        "300",
+        "--verify",
+        "--quiet",
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(err.is_empty(), "--quiet printed {err}");
+    assert!(
+        out.contains("fixed density") && out.contains("N=1000") && out.contains("N=4000"),
+        "{out}"
+    );
+    assert!(
+        out.contains("~N^a") && out.contains("(hits/query)"),
+        "{out}"
+    );
+    assert!(out.contains("verify: every structure matches"), "{out}");
+}
+
+#[test]
+fn bad_arguments_are_clear() {
+    let cases: [(&[&str], &[&str]); 8] = [
+        (
+            &["bench", "--index", "kdtree,octree"],
+            &["octree", "brute, kdtree, grid, bvh, hashtree, kiddo"],
+        ),
+        (
+            &["bench", "--dataset", "spiral"],
+            &["spiral", "uniform, clustered, beam, plane, filament"],
+        ),
+        (&["bench", "--size", "1.5"], &["--size", "whole number"]),
+        (
+            &["bench", "--size", "100", "--repeat", "3"],
+            &["--repeat", "at least 5"],
+        ),
+        (
+            &["bench", "--size", "100", "--threads", "0"],
+            &["--threads"],
+        ),
+        (
+            &["bench", "--size", "100", "--queries", "0"],
+            &["--queries"],
+        ),
+        (
+            &["bench", "--spheres", "/nonexistent/p.ply"],
+            &["/nonexistent/p.ply"],
+        ),
+        (
+            &["bench", "--scale", "--fixed", "volume"],
+            &["--fixed", "density or extent"],
+        ),
+    ];
+    for (args, want) in cases {
+        let o = hashbeam(args);
+        let (_, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        for w in want {
+            assert!(err.contains(w), "{args:?}: `{w}` not in: {err}");
+        }
+    }
+    // a malformed PLY file is named with what is wrong
+    let bad = tmp("bad.ply");
+    std::fs::write(&bad, b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nproperty float radius\nend_header\n").unwrap();
+    let o = hashbeam(&["bench", "--spheres", bad.to_str().unwrap()]);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err.contains("bad.ply") && err.contains("4000000000 vertices"),
+        "{err}"
+    );
+    // clap rejects conflicting sources
+    let o = hashbeam(&["bench", "--spheres", "a.ply", "--dataset", "uniform"]);
+    assert_eq!(o.status.code(), Some(2));
+}
