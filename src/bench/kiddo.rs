@@ -8,10 +8,17 @@
 //! is lost to a different rounding of the distance inside `kiddo`: the result is the
 //! exact brute-force set.
 //!
+//! The centres are handed to `kiddo` sorted by their Morton code (item = position in that
+//! order, mapped back to the input index on output), so that the second test reads the
+//! centre and radius of neighbouring candidates from neighbouring memory, as the
+//! structures of [`crate::index`] do with their own leaf columns; in input order every
+//! candidate would be a cache miss.
+//!
 //! Cost: build O(n log n); a query visits every centre within `r_max` of the point,
 //! so with radii that vary (clustered data) most candidates fail the second test.
 //! Memory: the tree (stems, leaf extents, leaf points and items) plus a column of
-//! centre and squared radius (16 bytes per sphere) for the second test. `kiddo` does not
+//! centre and squared radius (16 bytes per sphere) for the second test and the input
+//! index of each item (4 bytes per sphere). `kiddo` does not
 //! expose its leaf arena's allocation, so [`KiddoPoints::bytes`] counts the stems, leaf
 //! extents and 16 bytes per point and item of its leaves: a lower bound (the arena's
 //! alignment padding is not counted).
@@ -26,8 +33,10 @@ use std::time::{Duration, Instant};
 /// A `kiddo` kd-tree over the centres plus the radius filter.
 pub struct KiddoPoints {
     tree: Option<ImmutableKdTree<f32, 3>>,
-    /// `[cx, cy, cz, radius_sq]` per sphere, by input index.
+    /// `[cx, cy, cz, radius_sq]` per sphere, in Morton order (by item).
     spheres: Vec<[f32; 4]>,
+    /// Input index of each item.
+    input_index: Vec<u32>,
     /// Padded squared query radius (the largest radius squared).
     query_radius_sq: f32,
     bytes: usize,
@@ -43,7 +52,19 @@ impl KiddoPoints {
     pub fn build(spheres: &[Sphere]) -> Result<Self, IndexError> {
         validate(spheres)?;
         let t0 = Instant::now();
-        let points: Vec<[f32; 3]> = spheres.iter().map(|s| s.center.to_array()).collect();
+        let bounds = spheres.iter().fold(crate::math::Aabb::EMPTY, |mut b, s| {
+            b.grow(s.center);
+            b
+        });
+        let mut order: Vec<(u64, u32)> = spheres
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (super::streams::morton(s.center, &bounds), i as u32))
+            .collect();
+        order.sort_unstable();
+        let input_index: Vec<u32> = order.iter().map(|o| o.1).collect();
+        let sorted: Vec<Sphere> = input_index.iter().map(|&i| spheres[i as usize]).collect();
+        let points: Vec<[f32; 3]> = sorted.iter().map(|s| s.center.to_array()).collect();
         let tree = if points.is_empty() {
             None
         } else {
@@ -57,7 +78,7 @@ impl KiddoPoints {
                 })?,
             )
         };
-        let table: Vec<[f32; 4]> = spheres
+        let table: Vec<[f32; 4]> = sorted
             .iter()
             .map(|s| [s.center.x, s.center.y, s.center.z, s.radius * s.radius])
             .collect();
@@ -70,8 +91,11 @@ impl KiddoPoints {
         });
         Ok(Self {
             tree,
-            bytes: tree_bytes + table.capacity() * std::mem::size_of::<[f32; 4]>(),
+            bytes: tree_bytes
+                + table.capacity() * std::mem::size_of::<[f32; 4]>()
+                + input_index.capacity() * std::mem::size_of::<u32>(),
             spheres: table,
+            input_index,
             query_radius_sq: r_max_sq * (1.0 + 1e-5),
             build_time,
         })
@@ -104,14 +128,14 @@ impl KiddoPoints {
         if !p.is_finite() {
             return;
         }
-        let spheres = &self.spheres;
+        let (spheres, input) = (&self.spheres, &self.input_index);
         tree.query(&p.to_array())
             .within::<SquaredEuclidean<f32>>(self.query_radius_sq)
             .unsorted()
             .visit(|hit| {
                 let s = spheres[hit.item as usize];
                 if covers(p, Vec3::new(s[0], s[1], s[2]), s[3]) {
-                    f(hit.item);
+                    f(input[hit.item as usize]);
                 }
             });
     }
@@ -123,7 +147,7 @@ impl KiddoPoints {
         if !p.is_finite() {
             return;
         }
-        let spheres = &self.spheres;
+        let (spheres, input) = (&self.spheres, &self.input_index);
         counts.visited += 1;
         tree.query(&p.to_array())
             .within::<SquaredEuclidean<f32>>(self.query_radius_sq)
@@ -133,7 +157,7 @@ impl KiddoPoints {
                 let s = spheres[hit.item as usize];
                 if covers(p, Vec3::new(s[0], s[1], s[2]), s[3]) {
                     counts.hits += 1;
-                    f(hit.item);
+                    f(input[hit.item as usize]);
                 }
             });
     }

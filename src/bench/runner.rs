@@ -178,6 +178,9 @@ pub struct BenchConfig {
     pub verify: bool,
     /// Queries per stream checked by `verify`.
     pub verify_queries: usize,
+    /// Seconds one timed pass may take: a contender slower than that is timed on an
+    /// evenly spread subset of the stream (and marked so in the tables).
+    pub pass_budget_s: f64,
     /// Build options handed to every structure.
     pub build: BuildOptions,
 }
@@ -194,6 +197,7 @@ impl Default for BenchConfig {
             seed: 1,
             verify: false,
             verify_queries: 1000,
+            pass_budget_s: 2.0,
             build: BuildOptions::default(),
         }
     }
@@ -227,6 +231,8 @@ pub struct Timing {
     pub ns_per_hit: Option<f64>,
     /// Spheres reported in one pass.
     pub hits: u64,
+    /// Queries in one pass.
+    pub queries: usize,
 }
 
 impl Timing {
@@ -254,6 +260,7 @@ impl Timing {
             ns_per_query: ns / queries.max(1) as f64,
             ns_per_hit: (hits > 0).then(|| ns / hits as f64),
             hits,
+            queries,
         }
     }
 }
@@ -322,6 +329,9 @@ pub struct Row {
     pub tests_per_hit: Option<f64>,
     /// Spheres reported per query.
     pub hits_per_query: f64,
+    /// Queries timed: the whole stream, or an evenly spread subset when a pass over the
+    /// whole stream would exceed the pass budget.
+    pub timed_queries: usize,
     /// Throughput over `kdtree`'s (when `kdtree` is in the table).
     pub vs_kdtree: Option<Ratio>,
     /// The fastest other row (coherent order).
@@ -464,6 +474,8 @@ pub struct Settings {
     pub seed: u64,
     /// Query order of the coherent streams.
     pub query_order: String,
+    /// Seconds one timed pass may take before the contender is timed on a subset.
+    pub pass_budget_s: f64,
 }
 
 /// Everything `hashbeam bench` measured.
@@ -607,6 +619,8 @@ struct Measured {
     shuffled: Timing,
     scaling: Option<Scaling>,
     counts: Counts,
+    /// Queries timed (fewer than the stream when sampled to fit the pass budget).
+    timed_queries: usize,
 }
 
 /// Pools for one and for `threads` threads.
@@ -637,18 +651,64 @@ impl Pools {
     }
 }
 
-fn measure_stream<Q: Sync>(
+/// Queries of a probe pass.
+const PROBE: usize = 256;
+
+/// The stride that keeps one pass over `queries` within `budget_s` seconds (1 when it
+/// fits), estimated from a pass over `PROBE` evenly spread queries (run twice: the
+/// second, warm, is used).
+fn sample_stride<Q: Sync + Clone>(
+    pool: &rayon::ThreadPool,
+    queries: &[Q],
+    one: &(impl Fn(&Q) -> (u64, u64) + Sync),
+    budget_s: f64,
+) -> usize {
+    if queries.len() <= PROBE || budget_s.is_nan() || budget_s <= 0.0 {
+        return 1;
+    }
+    let probe: Vec<Q> = subset(queries.len(), PROBE)
+        .map(|i| queries[i].clone())
+        .collect();
+    pass(pool, &probe, 1, one);
+    let (t, _) = pass(pool, &probe, 1, one);
+    let estimate = t * queries.len() as f64 / probe.len() as f64;
+    if estimate <= budget_s {
+        1
+    } else {
+        ((estimate / budget_s).ceil() as usize).min(queries.len())
+    }
+}
+
+/// Every `stride`-th query (all of them for stride 1).
+fn strided<Q: Clone>(queries: &[Q], stride: usize) -> Vec<Q> {
+    queries.iter().step_by(stride.max(1)).cloned().collect()
+}
+
+fn measure_stream<Q: Sync + Clone>(
     pools: &Pools,
     coherent: &[Q],
     shuffled: &[Q],
     repeat: usize,
+    budget_s: f64,
     one: &(impl Fn(&Q) -> (u64, u64) + Sync),
     count: impl Fn(&[Q]) -> QueryCounts,
 ) -> Measured {
-    let c = timed(&pools.one, coherent, 1, repeat, one);
-    let s = timed(&pools.one, shuffled, 1, repeat, one);
+    let stride = sample_stride(&pools.one, coherent, one, budget_s);
+    let (coherent, shuffled) = if stride > 1 {
+        // evenly spread over the coherent order; a random sample of the shuffled one
+        let c = strided(coherent, stride);
+        let s = shuffled[..c.len()].to_vec();
+        (std::borrow::Cow::Owned(c), std::borrow::Cow::Owned(s))
+    } else {
+        (
+            std::borrow::Cow::Borrowed(coherent),
+            std::borrow::Cow::Borrowed(shuffled),
+        )
+    };
+    let c = timed(&pools.one, &coherent, 1, repeat, one);
+    let s = timed(&pools.one, &shuffled, 1, repeat, one);
     let scaling = pools.many.as_ref().map(|(n, p)| {
-        let t = timed(p, coherent, *n, repeat, one);
+        let t = timed(p, &coherent, *n, repeat, one);
         Scaling {
             threads: *n,
             speedup: if t.median_s > 0.0 {
@@ -663,7 +723,8 @@ fn measure_stream<Q: Sync>(
         coherent: c,
         shuffled: s,
         scaling,
-        counts: count(coherent).into(),
+        counts: count(&coherent).into(),
+        timed_queries: coherent.len(),
     }
 }
 
@@ -673,6 +734,7 @@ fn measure(
     streams: &QueryStreams,
     pools: &Pools,
     repeat: usize,
+    budget_s: f64,
 ) -> Option<Measured> {
     match q {
         QueryType::Point => {
@@ -683,6 +745,7 @@ fn measure(
                 &st.coherent,
                 &st.shuffled,
                 repeat,
+                budget_s,
                 &one,
                 |qs| {
                     let mut c = QueryCounts::default();
@@ -705,6 +768,7 @@ fn measure(
                 &st.coherent,
                 &st.shuffled,
                 repeat,
+                budget_s,
                 &one,
                 |qs| {
                     let mut c = QueryCounts::default();
@@ -875,7 +939,14 @@ pub fn run_bench(
                 continue;
             }
             progress(&format!("{c}: {q} queries"));
-            per_query.push(measure(&b, q, &streams, &pools, cfg.repeat));
+            per_query.push(measure(
+                &b,
+                q,
+                &streams,
+                &pools,
+                cfg.repeat,
+                cfg.pass_budget_s,
+            ));
         }
         if let (Some(oracle), Some(v)) = (&oracle, verify.as_mut()) {
             progress(&format!("{c}: verifying against brute force"));
@@ -902,6 +973,7 @@ pub fn run_bench(
             threads: cfg.threads,
             seed: cfg.seed,
             query_order: "points in Morton order, segments in 16x16 tile order; shuffled: a keyed random permutation".into(),
+            pass_budget_s: cfg.pass_budget_s,
         },
         streams: streams.info.clone(),
         structures: infos,
@@ -930,6 +1002,13 @@ fn check_config(cfg: &BenchConfig) -> Result<()> {
     if cfg.threads == 0 {
         return Err(arg("--threads", "at least 1", 0));
     }
+    if !cfg.pass_budget_s.is_finite() || cfg.pass_budget_s <= 0.0 {
+        return Err(Error::Argument {
+            arg: "--pass-budget".into(),
+            expected: "a positive number of seconds".into(),
+            found: cfg.pass_budget_s.to_string(),
+        });
+    }
     Ok(())
 }
 
@@ -957,15 +1036,17 @@ fn assemble_tables(
                 counts: m.counts,
                 tests_per_hit: (m.counts.hits > 0)
                     .then(|| m.counts.tested as f64 / m.counts.hits as f64),
-                hits_per_query: m.coherent.hits as f64 / queries.max(1) as f64,
+                hits_per_query: m.coherent.hits as f64 / m.timed_queries.max(1) as f64,
+                timed_queries: m.timed_queries,
                 vs_kdtree: None,
                 best_other: None,
                 vs_best_other: None,
             });
         }
         // every structure reports the same set: the hit totals must agree
-        if let Some(first) = rows.first() {
-            for r in &rows[1..] {
+        let full: Vec<&Row> = rows.iter().filter(|r| r.timed_queries == queries).collect();
+        if let Some(first) = full.first() {
+            for r in &full[1..] {
                 if r.coherent.hits != first.coherent.hits || r.counts.hits != r.coherent.hits {
                     notes.push(format!(
                         "{q}: {} reported {} hits ({} when counting), {} reported {}",
@@ -1166,7 +1247,13 @@ pub fn run_scale(
                     (QueryType::Segment(_), Built::Kiddo(_)) => continue,
                 };
                 ns[qi] = Some(t.ns_per_query);
-                hits[qi] = Some(t.hits as f64 / cfg.queries as f64);
+                hits[qi] = Some(t.hits as f64 / t.queries.max(1) as f64);
+                if t.queries < cfg.queries {
+                    notes.push(format!(
+                        "N = {n}: {c}: {q} timed on {} of {} queries, evenly spread (pass budget {} s)",
+                        t.queries, cfg.queries, cfg.pass_budget_s
+                    ));
+                }
             }
             if let (Some(oracle), Some(v)) = (&oracle, verify.as_mut()) {
                 progress(&format!("N = {n}: {c}: verifying"));
@@ -1203,6 +1290,7 @@ pub fn run_scale(
             seed: cfg.seed,
             query_order: "coherent only: points in Morton order, segments in 16x16 tile order"
                 .into(),
+            pass_budget_s: cfg.pass_budget_s,
         },
         rows,
         verify,

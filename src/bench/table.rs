@@ -160,9 +160,17 @@ pub fn render(report: &BenchReport) -> String {
         }
         let mut g = Grid::new(&header);
         for r in &t.rows {
-            g.push(row_cells(r, threads > 1));
+            g.push(row_cells(r, threads > 1, t.queries));
         }
         g.render(&mut out);
+        for r in t.rows.iter().filter(|r| r.timed_queries < t.queries) {
+            let _ = writeln!(
+                out,
+                "* {}: timed on {} of the {} queries, evenly spread (a whole pass would exceed the \
+                 pass budget of {} s)",
+                r.structure, r.timed_queries, t.queries, s.pass_budget_s
+            );
+        }
     }
     out.push('\n');
     out.push_str(
@@ -208,9 +216,13 @@ pub fn render(report: &BenchReport) -> String {
     out
 }
 
-fn row_cells(r: &Row, scaling: bool) -> Vec<String> {
+fn row_cells(r: &Row, scaling: bool, queries: usize) -> Vec<String> {
     let mut v = vec![
-        r.structure.to_string(),
+        if r.timed_queries < queries {
+            format!("{}*", r.structure)
+        } else {
+            r.structure.to_string()
+        },
         sig3(r.build_ms),
         sig3(r.bytes as f64 / 1e6),
         sig3(r.bytes_per_sphere),
@@ -278,6 +290,13 @@ pub fn render_scale(report: &ScaleReport) -> String {
         ("segment whole ns/query", Some(3)),
     ];
     for (name, q) in metrics {
+        let answered = report.rows.iter().any(|r| match q {
+            None => true,
+            Some(i) => r.ns_per_query[i].is_some(),
+        });
+        if !answered {
+            continue;
+        }
         out.push('\n');
         let _ = writeln!(out, "== {name}");
         let mut header: Vec<&str> = vec!["structure"];

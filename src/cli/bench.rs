@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// fixed [default: extent].
     #[arg(long, value_name = "density|extent")]
     pub fixed: Option<String>,
+    /// Seconds one timed pass may take: a slower contender (brute, or kiddo on clustered
+    /// data) is timed on an evenly spread subset of the queries, marked `*` in the tables.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    pub pass_budget: f64,
     /// No progress line on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -203,6 +207,7 @@ fn config(args: &BenchArgs, spheres: usize, queries: usize, scale: bool) -> Resu
         seed: args.seed,
         verify: args.verify,
         verify_queries: if scale { 200 } else { 1000 },
+        pass_budget_s: args.pass_budget,
         ..BenchConfig::default()
     })
 }
