@@ -5,7 +5,8 @@
 //! Sizes: 1e4, 1e5 on every benchmark dataset and 1e6 on `uniform` and `clustered`;
 //! `brute` only at 1e4. Queries: 1000 photon-like points and 1000 camera segments of a
 //! quarter of the extent, in coherent order (see `hashbeam::bench::streams`).
-//! Structures this version does not build are left out. Filter as usual:
+//! Structures this version does not build are left out, and so is `kiddo`'s point query
+//! where one batch takes more than 0.25 s (clustered 1e6). Filter as usual:
 //! `cargo bench --bench index -- covering/clustered`.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -101,17 +102,27 @@ fn index(c: &mut Criterion) {
             let Ok(k) = KiddoPoints::build(&spheres) else {
                 continue;
             };
+            // kiddo's query at the largest radius is very slow on data with varying radii
+            // (clustered 1e6: seconds per batch); such points are left to `hashbeam bench`
+            let batch = |k: &KiddoPoints| {
+                let mut acc = 0u64;
+                for &p in points {
+                    k.covering(p, |i| acc = acc.wrapping_add(i as u64));
+                }
+                black_box(acc)
+            };
+            let t0 = std::time::Instant::now();
+            batch(&k);
+            if t0.elapsed() > Duration::from_millis(250) {
+                eprintln!(
+                    "covering/{d}/kiddo/{n}: skipped (one batch takes {:.2?})",
+                    t0.elapsed()
+                );
+                continue;
+            }
             let mut g = c.benchmark_group(format!("covering/{d}"));
             g.throughput(Throughput::Elements(points.len() as u64));
-            g.bench_function(id, |b| {
-                b.iter(|| {
-                    let mut acc = 0u64;
-                    for &p in points {
-                        k.covering(p, |i| acc = acc.wrapping_add(i as u64));
-                    }
-                    black_box(acc)
-                })
-            });
+            g.bench_function(id, |b| b.iter(|| batch(&k)));
             g.finish();
         }
     }

@@ -198,6 +198,38 @@ mod tests {
     }
 
     #[test]
+    fn degenerate_sets() {
+        let mut r = Rng::keyed(&[6]);
+        let sets: Vec<Vec<Sphere>> = vec![
+            (0..1000)
+                .map(|i| Sphere::new(Vec3::splat(0.5), 0.01 + 0.001 * (i % 7) as f32))
+                .collect(),
+            (0..2000)
+                .map(|_| Sphere::new(Vec3::new(r.uniform(), 0.5, 0.5), 0.02 * r.uniform()))
+                .collect(),
+            (0..2000)
+                .map(|i| {
+                    let c = Vec3::new(r.uniform(), r.uniform(), 0.25);
+                    Sphere::new(c, if i % 2 == 0 { 0.0 } else { 0.05 })
+                })
+                .collect(),
+        ];
+        for (n, spheres) in sets.iter().enumerate() {
+            let k = KiddoPoints::build(spheres).unwrap();
+            let b = Index::build(IndexKind::Brute, spheres, &BuildOptions::default()).unwrap();
+            for s in spheres.iter().step_by(7) {
+                let p = s.center + Vec3::new(0.003, -0.002, 0.0);
+                assert_eq!(k.covering_vec(p), b.covering_vec(p), "set {n}");
+                assert_eq!(
+                    k.covering_vec(s.center),
+                    b.covering_vec(s.center),
+                    "set {n}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn empty_and_non_finite() {
         let k = KiddoPoints::build(&[]).unwrap();
         assert!(k.covering_vec(Vec3::ZERO).is_empty());

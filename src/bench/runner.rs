@@ -530,18 +530,22 @@ pub fn build(
     pool: &rayon::ThreadPool,
 ) -> std::result::Result<(Built, Vec<f64>), IndexError> {
     let mut times = Vec::new();
-    let mut last = None;
-    for _ in 0..repeat.max(1) {
-        drop(last.take());
+    let mut once = || -> std::result::Result<Built, IndexError> {
         let t0 = Instant::now();
         let b = pool.install(|| match c {
             Contender::Index(k) => Index::build(k, spheres, opts).map(Built::Index),
             Contender::Kiddo => KiddoPoints::build(spheres).map(Built::Kiddo),
         })?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
-        last = Some(b);
+        Ok(b)
+    };
+    let mut last = once()?;
+    for _ in 1..repeat {
+        // the previous build is dropped first: one structure in memory at a time
+        drop(last);
+        last = once()?;
     }
-    Ok((last.expect("at least one build"), times))
+    Ok((last, times))
 }
 
 /// One pass over `queries` on `threads` contiguous chunks in `pool`: seconds, hits.
