@@ -10,7 +10,7 @@
 //! | 0 | [`math`], [`spectrum`], [`error`] |
 //! | 1 | [`sampling`] |
 //! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`ply`] (sphere sets as files) |
-//! | 3 | [`bench`] (query benchmarks over every structure) |
+//! | 3 | [`bench`](mod@bench) (query benchmarks over every structure) |
 //! | 4 | [`cli`] (subcommands of the `hashbeam` tool) |
 //!
 //! See `README.md` for the command-line tool.

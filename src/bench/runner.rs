@@ -792,13 +792,44 @@ fn subset(len: usize, n: usize) -> impl Iterator<Item = usize> {
     (0..len).step_by(step)
 }
 
-/// Checks `b` against the oracle on up to `n` queries per stream; adds to `report`.
+/// The brute-force answers to an evenly spread subset of every stream, computed once
+/// (in parallel) and compared with every contender's.
+pub struct OracleAnswers {
+    /// `(position in the coherent point stream, sorted indices)`.
+    points: Vec<(usize, Vec<u32>)>,
+    /// Per segment length: `(position, hits sorted by index)`.
+    segments: [Vec<(usize, Vec<crate::index::CrossingHit>)>; 3],
+}
+
+impl OracleAnswers {
+    /// Answers of `oracle` on up to `n` queries per stream.
+    pub fn compute(oracle: &Index, streams: &QueryStreams, n: usize) -> OracleAnswers {
+        let pts = &streams.points.coherent;
+        let idx: Vec<usize> = subset(pts.len(), n).collect();
+        let points = idx
+            .par_iter()
+            .map(|&i| (i, oracle.covering_vec(pts[i])))
+            .collect();
+        let segments = SegmentLength::ALL.map(|len| {
+            let segs = &streams.segments(len).coherent;
+            let idx: Vec<usize> = subset(segs.len(), n).collect();
+            idx.par_iter()
+                .map(|&i| {
+                    let s = segs[i];
+                    (i, oracle.crossing_vec(s.origin, s.dir, s.t_min, s.t_max))
+                })
+                .collect()
+        });
+        OracleAnswers { points, segments }
+    }
+}
+
+/// Checks `b` against the oracle's answers; adds to `report`.
 pub fn verify_against(
     c: Contender,
     b: &Built,
-    oracle: &Index,
+    oracle: &OracleAnswers,
     streams: &QueryStreams,
-    n: usize,
     report: &mut VerifyReport,
 ) {
     for q in QueryType::ALL {
@@ -819,14 +850,13 @@ pub fn verify_against(
         match q {
             QueryType::Point => {
                 let pts = &streams.points.coherent;
-                for i in subset(pts.len(), n) {
-                    let want = oracle.covering_vec(pts[i]);
+                for (i, want) in &oracle.points {
                     let got = match b {
-                        Built::Index(ix) => ix.covering_vec(pts[i]),
-                        Built::Kiddo(k) => k.covering_vec(pts[i]),
+                        Built::Index(ix) => ix.covering_vec(pts[*i]),
+                        Built::Kiddo(k) => k.covering_vec(pts[*i]),
                     };
-                    if let Err(d) = compare_covering(&want, &got) {
-                        note(report, i, d, &mut bad);
+                    if let Err(d) = compare_covering(want, &got) {
+                        note(report, *i, d, &mut bad);
                     }
                     checked += 1;
                 }
@@ -834,12 +864,11 @@ pub fn verify_against(
             QueryType::Segment(len) => {
                 let Built::Index(ix) = b else { continue };
                 let segs = &streams.segments(len).coherent;
-                for i in subset(segs.len(), n) {
-                    let s = segs[i];
-                    let want = oracle.crossing_vec(s.origin, s.dir, s.t_min, s.t_max);
+                for (i, want) in &oracle.segments[len as usize] {
+                    let s = segs[*i];
                     let got = ix.crossing_vec(s.origin, s.dir, s.t_min, s.t_max);
-                    if let Err(d) = compare_crossing(&want, &got) {
-                        note(report, i, d, &mut bad);
+                    if let Err(d) = compare_crossing(want, &got) {
+                        note(report, *i, d, &mut bad);
                     }
                     checked += 1;
                 }
@@ -901,8 +930,13 @@ pub fn run_bench(
     progress("generating query streams");
     let streams = QueryStreams::generate(spheres, cfg.queries, cfg.seed);
     let oracle = if cfg.verify {
-        progress("building the brute-force oracle");
-        Some(Index::build(IndexKind::Brute, spheres, &cfg.build)?)
+        progress("brute-force answers for --verify");
+        let brute = Index::build(IndexKind::Brute, spheres, &cfg.build)?;
+        Some(
+            pools
+                .largest()
+                .install(|| OracleAnswers::compute(&brute, &streams, cfg.verify_queries)),
+        )
     } else {
         None
     };
@@ -954,7 +988,7 @@ pub fn run_bench(
         }
         if let (Some(oracle), Some(v)) = (&oracle, verify.as_mut()) {
             progress(&format!("{c}: verifying against brute force"));
-            verify_against(c, &b, oracle, &streams, cfg.verify_queries, v);
+            verify_against(c, &b, oracle, &streams, v);
         }
         measured.push((c, per_query));
     }
@@ -1204,7 +1238,11 @@ pub fn run_scale(
         }
         let streams = QueryStreams::generate(&spheres, cfg.queries, cfg.seed);
         let oracle = if cfg.verify {
-            Some(Index::build(IndexKind::Brute, &spheres, &cfg.build)?)
+            progress(&format!("N = {n}: brute-force answers for --verify"));
+            let brute = Index::build(IndexKind::Brute, &spheres, &cfg.build)?;
+            Some(
+                build_pool.install(|| OracleAnswers::compute(&brute, &streams, cfg.verify_queries)),
+            )
         } else {
             None
         };
@@ -1261,7 +1299,7 @@ pub fn run_scale(
             }
             if let (Some(oracle), Some(v)) = (&oracle, verify.as_mut()) {
                 progress(&format!("N = {n}: {c}: verifying"));
-                verify_against(c, &b, oracle, &streams, cfg.verify_queries, v);
+                verify_against(c, &b, oracle, &streams, v);
             }
             rows.push(ScaleRow {
                 structure: c,
@@ -1341,12 +1379,13 @@ mod tests {
         let streams = QueryStreams::generate(&spheres, 400, 1);
         let opts = BuildOptions::default();
         let oracle = Index::build(IndexKind::Brute, &spheres, &opts).unwrap();
+        let oracle = OracleAnswers::compute(&oracle, &streams, 100);
         let brute = Contender::Index(IndexKind::Brute);
         let mut r = VerifyReport::default();
         let same = Built::Index(Index::build(IndexKind::Brute, &spheres, &opts).unwrap());
-        verify_against(brute, &same, &oracle, &streams, 100, &mut r);
+        verify_against(brute, &same, &oracle, &streams, &mut r);
         let kiddo = Built::Kiddo(KiddoPoints::build(&spheres).unwrap());
-        verify_against(Contender::Kiddo, &kiddo, &oracle, &streams, 100, &mut r);
+        verify_against(Contender::Kiddo, &kiddo, &oracle, &streams, &mut r);
         assert!(r.passed(), "{:?}", r.examples);
         // brute: 4 query types of 100 queries; kiddo: points only
         let total: usize = r.checked.iter().map(|c| c.2).sum();
@@ -1359,7 +1398,7 @@ mod tests {
             .collect();
         let wrong = Built::Index(Index::build(IndexKind::Brute, &shrunk, &opts).unwrap());
         let mut r = VerifyReport::default();
-        verify_against(brute, &wrong, &oracle, &streams, 100, &mut r);
+        verify_against(brute, &wrong, &oracle, &streams, &mut r);
         assert!(!r.passed());
         assert!(r.mismatches > 50, "only {} mismatches", r.mismatches);
         assert!(r.examples.iter().all(|m| m.detail.contains("missing")));
