@@ -8,8 +8,8 @@
 //! | layer | modules |
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
-//! | 1 | [`sampling`] |
-//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`ply`] (sphere sets as files) |
+//! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants) |
+//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`ply`] (sphere sets as files) |
 //! | 3 | [`bench`](mod@bench) (query benchmarks over every structure) |
 //! | 4 | [`cli`] (subcommands of the `hashbeam` tool) |
 //!
@@ -22,8 +22,10 @@ pub mod datasets;
 pub mod error;
 pub mod index;
 pub mod math;
+pub mod medium;
 pub mod ply;
 pub mod sampling;
 pub mod spectrum;
+pub mod volume;
 
 pub use error::{Error, Result};
