@@ -144,6 +144,7 @@ pub fn render(report: &BenchReport) -> String {
             "MB",
             "B/sphere",
             "hits/q",
+            "visits/q",
             "tests/hit",
             "Mq/s",
             "ns/hit",
@@ -175,7 +176,8 @@ pub fn render(report: &BenchReport) -> String {
     out.push('\n');
     out.push_str(
         "columns: build ms = median wall time of the build; MB = bytes the structure allocated / 1e6; \
-         hits/q = spheres reported per query; tests/hit = spheres tested per sphere reported \
+         hits/q = spheres reported per query; visits/q = nodes, cells or table probes visited per \
+         query (counting pass); tests/hit = spheres tested per sphere reported \
          (counting pass; kiddo: candidates within the largest radius); Mq/s = million queries per \
          second, one thread, coherent order; ns/hit = time per reported sphere; x kdtree, x best = \
          throughput over kdtree's and over the fastest other row's; shuf = the same queries \
@@ -227,6 +229,7 @@ fn row_cells(r: &Row, scaling: bool, queries: usize) -> Vec<String> {
         sig3(r.bytes as f64 / 1e6),
         sig3(r.bytes_per_sphere),
         sig3(r.hits_per_query),
+        sig3(r.counts.visited as f64 / r.timed_queries.max(1) as f64),
         opt(r.tests_per_hit),
         sig3(r.coherent.mqueries_per_s),
         opt(r.coherent.ns_per_hit),
