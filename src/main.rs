@@ -1,34 +1,21 @@
-//! The `hashbeam` command-line tool (this branch: the `bench` subcommand only).
+//! The `hashbeam` command-line tool: a thin dispatcher over [`cli`].
 
-use clap::{Parser, Subcommand};
-use std::process::ExitCode;
+mod cli;
 
-#[derive(Parser)]
-#[command(
-    name = "hashbeam",
-    version,
-    about = "Participating media and caustics with a tree of hash tables"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
+use clap::Parser;
 
-#[derive(Subcommand)]
-enum Command {
-    /// Benchmark every photon-sphere structure on the same spheres and queries.
-    Bench(hashbeam::cli::bench::BenchArgs),
-}
-
-fn main() -> ExitCode {
-    let result = match Cli::parse().command {
-        Command::Bench(args) => hashbeam::cli::bench::run(args),
-    };
-    match result {
-        Ok(code) => ExitCode::from(code.clamp(0, 255) as u8),
+fn main() {
+    // a bug must not print a backtrace at the user: one line, distinct exit code
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("hashbeam: internal error (please report): {info}");
+    }));
+    let args = cli::Cli::parse();
+    match cli::run(args) {
+        Ok(0) => {}
+        Ok(code) => std::process::exit(code),
         Err(e) => {
-            eprintln!("hashbeam: error: {e}");
-            ExitCode::from(2)
+            eprintln!("error: {e}");
+            std::process::exit(1);
         }
     }
 }

@@ -181,7 +181,7 @@ fn bad_arguments_are_clear() {
     for (args, want) in cases {
         let o = hashbeam(args);
         let (_, err) = text(&o);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
         for w in want {
             assert!(err.contains(w), "{args:?}: `{w}` not in: {err}");
         }
@@ -191,12 +191,13 @@ fn bad_arguments_are_clear() {
     std::fs::write(&bad, b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nproperty float radius\nend_header\n").unwrap();
     let o = hashbeam(&["bench", "--spheres", bad.to_str().unwrap()]);
     let (_, err) = text(&o);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(1));
     assert!(
         err.contains("bad.ply") && err.contains("4000000000 vertices"),
         "{err}"
     );
-    // clap rejects conflicting sources
+    // clap rejects conflicting sources (its usage errors exit with 2)
     let o = hashbeam(&["bench", "--spheres", "a.ply", "--dataset", "uniform"]);
     assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("cannot be used with"));
 }

@@ -1,5 +1,5 @@
 //! `hashbeam bench`: every photon-sphere structure side by side on the same spheres and
-//! the same query streams (see [`crate::bench`]).
+//! the same query streams (see [`hashbeam::bench`]).
 //!
 //! ```text
 //! hashbeam bench [--dataset NAME --size N | --spheres FILE.ply] [--index LIST]
@@ -9,14 +9,14 @@
 //! ```
 //!
 //! Exit code 0 on success, 1 when `--verify` found a mismatch; errors (bad arguments,
-//! unreadable files) are returned to the caller, which prints them and exits with 2.
+//! unreadable files) are returned to the caller, which prints them and exits with 1.
 
-use crate::bench::runner::{self, BenchConfig, Contender, DataInfo, Fixed};
-use crate::bench::{streams, table};
-use crate::datasets::Dataset;
-use crate::error::{Error, Result};
-use crate::index::Sphere;
-use crate::ply;
+use hashbeam::bench::runner::{self, BenchConfig, Contender, DataInfo, Fixed};
+use hashbeam::bench::{streams, table};
+use hashbeam::datasets::Dataset;
+use hashbeam::index::{IndexKind, Sphere};
+use hashbeam::ply;
+use hashbeam::{Error, Result};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -191,7 +191,7 @@ fn config(args: &BenchArgs, spheres: usize, queries: usize, scale: bool) -> Resu
         None if scale => (
             Contender::all()
                 .into_iter()
-                .filter(|c| *c != Contender::Index(crate::index::IndexKind::Brute))
+                .filter(|c| *c != Contender::Index(IndexKind::Brute))
                 .collect(),
             false,
         ),

@@ -1,4 +1,44 @@
-//! Subcommands of the `hashbeam` tool, as clap argument structs and `run` functions that
-//! return the process exit code (the binary only parses and exits).
+//! Command-line interface: one module per subcommand, each with its clap `Args` struct
+//! and a `run` function returning the library's `Result`. Adding a subcommand is one
+//! module, one variant of [`Commands`] and one arm in [`run`].
 
 pub mod bench;
+pub mod info;
+pub mod render;
+
+use clap::{Parser, Subcommand};
+
+/// hashbeam: a physically based renderer for participating media and caustics.
+#[derive(Debug, Parser)]
+#[command(
+    name = "hashbeam",
+    version,
+    about,
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n\nScene files are documented in scenes/README.md."
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Commands,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Commands {
+    /// Render a scene to an EXR image (and a PNG preview beside it).
+    Render(render::RenderArgs),
+    /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
+    Info(info::InfoArgs),
+    /// Benchmark every photon-sphere structure on the same spheres and query streams.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs a parsed command line; `Ok` holds the exit code (`bench --verify` returns 1 on a
+/// mismatch).
+pub fn run(cli: Cli) -> hashbeam::Result<i32> {
+    match cli.command {
+        Commands::Render(a) => render::run(a).map(|()| 0),
+        Commands::Info(a) => info::run(a).map(|()| 0),
+        Commands::Bench(a) => bench::run(a),
+    }
+}
