@@ -139,15 +139,22 @@ fn reference(radii: &[f64]) -> (f64, Vec<f64>) {
         for j in 0..nphi {
             let phi = 2.0 * PI * (j as f64 + 0.5) / nphi as f64;
             let d = [sin_t * phi.cos(), -cos_t, sin_t * phi.sin()];
-            trace([0.0, LIGHT_Y, 0.0], d, INTENSITY * d_omega, false, 0, &mut |x, z, w| {
-                total += w;
-                let rho = (x * x + z * z).sqrt();
-                for (k, r) in radii.iter().enumerate() {
-                    if rho < *r {
-                        inside[k] += w;
+            trace(
+                [0.0, LIGHT_Y, 0.0],
+                d,
+                INTENSITY * d_omega,
+                false,
+                0,
+                &mut |x, z, w| {
+                    total += w;
+                    let rho = (x * x + z * z).sqrt();
+                    for (k, r) in radii.iter().enumerate() {
+                        if rho < *r {
+                            inside[k] += w;
+                        }
                     }
-                }
-            });
+                },
+            );
         }
     }
     (total, inside)
@@ -159,7 +166,10 @@ fn caustic_power_is_conserved_and_the_estimate_integrates_to_it() {
     let r = 0.05f64;
     let (p_ref, p_in) = reference(&[disc, disc - r, disc + r]);
     let emitted = INTENSITY * 2.0 * PI * (1.0 - CONE_DEG.to_radians().cos());
-    eprintln!("emitted {emitted:.6} W, reference on the floor {p_ref:.6} W, in r < {disc}: {:.6}", p_in[0]);
+    eprintln!(
+        "emitted {emitted:.6} W, reference on the floor {p_ref:.6} W, in r < {disc}: {:.6}",
+        p_in[0]
+    );
     let s = scene(&json());
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 100_000;
@@ -203,7 +213,10 @@ fn caustic_power_is_conserved_and_the_estimate_integrates_to_it() {
         integral.push(sum);
     });
     let (t, t_se) = mean_se(&tally);
-    eprintln!("caustic photon power {t:.6} (se {t_se:.2e}) vs {p_ref:.6}: {:+.3} %", 100.0 * (t / p_ref - 1.0));
+    eprintln!(
+        "caustic photon power {t:.6} (se {t_se:.2e}) vs {p_ref:.6}: {:+.3} %",
+        100.0 * (t / p_ref - 1.0)
+    );
     assert!(5.0 * t_se < 0.01 * p_ref);
     assert!((t - p_ref).abs() < 0.01 * p_ref);
     assert!((t - p_ref).abs() < 5.0 * t_se + 1e-4 * p_ref);

@@ -32,7 +32,10 @@ fn render(s: &Scene, kind: IndexKind, threads: usize, single: SingleScatter, fg:
     let out = photon::render(s, &opts, &mut |_| Ok(()), &AtomicBool::new(false))
         .unwrap_or_else(|e| panic!("{kind}: {e}"));
     assert_eq!(out.stats.rejected, 0);
-    assert!(out.stats.stored.iter().all(|&n| n > 0), "every kind of map is used");
+    assert!(
+        out.stats.stored.iter().all(|&n| n > 0),
+        "every kind of map is used"
+    );
     out.film
 }
 
@@ -51,7 +54,10 @@ fn one_and_two_threads_give_the_same_image() {
 fn every_index_gives_the_same_image() {
     let s = small_cornell();
     let reference = render(&s, IndexKind::Brute, 2, SingleScatter::Photons, false).image();
-    let peak = reference.iter().map(|p| p.max_channel()).fold(0.0f32, f32::max);
+    let peak = reference
+        .iter()
+        .map(|p| p.max_channel())
+        .fold(0.0f32, f32::max);
     for kind in IndexKind::ALL {
         let img = render(&s, kind, 2, SingleScatter::Photons, false).image();
         let mut worst = 0.0f32;

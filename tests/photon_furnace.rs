@@ -70,7 +70,10 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
             100.0 * rel,
             100.0 * se / le[c]
         );
-        assert!(5.0 * se < 0.01 * le[c], "{name}: noise too large for the bound");
+        assert!(
+            5.0 * se < 0.01 * le[c],
+            "{name}: noise too large for the bound"
+        );
         assert!(rel.abs() < 0.01, "{name} channel {c}: {m} vs {}", le[c]);
         assert!(
             (m - le[c]).abs() < 5.0 * se + 0.002 * le[c],

@@ -2,6 +2,7 @@
 //! and a `run` function returning the library's `Result`. Adding a subcommand is one
 //! module, one variant of [`Commands`] and one arm in [`run`].
 
+pub mod bench;
 pub mod info;
 pub mod render;
 
@@ -13,7 +14,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n\nScene files are documented in scenes/README.md."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n\nScene files are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.
@@ -28,12 +29,16 @@ pub enum Commands {
     Render(Box<render::RenderArgs>),
     /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
     Info(info::InfoArgs),
+    /// Benchmark every photon-sphere structure on the same spheres and query streams.
+    Bench(bench::BenchArgs),
 }
 
-/// Runs a parsed command line.
-pub fn run(cli: Cli) -> hashbeam::Result<()> {
+/// Runs a parsed command line; `Ok` holds the exit code (`bench --verify` returns 1 on a
+/// mismatch).
+pub fn run(cli: Cli) -> hashbeam::Result<i32> {
     match cli.command {
-        Commands::Render(a) => render::run(*a),
-        Commands::Info(a) => info::run(a),
+        Commands::Render(a) => render::run(*a).map(|()| 0),
+        Commands::Info(a) => info::run(a).map(|()| 0),
+        Commands::Bench(a) => bench::run(a),
     }
 }

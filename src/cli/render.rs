@@ -521,11 +521,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
             }
             let path = dump_path(base, kind);
             let n: usize = of_kind.iter().map(|m| m.len()).sum();
-            photon::map::write_ply_maps(
-                &path,
-                &of_kind,
-                &format!("{} map, pass {}", kind.name(), stats.passes),
-            )?;
+            photon::map::write_ply_maps(&path, &of_kind)?;
             eprintln!("wrote {} ({n} photons)", path.display());
         }
     }

@@ -31,9 +31,9 @@ use crate::index::{
     BuildOptions, DensityRadius, Index, IndexError, IndexKind, Sphere, SphereIndex,
 };
 use crate::math::Vec3;
+use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
 use rayon::prelude::*;
-use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -235,67 +235,39 @@ impl PhotonMap {
         })
     }
 
-    /// Writes the map as PLY spheres (binary little endian, `float` properties
-    /// `x y z radius r g b dx dy dz`: centre, radius, power, direction of travel), the
-    /// layout `hashbeam bench --spheres` reads.
+    /// Writes the map as PLY spheres (see [`write_ply_maps`]).
     ///
     /// # Errors
-    /// [`Error::Io`] naming `path`.
-    pub fn write_ply(&self, path: &Path, comment: &str) -> Result<()> {
-        write_ply_maps(path, &[self], comment)
+    /// As [`write_ply_maps`].
+    pub fn write_ply(&self, path: &Path) -> Result<()> {
+        write_ply_maps(path, &[self])
     }
 }
 
-/// Writes the photons of several maps into one PLY file (see [`PhotonMap::write_ply`]).
-///
-/// A minimal writer (header plus packed `f32` records); the lead is to replace it by the
-/// crate's PLY module once that lands (it writes the same layout).
+/// Writes the photons of several maps into one PLY file with [`crate::ply::write_ply`]
+/// (binary little endian: centre `x y z`, `radius`, power `r g b`, direction of travel
+/// `dx dy dz`), the format `hashbeam bench --spheres` reads.
 ///
 /// # Errors
 /// [`Error::Io`] naming `path`.
-pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap], comment: &str) -> Result<()> {
+pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap]) -> Result<()> {
     let n: usize = maps.iter().map(|m| m.len()).sum();
-    crate::film::write_atomic(path, |f| {
-        let io = |e| Error::io(path, e);
-        let mut w = std::io::BufWriter::new(f);
-        let comment: String = comment
-            .chars()
-            .map(|c| if c.is_control() { ' ' } else { c })
-            .collect();
-        write!(
-            w,
-            "ply\nformat binary_little_endian 1.0\ncomment hashbeam photon spheres: {comment}\n\
-             element vertex {n}\n"
-        )
-        .map_err(io)?;
-        for p in ["x", "y", "z", "radius", "r", "g", "b", "dx", "dy", "dz"] {
-            writeln!(w, "property float {p}").map_err(io)?;
+    let mut set = SphereSet {
+        spheres: Vec::with_capacity(n),
+        power: Some(Vec::with_capacity(n)),
+        direction: Some(Vec::with_capacity(n)),
+    };
+    for m in maps {
+        for i in 0..m.len() {
+            set.spheres
+                .push(Sphere::new(m.position[i], m.radius_sq[i].sqrt()));
         }
-        writeln!(w, "end_header").map_err(io)?;
-        for m in maps {
-            for i in 0..m.len() {
-                let c = m.position[i];
-                let pw = m.power[i];
-                let d = m.dir[i];
-                let rec = [
-                    c.x,
-                    c.y,
-                    c.z,
-                    m.radius_sq[i].sqrt(),
-                    pw.r,
-                    pw.g,
-                    pw.b,
-                    d.x,
-                    d.y,
-                    d.z,
-                ];
-                for v in rec {
-                    w.write_all(&v.to_le_bytes()).map_err(io)?;
-                }
-            }
+        if let (Some(p), Some(d)) = (&mut set.power, &mut set.direction) {
+            p.extend_from_slice(&m.power);
+            d.extend_from_slice(&m.dir);
         }
-        w.flush().map_err(io)
-    })
+    }
+    write_ply(path, &set)
 }
 
 /// The radius of the ball around each centre holding its `opt.k` nearest centres
