@@ -23,10 +23,12 @@ pub struct Cli {
 }
 
 /// The subcommands.
+// parsed once per process: the size of the largest variant does not matter
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Commands {
     /// Render a scene to an EXR image (and a PNG preview beside it).
-    Render(Box<render::RenderArgs>),
+    Render(render::RenderArgs),
     /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
     Info(info::InfoArgs),
     /// Benchmark every photon-sphere structure on the same spheres and query streams.
@@ -37,7 +39,7 @@ pub enum Commands {
 /// mismatch).
 pub fn run(cli: Cli) -> hashbeam::Result<i32> {
     match cli.command {
-        Commands::Render(a) => render::run(*a).map(|()| 0),
+        Commands::Render(a) => render::run(a).map(|()| 0),
         Commands::Info(a) => info::run(a).map(|()| 0),
         Commands::Bench(a) => bench::run(a),
     }
