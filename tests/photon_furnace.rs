@@ -54,8 +54,8 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
         for (i, ray) in rays.iter().enumerate() {
             let mut rng = Rng::keyed(&[5, pass as u64, i as u64]);
             let l = est.li_from(ray, Some(0), &mut rng, &mut scr);
-            for c in 0..3 {
-                m[c] += l.to_array()[c] as f64 / RAYS as f64;
+            for (mc, lc) in m.iter_mut().zip(l.to_array()) {
+                *mc += lc as f64 / RAYS as f64;
             }
         }
         per_pass.push(m);
