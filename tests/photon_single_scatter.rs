@@ -3,23 +3,37 @@
 //! photon integrator's beam radiance estimate and for its next-event alternative.
 //!
 //! Setup: camera at the origin inside the medium, light of intensity 1 W/sr at distance
-//! `D` on +y, camera rays at angle `gamma` to the camera-light direction, ending on a
-//! black sphere of radius `t_max` around the camera (so every ray's segment is
-//! `[0, t_max]` and nothing else reflects). Photons are limited to one event, so the
+//! `D`, camera rays at angle `gamma` to the camera-light direction over `[0, t_max]`.
+//! Photons are limited to one event, so the
 //! volume map holds exactly the first-scatter photons and the estimate is the
 //! single-scattered radiance `L_ss`. By symmetry every ray on the cone of half angle
-//! XX
+//! By the spherical symmetry of a point light in an infinite medium, every ray whose
+//! apex lies at distance `D` from the light and which makes the angle `gamma` with the
+//! direction to it has the same `L_ss`; each pass averages the estimate over `RAYS` such
+//! rays with apexes spread over the sphere of radius `D` (so that they share few
+//! photons). Each is an ordinary camera-segment estimate (`Estimator::inscatter`, what
+//! the camera pass computes for every medium segment) over `[0, t_max]`; the medium is
+//! bounded by a black sphere of radius `D + t_max` about the light, which no segment
+//! reaches.
 //!
-//! Reference: `L_ss = int_0^t_max e^(-sigma_t t) sigma_s p(mu) I e^(-sigma_t d) / d^2 dt`
-//! by composite Gauss-Legendre quadrature (checked against the closed-form values of
-//! REFERENCES.md 2.3 to 1e-9 relative for the isotropic cases).
+//! References, both by composite Gauss-Legendre quadrature here:
+//! * `L_ss = int_0^t_max e^(-sigma_t t) sigma_s p(mu) I e^(-sigma_t d) / d^2 dt`
+//!   (checked against the closed-form values of REFERENCES.md 2.3 to 1e-9 relative for
+//!   the isotropic cases);
+//! * the expectation of the beam estimate at a fixed kernel radius `r` (the photon
+//!   scattering density `sigma_s I e^(-sigma_t d) / d^2` times phase, transmittance and
+//!   the biweight kernel, integrated over the cylinder of radius `r` about the ray): the
+//!   estimator's exact mean at finite radius, whose difference from `L_ss` is the kernel
+//!   bias (it falls like `r^2`).
 //!
-//! Statistics: passes are independent; the tolerance is the stated relative bound (1 %)
-//! and the test also requires `5 * SE` of the pass mean to be well inside it, so the
-//! bound is not met by luck (with SE the batch standard error over passes).
+//! Statistics: passes are independent batches (new photons each); SE is the batch
+//! standard error of the pass mean. Checks: `|mean - L_ss| < 1 %` with `5 SE < 0.7 %`
+//! (the bound holds with margin, not by luck), and `|mean - E_r| < 5 SE` (the estimator
+//! is exact at its radius).
 
 mod photon_common;
 
+use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{
     PhotonOptions, RadiusMode, SingleScatter, progressive_scale_sq,
 };
@@ -28,8 +42,10 @@ use hashbeam::sampling::Rng;
 use photon_common::{gauss_legendre, mean_se, passes, scene, scratch};
 use std::f64::consts::PI;
 
-/// Rays per pass on the cone.
+/// Rays per pass.
 const RAYS: usize = 1024;
+/// The index of the maps.
+const INDEX: IndexKind = IndexKind::Brute;
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
@@ -98,6 +114,43 @@ fn reference(c: &Case, g: f64) -> f64 {
     })
 }
 
+/// The mean of the beam estimate at fixed radius `r` (biweight kernel) along one ray of
+/// case `c`: the photon scattering density times phase and transmittance, weighted by
+/// the kernel over the cylinder of radius `r` about `[0, t_max]` (cylindrical
+/// coordinates: Gauss-Legendre in `t` and in the distance `rho`, the periodic trapezoid
+/// rule in the angle).
+fn blurred(c: &Case, g: f64, r: f64) -> f64 {
+    // light at the origin, apex at (0, D, 0) wlog, ray in the x-y plane
+    let a = [0.0, c.d, 0.0];
+    let w = [c.gamma.sin(), -c.gamma.cos(), 0.0];
+    let e1 = [c.gamma.cos(), c.gamma.sin(), 0.0];
+    let e2 = [0.0, 0.0, 1.0];
+    let big = c.d + c.t_max;
+    let n_psi = 32;
+    gauss_legendre(0.0, c.t_max, 400, |t| {
+        gauss_legendre(0.0, r, 2, |rho| {
+            let u = rho * rho / (r * r);
+            let k = 3.0 / PI * (1.0 - u) * (1.0 - u) / (r * r);
+            let mut sum = 0.0;
+            for j in 0..n_psi {
+                let psi = 2.0 * PI * (j as f64 + 0.5) / n_psi as f64;
+                let (cs, sn) = (psi.cos(), psi.sin());
+                let x: Vec<f64> = (0..3)
+                    .map(|i| a[i] + t * w[i] + rho * (cs * e1[i] + sn * e2[i]))
+                    .collect();
+                let d = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+                if d >= big {
+                    continue;
+                }
+                let mu = -(x[0] * w[0] + x[1] * w[1] + x[2] * w[2]) / d;
+                let p = if g == 0.0 { 0.25 / PI } else { hg(mu, g) };
+                sum += c.sigma_s * (-c.sigma_t * d).exp() / (d * d) * p;
+            }
+            (-c.sigma_t * t).exp() * k * rho * sum * 2.0 * PI / n_psi as f64
+        })
+    })
+}
+
 fn scene_json(c: &Case, g: f64) -> String {
     let phase = if g == 0.0 {
         r#"{"type": "isotropic"}"#.to_string()
@@ -148,6 +201,7 @@ fn rays(c: &Case) -> Vec<Ray> {
 }
 
 /// Per-pass estimates of `L_ss` (mean over the cone's rays).
+#[allow(clippy::too_many_arguments)]
 fn run(
     c: &Case,
     g: f64,
@@ -156,11 +210,13 @@ fn run(
     radius: f32,
     alpha: f32,
     mode: SingleScatter,
+    depth: u32,
 ) -> Vec<f64> {
     let sc = scene(&scene_json(c, g));
     let mut opts = PhotonOptions::new(&sc);
     opts.photons = photons;
-    opts.max_depth = 1;
+    opts.max_depth = depth;
+    opts.index = INDEX;
     opts.radius = RadiusMode::Fixed(radius);
     opts.alpha = alpha;
     opts.single_scatter = mode;
@@ -192,32 +248,140 @@ fn quadrature_matches_closed_form() {
     }
 }
 
+
+/// The radius of pass `i` for a first radius `r0` and `alpha`.
+fn pass_radius(r0: f64, alpha: f32, i: u32) -> f64 {
+    r0 * progressive_scale_sq(i, alpha).sqrt()
+}
+
+/// The beam estimate of case `c` against `L_ss` and against its exact mean at the
+/// radii used (default `alpha`, a first radius `r0` of about 0.1-0.15 mean free paths).
+fn check_case(c: &Case, g: f64, r0: f64, photons: u64, n_passes: u32) {
+    let alpha = 2.0 / 3.0;
+    let x = run(c, g, photons, n_passes, r0 as f32, alpha, SingleScatter::Photons, 1);
+    let (m, se) = mean_se(&x);
+    let l_ss = reference(c, g);
+    let e_r: f64 = (1..=n_passes)
+        .map(|i| blurred(c, g, pass_radius(r0, alpha, i)))
+        .sum::<f64>()
+        / n_passes as f64;
+    eprintln!(
+        "case {} g {g}: estimate {m:.6e} (se {:.3} %), L_ss {l_ss:.6e} ({:+.3} %), mean at the radii {e_r:.6e} (bias {:+.3} %)",
+        c.name,
+        100.0 * se / l_ss,
+        100.0 * (m / l_ss - 1.0),
+        100.0 * (e_r / l_ss - 1.0)
+    );
+    assert!(5.0 * se < 0.007 * l_ss, "case {}: too noisy for the bound", c.name);
+    assert!((m - l_ss).abs() < 0.01 * l_ss, "case {} g {g}: {m} vs {l_ss}", c.name);
+    assert!((m - e_r).abs() < 5.0 * se, "case {} g {g}: {m} vs E_r {e_r}", c.name);
+}
+
 #[test]
-fn explore() {
-    for (c, r) in [
-        (A, 0.15f32),
-        (A, 0.3),
-        (B, 0.1),
-        (B, 0.2),
-        (D, 0.5),
-        (D, 1.0),
-        (E, 0.03),
-        (E, 0.06),
-    ] {
+fn beam_estimate_case_a() {
+    check_case(&A, 0.0, 0.2, 200_000, 48);
+    check_case(&A, 0.5, 0.2, 200_000, 48);
+}
+
+#[test]
+fn beam_estimate_case_b() {
+    check_case(&B, 0.0, 0.1, 200_000, 48);
+    check_case(&B, 0.5, 0.1, 200_000, 48);
+}
+
+#[test]
+fn beam_estimate_case_d() {
+    check_case(&D, 0.0, 1.0, 200_000, 48);
+    check_case(&D, 0.5, 1.0, 200_000, 48);
+}
+
+#[test]
+fn beam_estimate_case_e() {
+    check_case(&E, 0.0, 0.04, 200_000, 48);
+    check_case(&E, 0.5, 0.04, 200_000, 48);
+}
+
+/// As passes shrink the radius, the error falls with the kernel bias: with a large
+/// first radius (case B, about 0.6 mean free paths, where the bias is several percent)
+/// the mean error of the first quarter of the passes exceeds that of the last quarter
+/// by more than 5 standard errors, and each quarter's error matches the bias the
+/// fixed-radius quadrature predicts for its radii (within 5 SE).
+#[test]
+fn error_falls_as_passes_shrink_the_radius() {
+    let (r0, alpha, n) = (0.6, 0.5f32, 32u32);
+    let x = run(&B, 0.0, 50_000, n, r0 as f32, alpha, SingleScatter::Photons, 1);
+    let l_ss = reference(&B, 0.0);
+    let q = (n / 4) as usize;
+    let mut errs = Vec::new();
+    for k in 0..4 {
+        let block = &x[k * q..(k + 1) * q];
+        let (m, se) = mean_se(block);
+        let predicted: f64 = (k * q..(k + 1) * q)
+            .map(|i| blurred(&B, 0.0, pass_radius(r0, alpha, i as u32 + 1)) - l_ss)
+            .sum::<f64>()
+            / q as f64;
+        eprintln!(
+            "passes {}-{}: radius {:.3}..{:.3}, error {:+.3} % (se {:.3} %), predicted bias {:+.3} %",
+            k * q + 1,
+            (k + 1) * q,
+            pass_radius(r0, alpha, (k * q) as u32 + 1),
+            pass_radius(r0, alpha, ((k + 1) * q) as u32),
+            100.0 * (m - l_ss) / l_ss,
+            100.0 * se / l_ss,
+            100.0 * predicted / l_ss
+        );
+        assert!(((m - l_ss) - predicted).abs() < 5.0 * se, "block {k}");
+        errs.push((m - l_ss, se));
+    }
+    let (e0, s0) = errs[0];
+    let (e3, s3) = errs[3];
+    assert!(e0 - e3 > 5.0 * (s0 * s0 + s3 * s3).sqrt(), "{errs:?}");
+}
+
+/// Single scattering by next-event estimation instead of photons (`SingleScatter::Nee`):
+/// with one event per photon the volume map is empty and the estimate is the
+/// equiangular NEE along the segment, unbiased: within 5 SE of `L_ss`, every case.
+#[test]
+fn nee_single_scattering_matches_the_airlight() {
+    for c in [A, B, D, E] {
         for g in [0.0, 0.5] {
-            let t = std::time::Instant::now();
-            let x = run(&c, g, 200_000, 8, r, 0.999, SingleScatter::Photons);
+            let x = run(&c, g, 1, 16, 0.1, 2.0 / 3.0, SingleScatter::Nee, 1);
             let (m, se) = mean_se(&x);
-            let rf = reference(&c, g);
+            let l_ss = reference(&c, g);
             eprintln!(
-                "{} g={g}: est {m:e} ref {rf:e} rel err {:.4} rel se(8) {:.4} per-pass rel sd {:.4} ({:.2?})",
+                "nee case {} g {g}: {m:.6e} (se {:.3} %) vs {l_ss:.6e} ({:+.3} %)",
                 c.name,
-                (m - rf) / rf,
-                se / rf,
-                se * (8f64).sqrt() / rf,
-                t.elapsed()
+                100.0 * se / l_ss,
+                100.0 * (m / l_ss - 1.0)
             );
+            assert!((m - l_ss).abs() < 5.0 * se + 1e-6 * l_ss, "case {} g {g}", c.name);
+            assert!((m - l_ss).abs() < 0.01 * l_ss, "case {} g {g}", c.name);
         }
     }
-    let _ = progressive_scale_sq(1, 0.5);
+}
+
+/// Both ways of counting single scattering agree with multiple scattering on (case A,
+/// albedo 1, all orders): photons-with-first-scatter minus NEE-plus-later-photons equals
+/// the kernel bias of the single-scatter part (the quadrature's `E_r - L_ss`) within
+/// 5 standard errors of the difference.
+#[test]
+fn photon_and_nee_single_scattering_agree() {
+    let (r0, n) = (0.2, 24u32);
+    let alpha = 2.0 / 3.0;
+    let ph = run(&A, 0.5, 100_000, n, r0 as f32, alpha, SingleScatter::Photons, 64);
+    let ne = run(&A, 0.5, 100_000, n, r0 as f32, alpha, SingleScatter::Nee, 64);
+    let (mp, sp) = mean_se(&ph);
+    let (mn, sn) = mean_se(&ne);
+    let bias: f64 = (1..=n)
+        .map(|i| blurred(&A, 0.5, pass_radius(r0, alpha, i)))
+        .sum::<f64>()
+        / n as f64
+        - reference(&A, 0.5);
+    let se = (sp * sp + sn * sn).sqrt();
+    eprintln!(
+        "all orders, case A g 0.5: photons {mp:.6e} (se {sp:.2e}), nee {mn:.6e} (se {sn:.2e}), single-scatter kernel bias {bias:.2e}, single scatter {:.6e}",
+        reference(&A, 0.5)
+    );
+    assert!((mp - mn - bias).abs() < 5.0 * se, "{mp} vs {mn}");
+    assert!(mp > 1.5 * reference(&A, 0.5), "multiple scattering is counted");
 }
