@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod reference;
+
 use hashbeam::film::Film;
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{RenderOptions, render};
