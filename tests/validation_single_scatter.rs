@@ -15,7 +15,7 @@
 //! (`gamma = pi`) by the `E_2` formula (isotropic) or quadrature in `t` (HG); chromatic
 //! coefficients channel by channel. All to better than 1e-11 relative.
 //!
-//! Estimate: `K = 64` batches of `N = 8192` samples with keyed seeds; accept when
+//! Estimate: `K = 64` batches of `N = 16384` samples with keyed seeds; accept when
 //! `|mean - L| <= t_{63, alpha} s_K / sqrt(K)` with `alpha = 1e-5` per check (t = 4.82);
 //! with the 13 checks here the family-wise false-alarm rate is below 1.3e-4 (Sidak). Each
 //! check also asserts that its tolerance is below 1 % of `L` (the test can see a 1 %
@@ -36,7 +36,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::Path;
 
 const K: usize = 64;
-const N: usize = 8192;
+const N: usize = 16384;
 const ALPHA: f64 = 1e-5;
 
 #[derive(Clone, Copy, Debug)]
