@@ -50,11 +50,17 @@
 //! ```
 
 pub mod brute;
+pub mod bvh;
+pub mod density;
 pub mod geom;
+pub mod grid;
 pub mod simd;
 
 pub use brute::BruteForce;
+pub use bvh::Bvh;
+pub use density::density_radii;
 pub use geom::{CrossingHit, Segment};
+pub use grid::HashGrid;
 
 use crate::math::{Aabb, Vec3};
 use std::fmt;
@@ -412,14 +418,22 @@ pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
 }
 
 /// Any of the five structures, dispatched by `match`.
+// Built once per photon map: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum Index {
     /// See [`BruteForce`].
     Brute(BruteForce),
+    /// See [`HashGrid`].
+    Grid(HashGrid),
+    /// See [`Bvh`].
+    Bvh(Bvh),
 }
 
 impl Index {
     /// Builds the structure `kind` over `spheres`. When `opts.density_radius` is set, the
-    /// radii are first recomputed from local density (see [`Index::radii`]).
+    /// radii are first recomputed from local density ([`density_radii`]) and the structure
+    /// is built over the recomputed radii (the input radii are then ignored, but must
+    /// still be valid); [`Index::build_with_radii`] also returns those radii.
     ///
     /// # Errors
     /// Non-finite or negative sphere data, or out-of-range options.
@@ -429,8 +443,18 @@ impl Index {
         opts: &BuildOptions,
     ) -> Result<Index, IndexError> {
         validate(spheres)?;
+        let adjusted: Vec<Sphere>;
+        let spheres = match &opts.density_radius {
+            Some(dr) => {
+                adjusted = density::with_density_radii(spheres, dr)?;
+                &adjusted[..]
+            }
+            None => spheres,
+        };
         match kind {
             IndexKind::Brute => Ok(Index::Brute(BruteForce::build(spheres, opts)?)),
+            IndexKind::Grid => Ok(Index::Grid(HashGrid::build(spheres, opts)?)),
+            IndexKind::Bvh => Ok(Index::Bvh(Bvh::build(spheres, opts)?)),
             other => Err(IndexError::Option {
                 option: "kind",
                 expected: "an implemented structure",
@@ -439,10 +463,36 @@ impl Index {
         }
     }
 
+    /// Like [`Index::build`], and also returns the radii the structure was built over when
+    /// `opts.density_radius` is set (`result.1[i]` is sphere `i`'s radius; `None` when the
+    /// input radii were used). The renderer needs them for the kernel normalisation.
+    ///
+    /// # Errors
+    /// As [`Index::build`].
+    pub fn build_with_radii(
+        kind: IndexKind,
+        spheres: &[Sphere],
+        opts: &BuildOptions,
+    ) -> Result<(Index, Option<Vec<f32>>), IndexError> {
+        let Some(dr) = &opts.density_radius else {
+            return Ok((Index::build(kind, spheres, opts)?, None));
+        };
+        validate(spheres)?;
+        let adjusted = density::with_density_radii(spheres, dr)?;
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        let index = Index::build(kind, &adjusted, &plain)?;
+        Ok((index, Some(adjusted.iter().map(|s| s.radius).collect())))
+    }
+
     /// Which structure this is.
     pub fn kind(&self) -> IndexKind {
         match self {
             Index::Brute(_) => IndexKind::Brute,
+            Index::Grid(_) => IndexKind::Grid,
+            Index::Bvh(_) => IndexKind::Bvh,
         }
     }
 }
@@ -452,6 +502,8 @@ impl SphereIndex for Index {
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
         match self {
             Index::Brute(x) => x.covering_counted(p, counter, f),
+            Index::Grid(x) => x.covering_counted(p, counter, f),
+            Index::Bvh(x) => x.covering_counted(p, counter, f),
         }
     }
 
@@ -467,12 +519,16 @@ impl SphereIndex for Index {
     ) {
         match self {
             Index::Brute(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Grid(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Bvh(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
         }
     }
 
     fn stats(&self) -> &IndexStats {
         match self {
             Index::Brute(x) => x.stats(),
+            Index::Grid(x) => x.stats(),
+            Index::Bvh(x) => x.stats(),
         }
     }
 }

@@ -1,0 +1,843 @@
+//! `bvh`: a bounding-volume hierarchy over the spheres' bounding boxes, built with binned
+//! SAH (the choice of the BRE paper, SmallUPBP and Embree), traversed with a fixed stack.
+//!
+//! # Design
+//!
+//! * **Primitive boxes**: sphere `i` is bounded by `[c - r - δ, c + r + δ]` with
+//!   `δ = 2^-20 (|c|_∞ + r)`, which holds every point the canonical `covers` test can
+//!   accept despite rounding (its acceptance region is at most `r (1 + 4u) + u |c|` from
+//!   `c` per axis, `u = 2^-24`), so pruning by boxes never loses a sphere.
+//! * **Build**: top-down binned SAH. Per node, the centres are binned into 16 bins along
+//!   each of the three axes (bin counts, box bounds and centre bounds per bin); the 45
+//!   candidate planes are scored by `area(L) n_L + area(R) n_R` (ties: the more balanced
+//!   split, then the first axis / plane), and the spheres are partitioned in place. A node
+//!   becomes a leaf when it holds at most [`BuildOptions::max_leaf`] spheres or reaches the
+//!   depth bound. When the remaining depth budget gets tight
+//!   (`depth + ceil(log2(n / max_leaf)) >= depth bound`), when all centres coincide, or when
+//!   no plane separates the centres, the node is split at the object median of its longest
+//!   centre axis (ties by sphere index) instead, so leaves respect `max_leaf` whenever
+//!   `max_depth >= log2(n / max_leaf)`.
+//! * **Parallel and deterministic**: nodes with at least 2^16 spheres bin in parallel
+//!   (bin counts are sums, bounds are min/max: independent of the reduction order), nodes
+//!   with at least 2^17 build their two children with `rayon::join`, each into its own
+//!   node vector that the parent appends (child links are offsets relative to the node, so
+//!   appending needs no fix-up). Partitions and median selections are sequential per
+//!   node. The tree, and so the hit order, is the same for any thread count.
+//! * **Layout**: 32-byte nodes (box, and either the right-child offset and split axis, or
+//!   the first sphere and count) in one `Vec` in depth-first order (left child follows its
+//!   parent); the spheres' centres, squared radii and input indices in columns in tree
+//!   order, padded by 7 so that leaves are tested 8 at a time
+//!   ([`super::simd::covers8`], [`super::simd::Segment8`], bit-identical to the scalar
+//!   tests).
+//! * **`covering(p)`**: descend every node whose box contains `p` (exact comparisons).
+//! * **`crossing`**: ordered traversal (near child first by the ray's sign on the split
+//!   axis) with a slab test of each node box, widened per query by `e = 2 E` where
+//!   `E = 2^-20 (M + 2 r_max)`, `M` is the largest per-axis distance from the origin to the
+//!   root box and `r_max` the largest radius. `E` bounds, with a margin of about 5, how far
+//!   outside a ball the canonical segment test can accept a point (its rounding errors are
+//!   relative to `|c - o|` and `|t d|`, both at most about `M + r`) and the slab test's own
+//!   rounding, so the widened test is conservative for origins at any distance. The slab
+//!   test runs on the direction scaled by a power of two (`max |d_a|` in `[1, 2)`, exact),
+//!   and the parameter range is first clipped to the widened root box in `f64`, so huge or
+//!   tiny directions and infinite `t_min` / `t_max` do not overflow. A zero direction is a
+//!   point query at `o`.
+//!
+//! # Complexity and memory
+//!
+//! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
+//! 28 bytes per sphere (boxes and the index permutation). The structure holds at most
+//! `2 ceil(n / 1) - 1` nodes (`2n / max_leaf` typically) of 32 bytes and 20 bytes per sphere
+//! of leaf columns: about 28 bytes per sphere at the default `max_leaf = 8`. Depth is at
+//! most `min(max_depth, 60)` (the traversal stack holds 64 entries). Queries cost
+//! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
+//! overlap the query (one sphere holding everything costs one extra leaf per query).
+
+use super::geom::{CrossingHit, Segment};
+use super::simd::{Segment8, covers8};
+use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
+use crate::math::{Aabb, Vec3};
+use rayon::prelude::*;
+use std::time::Instant;
+use wide::f32x8;
+
+/// SAH bins per axis.
+const BINS: usize = 16;
+/// Hard depth bound (the traversal stack has 64 entries).
+const DEPTH_CAP: u32 = 60;
+/// Nodes with at least this many spheres bin and compute bounds in parallel.
+const PAR_BIN: usize = 1 << 16;
+/// Nodes with at least this many spheres build their children in parallel.
+const PAR_JOIN: usize = 1 << 17;
+/// Leaf flag in [`Node::b`].
+const LEAF: u32 = 1 << 31;
+/// Columns are padded by this many entries so that any leaf can load 8 lanes.
+const PAD: usize = 7;
+
+/// A node: its box, and `a` / `b` meaning (right-child offset, split axis) for an interior
+/// node or (first sphere, `LEAF | count`) for a leaf.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Node {
+    min: [f32; 3],
+    a: u32,
+    max: [f32; 3],
+    b: u32,
+}
+
+impl Node {
+    #[inline(always)]
+    fn contains(&self, p: Vec3) -> bool {
+        p.x >= self.min[0]
+            && p.y >= self.min[1]
+            && p.z >= self.min[2]
+            && p.x <= self.max[0]
+            && p.y <= self.max[1]
+            && p.z <= self.max[2]
+    }
+}
+
+/// Binned-SAH bounding-volume hierarchy; see the module docs.
+pub struct Bvh {
+    nodes: Vec<Node>,
+    cx: Vec<f32>,
+    cy: Vec<f32>,
+    cz: Vec<f32>,
+    radius_sq: Vec<f32>,
+    idx: Vec<u32>,
+    r_max: f32,
+    stats: IndexStats,
+}
+
+/// One SAH bin.
+#[derive(Clone, Copy)]
+struct Bin {
+    count: u32,
+    bounds: Aabb,
+    cbounds: Aabb,
+}
+
+const EMPTY_BIN: Bin = Bin {
+    count: 0,
+    bounds: Aabb::EMPTY,
+    cbounds: Aabb::EMPTY,
+};
+
+type Bins = [[Bin; BINS]; 3];
+
+fn merge_bin(a: &Bin, b: &Bin) -> Bin {
+    Bin {
+        count: a.count + b.count,
+        bounds: a.bounds.union(&b.bounds),
+        cbounds: a.cbounds.union(&b.cbounds),
+    }
+}
+
+struct Ctx<'a> {
+    centers: &'a [Vec3],
+    boxes: &'a [Aabb],
+    max_leaf: usize,
+    depth_max: u32,
+}
+
+/// How a node's spheres are split: the left count, and both sides' box and centre bounds.
+struct Split {
+    mid: usize,
+    axis: u32,
+    left: (Aabb, Aabb),
+    right: (Aabb, Aabb),
+}
+
+/// Box of sphere `s`, widened by `δ = 2^-20 (|c|_∞ + r)` for rounding (module docs).
+fn sphere_box(s: &Sphere) -> Aabb {
+    let delta = (s.center.abs().max_element() + s.radius) * (1.0 / 1048576.0);
+    let h = Vec3::splat(s.radius + delta);
+    Aabb {
+        min: s.center - h,
+        max: s.center + h,
+    }
+}
+
+/// `ceil(log2(x))` for `x >= 1`.
+fn ceil_log2(x: usize) -> u32 {
+    usize::BITS - x.saturating_sub(1).leading_zeros()
+}
+
+impl Ctx<'_> {
+    /// Box bounds and centre bounds of `prims`.
+    fn bounds(&self, prims: &[u32]) -> (Aabb, Aabb) {
+        let one = |acc: (Aabb, Aabb), &i: &u32| {
+            let mut cb = acc.1;
+            cb.grow(self.centers[i as usize]);
+            (acc.0.union(&self.boxes[i as usize]), cb)
+        };
+        let join = |a: (Aabb, Aabb), b: (Aabb, Aabb)| (a.0.union(&b.0), a.1.union(&b.1));
+        if prims.len() >= PAR_BIN {
+            prims
+                .par_chunks(8192)
+                .map(|ch| ch.iter().fold((Aabb::EMPTY, Aabb::EMPTY), one))
+                .reduce(|| (Aabb::EMPTY, Aabb::EMPTY), join)
+        } else {
+            prims.iter().fold((Aabb::EMPTY, Aabb::EMPTY), one)
+        }
+    }
+
+    /// Bin of centre `c` along `axis`, with `k = BINS (1 - 2^-20) / extent`.
+    #[inline(always)]
+    fn bin_of(c: f32, lo: f32, k: f32) -> usize {
+        (((c - lo) * k) as usize).min(BINS - 1)
+    }
+
+    fn bin(&self, prims: &[u32], lo: Vec3, k: Vec3) -> Bins {
+        let fill = |ch: &[u32]| {
+            let mut bins = [[EMPTY_BIN; BINS]; 3];
+            for &i in ch {
+                let c = self.centers[i as usize];
+                let b = &self.boxes[i as usize];
+                for a in 0..3 {
+                    if k[a] > 0.0 {
+                        let bin = &mut bins[a][Self::bin_of(c[a], lo[a], k[a])];
+                        bin.count += 1;
+                        bin.bounds = bin.bounds.union(b);
+                        bin.cbounds.grow(c);
+                    }
+                }
+            }
+            bins
+        };
+        let merge = |x: Bins, y: Bins| -> Bins {
+            std::array::from_fn(|a| std::array::from_fn(|j| merge_bin(&x[a][j], &y[a][j])))
+        };
+        if prims.len() >= PAR_BIN {
+            prims
+                .par_chunks(8192)
+                .map(fill)
+                .reduce(|| [[EMPTY_BIN; BINS]; 3], merge)
+        } else {
+            fill(prims)
+        }
+    }
+
+    /// Chooses and performs the split of a node with centre bounds `cb`, or `None` when the
+    /// node must be a leaf.
+    fn split(&self, prims: &mut [u32], cb: &Aabb, depth: u32) -> Option<Split> {
+        let n = prims.len();
+        if depth >= self.depth_max && n < LEAF as usize {
+            return None;
+        }
+        if n <= self.max_leaf {
+            return None;
+        }
+        let need = ceil_log2(n.div_ceil(self.max_leaf));
+        let ext = cb.extent();
+        if depth + need < self.depth_max
+            && ext.max_element() > 0.0
+            && let Some(s) = self.sah_split(prims, cb)
+        {
+            return Some(s);
+        }
+        Some(self.median_split(prims, cb))
+    }
+
+    fn sah_split(&self, prims: &mut [u32], cb: &Aabb) -> Option<Split> {
+        let ext = cb.extent();
+        let scale = BINS as f32 * (1.0 - 1.0 / 1048576.0);
+        let k = Vec3::from_array(std::array::from_fn(|a| {
+            if ext[a] > 0.0 { scale / ext[a] } else { 0.0 }
+        }));
+        // an extent so small that k overflows cannot be binned on that axis
+        let k = Vec3::select(k.is_finite_mask(), k, Vec3::ZERO);
+        let bins = self.bin(prims, cb.min, k);
+        let n = prims.len() as u64;
+        // best: (cost, imbalance, axis, last bin of the left side)
+        let mut best: Option<(f32, u64, usize, usize)> = None;
+        for a in 0..3 {
+            if k[a] <= 0.0 {
+                continue;
+            }
+            let b = &bins[a];
+            let mut right_area = [0.0f32; BINS];
+            let mut acc = EMPTY_BIN;
+            for j in (1..BINS).rev() {
+                acc = merge_bin(&acc, &b[j]);
+                right_area[j] = acc.bounds.area();
+            }
+            let mut left = EMPTY_BIN;
+            for j in 0..BINS - 1 {
+                left = merge_bin(&left, &b[j]);
+                let nl = left.count as u64;
+                let nr = n - nl;
+                if nl == 0 || nr == 0 {
+                    continue;
+                }
+                let cost = left.bounds.area() * nl as f32 + right_area[j + 1] * nr as f32;
+                let imbalance = nl.abs_diff(nr);
+                let better = match best {
+                    None => true,
+                    Some((c, im, _, _)) => cost < c || (cost == c && imbalance < im),
+                };
+                if better {
+                    best = Some((cost, imbalance, a, j));
+                }
+            }
+        }
+        let (_, _, axis, last) = best?;
+        let (lo, ka) = (cb.min[axis], k[axis]);
+        // in-place partition: bins 0..=last to the left
+        let mut mid = 0;
+        for j in 0..prims.len() {
+            let c = self.centers[prims[j] as usize][axis];
+            if Self::bin_of(c, lo, ka) <= last {
+                prims.swap(mid, j);
+                mid += 1;
+            }
+        }
+        let b = &bins[axis];
+        let l = b[..=last].iter().fold(EMPTY_BIN, |x, y| merge_bin(&x, y));
+        let r = b[last + 1..]
+            .iter()
+            .fold(EMPTY_BIN, |x, y| merge_bin(&x, y));
+        debug_assert_eq!(mid, l.count as usize);
+        Some(Split {
+            mid,
+            axis: axis as u32,
+            left: (l.bounds, l.cbounds),
+            right: (r.bounds, r.cbounds),
+        })
+    }
+
+    fn median_split(&self, prims: &mut [u32], cb: &Aabb) -> Split {
+        let mid = prims.len() / 2;
+        let axis = cb.longest_axis();
+        if cb.extent()[axis] > 0.0 {
+            let centers = self.centers;
+            prims.select_nth_unstable_by(mid, |&x, &y| {
+                centers[x as usize][axis]
+                    .total_cmp(&centers[y as usize][axis])
+                    .then(x.cmp(&y))
+            });
+        }
+        let (l, r) = prims.split_at(mid);
+        Split {
+            mid,
+            axis: axis as u32,
+            left: self.bounds(l),
+            right: self.bounds(r),
+        }
+    }
+
+    /// Builds the subtree over `prims` (whose first element sits at `base` in tree order)
+    /// into `out`; returns its depth.
+    fn build(
+        &self,
+        prims: &mut [u32],
+        base: usize,
+        bounds: (Aabb, Aabb),
+        depth: u32,
+        out: &mut Vec<Node>,
+    ) -> u32 {
+        let (bx, cb) = bounds;
+        let n = prims.len();
+        let Some(split) = self.split(prims, &cb, depth) else {
+            out.push(Node {
+                min: bx.min.to_array(),
+                a: base as u32,
+                max: bx.max.to_array(),
+                b: LEAF | n as u32,
+            });
+            return depth;
+        };
+        let me = out.len();
+        out.push(Node {
+            min: bx.min.to_array(),
+            a: 0,
+            max: bx.max.to_array(),
+            b: split.axis,
+        });
+        let (lp, rp) = prims.split_at_mut(split.mid);
+        let rbase = base + split.mid;
+        if n >= PAR_JOIN {
+            let ((lv, ld), (rv, rd)) = rayon::join(
+                || {
+                    let mut v = Vec::new();
+                    let d = self.build(lp, base, split.left, depth + 1, &mut v);
+                    (v, d)
+                },
+                || {
+                    let mut v = Vec::new();
+                    let d = self.build(rp, rbase, split.right, depth + 1, &mut v);
+                    (v, d)
+                },
+            );
+            out[me].a = 1 + lv.len() as u32;
+            out.extend_from_slice(&lv);
+            out.extend_from_slice(&rv);
+            ld.max(rd)
+        } else {
+            let ld = self.build(lp, base, split.left, depth + 1, out);
+            out[me].a = (out.len() - me) as u32;
+            let rd = self.build(rp, rbase, split.right, depth + 1, out);
+            ld.max(rd)
+        }
+    }
+}
+
+/// 8 lanes of `v` from `i` (the columns are padded, so the slice always exists).
+#[inline(always)]
+fn load8(v: &[f32], i: usize) -> f32x8 {
+    match v.get(i..i + 8) {
+        Some(s) => f32x8::new(s.try_into().unwrap_or([f32::NAN; 8])),
+        None => f32x8::splat(f32::NAN),
+    }
+}
+
+/// Lanes `0..n` set (`n` clamped to 8).
+#[inline(always)]
+fn lane_mask(n: usize) -> u32 {
+    if n >= 8 { 0xff } else { (1u32 << n) - 1 }
+}
+
+impl Bvh {
+    /// Builds the hierarchy.
+    ///
+    /// # Errors
+    /// [`IndexError::Option`] when `max_leaf` is 0, and [`super::validate`]'s errors.
+    pub fn build(spheres: &[Sphere], opts: &BuildOptions) -> Result<Self, IndexError> {
+        super::validate(spheres)?;
+        if opts.max_leaf == 0 {
+            return Err(IndexError::Option {
+                option: "max_leaf",
+                expected: "an integer >= 1",
+                found: "0".into(),
+            });
+        }
+        let t0 = Instant::now();
+        let n = spheres.len();
+        let depth_max = opts.max_depth.min(DEPTH_CAP);
+        let boxes: Vec<Aabb> = spheres.par_iter().map(sphere_box).collect();
+        let centers: Vec<Vec3> = spheres.par_iter().map(|s| s.center).collect();
+        let ctx = Ctx {
+            centers: &centers,
+            boxes: &boxes,
+            max_leaf: opts.max_leaf,
+            depth_max,
+        };
+        let mut prims: Vec<u32> = (0..n as u32).collect();
+        let mut nodes = Vec::new();
+        let mut depth = 0;
+        if n > 0 {
+            let b = ctx.bounds(&prims);
+            depth = ctx.build(&mut prims, 0, b, 0, &mut nodes);
+        }
+        nodes.shrink_to_fit();
+        let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync)| -> Vec<f32> {
+            let mut v = Vec::with_capacity(n + PAD);
+            v.par_extend(prims.par_iter().map(|&i| f(&spheres[i as usize])));
+            v.extend(std::iter::repeat_n(f32::NAN, PAD));
+            v
+        };
+        let cx = col(&|s| s.center.x);
+        let cy = col(&|s| s.center.y);
+        let cz = col(&|s| s.center.z);
+        let radius_sq = col(&|s| s.radius * s.radius);
+        let mut idx = prims;
+        idx.extend(std::iter::repeat_n(u32::MAX, PAD));
+        idx.shrink_to_fit();
+        let r_max = spheres.iter().fold(0.0f32, |m, s| m.max(s.radius));
+        let leaves: Vec<u32> = nodes
+            .iter()
+            .filter(|nd| nd.b & LEAF != 0)
+            .map(|nd| nd.b & !LEAF)
+            .collect();
+        let max_leaf_seen = leaves.iter().copied().max().unwrap_or(0);
+        let mut bvh = Bvh {
+            nodes,
+            cx,
+            cy,
+            cz,
+            radius_sq,
+            idx,
+            r_max,
+            stats: IndexStats::default(),
+        };
+        bvh.stats = IndexStats {
+            spheres: n,
+            bytes: vec_bytes(&bvh.nodes)
+                + vec_bytes(&bvh.cx)
+                + vec_bytes(&bvh.cy)
+                + vec_bytes(&bvh.cz)
+                + vec_bytes(&bvh.radius_sq)
+                + vec_bytes(&bvh.idx),
+            build_time: t0.elapsed(),
+            depth,
+            nodes: bvh.nodes.len(),
+            details: vec![
+                ("leaves", leaves.len().to_string()),
+                (
+                    "mean_leaf",
+                    format!("{:.2}", n as f64 / leaves.len().max(1) as f64),
+                ),
+                ("max_leaf_seen", max_leaf_seen.to_string()),
+                ("depth_bound", depth_max.to_string()),
+                ("bins", BINS.to_string()),
+            ],
+        };
+        Ok(bvh)
+    }
+
+    /// Tests the leaf `nd` against `p` and reports the covering spheres.
+    #[inline(always)]
+    fn leaf_covering<C: QueryCounter, F: FnMut(u32)>(
+        &self,
+        nd: &Node,
+        p: Vec3,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let first = nd.a as usize;
+        let count = (nd.b & !LEAF) as usize;
+        counter.test(count as u32);
+        let mut j = 0;
+        while j < count {
+            let i = first + j;
+            let mut m = covers8(
+                p,
+                load8(&self.cx, i),
+                load8(&self.cy, i),
+                load8(&self.cz, i),
+                load8(&self.radius_sq, i),
+            ) & lane_mask(count - j);
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                counter.hit();
+                f(self.idx[i + k]);
+            }
+            j += 8;
+        }
+    }
+
+    #[inline(always)]
+    fn leaf_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        nd: &Node,
+        s8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let first = nd.a as usize;
+        let count = (nd.b & !LEAF) as usize;
+        counter.test(count as u32);
+        let mut j = 0;
+        while j < count {
+            let i = first + j;
+            let (m, tp, ds) = s8.test(
+                load8(&self.cx, i),
+                load8(&self.cy, i),
+                load8(&self.cz, i),
+                load8(&self.radius_sq, i),
+            );
+            let mut m = m & lane_mask(count - j);
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                counter.hit();
+                f(CrossingHit {
+                    index: self.idx[i + k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                });
+            }
+            j += 8;
+        }
+    }
+
+    /// Visits every leaf whose box contains `p`.
+    #[inline(always)]
+    fn point_leaves<C: QueryCounter>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut leaf: impl FnMut(&Node, &mut C),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut i = 0usize;
+        loop {
+            let nd = &self.nodes[i];
+            counter.visit(1);
+            if nd.contains(p) {
+                if nd.b & LEAF != 0 {
+                    leaf(nd, counter);
+                } else {
+                    debug_assert!(sp < stack.len());
+                    stack[sp] = (i + nd.a as usize) as u32;
+                    sp += 1;
+                    i += 1;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            i = stack[sp] as usize;
+        }
+    }
+}
+
+/// Parameter interval of `o + s d` inside `[lo, hi]` intersected with `[s0, s1]`, in `f64`
+/// (a zero component is parallel: inside the slab or empty).
+fn clip64(
+    o: [f64; 3],
+    d: [f64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    s0: f64,
+    s1: f64,
+) -> Option<(f64, f64)> {
+    let (mut a, mut b) = (s0, s1);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let ta = (lo[k] - o[k]) / d[k];
+        let tb = (hi[k] - o[k]) / d[k];
+        a = a.max(ta.min(tb));
+        b = b.min(ta.max(tb));
+    }
+    (a <= b).then_some((a, b))
+}
+
+impl SphereIndex for Bvh {
+    fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, mut f: F) {
+        if !p.is_finite() {
+            return;
+        }
+        self.point_leaves(p, counter, |nd, c| self.leaf_covering(nd, p, c, &mut f));
+    }
+
+    fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        let Some(seg) = Segment::new(origin, dir, t_min, t_max) else {
+            return;
+        };
+        if self.nodes.is_empty() {
+            return;
+        }
+        let s8 = Segment8::new(&seg);
+        if seg.is_point() {
+            self.point_leaves(seg.o, counter, |nd, c| {
+                self.leaf_crossing(nd, &s8, c, &mut f)
+            });
+            return;
+        }
+        let root = &self.nodes[0];
+        let o = seg.o;
+        let o64 = [o.x as f64, o.y as f64, o.z as f64];
+        let lo64 = root.min.map(|v| v as f64);
+        let hi64 = root.max.map(|v| v as f64);
+        // M: largest per-axis distance from o to the root box; E bounds the canonical
+        // test's reach outside a ball (module docs).
+        let m = (0..3).fold(0.0f64, |m, a| {
+            m.max((o64[a] - lo64[a]).abs())
+                .max((o64[a] - hi64[a]).abs())
+        });
+        let big_e = (m + 2.0 * self.r_max as f64) * (1.0 / 1048576.0);
+        let e64 = 2.0 * big_e + 1e-30;
+        let e = (e64 * (1.0 + 1.0 / 1048576.0)) as f32;
+        // direction scaled by a power of two so that max |d'_a| is in [1, 2)
+        let d = seg.d;
+        let dmax = d.abs().max_element();
+        let lambda = f32::from_bits(dmax.to_bits() & 0x7f80_0000);
+        if lambda == 0.0 {
+            return;
+        }
+        let dp = d / lambda;
+        let dp64 = [dp.x as f64, dp.y as f64, dp.z as f64];
+        let l64 = lambda as f64;
+        let wlo = lo64.map(|v| v - e64);
+        let whi = hi64.map(|v| v + e64);
+        let Some((s0, s1)) = clip64(
+            o64,
+            dp64,
+            wlo,
+            whi,
+            seg.t_min as f64 * l64,
+            seg.t_max as f64 * l64,
+        ) else {
+            return;
+        };
+        let s0 = (s0 - (s0.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
+        let s1 = (s1 + (s1.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
+        let inv = Vec3::ONE / dp;
+        let neg = [dp.x < 0.0, dp.y < 0.0, dp.z < 0.0];
+        let slab = |nd: &Node| -> bool {
+            let mut tn = s0;
+            let mut tf = s1;
+            for a in 0..3 {
+                let t_lo = ((nd.min[a] - o[a]) - e) * inv[a];
+                let t_hi = ((nd.max[a] - o[a]) + e) * inv[a];
+                tn = tn.max(t_lo.min(t_hi));
+                tf = tf.min(t_lo.max(t_hi));
+            }
+            tn <= tf
+        };
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut i = 0usize;
+        loop {
+            let nd = &self.nodes[i];
+            counter.visit(1);
+            if slab(nd) {
+                if nd.b & LEAF != 0 {
+                    self.leaf_crossing(nd, &s8, counter, &mut f);
+                } else {
+                    let left = i + 1;
+                    let right = i + nd.a as usize;
+                    let (near, far) = if neg[nd.b as usize] {
+                        (right, left)
+                    } else {
+                        (left, right)
+                    };
+                    debug_assert!(sp < stack.len());
+                    stack[sp] = far as u32;
+                    sp += 1;
+                    i = near;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            i = stack[sp] as usize;
+        }
+    }
+
+    fn stats(&self) -> &IndexStats {
+        &self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::datasets::Dataset;
+    use crate::index::brute::BruteForce;
+    use crate::sampling::Rng;
+
+    fn brute(s: &[Sphere]) -> BruteForce {
+        BruteForce::build(s, &BuildOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn depth_and_leaf_bounds_hold_on_degenerate_sets() {
+        let same = vec![Sphere::new(Vec3::splat(0.5), 0.1); 5000];
+        let line: Vec<Sphere> = (0..5000)
+            .map(|i| Sphere::new(Vec3::new(i as f32 * 1e-3, 0.0, 0.0), 0.0))
+            .collect();
+        // exponentially spaced centres: SAH alone would build a deep chain
+        let expo: Vec<Sphere> = (0..3000)
+            .map(|i| Sphere::new(Vec3::new(1.01f32.powi(i), 0.0, 0.0), 0.5))
+            .collect();
+        for set in [&same, &line, &expo] {
+            for (leaf, depth) in [(8, 40), (1, 12), (4, 64)] {
+                let o = BuildOptions {
+                    max_leaf: leaf,
+                    max_depth: depth,
+                    ..BuildOptions::default()
+                };
+                let b = Bvh::build(set, &o).unwrap();
+                let st = b.stats();
+                assert!(st.depth <= depth.min(DEPTH_CAP), "{st:?}");
+                let bound = ceil_log2(set.len().div_ceil(leaf));
+                if bound <= depth.min(DEPTH_CAP) {
+                    let seen: usize = st.details[2].1.parse().unwrap();
+                    assert!(seen <= leaf, "{st:?}");
+                }
+                let oracle = brute(set);
+                for p in [
+                    Vec3::splat(0.5),
+                    Vec3::new(2.0, 0.0, 0.0),
+                    Vec3::new(0.1, 0.3, 0.0),
+                ] {
+                    assert_eq!(b.covering_vec(p), oracle.covering_vec(p));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn far_origins_and_extreme_directions_match_brute() {
+        let s = Dataset::Clustered.generate(3000, 4);
+        let b = Bvh::build(&s, &BuildOptions::default()).unwrap();
+        let oracle = brute(&s);
+        let mut r = Rng::keyed(&[99]);
+        for q in 0..3000 {
+            let target = s[r.below(s.len() as u32) as usize].center;
+            let dir = crate::sampling::uniform_sphere(r.uniform2());
+            let dist = [1e-3f32, 10.0, 1e3, 1e5, 3e6][q % 5];
+            let scale = [1e-20f32, 1.0, 1e15, 3e-7][q / 5 % 4];
+            let o = target - dir * dist;
+            let d = dir * scale;
+            let t1 = 2.0 * dist / scale;
+            let a: Vec<u32> = b
+                .crossing_vec(o, d, 0.0, t1)
+                .iter()
+                .map(|h| h.index)
+                .collect();
+            let w: Vec<u32> = oracle
+                .crossing_vec(o, d, 0.0, t1)
+                .iter()
+                .map(|h| h.index)
+                .collect();
+            assert_eq!(a, w, "query {q}: o {o:?} d {d:?}");
+        }
+    }
+
+    #[test]
+    fn thread_count_gives_the_same_tree() {
+        let s = Dataset::Clustered.generate(300_000, 2);
+        let run = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let b = Bvh::build(&s, &BuildOptions::default()).unwrap();
+                    let nodes: Vec<(u32, u32, [u32; 6])> = b
+                        .nodes
+                        .iter()
+                        .map(|n| {
+                            let bits = [n.min, n.max].concat();
+                            (n.a, n.b, std::array::from_fn(|k| bits[k].to_bits()))
+                        })
+                        .collect();
+                    (nodes, b.idx.clone())
+                })
+        };
+        assert!(run(1) == run(2));
+    }
+
+    #[test]
+    fn rejects_zero_leaf() {
+        let o = BuildOptions {
+            max_leaf: 0,
+            ..BuildOptions::default()
+        };
+        assert!(Bvh::build(&[], &o).is_err());
+    }
+}

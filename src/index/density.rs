@@ -1,0 +1,275 @@
+//! Radius from local photon density (the paper's build step 3, Jensen's k-nearest
+//! photons): every centre gets the radius of the smallest closed ball around it that holds
+//! its `k` nearest centres, *itself included*, clamped to `[r_min, r_max]`.
+//!
+//! # Convention
+//!
+//! For centre `c_i` the radius is `d_k(i)`, the `k`-th smallest of the distances
+//! `|c_i - c_j|` over all `j` (including `j = i`, whose distance is 0). So `k = 1` gives 0
+//! (then `r_min`), `k = 2` the nearest-neighbour distance, and the ball of radius `d_k`
+//! holds at least `k` centres (more on ties). Equal centres count once each: `k` copies
+//! of one point give radius 0. When `k > n` the `n`-th distance (the farthest centre) is
+//! used, so a set smaller than `k` gets balls holding all of it.
+//!
+//! # Design, complexity, memory
+//!
+//! One [`kiddo::ImmutableKdTree`] over the centres (built once, O(n log n), about
+//! 16 bytes per centre plus a `[f32; 3]` copy during the call), then one exact `nearest_n`
+//! query per centre on the rayon pool, O(n k log n) in all. Distances are kiddo's squared
+//! Euclidean distances in `f32`; the `k`-th value of an exact k-NN query does not depend on
+//! how ties are broken nor on the thread that ran it, so the result is deterministic.
+//! The query results are the only per-centre allocation (this is a build step, not a hot
+//! query).
+
+use super::{DensityRadius, IndexError};
+use crate::math::Vec3;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use std::num::NonZeroUsize;
+
+/// Checks the parameters of a [`DensityRadius`].
+///
+/// # Errors
+/// [`IndexError::Option`] naming the field: `k >= 1`; `r_min` finite and `>= 0`;
+/// `r_max >= r_min` (`r_max` may be `+inf`: no upper clamp).
+pub fn validate_density(opt: &DensityRadius) -> Result<(), IndexError> {
+    if opt.k == 0 {
+        return Err(IndexError::Option {
+            option: "density_radius.k",
+            expected: "an integer >= 1",
+            found: opt.k.to_string(),
+        });
+    }
+    if !(opt.r_min.is_finite() && opt.r_min >= 0.0) {
+        return Err(IndexError::Option {
+            option: "density_radius.r_min",
+            expected: "a finite radius >= 0",
+            found: opt.r_min.to_string(),
+        });
+    }
+    if opt.r_max.is_nan() || opt.r_max < opt.r_min {
+        return Err(IndexError::Option {
+            option: "density_radius.r_max",
+            expected: "a radius >= r_min (or inf)",
+            found: opt.r_max.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The radius of the ball around each centre holding its `opt.k` nearest centres
+/// (itself included; see the module docs for the convention), clamped to
+/// `[opt.r_min, opt.r_max]`. Parallel and deterministic; `result[i]` belongs to
+/// `centers[i]`.
+///
+/// # Errors
+/// [`IndexError::Option`] for bad parameters ([`validate_density`]),
+/// [`IndexError::NonFinite`] naming the first non-finite centre,
+/// [`IndexError::TooMany`] beyond `u32` addressing.
+pub fn density_radii(centers: &[Vec3], opt: &DensityRadius) -> Result<Vec<f32>, IndexError> {
+    validate_density(opt)?;
+    let max = u32::MAX as usize - 1;
+    if centers.len() > max {
+        return Err(IndexError::TooMany {
+            count: centers.len(),
+            max,
+        });
+    }
+    if let Some((index, c)) = centers.iter().enumerate().find(|(_, c)| !c.is_finite()) {
+        let value = c
+            .to_array()
+            .into_iter()
+            .find(|v| !v.is_finite())
+            .unwrap_or(f32::NAN);
+        return Err(IndexError::NonFinite {
+            index,
+            field: "center",
+            value,
+        });
+    }
+    if centers.is_empty() {
+        return Ok(Vec::new());
+    }
+    let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
+    let tree: ImmutableKdTree<f32, 3> =
+        ImmutableKdTree::new_from_slice(&points).map_err(|_| IndexError::TooMany {
+            count: centers.len(),
+            max,
+        })?;
+    let k = NonZeroUsize::new(opt.k.min(points.len())).unwrap_or(NonZeroUsize::MIN);
+    let radii = points
+        .par_iter()
+        .map(|p| {
+            let found = tree
+                .query(p)
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute();
+            let dist_sq = found.iter().fold(0.0f32, |m, r| m.max(r.distance));
+            dist_sq.sqrt().max(opt.r_min).min(opt.r_max)
+        })
+        .collect();
+    Ok(radii)
+}
+
+/// `spheres` with every radius replaced by [`density_radii`] of their centres.
+///
+/// # Errors
+/// As [`density_radii`].
+pub fn with_density_radii(
+    spheres: &[super::Sphere],
+    opt: &DensityRadius,
+) -> Result<Vec<super::Sphere>, IndexError> {
+    let centers: Vec<Vec3> = spheres.iter().map(|s| s.center).collect();
+    let radii = density_radii(&centers, opt)?;
+    Ok(centers
+        .into_iter()
+        .zip(radii)
+        .map(|(c, r)| super::Sphere::new(c, r))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sampling::Rng;
+
+    /// The k-th smallest distance by sorting all n distances.
+    fn brute(centers: &[Vec3], opt: &DensityRadius) -> Vec<f32> {
+        centers
+            .iter()
+            .map(|&c| {
+                let mut d: Vec<f32> = centers.iter().map(|&q| (q - c).length_squared()).collect();
+                d.sort_by(f32::total_cmp);
+                let k = opt.k.min(d.len());
+                d[k - 1].sqrt().clamp(opt.r_min, opt.r_max)
+            })
+            .collect()
+    }
+
+    fn close(a: f32, b: f32) -> bool {
+        (a - b).abs() <= 1e-5 * a.abs().max(b.abs()) + 1e-30
+    }
+
+    fn check(centers: &[Vec3], opt: DensityRadius) {
+        let got = density_radii(centers, &opt).unwrap();
+        let want = brute(centers, &opt);
+        assert_eq!(got.len(), want.len());
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(close(*g, *w), "centre {i}: {g} vs {w} ({opt:?})");
+        }
+    }
+
+    #[test]
+    fn matches_brute_force_knn() {
+        let mut r = Rng::keyed(&[7, 1]);
+        let uniform: Vec<Vec3> = (0..700)
+            .map(|_| Vec3::new(r.uniform(), r.uniform(), r.uniform()))
+            .collect();
+        // clustered with exact duplicates and a plane
+        let mut mixed: Vec<Vec3> = (0..400)
+            .map(|_| Vec3::new(r.normal(), r.normal(), r.normal()) * 0.01 + Vec3::splat(0.5))
+            .collect();
+        mixed.extend((0..100).map(|i| Vec3::new(0.1, 0.2, 0.3 + (i % 5) as f32 * 0.01)));
+        mixed.extend((0..200).map(|_| Vec3::new(r.uniform(), r.uniform(), 0.9)));
+        for k in [1, 2, 16, 50] {
+            let opt = DensityRadius {
+                k,
+                r_min: 0.0,
+                r_max: f32::INFINITY,
+            };
+            check(&uniform, opt);
+            check(&mixed, opt);
+        }
+        check(
+            &mixed,
+            DensityRadius {
+                k: 16,
+                r_min: 0.004,
+                r_max: 0.05,
+            },
+        );
+    }
+
+    #[test]
+    fn degenerate_inputs() {
+        let opt = DensityRadius {
+            k: 16,
+            r_min: 0.001,
+            r_max: 1.0,
+        };
+        assert!(density_radii(&[], &opt).unwrap().is_empty());
+        // one centre, k > n: its own distance 0, clamped up
+        assert_eq!(density_radii(&[Vec3::ONE], &opt).unwrap(), vec![0.001]);
+        // all centres equal
+        let same = vec![Vec3::splat(0.25); 1000];
+        assert!(
+            density_radii(&same, &opt)
+                .unwrap()
+                .iter()
+                .all(|&r| r == 0.001)
+        );
+        // k > n uses the farthest centre
+        let few = [Vec3::ZERO, Vec3::X, Vec3::new(3.0, 0.0, 0.0)];
+        let big = DensityRadius {
+            k: 10,
+            r_min: 0.0,
+            r_max: 100.0,
+        };
+        assert_eq!(density_radii(&few, &big).unwrap(), vec![3.0, 2.0, 3.0]);
+        // a line of points
+        let line: Vec<Vec3> = (0..500)
+            .map(|i| Vec3::new(i as f32 * 0.01, 0.0, 0.0))
+            .collect();
+        check(&line, big);
+    }
+
+    #[test]
+    fn bad_input_is_rejected() {
+        let ok = DensityRadius {
+            k: 4,
+            r_min: 0.0,
+            r_max: 1.0,
+        };
+        let e = density_radii(&[Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0)], &ok).unwrap_err();
+        assert!(e.to_string().contains("sphere 1"), "{e}");
+        for bad in [
+            DensityRadius { k: 0, ..ok },
+            DensityRadius { r_min: -1.0, ..ok },
+            DensityRadius {
+                r_max: 0.5,
+                r_min: 0.6,
+                ..ok
+            },
+            DensityRadius {
+                r_max: f32::NAN,
+                ..ok
+            },
+        ] {
+            assert!(matches!(
+                density_radii(&[Vec3::ZERO], &bad),
+                Err(IndexError::Option { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn thread_count_does_not_matter() {
+        let mut r = Rng::keyed(&[7, 2]);
+        let c: Vec<Vec3> = (0..20_000)
+            .map(|_| Vec3::new(r.normal(), r.normal(), r.uniform()))
+            .collect();
+        let opt = DensityRadius {
+            k: 16,
+            r_min: 0.0,
+            r_max: 10.0,
+        };
+        let run = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(|| density_radii(&c, &opt).unwrap())
+        };
+        assert_eq!(run(1), run(2));
+    }
+}

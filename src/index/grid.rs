@@ -1,0 +1,1038 @@
+//! `grid`: one uniform grid stored in a hash table, every sphere referenced from each cell
+//! its (slightly widened) bounding box overlaps: the design of pbrt-v4's SPPM visible-point
+//! grid, with exact cell keys instead of shared buckets, contiguous cell contents and a
+//! 3D-DDA for segments.
+//!
+//! # Design
+//!
+//! * **Cell size** `h = grid_cell_scale * mean diameter` ([`BuildOptions::grid_cell_scale`],
+//!   default 1), then raised where needed to keep the structure bounded (below). pbrt-v4
+//!   uses the largest radius; the mean suits density-adaptive radii, whose spread is wide.
+//! * **Huge spheres** (`r >= 7.4375 h`, which would span more than 16 cells per axis) are
+//!   kept out of the grid in a separate list that every query tests; `h` is raised first
+//!   so that at most 64 spheres are huge. Every other sphere spans at most 16 x 16 x 16
+//!   cells.
+//! * **Bounds on degenerate input**: `h` is multiplied (by at least 1.25, more when a cap
+//!   is far off) until the grid has at most `2^21 - 1` cells per axis (keys are 63-bit
+//!   Morton codes), at most `64 n + 2^16` cells in its bounding box (this bounds the
+//!   DDA's steps), and at most `min(32 n + 2^16, 2^32 - 8)` references. Once `h` exceeds
+//!   the scene's extent every sphere overlaps at most 8 cells, so the loop ends (it is
+//!   also capped at 400 rounds). Equal centres, planes, lines, zero radii, radii from
+//!   `1e-6` to `1e3` times the scene and one sphere holding everything all build within
+//!   these bounds.
+//! * **Rounding**: each sphere's box is widened by
+//!   `pad = clamp(2^-14 (D + 2 r_max), h 2^-16, h / 16)` (`D` the grid's extent, `r_max` its
+//!   largest radius) before its cell range is computed in `f64`. The canonical tests can
+//!   accept a point outside a ball by at most about `u (3 M + 4 r)` per axis
+//!   (`u = 2^-24`, `M` the largest per-axis distance from the query origin to the grid's
+//!   box); the query computes `E = 2^-20 (M + 2 r_max)`, a bound with a margin of about 5.
+//! * **Storage**: cells sorted by Morton code (neighbouring cells are near in memory), a
+//!   compressed-sparse-row layout: each cell's references are contiguous, and each
+//!   reference carries a copy of its sphere (centre, radius) and input index in five
+//!   columns, so a cell is tested 8 spheres at a time ([`super::simd`]) without
+//!   indirection. The table is open-addressed with linear probing, 16-byte slots
+//!   (Morton key, first reference, count), `next_pow2(max(table_load, 1.25) * cells)`
+//!   slots, hashed with SplitMix64.
+//! * **`covering(p)`**: the huge list, then the one cell holding `p`.
+//! * **`crossing`**: the huge list, then the segment clipped (in `f64`) to the grid's box
+//!   and an Amanatides-Woo DDA in `f64` over the cells it crosses. Each step covers a
+//!   parameter interval `[t_enter, t_exit)` (the first open below, the last closed and
+//!   open above), and the intervals partition the clipped segment. **Dedup rule**: a
+//!   sphere that passes the canonical test in a visited cell is reported only if its
+//!   `tc = clamp(t_proj, t_min, t_max)` (the parameter of the segment point nearest its
+//!   centre, computed as in the canonical test) lies in that step's interval. That point
+//!   lies in the ball up to `E`, so when `E <= pad / 2` (origins within about 32 grid
+//!   extents, or `2^15` cells, of the grid) the step's cell references the sphere and the
+//!   sphere is reported exactly once, with no per-query state. Farther origins use a
+//!   widened DDA: each step visits the cells within `e = ceil(E / h) + 1` of its cell
+//!   (clipped to the grid, on the box widened by `E`), and a sphere found in several of
+//!   them is reported from the first cell of that box it overlaps (the
+//!   componentwise maximum of its own lowest cell and the box's lowest cell). When
+//!   `e > 2` every reference is scanned once and a sphere is reported from its lowest
+//!   cell only. A zero direction is a point query.
+//!
+//! # Complexity and memory
+//!
+//! Build O(n + R log R) for `R` references (sorting the `(cell, sphere)` pairs; a
+//! temporary 8 or 16 bytes per reference). Memory: 20 bytes per reference, 16 bytes per
+//! table slot, 20 per huge sphere; `R` is about `n (1 + d / h)^3` for diameters `d`
+//! (8 n when `d = h`), bounded as above. `covering` costs one probe plus the spheres of
+//! one cell; `crossing` one probe per cell crossed (at most the sum of the resolutions)
+//! plus the spheres referenced there. The uniform grid cannot adapt: dense clusters put
+//! many spheres in one cell, sparse regions leave many empty cells on a segment's path.
+
+use super::geom::{CrossingHit, Segment};
+use super::simd::{Segment8, covers8};
+use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
+use crate::math::Vec3;
+use crate::sampling::mix64;
+use rayon::prelude::*;
+use std::time::Instant;
+use wide::f32x8;
+
+/// At most this many spheres are kept out of the grid.
+const BIG_CAP: usize = 64;
+/// A sphere with `r >= BIG_RATIO * h` would span more than 16 cells per axis.
+const BIG_RATIO: f64 = 7.4375;
+/// Largest resolution per axis (21-bit Morton coordinates).
+const RES_MAX: i64 = (1 << 21) - 1;
+/// Columns are padded by this many entries so that any cell can load 8 lanes.
+const PAD: usize = 7;
+/// Marks a free table slot (no Morton code of 21-bit coordinates reaches it).
+const EMPTY: u64 = u64::MAX;
+/// `2^-20`: the factor of the per-query rounding bound `E`.
+const E_FACTOR: f64 = 1.0 / 1048576.0;
+
+/// A table slot: Morton key of the cell, its first reference and count.
+#[derive(Clone, Copy, Debug)]
+#[repr(C)]
+struct Slot {
+    key: u64,
+    start: u32,
+    len: u32,
+}
+
+/// Spreads the low 21 bits of `x` to every third bit.
+#[inline(always)]
+fn part1by2(x: u64) -> u64 {
+    let mut x = x & 0x1f_ffff;
+    x = (x | x << 32) & 0x001f_0000_0000_ffff;
+    x = (x | x << 16) & 0x001f_0000_ff00_00ff;
+    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+    x = (x | x << 2) & 0x1249_2492_4924_9249;
+    x
+}
+
+#[inline(always)]
+fn morton(c: [i64; 3]) -> u64 {
+    part1by2(c[0] as u64) | part1by2(c[1] as u64) << 1 | part1by2(c[2] as u64) << 2
+}
+
+/// The lattice: origin, cell size, resolution and the widening pad.
+#[derive(Clone, Copy, Debug)]
+struct Lattice {
+    origin: [f64; 3],
+    h: f64,
+    inv_h: f64,
+    res: [i64; 3],
+    pad: f64,
+}
+
+impl Lattice {
+    /// Cell index along `a` of coordinate `x`, clamped to the grid.
+    #[inline(always)]
+    fn coord(&self, a: usize, x: f64) -> i64 {
+        let c = ((x - self.origin[a]) * self.inv_h).floor();
+        (c.max(0.0) as i64).min(self.res[a] - 1)
+    }
+
+    /// Lowest and highest cells overlapped by the widened box of a sphere (the one formula
+    /// used by the build and by the queries' dedup).
+    #[inline(always)]
+    fn span(&self, c: Vec3, r: f32) -> ([i64; 3], [i64; 3]) {
+        let r = r as f64 + self.pad;
+        let lo = std::array::from_fn(|a| self.coord(a, c[a] as f64 - r));
+        let hi = std::array::from_fn(|a| self.coord(a, c[a] as f64 + r));
+        (lo, hi)
+    }
+
+    fn count(&self, c: Vec3, r: f32) -> u64 {
+        let (lo, hi) = self.span(c, r);
+        (0..3).map(|a| (hi[a] - lo[a] + 1) as u64).product()
+    }
+}
+
+/// Uniform grid in a hash table; see the module docs.
+pub struct HashGrid {
+    lat: Lattice,
+    dom_lo: [f64; 3],
+    dom_hi: [f64; 3],
+    /// Largest radius of a sphere in the grid.
+    r_max: f32,
+    slots: Vec<Slot>,
+    mask: usize,
+    cells: usize,
+    cx: Vec<f32>,
+    cy: Vec<f32>,
+    cz: Vec<f32>,
+    r: Vec<f32>,
+    idx: Vec<u32>,
+    big_cx: Vec<f32>,
+    big_cy: Vec<f32>,
+    big_cz: Vec<f32>,
+    big_r: Vec<f32>,
+    big_idx: Vec<u32>,
+    stats: IndexStats,
+}
+
+/// 8 lanes of `v` from `i` (the columns are padded, so the slice always exists).
+#[inline(always)]
+fn load8(v: &[f32], i: usize) -> f32x8 {
+    match v.get(i..i + 8) {
+        Some(s) => f32x8::new(s.try_into().unwrap_or([f32::NAN; 8])),
+        None => f32x8::splat(f32::NAN),
+    }
+}
+
+/// Lanes `0..n` set (`n` clamped to 8).
+#[inline(always)]
+fn lane_mask(n: usize) -> u32 {
+    if n >= 8 { 0xff } else { (1u32 << n) - 1 }
+}
+
+/// Copies `sel` spheres into padded columns.
+fn columns(spheres: &[Sphere], sel: &[u32]) -> [Vec<f32>; 4] {
+    let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync)| -> Vec<f32> {
+        let mut v = Vec::with_capacity(sel.len() + PAD);
+        v.par_extend(sel.par_iter().map(|&i| f(&spheres[i as usize])));
+        v.extend(std::iter::repeat_n(f32::NAN, PAD));
+        v
+    };
+    [
+        col(&|s| s.center.x),
+        col(&|s| s.center.y),
+        col(&|s| s.center.z),
+        col(&|s| s.radius),
+    ]
+}
+
+/// Outcome of one round of the cell-size choice.
+enum Round {
+    /// The lattice, the grid's spheres, their reference counts, raw bounds and max radius.
+    Fits(Lattice, Vec<u32>, Vec<u32>, ([f64; 3], [f64; 3]), f32),
+    /// Grow `h` by this factor.
+    Grow(f64),
+}
+
+fn round(spheres: &[Sphere], n: usize, h: f64) -> Round {
+    // spheres that stay in the grid, and their raw bounds
+    let grid: Vec<u32> = (0..n as u32)
+        .into_par_iter()
+        .filter(|&i| (spheres[i as usize].radius as f64) < BIG_RATIO * h)
+        .collect();
+    if spheres.len() - grid.len() > BIG_CAP {
+        return Round::Grow(1.25);
+    }
+    let id = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], 0.0f32);
+    let (lo, hi, r_max) = grid
+        .par_iter()
+        .map(|&i| {
+            let s = &spheres[i as usize];
+            let r = s.radius as f64;
+            let c = s.center.to_array().map(|v| v as f64);
+            (c.map(|v| v - r), c.map(|v| v + r), s.radius)
+        })
+        .reduce(
+            || id,
+            |a, b| {
+                (
+                    std::array::from_fn(|k| a.0[k].min(b.0[k])),
+                    std::array::from_fn(|k| a.1[k].max(b.1[k])),
+                    a.2.max(b.2),
+                )
+            },
+        );
+    if grid.is_empty() {
+        let lat = Lattice {
+            origin: [0.0; 3],
+            h,
+            inv_h: 1.0 / h,
+            res: [1; 3],
+            pad: 0.0,
+        };
+        return Round::Fits(lat, grid, Vec::new(), ([0.0; 3], [0.0; 3]), 0.0);
+    }
+    let ext = (0..3).fold(0.0f64, |m, a| m.max(hi[a] - lo[a]));
+    let pad = ((ext + 2.0 * r_max as f64) / 16384.0).clamp(h / 65536.0, h / 16.0);
+    let origin = lo.map(|v| v - pad);
+    let res: [i64; 3] = std::array::from_fn(|a| {
+        let cells = ((hi[a] + pad - origin[a]) / h).ceil();
+        if cells >= 1.0 {
+            cells.min(1e18) as i64
+        } else {
+            1
+        }
+    });
+    let res_max = *res.iter().max().unwrap_or(&1);
+    if res_max > RES_MAX {
+        return Round::Grow((res_max as f64 / RES_MAX as f64 * 1.01).max(1.25));
+    }
+    let dense = res.iter().map(|&r| r as f64).product::<f64>();
+    let dense_cap = 64.0 * n as f64 + 65536.0;
+    if dense > dense_cap {
+        return Round::Grow((dense / dense_cap).cbrt().max(1.25));
+    }
+    let lat = Lattice {
+        origin,
+        h,
+        inv_h: 1.0 / h,
+        res,
+        pad,
+    };
+    let counts: Vec<u32> = grid
+        .par_iter()
+        .map(|&i| {
+            let s = &spheres[i as usize];
+            lat.count(s.center, s.radius) as u32
+        })
+        .collect();
+    let refs: u64 = counts.par_iter().map(|&c| c as u64).sum();
+    let ref_cap = (32.0 * n as f64 + 65536.0).min((u32::MAX - 8) as f64);
+    if refs as f64 > ref_cap {
+        return Round::Grow((refs as f64 / ref_cap).cbrt().clamp(1.25, 4.0));
+    }
+    Round::Fits(lat, grid, counts, (lo, hi), r_max)
+}
+
+/// Emits the `(cell, sphere)` pairs of every grid sphere, sorted by (Morton key, index),
+/// as two columns.
+fn sorted_pairs(
+    spheres: &[Sphere],
+    lat: &Lattice,
+    grid: &[u32],
+    counts: &[u32],
+    n: usize,
+) -> (Vec<u64>, Vec<u32>) {
+    let mut offsets = Vec::with_capacity(grid.len() + 1);
+    let mut acc = 0usize;
+    offsets.push(0);
+    for &c in counts {
+        acc += c as usize;
+        offsets.push(acc);
+    }
+    let total = acc;
+    // chunks of spheres with their disjoint output ranges
+    const CH: usize = 4096;
+    let emit = |out: &mut [(u64, u32)], sel: &[u32]| {
+        let mut k = 0;
+        for &i in sel {
+            let s = &spheres[i as usize];
+            let (lo, hi) = lat.span(s.center, s.radius);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        out[k] = (morton([x, y, z]), i);
+                        k += 1;
+                    }
+                }
+            }
+        }
+    };
+    let key_bits = 3 * (64 - (lat.res.iter().max().copied().unwrap_or(1) as u64).leading_zeros());
+    let idx_bits = 64 - (n as u64).leading_zeros();
+    let mut pairs = vec![(0u64, 0u32); total];
+    {
+        let mut rest: &mut [(u64, u32)] = &mut pairs;
+        let mut jobs = Vec::new();
+        for (c, sel) in grid.chunks(CH).enumerate() {
+            let len = offsets[(c * CH + sel.len()).min(grid.len())] - offsets[c * CH];
+            let (head, tail) = rest.split_at_mut(len);
+            jobs.push((head, sel));
+            rest = tail;
+        }
+        jobs.into_par_iter().for_each(|(out, sel)| emit(out, sel));
+    }
+    if key_bits + idx_bits <= 64 {
+        // one u64 per pair: (key << idx_bits) | index
+        let mut packed: Vec<u64> = pairs
+            .par_iter()
+            .map(|&(k, i)| k << idx_bits | i as u64)
+            .collect();
+        drop(pairs);
+        packed.par_sort_unstable();
+        let mask = (1u64 << idx_bits) - 1;
+        let keys = packed.par_iter().map(|&p| p >> idx_bits).collect();
+        let idx = packed.par_iter().map(|&p| (p & mask) as u32).collect();
+        (keys, idx)
+    } else {
+        pairs.par_sort_unstable();
+        let keys = pairs.par_iter().map(|p| p.0).collect();
+        let idx = pairs.par_iter().map(|p| p.1).collect();
+        (keys, idx)
+    }
+}
+
+impl HashGrid {
+    /// Builds the grid.
+    ///
+    /// # Errors
+    /// [`IndexError::Option`] when `grid_cell_scale` or `table_load` is not finite and
+    /// positive, and [`super::validate`]'s errors.
+    pub fn build(spheres: &[Sphere], opts: &BuildOptions) -> Result<Self, IndexError> {
+        super::validate(spheres)?;
+        for (option, v) in [
+            ("grid_cell_scale", opts.grid_cell_scale),
+            ("table_load", opts.table_load),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(IndexError::Option {
+                    option,
+                    expected: "a finite number > 0",
+                    found: v.to_string(),
+                });
+            }
+        }
+        let t0 = Instant::now();
+        let n = spheres.len();
+        // mean diameter: fixed-size chunks summed in order (deterministic)
+        let sum_d: f64 = spheres
+            .par_chunks(65536)
+            .map(|c| c.iter().map(|s| 2.0 * s.radius as f64).sum::<f64>())
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum();
+        let mean_d = if n > 0 { sum_d / n as f64 } else { 0.0 };
+        let (clo, chi) = spheres.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), s| (lo.min(s.center), hi.max(s.center)),
+        );
+        let c_ext = if n > 0 {
+            (chi - clo).max_element() as f64
+        } else {
+            0.0
+        };
+        // at most BIG_CAP spheres may be huge: h > r_(BIG_CAP+1) / BIG_RATIO
+        let r_big = if n > BIG_CAP {
+            let mut r: Vec<f32> = spheres.par_iter().map(|s| s.radius).collect();
+            let k = n - BIG_CAP - 1;
+            *r.select_nth_unstable_by(k, f32::total_cmp).1 as f64
+        } else {
+            0.0
+        };
+        let mut h = (opts.grid_cell_scale as f64 * mean_d)
+            .max(r_big / 7.0)
+            .max(c_ext / 1048576.0);
+        if !(h > 0.0 && h.is_finite()) {
+            h = if c_ext > 0.0 { c_ext } else { 1.0 };
+        }
+        let mut rounds = 0;
+        let (lat, grid, counts, (raw_lo, raw_hi), r_max) = loop {
+            rounds += 1;
+            match round(spheres, n, h) {
+                Round::Fits(l, g, c, b, r) => break (l, g, c, b, r),
+                Round::Grow(f) if rounds < 400 => h *= f,
+                // unreachable in practice: h beyond the scene's extent always fits
+                Round::Grow(_) => {
+                    return Err(IndexError::Option {
+                        option: "grid_cell_scale",
+                        expected: "a cell size the grid can hold",
+                        found: opts.grid_cell_scale.to_string(),
+                    });
+                }
+            }
+        };
+        let big: Vec<u32> = (0..n as u32)
+            .filter(|&i| (spheres[i as usize].radius as f64) >= BIG_RATIO * lat.h)
+            .collect();
+        let (keys, idx) = sorted_pairs(spheres, &lat, &grid, &counts, n);
+        drop(counts);
+        // cell starts: where the key changes
+        let starts: Vec<u32> = (0..keys.len())
+            .into_par_iter()
+            .filter(|&j| j == 0 || keys[j] != keys[j - 1])
+            .map(|j| j as u32)
+            .collect();
+        let cells = starts.len();
+        let load = opts.table_load.max(1.25) as f64;
+        let want = ((cells as f64 * load).ceil() as usize).max(cells + 1);
+        let n_slots = want.next_power_of_two();
+        let mask = n_slots - 1;
+        let mut slots = vec![
+            Slot {
+                key: EMPTY,
+                start: 0,
+                len: 0
+            };
+            n_slots
+        ];
+        for (c, &s) in starts.iter().enumerate() {
+            let end = starts.get(c + 1).map_or(keys.len(), |&e| e as usize);
+            let key = keys[s as usize];
+            let mut j = mix64(key) as usize & mask;
+            while slots[j].key != EMPTY {
+                j = (j + 1) & mask;
+            }
+            slots[j] = Slot {
+                key,
+                start: s,
+                len: (end - s as usize) as u32,
+            };
+        }
+        drop(keys);
+        drop(starts);
+        let [cx, cy, cz, r] = columns(spheres, &idx);
+        let mut idx = idx;
+        idx.extend(std::iter::repeat_n(u32::MAX, PAD));
+        idx.shrink_to_fit();
+        let [big_cx, big_cy, big_cz, big_r] = columns(spheres, &big);
+        let mut big_idx = big;
+        big_idx.extend(std::iter::repeat_n(u32::MAX, PAD));
+        let refs = cx.len() - PAD;
+        let mut g = HashGrid {
+            lat,
+            dom_lo: raw_lo.map(|v| v - lat.pad),
+            dom_hi: raw_hi.map(|v| v + lat.pad),
+            r_max,
+            slots,
+            mask,
+            cells,
+            cx,
+            cy,
+            cz,
+            r,
+            idx,
+            big_cx,
+            big_cy,
+            big_cz,
+            big_r,
+            big_idx,
+            stats: IndexStats::default(),
+        };
+        let bytes = vec_bytes(&g.slots)
+            + [
+                &g.cx, &g.cy, &g.cz, &g.r, &g.big_cx, &g.big_cy, &g.big_cz, &g.big_r,
+            ]
+            .iter()
+            .map(|v| vec_bytes(v))
+            .sum::<usize>()
+            + vec_bytes(&g.idx)
+            + vec_bytes(&g.big_idx);
+        let res = g.lat.res;
+        g.stats = IndexStats {
+            spheres: n,
+            bytes,
+            build_time: t0.elapsed(),
+            depth: 0,
+            nodes: cells,
+            details: vec![
+                ("cell_size", format!("{:.6e}", g.lat.h)),
+                (
+                    "cell_per_mean_diameter",
+                    format!("{:.3}", if mean_d > 0.0 { g.lat.h / mean_d } else { 0.0 }),
+                ),
+                ("resolution", format!("{}x{}x{}", res[0], res[1], res[2])),
+                ("cells", cells.to_string()),
+                ("refs", refs.to_string()),
+                (
+                    "refs_per_sphere",
+                    format!("{:.2}", refs as f64 / n.max(1) as f64),
+                ),
+                ("huge_spheres", (g.big_idx.len() - PAD).to_string()),
+                ("slots", n_slots.to_string()),
+                ("pad", format!("{:.3e}", g.lat.pad)),
+                ("size_rounds", rounds.to_string()),
+            ],
+        };
+        Ok(g)
+    }
+
+    /// References `(start, len)` of a cell, if stored.
+    #[inline(always)]
+    fn lookup(&self, cell: [i64; 3]) -> Option<(usize, usize)> {
+        let key = morton(cell);
+        let mut j = mix64(key) as usize & self.mask;
+        loop {
+            let s = self.slots[j];
+            if s.key == key {
+                return Some((s.start as usize, s.len as usize));
+            }
+            if s.key == EMPTY {
+                return None;
+            }
+            j = (j + 1) & self.mask;
+        }
+    }
+
+    /// The cell holding `p`, if inside the grid.
+    #[inline(always)]
+    fn cell_of(&self, p: Vec3) -> Option<[i64; 3]> {
+        let mut c = [0i64; 3];
+        for (a, ca) in c.iter_mut().enumerate() {
+            let x = ((p[a] as f64 - self.lat.origin[a]) * self.lat.inv_h).floor();
+            if !(x >= 0.0 && x < self.lat.res[a] as f64) {
+                return None;
+            }
+            *ca = x as i64;
+        }
+        Some(c)
+    }
+
+    /// Tests references `[start, start + len)` (or the huge list) with `test8`, calling
+    /// `hit(reference, lane, lane results)` for each passing one.
+    #[inline(always)]
+    fn scan<T>(
+        cols: [&[f32]; 4],
+        start: usize,
+        len: usize,
+        test8: impl Fn(f32x8, f32x8, f32x8, f32x8) -> (u32, T),
+        mut hit: impl FnMut(usize, usize, &T),
+    ) {
+        let mut j = 0;
+        while j < len {
+            let i = start + j;
+            let r = load8(cols[3], i);
+            let (m, extra) = test8(
+                load8(cols[0], i),
+                load8(cols[1], i),
+                load8(cols[2], i),
+                r * r,
+            );
+            let mut m = m & lane_mask(len - j);
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                hit(i + k, k, &extra);
+            }
+            j += 8;
+        }
+    }
+
+    fn grid_cols(&self) -> [&[f32]; 4] {
+        [&self.cx, &self.cy, &self.cz, &self.r]
+    }
+
+    fn big_cols(&self) -> [&[f32]; 4] {
+        [&self.big_cx, &self.big_cy, &self.big_cz, &self.big_r]
+    }
+
+    /// Huge spheres crossed by the segment.
+    #[inline(always)]
+    fn big_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        s8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let len = self.big_idx.len() - PAD;
+        if len == 0 {
+            return;
+        }
+        counter.visit(1);
+        counter.test(len as u32);
+        Self::scan(self.big_cols(), 0, len, seg_test(s8), |i, k, e| {
+            counter.hit();
+            report(&self.big_idx, i, k, e, f)
+        });
+    }
+
+    /// DDA over the lattice cells within `[lo, hi]` crossed by `o + t d`, `t in [t0, t1]`:
+    /// calls `visit(cell, t_enter, t_exit, first, last)` per step.
+    #[allow(clippy::too_many_arguments)]
+    fn dda(
+        &self,
+        o: [f64; 3],
+        d: [f64; 3],
+        t0: f64,
+        t1: f64,
+        lo: [i64; 3],
+        hi: [i64; 3],
+        mut visit: impl FnMut([i64; 3], f64, f64, bool, bool),
+    ) {
+        let lat = &self.lat;
+        let mut cell = [0i64; 3];
+        let mut step = [0i64; 3];
+        let mut inv = [0.0f64; 3];
+        for a in 0..3 {
+            let q = o[a] + t0 * d[a];
+            let c = ((q - lat.origin[a]) * lat.inv_h).floor();
+            cell[a] = (c.max(lo[a] as f64).min(hi[a] as f64)) as i64;
+            if d[a] > 0.0 {
+                step[a] = 1;
+                inv[a] = 1.0 / d[a];
+            } else if d[a] < 0.0 {
+                step[a] = -1;
+                inv[a] = 1.0 / d[a];
+            }
+        }
+        let next = |a: usize, c: i64| -> f64 {
+            match step[a] {
+                1 => (lat.origin[a] + (c + 1) as f64 * lat.h - o[a]) * inv[a],
+                -1 => (lat.origin[a] + c as f64 * lat.h - o[a]) * inv[a],
+                _ => f64::INFINITY,
+            }
+        };
+        let mut tn = [next(0, cell[0]), next(1, cell[1]), next(2, cell[2])];
+        let mut te = t0;
+        let mut first = true;
+        loop {
+            let a = if tn[0] <= tn[1] && tn[0] <= tn[2] {
+                0
+            } else if tn[1] <= tn[2] {
+                1
+            } else {
+                2
+            };
+            let mut tx = tn[a].max(te);
+            let nc = cell[a] + step[a];
+            let last = tx >= t1 || nc < lo[a] || nc > hi[a];
+            if last {
+                tx = t1;
+            }
+            visit(cell, te, tx, first, last);
+            if last {
+                return;
+            }
+            first = false;
+            cell[a] = nc;
+            te = tx;
+            tn[a] = next(a, nc);
+        }
+    }
+}
+
+/// Per-lane `t_proj` and `dist_sq` of an 8-wide segment test.
+type Lanes = ([f32; 8], [f32; 8]);
+
+/// The 8-wide canonical segment test as a `scan` closure.
+#[inline(always)]
+fn seg_test(s8: &Segment8) -> impl Fn(f32x8, f32x8, f32x8, f32x8) -> (u32, Lanes) + '_ {
+    move |x, y, z, r2| {
+        let (m, tp, ds) = s8.test(x, y, z, r2);
+        (m, (tp, ds))
+    }
+}
+
+/// Calls `f` with the hit of reference `i` (lane `k` of the test results `e`).
+#[inline(always)]
+fn report<F: FnMut(CrossingHit)>(idx: &[u32], i: usize, k: usize, e: &Lanes, f: &mut F) {
+    f(CrossingHit {
+        index: idx[i],
+        t_proj: e.0[k],
+        dist_sq: e.1[k],
+    });
+}
+
+/// Parameter interval of `o + t d` inside `[lo, hi]` intersected with `[t0, t1]`, in `f64`
+/// (a zero component is parallel: inside the slab or empty).
+fn clip64(
+    o: [f64; 3],
+    d: [f64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    t0: f64,
+    t1: f64,
+) -> Option<(f64, f64)> {
+    let (mut a, mut b) = (t0, t1);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let ta = (lo[k] - o[k]) / d[k];
+        let tb = (hi[k] - o[k]) / d[k];
+        a = a.max(ta.min(tb));
+        b = b.min(ta.max(tb));
+    }
+    (a <= b).then_some((a, b))
+}
+
+impl SphereIndex for HashGrid {
+    fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, mut f: F) {
+        if !p.is_finite() {
+            return;
+        }
+        let cover = |x, y, z, r2| (covers8(p, x, y, z, r2), ());
+        let big = self.big_idx.len() - PAD;
+        if big > 0 {
+            counter.visit(1);
+            counter.test(big as u32);
+            Self::scan(self.big_cols(), 0, big, cover, |i, _, _| {
+                counter.hit();
+                f(self.big_idx[i])
+            });
+        }
+        if self.cells == 0 {
+            return;
+        }
+        let Some(cell) = self.cell_of(p) else {
+            return;
+        };
+        counter.visit(1);
+        if let Some((start, len)) = self.lookup(cell) {
+            counter.test(len as u32);
+            Self::scan(self.grid_cols(), start, len, cover, |i, _, _| {
+                counter.hit();
+                f(self.idx[i])
+            });
+        }
+    }
+
+    fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        let Some(seg) = Segment::new(origin, dir, t_min, t_max) else {
+            return;
+        };
+        let s8 = Segment8::new(&seg);
+        self.big_crossing(&s8, counter, &mut f);
+        if self.cells > 0 {
+            self.grid_crossing(&seg, &s8, counter, &mut f);
+        }
+    }
+
+    fn stats(&self) -> &IndexStats {
+        &self.stats
+    }
+}
+
+impl HashGrid {
+    fn grid_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        seg: &Segment,
+        s8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let cols = self.grid_cols();
+        if seg.is_point() {
+            let Some(cell) = self.cell_of(seg.o) else {
+                return;
+            };
+            counter.visit(1);
+            if let Some((start, len)) = self.lookup(cell) {
+                counter.test(len as u32);
+                Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
+                    counter.hit();
+                    report(&self.idx, i, k, e, f)
+                });
+            }
+            return;
+        }
+        let o = seg.o.to_array().map(|v| v as f64);
+        let d = seg.d.to_array().map(|v| v as f64);
+        let m = (0..3).fold(0.0f64, |m, a| {
+            m.max((o[a] - self.dom_lo[a]).abs())
+                .max((o[a] - self.dom_hi[a]).abs())
+        });
+        let big_e = (m + 2.0 * self.r_max as f64) * E_FACTOR;
+        let lat = &self.lat;
+        let top = lat.res.map(|r| r - 1);
+        let (tmin, tmax) = (seg.t_min, seg.t_max);
+        // the canonical tc of a hit, as in `Segment::test`
+        let tc_of = |tp: f32| tp.max(tmin).min(tmax) as f64;
+        let in_step = |tc: f64, te: f64, tx: f64, first: bool, last: bool| {
+            (first || tc >= te) && (last || tc < tx)
+        };
+        if big_e <= 0.5 * lat.pad {
+            let Some((t0, t1)) = clip64(o, d, self.dom_lo, self.dom_hi, tmin as f64, tmax as f64)
+            else {
+                return;
+            };
+            self.dda(o, d, t0, t1, [0; 3], top, |cell, te, tx, first, last| {
+                counter.visit(1);
+                if let Some((start, len)) = self.lookup(cell) {
+                    counter.test(len as u32);
+                    Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
+                        if in_step(tc_of(e.0[k]), te, tx, first, last) {
+                            counter.hit();
+                            report(&self.idx, i, k, e, f);
+                        }
+                    });
+                }
+            });
+            return;
+        }
+        let ec = (big_e / lat.h).ceil() + 1.0;
+        if ec > 2.0 {
+            // origin far away: scan every reference once, report from the lowest cell
+            for s in self.slots.iter().filter(|s| s.key != EMPTY) {
+                counter.visit(1);
+                counter.test(s.len);
+                Self::scan(
+                    cols,
+                    s.start as usize,
+                    s.len as usize,
+                    seg_test(s8),
+                    |i, k, e| {
+                        let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
+                        if morton(lat.span(c, self.r[i]).0) == s.key {
+                            counter.hit();
+                            report(&self.idx, i, k, e, f);
+                        }
+                    },
+                );
+            }
+            return;
+        }
+        let ec = ec as i64;
+        let wlo = self.dom_lo.map(|v| v - big_e);
+        let whi = self.dom_hi.map(|v| v + big_e);
+        let Some((t0, t1)) = clip64(o, d, wlo, whi, tmin as f64, tmax as f64) else {
+            return;
+        };
+        let vlo = [-ec; 3];
+        let vhi = top.map(|t| t + ec);
+        self.dda(o, d, t0, t1, vlo, vhi, |cell, te, tx, first, last| {
+            let blo: [i64; 3] = std::array::from_fn(|a| (cell[a] - ec).max(0));
+            let bhi: [i64; 3] = std::array::from_fn(|a| (cell[a] + ec).min(top[a]));
+            for z in blo[2]..=bhi[2] {
+                for y in blo[1]..=bhi[1] {
+                    for x in blo[0]..=bhi[0] {
+                        counter.visit(1);
+                        let Some((start, len)) = self.lookup([x, y, z]) else {
+                            continue;
+                        };
+                        counter.test(len as u32);
+                        Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
+                            if !in_step(tc_of(e.0[k]), te, tx, first, last) {
+                                return;
+                            }
+                            let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
+                            let lo = lat.span(c, self.r[i]).0;
+                            let own: [i64; 3] = std::array::from_fn(|a| lo[a].max(blo[a]));
+                            if own == [x, y, z] {
+                                counter.hit();
+                                report(&self.idx, i, k, e, f);
+                            }
+                        });
+                    }
+                }
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::datasets::Dataset;
+    use crate::index::brute::BruteForce;
+    use crate::sampling::Rng;
+
+    fn brute(s: &[Sphere]) -> BruteForce {
+        BruteForce::build(s, &BuildOptions::default()).unwrap()
+    }
+
+    fn ids(v: Vec<CrossingHit>) -> Vec<u32> {
+        v.into_iter().map(|h| h.index).collect()
+    }
+
+    #[test]
+    fn morton_is_an_interleave() {
+        assert_eq!(morton([1, 0, 0]), 1);
+        assert_eq!(morton([0, 1, 0]), 2);
+        assert_eq!(morton([0, 0, 1]), 4);
+        assert_eq!(morton([3, 3, 3]), 63);
+        let m = (1i64 << 21) - 1;
+        assert_eq!(morton([m, m, m]), (1u64 << 63) - 1);
+    }
+
+    /// Origins near, far (widened DDA) and very far (full scan), directions tiny and huge:
+    /// all three segment paths against the oracle, with no duplicates.
+    #[test]
+    fn all_segment_paths_match_brute() {
+        let s = Dataset::Clustered.generate(3000, 4);
+        let g = HashGrid::build(&s, &BuildOptions::default()).unwrap();
+        let oracle = brute(&s);
+        let mut r = Rng::keyed(&[98]);
+        for q in 0..4000 {
+            let target = s[r.below(s.len() as u32) as usize].center;
+            let dir = crate::sampling::uniform_sphere(r.uniform2());
+            let dist = [1e-3f32, 10.0, 300.0, 3e3, 1e5, 3e6][q % 6];
+            let scale = [1e-20f32, 1.0, 1e15, 3e-7][q / 6 % 4];
+            let o = target - dir * dist;
+            let d = dir * scale;
+            let t1 = 2.0 * dist / scale;
+            let mut got: Vec<u32> = Vec::new();
+            g.crossing(o, d, 0.0, t1, |h| got.push(h.index));
+            let n = got.len();
+            got.sort_unstable();
+            got.dedup();
+            assert_eq!(n, got.len(), "query {q}: duplicates");
+            assert_eq!(
+                got,
+                ids(oracle.crossing_vec(o, d, 0.0, t1)),
+                "query {q}: {o:?} {d:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn caps_bound_degenerate_sets() {
+        let mut r = Rng::keyed(&[5]);
+        // tiny radii in a big box: the dense-cell cap raises h
+        let tiny: Vec<Sphere> = (0..2000)
+            .map(|_| Sphere::new(Vec3::new(r.uniform(), r.uniform(), r.uniform()), 1e-6))
+            .collect();
+        // many huge spheres: the huge list stays at 64, references bounded
+        let mut huge: Vec<Sphere> = (0..2000)
+            .map(|i| {
+                let c = Vec3::new(r.uniform(), r.uniform(), r.uniform());
+                Sphere::new(c, if i % 3 == 0 { 1e3 } else { 1e-3 })
+            })
+            .collect();
+        huge.push(Sphere::new(Vec3::ZERO, 0.0));
+        let zero = vec![Sphere::new(Vec3::splat(-3.0), 0.0); 100];
+        for set in [&tiny, &huge, &zero] {
+            for scale in [1e-3f32, 1.0, 1e3] {
+                let o = BuildOptions {
+                    grid_cell_scale: scale,
+                    ..BuildOptions::default()
+                };
+                let g = HashGrid::build(set, &o).unwrap();
+                let n = set.len();
+                let refs = g.cx.len() - PAD;
+                assert!(refs <= 32 * n + 65536, "{:?}", g.stats());
+                assert!(g.big_idx.len() - PAD <= BIG_CAP);
+                let dense: f64 = g.lat.res.iter().map(|&r| r as f64).product();
+                assert!(dense <= 64.0 * n as f64 + 65536.0);
+                let oracle = brute(set);
+                for _ in 0..300 {
+                    let p = Vec3::new(r.uniform(), r.uniform(), r.uniform()) * 2.0 - 0.5;
+                    assert_eq!(g.covering_vec(p), oracle.covering_vec(p));
+                    let d = crate::sampling::uniform_sphere(r.uniform2());
+                    assert_eq!(
+                        ids(g.crossing_vec(p, d, -1.0, 2.0)),
+                        ids(oracle.crossing_vec(p, d, -1.0, 2.0))
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn thread_count_gives_the_same_grid() {
+        let s = Dataset::Clustered.generate(200_000, 2);
+        let run = |t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let g = HashGrid::build(&s, &BuildOptions::default()).unwrap();
+                    let slots: Vec<(u64, u32, u32)> =
+                        g.slots.iter().map(|s| (s.key, s.start, s.len)).collect();
+                    (slots, g.idx.clone(), g.lat.h.to_bits())
+                })
+        };
+        assert!(run(1) == run(2));
+    }
+
+    #[test]
+    fn rejects_bad_options() {
+        for o in [
+            BuildOptions {
+                grid_cell_scale: 0.0,
+                ..BuildOptions::default()
+            },
+            BuildOptions {
+                table_load: f32::NAN,
+                ..BuildOptions::default()
+            },
+        ] {
+            assert!(matches!(
+                HashGrid::build(&[], &o),
+                Err(IndexError::Option { .. })
+            ));
+        }
+    }
+}
