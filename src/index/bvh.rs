@@ -45,7 +45,7 @@
 //! # Complexity and memory
 //!
 //! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
-//! 28 bytes per sphere (boxes and the index permutation). The structure holds at most
+//! 20 bytes per sphere (centre, box half-size and index, permuted in place). The structure holds at most
 //! `2 ceil(n / 1) - 1` nodes (`2n / max_leaf` typically) of 32 bytes and 20 bytes per sphere
 //! of leaf columns: about 28 bytes per sphere at the default `max_leaf = 8`. Depth is at
 //! most `min(max_depth, 60)` (the traversal stack holds 64 entries). Queries cost
@@ -56,6 +56,7 @@ use super::geom::{CrossingHit, Segment};
 use super::simd::{Segment8, covers8};
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::{Aabb, Vec3};
+use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
 use wide::f32x8;
@@ -108,33 +109,74 @@ pub struct Bvh {
     stats: IndexStats,
 }
 
-/// One SAH bin.
+/// One SAH bin: box bounds, centre bounds (16-byte lanes, so that the binning loop's
+/// stores forward to its loads) and count.
 #[derive(Clone, Copy)]
 struct Bin {
+    bmin: Vec3A,
+    bmax: Vec3A,
+    cmin: Vec3A,
+    cmax: Vec3A,
     count: u32,
-    bounds: Aabb,
-    cbounds: Aabb,
 }
 
 const EMPTY_BIN: Bin = Bin {
+    bmin: Vec3A::INFINITY,
+    bmax: Vec3A::NEG_INFINITY,
+    cmin: Vec3A::INFINITY,
+    cmax: Vec3A::NEG_INFINITY,
     count: 0,
-    bounds: Aabb::EMPTY,
-    cbounds: Aabb::EMPTY,
 };
 
 type Bins = [[Bin; BINS]; 3];
 
 fn merge_bin(a: &Bin, b: &Bin) -> Bin {
     Bin {
+        bmin: a.bmin.min(b.bmin),
+        bmax: a.bmax.max(b.bmax),
+        cmin: a.cmin.min(b.cmin),
+        cmax: a.cmax.max(b.cmax),
         count: a.count + b.count,
-        bounds: a.bounds.union(&b.bounds),
-        cbounds: a.cbounds.union(&b.cbounds),
     }
 }
 
-struct Ctx<'a> {
-    centers: &'a [Vec3],
-    boxes: &'a [Aabb],
+impl Bin {
+    fn bounds(&self) -> Aabb {
+        Aabb {
+            min: self.bmin.into(),
+            max: self.bmax.into(),
+        }
+    }
+
+    fn cbounds(&self) -> Aabb {
+        Aabb {
+            min: self.cmin.into(),
+            max: self.cmax.into(),
+        }
+    }
+}
+
+/// A sphere during the build: centre, box half-size `r + δ`, input index. The build
+/// permutes these records in place, so every pass over a node streams through memory.
+#[derive(Clone, Copy, Debug)]
+struct Prim {
+    c: Vec3,
+    h: f32,
+    idx: u32,
+}
+
+impl Prim {
+    #[inline(always)]
+    fn bounds(&self) -> Aabb {
+        let h = Vec3::splat(self.h);
+        Aabb {
+            min: self.c - h,
+            max: self.c + h,
+        }
+    }
+}
+
+struct Ctx {
     max_leaf: usize,
     depth_max: u32,
 }
@@ -147,13 +189,14 @@ struct Split {
     right: (Aabb, Aabb),
 }
 
-/// Box of sphere `s`, widened by `δ = 2^-20 (|c|_∞ + r)` for rounding (module docs).
-fn sphere_box(s: &Sphere) -> Aabb {
+/// Build record of sphere `i`: its box is widened by `δ = 2^-20 (|c|_∞ + r)` for rounding
+/// (module docs).
+fn prim(i: usize, s: &Sphere) -> Prim {
     let delta = (s.center.abs().max_element() + s.radius) * (1.0 / 1048576.0);
-    let h = Vec3::splat(s.radius + delta);
-    Aabb {
-        min: s.center - h,
-        max: s.center + h,
+    Prim {
+        c: s.center,
+        h: s.radius + delta,
+        idx: i as u32,
     }
 }
 
@@ -162,13 +205,13 @@ fn ceil_log2(x: usize) -> u32 {
     usize::BITS - x.saturating_sub(1).leading_zeros()
 }
 
-impl Ctx<'_> {
+impl Ctx {
     /// Box bounds and centre bounds of `prims`.
-    fn bounds(&self, prims: &[u32]) -> (Aabb, Aabb) {
-        let one = |acc: (Aabb, Aabb), &i: &u32| {
+    fn bounds(&self, prims: &[Prim]) -> (Aabb, Aabb) {
+        let one = |acc: (Aabb, Aabb), p: &Prim| {
             let mut cb = acc.1;
-            cb.grow(self.centers[i as usize]);
-            (acc.0.union(&self.boxes[i as usize]), cb)
+            cb.grow(p.c);
+            (acc.0.union(&p.bounds()), cb)
         };
         let join = |a: (Aabb, Aabb), b: (Aabb, Aabb)| (a.0.union(&b.0), a.1.union(&b.1));
         if prims.len() >= PAR_BIN {
@@ -187,18 +230,21 @@ impl Ctx<'_> {
         (((c - lo) * k) as usize).min(BINS - 1)
     }
 
-    fn bin(&self, prims: &[u32], lo: Vec3, k: Vec3) -> Bins {
-        let fill = |ch: &[u32]| {
+    fn bin(&self, prims: &[Prim], lo: Vec3, k: Vec3) -> Bins {
+        let fill = |ch: &[Prim]| {
             let mut bins = [[EMPTY_BIN; BINS]; 3];
-            for &i in ch {
-                let c = self.centers[i as usize];
-                let b = &self.boxes[i as usize];
+            for p in ch {
+                let c = Vec3A::from(p.c);
+                let h = Vec3A::splat(p.h);
+                let (bl, bh) = (c - h, c + h);
                 for a in 0..3 {
                     if k[a] > 0.0 {
-                        let bin = &mut bins[a][Self::bin_of(c[a], lo[a], k[a])];
+                        let bin = &mut bins[a][Self::bin_of(p.c[a], lo[a], k[a])];
                         bin.count += 1;
-                        bin.bounds = bin.bounds.union(b);
-                        bin.cbounds.grow(c);
+                        bin.bmin = bin.bmin.min(bl);
+                        bin.bmax = bin.bmax.max(bh);
+                        bin.cmin = bin.cmin.min(c);
+                        bin.cmax = bin.cmax.max(c);
                     }
                 }
             }
@@ -219,7 +265,7 @@ impl Ctx<'_> {
 
     /// Chooses and performs the split of a node with centre bounds `cb`, or `None` when the
     /// node must be a leaf.
-    fn split(&self, prims: &mut [u32], cb: &Aabb, depth: u32) -> Option<Split> {
+    fn split(&self, prims: &mut [Prim], cb: &Aabb, depth: u32) -> Option<Split> {
         let n = prims.len();
         if depth >= self.depth_max && n < LEAF as usize {
             return None;
@@ -238,7 +284,7 @@ impl Ctx<'_> {
         Some(self.median_split(prims, cb))
     }
 
-    fn sah_split(&self, prims: &mut [u32], cb: &Aabb) -> Option<Split> {
+    fn sah_split(&self, prims: &mut [Prim], cb: &Aabb) -> Option<Split> {
         let ext = cb.extent();
         let scale = BINS as f32 * (1.0 - 1.0 / 1048576.0);
         let k = Vec3::from_array(std::array::from_fn(|a| {
@@ -259,7 +305,7 @@ impl Ctx<'_> {
             let mut acc = EMPTY_BIN;
             for j in (1..BINS).rev() {
                 acc = merge_bin(&acc, &b[j]);
-                right_area[j] = acc.bounds.area();
+                right_area[j] = acc.bounds().area();
             }
             let mut left = EMPTY_BIN;
             for j in 0..BINS - 1 {
@@ -269,7 +315,7 @@ impl Ctx<'_> {
                 if nl == 0 || nr == 0 {
                     continue;
                 }
-                let cost = left.bounds.area() * nl as f32 + right_area[j + 1] * nr as f32;
+                let cost = left.bounds().area() * nl as f32 + right_area[j + 1] * nr as f32;
                 let imbalance = nl.abs_diff(nr);
                 let better = match best {
                     None => true,
@@ -285,8 +331,7 @@ impl Ctx<'_> {
         // in-place partition: bins 0..=last to the left
         let mut mid = 0;
         for j in 0..prims.len() {
-            let c = self.centers[prims[j] as usize][axis];
-            if Self::bin_of(c, lo, ka) <= last {
+            if Self::bin_of(prims[j].c[axis], lo, ka) <= last {
                 prims.swap(mid, j);
                 mid += 1;
             }
@@ -300,20 +345,17 @@ impl Ctx<'_> {
         Some(Split {
             mid,
             axis: axis as u32,
-            left: (l.bounds, l.cbounds),
-            right: (r.bounds, r.cbounds),
+            left: (l.bounds(), l.cbounds()),
+            right: (r.bounds(), r.cbounds()),
         })
     }
 
-    fn median_split(&self, prims: &mut [u32], cb: &Aabb) -> Split {
+    fn median_split(&self, prims: &mut [Prim], cb: &Aabb) -> Split {
         let mid = prims.len() / 2;
         let axis = cb.longest_axis();
         if cb.extent()[axis] > 0.0 {
-            let centers = self.centers;
-            prims.select_nth_unstable_by(mid, |&x, &y| {
-                centers[x as usize][axis]
-                    .total_cmp(&centers[y as usize][axis])
-                    .then(x.cmp(&y))
+            prims.select_nth_unstable_by(mid, |x, y| {
+                x.c[axis].total_cmp(&y.c[axis]).then(x.idx.cmp(&y.idx))
             });
         }
         let (l, r) = prims.split_at(mid);
@@ -329,7 +371,7 @@ impl Ctx<'_> {
     /// into `out`; returns its depth.
     fn build(
         &self,
-        prims: &mut [u32],
+        prims: &mut [Prim],
         base: usize,
         bounds: (Aabb, Aabb),
         depth: u32,
@@ -413,15 +455,15 @@ impl Bvh {
         let t0 = Instant::now();
         let n = spheres.len();
         let depth_max = opts.max_depth.min(DEPTH_CAP);
-        let boxes: Vec<Aabb> = spheres.par_iter().map(sphere_box).collect();
-        let centers: Vec<Vec3> = spheres.par_iter().map(|s| s.center).collect();
         let ctx = Ctx {
-            centers: &centers,
-            boxes: &boxes,
             max_leaf: opts.max_leaf,
             depth_max,
         };
-        let mut prims: Vec<u32> = (0..n as u32).collect();
+        let mut prims: Vec<Prim> = spheres
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| prim(i, s))
+            .collect();
         let mut nodes = Vec::new();
         let mut depth = 0;
         if n > 0 {
@@ -431,7 +473,7 @@ impl Bvh {
         nodes.shrink_to_fit();
         let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync)| -> Vec<f32> {
             let mut v = Vec::with_capacity(n + PAD);
-            v.par_extend(prims.par_iter().map(|&i| f(&spheres[i as usize])));
+            v.par_extend(prims.par_iter().map(|p| f(&spheres[p.idx as usize])));
             v.extend(std::iter::repeat_n(f32::NAN, PAD));
             v
         };
@@ -439,7 +481,9 @@ impl Bvh {
         let cy = col(&|s| s.center.y);
         let cz = col(&|s| s.center.z);
         let radius_sq = col(&|s| s.radius * s.radius);
-        let mut idx = prims;
+        let mut idx: Vec<u32> = Vec::with_capacity(n + PAD);
+        idx.par_extend(prims.par_iter().map(|p| p.idx));
+        drop(prims);
         idx.extend(std::iter::repeat_n(u32::MAX, PAD));
         idx.shrink_to_fit();
         let r_max = spheres.iter().fold(0.0f32, |m, s| m.max(s.radius));

@@ -76,8 +76,6 @@ const BIG_CAP: usize = 64;
 const BIG_RATIO: f64 = 7.4375;
 /// Largest resolution per axis (21-bit Morton coordinates).
 const RES_MAX: i64 = (1 << 21) - 1;
-/// Columns are padded by this many entries so that any cell can load 8 lanes.
-const PAD: usize = 7;
 /// Marks a free table slot (no Morton code of 21-bit coordinates reaches it).
 const EMPTY: u64 = u64::MAX;
 /// `2^-20`: the factor of the per-query rounding bound `E`.
@@ -143,6 +141,33 @@ impl Lattice {
     }
 }
 
+/// Eight references in lanes: centres, radii and input indices (160 bytes). A cell's
+/// references fill whole blocks; unused lanes hold a NaN centre, which no test accepts.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Block {
+    cx: [f32; 8],
+    cy: [f32; 8],
+    cz: [f32; 8],
+    r: [f32; 8],
+    idx: [u32; 8],
+}
+
+const EMPTY_BLOCK: Block = Block {
+    cx: [f32::NAN; 8],
+    cy: [f32::NAN; 8],
+    cz: [f32::NAN; 8],
+    r: [0.0; 8],
+    idx: [u32::MAX; 8],
+};
+
+impl Block {
+    #[inline(always)]
+    fn center(&self, k: usize) -> Vec3 {
+        Vec3::new(self.cx[k], self.cy[k], self.cz[k])
+    }
+}
+
 /// Uniform grid in a hash table; see the module docs.
 pub struct HashGrid {
     lat: Lattice,
@@ -153,48 +178,60 @@ pub struct HashGrid {
     slots: Vec<Slot>,
     mask: usize,
     cells: usize,
-    cx: Vec<f32>,
-    cy: Vec<f32>,
-    cz: Vec<f32>,
-    r: Vec<f32>,
-    idx: Vec<u32>,
-    big_cx: Vec<f32>,
-    big_cy: Vec<f32>,
-    big_cz: Vec<f32>,
-    big_r: Vec<f32>,
-    big_idx: Vec<u32>,
+    blocks: Vec<Block>,
+    big: Vec<Block>,
+    big_len: usize,
     stats: IndexStats,
 }
 
-/// 8 lanes of `v` from `i` (the columns are padded, so the slice always exists).
-#[inline(always)]
-fn load8(v: &[f32], i: usize) -> f32x8 {
-    match v.get(i..i + 8) {
-        Some(s) => f32x8::new(s.try_into().unwrap_or([f32::NAN; 8])),
-        None => f32x8::splat(f32::NAN),
+/// Writes spheres `sel` into consecutive lanes of `out`.
+fn fill_blocks(spheres: &[Sphere], sel: &[u32], out: &mut [Block]) {
+    for (j, &i) in sel.iter().enumerate() {
+        let s = &spheres[i as usize];
+        let (b, k) = (&mut out[j / 8], j % 8);
+        b.cx[k] = s.center.x;
+        b.cy[k] = s.center.y;
+        b.cz[k] = s.center.z;
+        b.r[k] = s.radius;
+        b.idx[k] = i;
     }
 }
 
-/// Lanes `0..n` set (`n` clamped to 8).
-#[inline(always)]
-fn lane_mask(n: usize) -> u32 {
-    if n >= 8 { 0xff } else { (1u32 << n) - 1 }
-}
-
-/// Copies `sel` spheres into padded columns.
-fn columns(spheres: &[Sphere], sel: &[u32]) -> [Vec<f32>; 4] {
-    let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync)| -> Vec<f32> {
-        let mut v = Vec::with_capacity(sel.len() + PAD);
-        v.par_extend(sel.par_iter().map(|&i| f(&spheres[i as usize])));
-        v.extend(std::iter::repeat_n(f32::NAN, PAD));
-        v
-    };
-    [
-        col(&|s| s.center.x),
-        col(&|s| s.center.y),
-        col(&|s| s.center.z),
-        col(&|s| s.radius),
-    ]
+/// Packs the references of every cell (`cells[c] = (key, first reference)`, the sphere of
+/// each reference in `refs`) into whole blocks; returns the blocks and each cell's first
+/// block.
+fn pack_cells(spheres: &[Sphere], refs: &[u32], cells: &[(u64, u32)]) -> (Vec<Block>, Vec<u32>) {
+    let len =
+        |c: usize| cells.get(c + 1).map_or(refs.len(), |e| e.1 as usize) - cells[c].1 as usize;
+    let mut first = Vec::with_capacity(cells.len() + 1);
+    let mut acc = 0usize;
+    for c in 0..cells.len() {
+        first.push(acc as u32);
+        acc += len(c).div_ceil(8);
+    }
+    first.push(acc as u32);
+    let mut blocks = vec![EMPTY_BLOCK; acc];
+    // groups of cells with their disjoint block ranges, filled in parallel
+    const G: usize = 1024;
+    let mut jobs = Vec::with_capacity(cells.len().div_ceil(G));
+    let mut rest: &mut [Block] = &mut blocks;
+    for g in (0..cells.len()).step_by(G) {
+        let end = (g + G).min(cells.len());
+        let (head, tail) = rest.split_at_mut((first[end] - first[g]) as usize);
+        jobs.push((g..end, head));
+        rest = tail;
+    }
+    jobs.into_par_iter().for_each(|(range, out)| {
+        let base = first[range.start] as usize;
+        for c in range {
+            let r0 = cells[c].1 as usize;
+            let b0 = first[c] as usize - base;
+            let nb = len(c).div_ceil(8);
+            fill_blocks(spheres, &refs[r0..r0 + len(c)], &mut out[b0..b0 + nb]);
+        }
+    });
+    first.pop();
+    (blocks, first)
 }
 
 /// Outcome of one round of the cell-size choice.
@@ -278,79 +315,114 @@ fn round(spheres: &[Sphere], n: usize, h: f64) -> Round {
         })
         .collect();
     let refs: u64 = counts.par_iter().map(|&c| c as u64).sum();
-    let ref_cap = (32.0 * n as f64 + 65536.0).min((u32::MAX - 8) as f64);
+    let ref_cap = (32.0 * n as f64 + 65536.0).min((1u64 << 31) as f64);
     if refs as f64 > ref_cap {
         return Round::Grow((refs as f64 / ref_cap).cbrt().clamp(1.25, 4.0));
     }
     Round::Fits(lat, grid, counts, (lo, hi), r_max)
 }
 
-/// Emits the `(cell, sphere)` pairs of every grid sphere, sorted by (Morton key, index),
-/// as two columns.
-fn sorted_pairs(
+/// A `(cell, sphere)` pair in the sort: one `u64` `(key << bits) | index` when both fit,
+/// else a tuple. Both order by (Morton key, index).
+trait Pair: Copy + Ord + Send + Sync + Default {
+    fn make(key: u64, idx: u32, bits: u32) -> Self;
+    fn key(self, bits: u32) -> u64;
+    fn idx(self, bits: u32) -> u32;
+}
+
+impl Pair for u64 {
+    #[inline(always)]
+    fn make(key: u64, idx: u32, bits: u32) -> Self {
+        key << bits | idx as u64
+    }
+    #[inline(always)]
+    fn key(self, bits: u32) -> u64 {
+        self >> bits
+    }
+    #[inline(always)]
+    fn idx(self, bits: u32) -> u32 {
+        (self & ((1u64 << bits) - 1)) as u32
+    }
+}
+
+impl Pair for (u64, u32) {
+    #[inline(always)]
+    fn make(key: u64, idx: u32, _: u32) -> Self {
+        (key, idx)
+    }
+    #[inline(always)]
+    fn key(self, _: u32) -> u64 {
+        self.0
+    }
+    #[inline(always)]
+    fn idx(self, _: u32) -> u32 {
+        self.1
+    }
+}
+
+/// The references of the grid spheres sorted by (Morton key, index): the sphere index of
+/// every reference, and each cell's key and first reference.
+fn sorted_cells(
     spheres: &[Sphere],
     lat: &Lattice,
     grid: &[u32],
     counts: &[u32],
     n: usize,
-) -> (Vec<u64>, Vec<u32>) {
-    let mut offsets = Vec::with_capacity(grid.len() + 1);
-    let mut acc = 0usize;
-    offsets.push(0);
-    for &c in counts {
-        acc += c as usize;
-        offsets.push(acc);
-    }
-    let total = acc;
-    // chunks of spheres with their disjoint output ranges
-    const CH: usize = 4096;
-    let emit = |out: &mut [(u64, u32)], sel: &[u32]| {
-        let mut k = 0;
-        for &i in sel {
-            let s = &spheres[i as usize];
-            let (lo, hi) = lat.span(s.center, s.radius);
-            for z in lo[2]..=hi[2] {
-                for y in lo[1]..=hi[1] {
-                    for x in lo[0]..=hi[0] {
-                        out[k] = (morton([x, y, z]), i);
-                        k += 1;
-                    }
-                }
-            }
-        }
-    };
+) -> (Vec<u32>, Vec<(u64, u32)>) {
     let key_bits = 3 * (64 - (lat.res.iter().max().copied().unwrap_or(1) as u64).leading_zeros());
     let idx_bits = 64 - (n as u64).leading_zeros();
-    let mut pairs = vec![(0u64, 0u32); total];
+    if key_bits + idx_bits <= 64 {
+        sorted_cells_as::<u64>(spheres, lat, grid, counts, idx_bits)
+    } else {
+        sorted_cells_as::<(u64, u32)>(spheres, lat, grid, counts, 0)
+    }
+}
+
+fn sorted_cells_as<P: Pair>(
+    spheres: &[Sphere],
+    lat: &Lattice,
+    grid: &[u32],
+    counts: &[u32],
+    bits: u32,
+) -> (Vec<u32>, Vec<(u64, u32)>) {
+    // chunks of spheres and their disjoint output ranges
+    const CH: usize = 4096;
+    let total: usize = counts.iter().map(|&c| c as usize).sum();
+    let mut pairs = vec![P::default(); total];
     {
-        let mut rest: &mut [(u64, u32)] = &mut pairs;
-        let mut jobs = Vec::new();
-        for (c, sel) in grid.chunks(CH).enumerate() {
-            let len = offsets[(c * CH + sel.len()).min(grid.len())] - offsets[c * CH];
+        let mut rest: &mut [P] = &mut pairs;
+        let mut jobs = Vec::with_capacity(grid.len().div_ceil(CH));
+        for (sel, cnt) in grid.chunks(CH).zip(counts.chunks(CH)) {
+            let len = cnt.iter().map(|&c| c as usize).sum();
             let (head, tail) = rest.split_at_mut(len);
             jobs.push((head, sel));
             rest = tail;
         }
-        jobs.into_par_iter().for_each(|(out, sel)| emit(out, sel));
+        jobs.into_par_iter().for_each(|(out, sel)| {
+            let mut k = 0;
+            for &i in sel {
+                let s = &spheres[i as usize];
+                let (lo, hi) = lat.span(s.center, s.radius);
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            out[k] = P::make(morton([x, y, z]), i, bits);
+                            k += 1;
+                        }
+                    }
+                }
+            }
+        });
     }
-    if key_bits + idx_bits <= 64 {
-        // one u64 per pair: (key << idx_bits) | index
-        let mut packed: Vec<u64> = pairs
-            .par_iter()
-            .map(|&(k, i)| k << idx_bits | i as u64)
-            .collect();
-        drop(pairs);
-        packed.par_sort_unstable();
-        let mask = (1u64 << idx_bits) - 1;
-        let keys = packed.par_iter().map(|&p| p >> idx_bits).collect();
-        let idx = packed.par_iter().map(|&p| (p & mask) as u32).collect();
-        (keys, idx)
-    } else {
-        pairs.par_sort_unstable();
-        let keys = pairs.par_iter().map(|p| p.0).collect();
-        let idx = pairs.par_iter().map(|p| p.1).collect();
-        (keys, idx)
-    }
+    pairs.par_sort_unstable();
+    let cells = (0..pairs.len())
+        .into_par_iter()
+        .filter(|&j| j == 0 || pairs[j].key(bits) != pairs[j - 1].key(bits))
+        .map(|j| (pairs[j].key(bits), j as u32))
+        .collect();
+    let mut idx = Vec::with_capacity(pairs.len());
+    idx.par_extend(pairs.par_iter().map(|p| p.idx(bits)));
+    (idx, cells)
 }
 
 impl HashGrid {
@@ -425,15 +497,11 @@ impl HashGrid {
         let big: Vec<u32> = (0..n as u32)
             .filter(|&i| (spheres[i as usize].radius as f64) >= BIG_RATIO * lat.h)
             .collect();
-        let (keys, idx) = sorted_pairs(spheres, &lat, &grid, &counts, n);
+        let (refs, cell_list) = sorted_cells(spheres, &lat, &grid, &counts, n);
         drop(counts);
-        // cell starts: where the key changes
-        let starts: Vec<u32> = (0..keys.len())
-            .into_par_iter()
-            .filter(|&j| j == 0 || keys[j] != keys[j - 1])
-            .map(|j| j as u32)
-            .collect();
-        let cells = starts.len();
+        drop(grid);
+        let cells = cell_list.len();
+        let (blocks, first) = pack_cells(spheres, &refs, &cell_list);
         let load = opts.table_load.max(1.25) as f64;
         let want = ((cells as f64 * load).ceil() as usize).max(cells + 1);
         let n_slots = want.next_power_of_two();
@@ -446,29 +514,24 @@ impl HashGrid {
             };
             n_slots
         ];
-        for (c, &s) in starts.iter().enumerate() {
-            let end = starts.get(c + 1).map_or(keys.len(), |&e| e as usize);
-            let key = keys[s as usize];
+        for (c, &(key, start)) in cell_list.iter().enumerate() {
+            let end = cell_list.get(c + 1).map_or(refs.len(), |e| e.1 as usize);
             let mut j = mix64(key) as usize & mask;
             while slots[j].key != EMPTY {
                 j = (j + 1) & mask;
             }
             slots[j] = Slot {
                 key,
-                start: s,
-                len: (end - s as usize) as u32,
+                start: first[c],
+                len: (end - start as usize) as u32,
             };
         }
-        drop(keys);
-        drop(starts);
-        let [cx, cy, cz, r] = columns(spheres, &idx);
-        let mut idx = idx;
-        idx.extend(std::iter::repeat_n(u32::MAX, PAD));
-        idx.shrink_to_fit();
-        let [big_cx, big_cy, big_cz, big_r] = columns(spheres, &big);
-        let mut big_idx = big;
-        big_idx.extend(std::iter::repeat_n(u32::MAX, PAD));
-        let refs = cx.len() - PAD;
+        let n_refs = refs.len();
+        drop(cell_list);
+        drop(first);
+        drop(refs);
+        let mut big_blocks = vec![EMPTY_BLOCK; big.len().div_ceil(8)];
+        fill_blocks(spheres, &big, &mut big_blocks);
         let mut g = HashGrid {
             lat,
             dom_lo: raw_lo.map(|v| v - lat.pad),
@@ -477,27 +540,12 @@ impl HashGrid {
             slots,
             mask,
             cells,
-            cx,
-            cy,
-            cz,
-            r,
-            idx,
-            big_cx,
-            big_cy,
-            big_cz,
-            big_r,
-            big_idx,
+            blocks,
+            big: big_blocks,
+            big_len: big.len(),
             stats: IndexStats::default(),
         };
-        let bytes = vec_bytes(&g.slots)
-            + [
-                &g.cx, &g.cy, &g.cz, &g.r, &g.big_cx, &g.big_cy, &g.big_cz, &g.big_r,
-            ]
-            .iter()
-            .map(|v| vec_bytes(v))
-            .sum::<usize>()
-            + vec_bytes(&g.idx)
-            + vec_bytes(&g.big_idx);
+        let bytes = vec_bytes(&g.slots) + vec_bytes(&g.blocks) + vec_bytes(&g.big);
         let res = g.lat.res;
         g.stats = IndexStats {
             spheres: n,
@@ -513,12 +561,13 @@ impl HashGrid {
                 ),
                 ("resolution", format!("{}x{}x{}", res[0], res[1], res[2])),
                 ("cells", cells.to_string()),
-                ("refs", refs.to_string()),
+                ("refs", n_refs.to_string()),
                 (
                     "refs_per_sphere",
-                    format!("{:.2}", refs as f64 / n.max(1) as f64),
+                    format!("{:.2}", n_refs as f64 / n.max(1) as f64),
                 ),
-                ("huge_spheres", (g.big_idx.len() - PAD).to_string()),
+                ("blocks", g.blocks.len().to_string()),
+                ("huge_spheres", g.big_len.to_string()),
                 ("slots", n_slots.to_string()),
                 ("pad", format!("{:.3e}", g.lat.pad)),
                 ("size_rounds", rounds.to_string()),
@@ -558,125 +607,26 @@ impl HashGrid {
         Some(c)
     }
 
-    /// Tests references `[start, start + len)` (or the huge list) with `test8`, calling
-    /// `hit(reference, lane, lane results)` for each passing one.
+    /// Tests the `len` references in the blocks from `start` with `test8`, calling
+    /// `hit(block, lane, lane results)` for each passing one.
     #[inline(always)]
     fn scan<T>(
-        cols: [&[f32]; 4],
+        blocks: &[Block],
         start: usize,
         len: usize,
-        test8: impl Fn(f32x8, f32x8, f32x8, f32x8) -> (u32, T),
-        mut hit: impl FnMut(usize, usize, &T),
+        test8: impl Fn(&Block) -> (u32, T),
+        mut hit: impl FnMut(&Block, usize, &T),
     ) {
-        let mut j = 0;
-        while j < len {
-            let i = start + j;
-            let r = load8(cols[3], i);
-            let (m, extra) = test8(
-                load8(cols[0], i),
-                load8(cols[1], i),
-                load8(cols[2], i),
-                r * r,
-            );
-            let mut m = m & lane_mask(len - j);
+        let Some(run) = blocks.get(start..start + len.div_ceil(8)) else {
+            return;
+        };
+        for b in run {
+            let (mut m, e) = test8(b);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
-                hit(i + k, k, &extra);
+                hit(b, k, &e);
             }
-            j += 8;
-        }
-    }
-
-    fn grid_cols(&self) -> [&[f32]; 4] {
-        [&self.cx, &self.cy, &self.cz, &self.r]
-    }
-
-    fn big_cols(&self) -> [&[f32]; 4] {
-        [&self.big_cx, &self.big_cy, &self.big_cz, &self.big_r]
-    }
-
-    /// Huge spheres crossed by the segment.
-    #[inline(always)]
-    fn big_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
-        &self,
-        s8: &Segment8,
-        counter: &mut C,
-        f: &mut F,
-    ) {
-        let len = self.big_idx.len() - PAD;
-        if len == 0 {
-            return;
-        }
-        counter.visit(1);
-        counter.test(len as u32);
-        Self::scan(self.big_cols(), 0, len, seg_test(s8), |i, k, e| {
-            counter.hit();
-            report(&self.big_idx, i, k, e, f)
-        });
-    }
-
-    /// DDA over the lattice cells within `[lo, hi]` crossed by `o + t d`, `t in [t0, t1]`:
-    /// calls `visit(cell, t_enter, t_exit, first, last)` per step.
-    #[allow(clippy::too_many_arguments)]
-    fn dda(
-        &self,
-        o: [f64; 3],
-        d: [f64; 3],
-        t0: f64,
-        t1: f64,
-        lo: [i64; 3],
-        hi: [i64; 3],
-        mut visit: impl FnMut([i64; 3], f64, f64, bool, bool),
-    ) {
-        let lat = &self.lat;
-        let mut cell = [0i64; 3];
-        let mut step = [0i64; 3];
-        let mut inv = [0.0f64; 3];
-        for a in 0..3 {
-            let q = o[a] + t0 * d[a];
-            let c = ((q - lat.origin[a]) * lat.inv_h).floor();
-            cell[a] = (c.max(lo[a] as f64).min(hi[a] as f64)) as i64;
-            if d[a] > 0.0 {
-                step[a] = 1;
-                inv[a] = 1.0 / d[a];
-            } else if d[a] < 0.0 {
-                step[a] = -1;
-                inv[a] = 1.0 / d[a];
-            }
-        }
-        let next = |a: usize, c: i64| -> f64 {
-            match step[a] {
-                1 => (lat.origin[a] + (c + 1) as f64 * lat.h - o[a]) * inv[a],
-                -1 => (lat.origin[a] + c as f64 * lat.h - o[a]) * inv[a],
-                _ => f64::INFINITY,
-            }
-        };
-        let mut tn = [next(0, cell[0]), next(1, cell[1]), next(2, cell[2])];
-        let mut te = t0;
-        let mut first = true;
-        loop {
-            let a = if tn[0] <= tn[1] && tn[0] <= tn[2] {
-                0
-            } else if tn[1] <= tn[2] {
-                1
-            } else {
-                2
-            };
-            let mut tx = tn[a].max(te);
-            let nc = cell[a] + step[a];
-            let last = tx >= t1 || nc < lo[a] || nc > hi[a];
-            if last {
-                tx = t1;
-            }
-            visit(cell, te, tx, first, last);
-            if last {
-                return;
-            }
-            first = false;
-            cell[a] = nc;
-            te = tx;
-            tn[a] = next(a, nc);
         }
     }
 }
@@ -684,20 +634,21 @@ impl HashGrid {
 /// Per-lane `t_proj` and `dist_sq` of an 8-wide segment test.
 type Lanes = ([f32; 8], [f32; 8]);
 
-/// The 8-wide canonical segment test as a `scan` closure.
+/// The 8-wide canonical segment test of a block.
 #[inline(always)]
-fn seg_test(s8: &Segment8) -> impl Fn(f32x8, f32x8, f32x8, f32x8) -> (u32, Lanes) + '_ {
-    move |x, y, z, r2| {
-        let (m, tp, ds) = s8.test(x, y, z, r2);
+fn seg_test(s8: &Segment8) -> impl Fn(&Block) -> (u32, Lanes) + '_ {
+    move |b| {
+        let r = f32x8::new(b.r);
+        let (m, tp, ds) = s8.test(f32x8::new(b.cx), f32x8::new(b.cy), f32x8::new(b.cz), r * r);
         (m, (tp, ds))
     }
 }
 
-/// Calls `f` with the hit of reference `i` (lane `k` of the test results `e`).
+/// Calls `f` with the hit in lane `k` of block `b`.
 #[inline(always)]
-fn report<F: FnMut(CrossingHit)>(idx: &[u32], i: usize, k: usize, e: &Lanes, f: &mut F) {
+fn report<F: FnMut(CrossingHit)>(b: &Block, k: usize, e: &Lanes, f: &mut F) {
     f(CrossingHit {
-        index: idx[i],
+        index: b.idx[k],
         t_proj: e.0[k],
         dist_sq: e.1[k],
     });
@@ -729,19 +680,152 @@ fn clip64(
     (a <= b).then_some((a, b))
 }
 
+/// One DDA step: a cell and the parameter interval `[te, tx)` the segment spends in it
+/// (`first`: open below; `last`: closed, and open above).
+#[derive(Clone, Copy, Debug)]
+struct Step {
+    cell: [i64; 3],
+    te: f64,
+    tx: f64,
+    first: bool,
+    last: bool,
+}
+
+impl Step {
+    /// True when parameter `tc` belongs to this step (the dedup rule).
+    #[inline(always)]
+    fn owns(&self, tc: f64) -> bool {
+        (self.first || tc >= self.te) && (self.last || tc < self.tx)
+    }
+}
+
+/// Amanatides-Woo traversal, in `f64`, of the lattice cells in `[lo, hi]` crossed by
+/// `o + t d`, `t in [t0, t1]`. Step boundaries are computed from the cell walls (no drift)
+/// and forced non-decreasing, so the steps' intervals partition `[t0, t1]`.
+struct Dda {
+    origin: [f64; 3],
+    h: f64,
+    o: [f64; 3],
+    inv: [f64; 3],
+    step: [i64; 3],
+    cell: [i64; 3],
+    tn: [f64; 3],
+    te: f64,
+    t1: f64,
+    lo: [i64; 3],
+    hi: [i64; 3],
+    first: bool,
+    done: bool,
+}
+
+impl Dda {
+    fn new(
+        lat: &Lattice,
+        o: [f64; 3],
+        d: [f64; 3],
+        t0: f64,
+        t1: f64,
+        lo: [i64; 3],
+        hi: [i64; 3],
+    ) -> Self {
+        let mut dda = Dda {
+            origin: lat.origin,
+            h: lat.h,
+            o,
+            inv: [0.0; 3],
+            step: [0; 3],
+            cell: [0; 3],
+            tn: [f64::INFINITY; 3],
+            te: t0,
+            t1,
+            lo,
+            hi,
+            first: true,
+            done: false,
+        };
+        for a in 0..3 {
+            let q = o[a] + t0 * d[a];
+            let c = ((q - lat.origin[a]) * lat.inv_h).floor();
+            dda.cell[a] = c.max(lo[a] as f64).min(hi[a] as f64) as i64;
+            if d[a] != 0.0 {
+                dda.step[a] = if d[a] > 0.0 { 1 } else { -1 };
+                dda.inv[a] = 1.0 / d[a];
+            }
+            dda.tn[a] = dda.wall(a, dda.cell[a]);
+        }
+        dda
+    }
+
+    /// Parameter where the segment leaves cell `c` along axis `a`.
+    #[inline(always)]
+    fn wall(&self, a: usize, c: i64) -> f64 {
+        match self.step[a] {
+            1 => (self.origin[a] + (c + 1) as f64 * self.h - self.o[a]) * self.inv[a],
+            -1 => (self.origin[a] + c as f64 * self.h - self.o[a]) * self.inv[a],
+            _ => f64::INFINITY,
+        }
+    }
+
+    #[inline(always)]
+    fn next_step(&mut self) -> Option<Step> {
+        if self.done {
+            return None;
+        }
+        let tn = self.tn;
+        let a = if tn[0] <= tn[1] && tn[0] <= tn[2] {
+            0
+        } else if tn[1] <= tn[2] {
+            1
+        } else {
+            2
+        };
+        let mut tx = tn[a].max(self.te);
+        let nc = self.cell[a] + self.step[a];
+        let last = tx >= self.t1 || nc < self.lo[a] || nc > self.hi[a];
+        if last {
+            tx = self.t1;
+        }
+        let st = Step {
+            cell: self.cell,
+            te: self.te,
+            tx,
+            first: self.first,
+            last,
+        };
+        if last {
+            self.done = true;
+        } else {
+            self.cell[a] = nc;
+            self.te = tx;
+            self.tn[a] = self.wall(a, nc);
+            self.first = false;
+        }
+        Some(st)
+    }
+}
+
 impl SphereIndex for HashGrid {
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, mut f: F) {
         if !p.is_finite() {
             return;
         }
-        let cover = |x, y, z, r2| (covers8(p, x, y, z, r2), ());
-        let big = self.big_idx.len() - PAD;
-        if big > 0 {
+        let cover = |b: &Block| {
+            let r = f32x8::new(b.r);
+            let m = covers8(
+                p,
+                f32x8::new(b.cx),
+                f32x8::new(b.cy),
+                f32x8::new(b.cz),
+                r * r,
+            );
+            (m, ())
+        };
+        if self.big_len > 0 {
             counter.visit(1);
-            counter.test(big as u32);
-            Self::scan(self.big_cols(), 0, big, cover, |i, _, _| {
+            counter.test(self.big_len as u32);
+            Self::scan(&self.big, 0, self.big_len, cover, |b, k, _| {
                 counter.hit();
-                f(self.big_idx[i])
+                f(b.idx[k])
             });
         }
         if self.cells == 0 {
@@ -753,9 +837,9 @@ impl SphereIndex for HashGrid {
         counter.visit(1);
         if let Some((start, len)) = self.lookup(cell) {
             counter.test(len as u32);
-            Self::scan(self.grid_cols(), start, len, cover, |i, _, _| {
+            Self::scan(&self.blocks, start, len, cover, |b, k, _| {
                 counter.hit();
-                f(self.idx[i])
+                f(b.idx[k])
             });
         }
     }
@@ -773,7 +857,14 @@ impl SphereIndex for HashGrid {
             return;
         };
         let s8 = Segment8::new(&seg);
-        self.big_crossing(&s8, counter, &mut f);
+        if self.big_len > 0 {
+            counter.visit(1);
+            counter.test(self.big_len as u32);
+            Self::scan(&self.big, 0, self.big_len, seg_test(&s8), |b, k, e| {
+                counter.hit();
+                report(b, k, e, &mut f)
+            });
+        }
         if self.cells > 0 {
             self.grid_crossing(&seg, &s8, counter, &mut f);
         }
@@ -792,7 +883,7 @@ impl HashGrid {
         counter: &mut C,
         f: &mut F,
     ) {
-        let cols = self.grid_cols();
+        let test = seg_test(s8);
         if seg.is_point() {
             let Some(cell) = self.cell_of(seg.o) else {
                 return;
@@ -800,9 +891,9 @@ impl HashGrid {
             counter.visit(1);
             if let Some((start, len)) = self.lookup(cell) {
                 counter.test(len as u32);
-                Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
+                Self::scan(&self.blocks, start, len, test, |b, k, e| {
                     counter.hit();
-                    report(&self.idx, i, k, e, f)
+                    report(b, k, e, f)
                 });
             }
             return;
@@ -819,26 +910,31 @@ impl HashGrid {
         let (tmin, tmax) = (seg.t_min, seg.t_max);
         // the canonical tc of a hit, as in `Segment::test`
         let tc_of = |tp: f32| tp.max(tmin).min(tmax) as f64;
-        let in_step = |tc: f64, te: f64, tx: f64, first: bool, last: bool| {
-            (first || tc >= te) && (last || tc < tx)
-        };
         if big_e <= 0.5 * lat.pad {
             let Some((t0, t1)) = clip64(o, d, self.dom_lo, self.dom_hi, tmin as f64, tmax as f64)
             else {
                 return;
             };
-            self.dda(o, d, t0, t1, [0; 3], top, |cell, te, tx, first, last| {
+            let mut dda = Dda::new(lat, o, d, t0, t1, [0; 3], top);
+            // the next cell's probe is issued before this cell's spheres are tested
+            let mut cur = dda.next_step();
+            let mut cur_slot = cur.and_then(|s| self.lookup(s.cell));
+            while let Some(st) = cur {
+                let nxt = dda.next_step();
+                let nxt_slot = nxt.and_then(|s| self.lookup(s.cell));
                 counter.visit(1);
-                if let Some((start, len)) = self.lookup(cell) {
+                if let Some((start, len)) = cur_slot {
                     counter.test(len as u32);
-                    Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
-                        if in_step(tc_of(e.0[k]), te, tx, first, last) {
+                    Self::scan(&self.blocks, start, len, &test, |b, k, e| {
+                        if st.owns(tc_of(e.0[k])) {
                             counter.hit();
-                            report(&self.idx, i, k, e, f);
+                            report(b, k, e, f);
                         }
                     });
                 }
-            });
+                cur = nxt;
+                cur_slot = nxt_slot;
+            }
             return;
         }
         let ec = (big_e / lat.h).ceil() + 1.0;
@@ -848,30 +944,30 @@ impl HashGrid {
                 counter.visit(1);
                 counter.test(s.len);
                 Self::scan(
-                    cols,
+                    &self.blocks,
                     s.start as usize,
                     s.len as usize,
-                    seg_test(s8),
-                    |i, k, e| {
-                        let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
-                        if morton(lat.span(c, self.r[i]).0) == s.key {
+                    &test,
+                    |b, k, e| {
+                        if morton(lat.span(b.center(k), b.r[k]).0) == s.key {
                             counter.hit();
-                            report(&self.idx, i, k, e, f);
+                            report(b, k, e, f);
                         }
                     },
                 );
             }
             return;
         }
+        // widened DDA: each step visits the cells within `ec` of its cell
         let ec = ec as i64;
         let wlo = self.dom_lo.map(|v| v - big_e);
         let whi = self.dom_hi.map(|v| v + big_e);
         let Some((t0, t1)) = clip64(o, d, wlo, whi, tmin as f64, tmax as f64) else {
             return;
         };
-        let vlo = [-ec; 3];
-        let vhi = top.map(|t| t + ec);
-        self.dda(o, d, t0, t1, vlo, vhi, |cell, te, tx, first, last| {
+        let mut dda = Dda::new(lat, o, d, t0, t1, [-ec; 3], top.map(|t| t + ec));
+        while let Some(st) = dda.next_step() {
+            let cell = st.cell;
             let blo: [i64; 3] = std::array::from_fn(|a| (cell[a] - ec).max(0));
             let bhi: [i64; 3] = std::array::from_fn(|a| (cell[a] + ec).min(top[a]));
             for z in blo[2]..=bhi[2] {
@@ -882,22 +978,22 @@ impl HashGrid {
                             continue;
                         };
                         counter.test(len as u32);
-                        Self::scan(cols, start, len, seg_test(s8), |i, k, e| {
-                            if !in_step(tc_of(e.0[k]), te, tx, first, last) {
+                        Self::scan(&self.blocks, start, len, &test, |b, k, e| {
+                            if !st.owns(tc_of(e.0[k])) {
                                 return;
                             }
-                            let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
-                            let lo = lat.span(c, self.r[i]).0;
+                            // report from the first cell of this box the sphere overlaps
+                            let lo = lat.span(b.center(k), b.r[k]).0;
                             let own: [i64; 3] = std::array::from_fn(|a| lo[a].max(blo[a]));
                             if own == [x, y, z] {
                                 counter.hit();
-                                report(&self.idx, i, k, e, f);
+                                report(b, k, e, f);
                             }
                         });
                     }
                 }
             }
-        });
+        }
     }
 }
 
@@ -980,9 +1076,14 @@ mod tests {
                 };
                 let g = HashGrid::build(set, &o).unwrap();
                 let n = set.len();
-                let refs = g.cx.len() - PAD;
+                let refs: usize = g
+                    .stats()
+                    .details
+                    .iter()
+                    .find(|d| d.0 == "refs")
+                    .map_or(usize::MAX, |d| d.1.parse().unwrap());
                 assert!(refs <= 32 * n + 65536, "{:?}", g.stats());
-                assert!(g.big_idx.len() - PAD <= BIG_CAP);
+                assert!(g.big_len <= BIG_CAP);
                 let dense: f64 = g.lat.res.iter().map(|&r| r as f64).product();
                 assert!(dense <= 64.0 * n as f64 + 65536.0);
                 let oracle = brute(set);
@@ -1011,7 +1112,8 @@ mod tests {
                     let g = HashGrid::build(&s, &BuildOptions::default()).unwrap();
                     let slots: Vec<(u64, u32, u32)> =
                         g.slots.iter().map(|s| (s.key, s.start, s.len)).collect();
-                    (slots, g.idx.clone(), g.lat.h.to_bits())
+                    let idx: Vec<[u32; 8]> = g.blocks.iter().map(|b| b.idx).collect();
+                    (slots, idx, g.lat.h.to_bits())
                 })
         };
         assert!(run(1) == run(2));
