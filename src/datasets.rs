@@ -6,12 +6,22 @@
 //! | name | what it imitates | radii |
 //! |---|---|---|
 //! | `uniform` | a homogeneous fog's photons | near-constant, about 16 neighbours per ball |
-//! | `clustered` | 3 Gaussian clusters + 20 % uniform background | from local density (16 neighbours) |
-//! | `beam` | photons in a thin cone (a spot light in fog) | from local density |
-//! | `plane` | a caustic on `z = 0.5`, coordinates on a 2^-12 lattice (repeats) | from local density |
-//! | `filament` | photons along a helix (a light guide's core) | from local density |
+//! | `clustered` | 3 Gaussian clusters + 20 % uniform background | k-NN, in `[1e-6, 0.5]` |
+//! | `beam` | photons in a thin cone (a spot light in fog) | k-NN, in `[1e-6, 0.05]` |
+//! | `plane` | a caustic on `z = 0.5`, coordinates on a 2^-12 lattice (repeats) | k-NN, in `[1e-4, 0.05]` |
+//! | `filament` | photons along a helix (a light guide's core) | k-NN, in `[1e-6, 0.5]` |
+//!
+//! "k-NN" radii come from local density: the distance to the 16th nearest centre, the
+//! centre itself included ([`crate::index::density_radii`], the paper's build step 3),
+//! clamped to the range shown (the plane's lower bound keeps repeated lattice points from
+//! getting zero radii). Computing them is a parallel kiddo k-NN pass over the set (queries
+//! in Morton order): about 3 s of CPU time for 1e6 spheres and 27 s for 1e7 on the
+//! 2-core development machine, against about 0.1 s per million for the centres. The
+//! closed-form radii of the densities the centres are drawn from agree with the k-NN radii
+//! within about 15 % (10th to 90th percentile of the ratio on `clustered`: 0.86 to 1.08)
+//! and remain as the fallback.
 
-use crate::index::Sphere;
+use crate::index::{DensityRadius, Sphere, density_radii};
 use crate::math::Vec3;
 use crate::sampling::{Rng, stream};
 use rayon::prelude::*;
@@ -65,6 +75,16 @@ impl Dataset {
         }
     }
 
+    /// Range of the k-NN radii, or `None` for the closed-form radii (`uniform`).
+    pub fn knn_radius_range(self) -> Option<(f32, f32)> {
+        match self {
+            Dataset::Uniform => None,
+            Dataset::Clustered | Dataset::Filament => Some((1e-6, 0.5)),
+            Dataset::Beam => Some((1e-6, 0.05)),
+            Dataset::Plane => Some((1e-4, 0.05)),
+        }
+    }
+
     /// Generates `n` spheres.
     pub fn generate(self, n: usize, seed: u64) -> Vec<Sphere> {
         let set = self as u64;
@@ -78,7 +98,22 @@ impl Dataset {
                 Dataset::Filament => filament(&mut r, n),
             }
         };
-        (0..n).into_par_iter().map(gen_one).collect()
+        let mut spheres: Vec<Sphere> = (0..n).into_par_iter().map(gen_one).collect();
+        if let Some((r_min, r_max)) = self.knn_radius_range() {
+            let opt = DensityRadius {
+                k: NEIGHBOURS as usize,
+                r_min,
+                r_max,
+            };
+            let centers: Vec<Vec3> = spheres.iter().map(|s| s.center).collect();
+            // the centres are finite by construction; on an error the closed-form radii stay
+            if let Ok(radii) = density_radii(&centers, &opt) {
+                for (s, r) in spheres.iter_mut().zip(radii) {
+                    s.radius = r;
+                }
+            }
+        }
+        spheres
     }
 }
 
@@ -218,6 +253,39 @@ mod tests {
                     .all(|s| s.center.is_finite() && s.radius > 0.0 && s.radius.is_finite())
             );
             assert_ne!(a, d.generate(2000, 2));
+        }
+    }
+
+    /// The k-NN radii hold 16 centres (itself included): checked against a brute-force
+    /// count on a subset, and the clamps hold.
+    #[test]
+    fn knn_radii_hold_sixteen_neighbours() {
+        for d in Dataset::ALL {
+            let s = d.generate(3000, 4);
+            let Some((lo, hi)) = d.knn_radius_range() else {
+                continue;
+            };
+            for (i, si) in s.iter().enumerate().step_by(37) {
+                assert!(si.radius >= lo && si.radius <= hi, "{d} {i}: {}", si.radius);
+                let r2 = si.radius * si.radius * (1.0 + 1e-5);
+                let inside = s
+                    .iter()
+                    .filter(|q| (q.center - si.center).length_squared() <= r2)
+                    .count();
+                let clamped = si.radius == lo || si.radius == hi;
+                assert!(clamped || inside >= 16, "{d} {i}: {inside} inside");
+                let strictly = s
+                    .iter()
+                    .filter(|q| {
+                        (q.center - si.center).length_squared()
+                            < si.radius * si.radius * (1.0 - 1e-5)
+                    })
+                    .count();
+                assert!(
+                    clamped || strictly < 16,
+                    "{d} {i}: {strictly} strictly inside"
+                );
+            }
         }
     }
 

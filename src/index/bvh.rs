@@ -24,11 +24,11 @@
 //!   appending needs no fix-up). Partitions and median selections are sequential per
 //!   node. The tree, and so the hit order, is the same for any thread count.
 //! * **Layout**: 32-byte nodes (box, and either the right-child offset and split axis, or
-//!   the first sphere and count) in one `Vec` in depth-first order (left child follows its
-//!   parent); the spheres' centres, squared radii and input indices in columns in tree
-//!   order, padded by 7 so that leaves are tested 8 at a time
-//!   ([`super::simd::covers8`], [`super::simd::Segment8`], bit-identical to the scalar
-//!   tests).
+//!   the first block and sphere count) in one `Vec` in depth-first order (left child
+//!   follows its parent); each leaf's spheres fill whole blocks of 8 (centres, squared
+//!   radii and input indices in lanes, 160 bytes) in tree order, so a leaf is one
+//!   contiguous run tested 8 at a time ([`super::simd::covers8`],
+//!   [`super::simd::Segment8`], bit-identical to the scalar tests).
 //! * **`covering(p)`**: descend every node whose box contains `p` (exact comparisons).
 //! * **`crossing`**: ordered traversal (near child first by the ray's sign on the split
 //!   axis) with a slab test of each node box, widened per query by `e = 2 E` where
@@ -45,9 +45,10 @@
 //! # Complexity and memory
 //!
 //! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
-//! 20 bytes per sphere (centre, box half-size and index, permuted in place). The structure holds at most
-//! `2 ceil(n / 1) - 1` nodes (`2n / max_leaf` typically) of 32 bytes and 20 bytes per sphere
-//! of leaf columns: about 28 bytes per sphere at the default `max_leaf = 8`. Depth is at
+//! 20 bytes per sphere (centre, box half-size and index, permuted in place). The
+//! structure holds fewer than `2 n / mean leaf size` nodes of 32 bytes and one 160-byte
+//! block per leaf of up to 8 spheres: about 40 bytes per sphere at the default
+//! `max_leaf = 8` (mean leaf about 5.7 on clustered data). Depth is at
 //! most `min(max_depth, 60)` (the traversal stack holds 64 entries). Queries cost
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
 //! overlap the query (one sphere holding everything costs one extra leaf per query).
@@ -71,8 +72,6 @@ const PAR_BIN: usize = 1 << 16;
 const PAR_JOIN: usize = 1 << 17;
 /// Leaf flag in [`Node::b`].
 const LEAF: u32 = 1 << 31;
-/// Columns are padded by this many entries so that any leaf can load 8 lanes.
-const PAD: usize = 7;
 
 /// A node: its box, and `a` / `b` meaning (right-child offset, split axis) for an interior
 /// node or (first sphere, `LEAF | count`) for a leaf.
@@ -100,11 +99,7 @@ impl Node {
 /// Binned-SAH bounding-volume hierarchy; see the module docs.
 pub struct Bvh {
     nodes: Vec<Node>,
-    cx: Vec<f32>,
-    cy: Vec<f32>,
-    cz: Vec<f32>,
-    radius_sq: Vec<f32>,
-    idx: Vec<u32>,
+    blocks: Vec<Block>,
     r_max: f32,
     stats: IndexStats,
 }
@@ -423,19 +418,63 @@ impl Ctx {
     }
 }
 
-/// 8 lanes of `v` from `i` (the columns are padded, so the slice always exists).
-#[inline(always)]
-fn load8(v: &[f32], i: usize) -> f32x8 {
-    match v.get(i..i + 8) {
-        Some(s) => f32x8::new(s.try_into().unwrap_or([f32::NAN; 8])),
-        None => f32x8::splat(f32::NAN),
-    }
+/// Eight leaf spheres in lanes: centres, squared radii, input indices (160 bytes). Each
+/// leaf fills whole blocks; unused lanes hold a NaN centre, which no test accepts.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Block {
+    cx: [f32; 8],
+    cy: [f32; 8],
+    cz: [f32; 8],
+    radius_sq: [f32; 8],
+    idx: [u32; 8],
 }
 
-/// Lanes `0..n` set (`n` clamped to 8).
-#[inline(always)]
-fn lane_mask(n: usize) -> u32 {
-    if n >= 8 { 0xff } else { (1u32 << n) - 1 }
+const EMPTY_BLOCK: Block = Block {
+    cx: [f32::NAN; 8],
+    cy: [f32::NAN; 8],
+    cz: [f32::NAN; 8],
+    radius_sq: [0.0; 8],
+    idx: [u32::MAX; 8],
+};
+
+/// Replaces each leaf's first sphere by its first block and packs the leaves' spheres
+/// (in tree order in `prims`) into blocks, in parallel over groups of leaves.
+fn pack_leaves(nodes: &mut [Node], prims: &[Prim], spheres: &[Sphere]) -> Vec<Block> {
+    let mut leaves: Vec<(usize, usize, usize)> = Vec::new(); // (first prim, count, first block)
+    let mut acc = 0usize;
+    for nd in nodes.iter_mut().filter(|nd| nd.b & LEAF != 0) {
+        let count = (nd.b & !LEAF) as usize;
+        leaves.push((nd.a as usize, count, acc));
+        nd.a = acc as u32;
+        acc += count.div_ceil(8);
+    }
+    let mut blocks = vec![EMPTY_BLOCK; acc];
+    const G: usize = 2048;
+    let mut jobs = Vec::with_capacity(leaves.len().div_ceil(G));
+    let mut rest: &mut [Block] = &mut blocks;
+    for group in leaves.chunks(G) {
+        let end = group.last().map_or(0, |l| l.2 + l.1.div_ceil(8));
+        let (head, tail) = rest.split_at_mut(end - group[0].2);
+        jobs.push((group, head));
+        rest = tail;
+    }
+    jobs.into_par_iter().for_each(|(group, out)| {
+        let base = group[0].2;
+        for &(first, count, b0) in group {
+            for j in 0..count {
+                let p = &prims[first + j];
+                let s = &spheres[p.idx as usize];
+                let (b, k) = (&mut out[b0 - base + j / 8], j % 8);
+                b.cx[k] = s.center.x;
+                b.cy[k] = s.center.y;
+                b.cz[k] = s.center.z;
+                b.radius_sq[k] = s.radius * s.radius;
+                b.idx[k] = p.idx;
+            }
+        }
+    });
+    blocks
 }
 
 impl Bvh {
@@ -471,21 +510,8 @@ impl Bvh {
             depth = ctx.build(&mut prims, 0, b, 0, &mut nodes);
         }
         nodes.shrink_to_fit();
-        let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync)| -> Vec<f32> {
-            let mut v = Vec::with_capacity(n + PAD);
-            v.par_extend(prims.par_iter().map(|p| f(&spheres[p.idx as usize])));
-            v.extend(std::iter::repeat_n(f32::NAN, PAD));
-            v
-        };
-        let cx = col(&|s| s.center.x);
-        let cy = col(&|s| s.center.y);
-        let cz = col(&|s| s.center.z);
-        let radius_sq = col(&|s| s.radius * s.radius);
-        let mut idx: Vec<u32> = Vec::with_capacity(n + PAD);
-        idx.par_extend(prims.par_iter().map(|p| p.idx));
+        let blocks = pack_leaves(&mut nodes, &prims, spheres);
         drop(prims);
-        idx.extend(std::iter::repeat_n(u32::MAX, PAD));
-        idx.shrink_to_fit();
         let r_max = spheres.iter().fold(0.0f32, |m, s| m.max(s.radius));
         let leaves: Vec<u32> = nodes
             .iter()
@@ -495,22 +521,13 @@ impl Bvh {
         let max_leaf_seen = leaves.iter().copied().max().unwrap_or(0);
         let mut bvh = Bvh {
             nodes,
-            cx,
-            cy,
-            cz,
-            radius_sq,
-            idx,
+            blocks,
             r_max,
             stats: IndexStats::default(),
         };
         bvh.stats = IndexStats {
             spheres: n,
-            bytes: vec_bytes(&bvh.nodes)
-                + vec_bytes(&bvh.cx)
-                + vec_bytes(&bvh.cy)
-                + vec_bytes(&bvh.cz)
-                + vec_bytes(&bvh.radius_sq)
-                + vec_bytes(&bvh.idx),
+            bytes: vec_bytes(&bvh.nodes) + vec_bytes(&bvh.blocks),
             build_time: t0.elapsed(),
             depth,
             nodes: bvh.nodes.len(),
@@ -537,26 +554,26 @@ impl Bvh {
         counter: &mut C,
         f: &mut F,
     ) {
-        let first = nd.a as usize;
         let count = (nd.b & !LEAF) as usize;
         counter.test(count as u32);
-        let mut j = 0;
-        while j < count {
-            let i = first + j;
+        let first = nd.a as usize;
+        let Some(run) = self.blocks.get(first..first + count.div_ceil(8)) else {
+            return;
+        };
+        for b in run {
             let mut m = covers8(
                 p,
-                load8(&self.cx, i),
-                load8(&self.cy, i),
-                load8(&self.cz, i),
-                load8(&self.radius_sq, i),
-            ) & lane_mask(count - j);
+                f32x8::new(b.cx),
+                f32x8::new(b.cy),
+                f32x8::new(b.cz),
+                f32x8::new(b.radius_sq),
+            );
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
                 counter.hit();
-                f(self.idx[i + k]);
+                f(b.idx[k]);
             }
-            j += 8;
         }
     }
 
@@ -568,30 +585,29 @@ impl Bvh {
         counter: &mut C,
         f: &mut F,
     ) {
-        let first = nd.a as usize;
         let count = (nd.b & !LEAF) as usize;
         counter.test(count as u32);
-        let mut j = 0;
-        while j < count {
-            let i = first + j;
-            let (m, tp, ds) = s8.test(
-                load8(&self.cx, i),
-                load8(&self.cy, i),
-                load8(&self.cz, i),
-                load8(&self.radius_sq, i),
+        let first = nd.a as usize;
+        let Some(run) = self.blocks.get(first..first + count.div_ceil(8)) else {
+            return;
+        };
+        for b in run {
+            let (mut m, tp, ds) = s8.test(
+                f32x8::new(b.cx),
+                f32x8::new(b.cy),
+                f32x8::new(b.cz),
+                f32x8::new(b.radius_sq),
             );
-            let mut m = m & lane_mask(count - j);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
                 counter.hit();
                 f(CrossingHit {
-                    index: self.idx[i + k],
+                    index: b.idx[k],
                     t_proj: tp[k],
                     dist_sq: ds[k],
                 });
             }
-            j += 8;
         }
     }
 
@@ -870,7 +886,7 @@ mod tests {
                             (n.a, n.b, std::array::from_fn(|k| bits[k].to_bits()))
                         })
                         .collect();
-                    (nodes, b.idx.clone())
+                    (nodes, b.blocks.iter().map(|b| b.idx).collect::<Vec<_>>())
                 })
         };
         assert!(run(1) == run(2));

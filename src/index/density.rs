@@ -97,18 +97,62 @@ pub fn density_radii(centers: &[Vec3], opt: &DensityRadius) -> Result<Vec<f32>, 
             max,
         })?;
     let k = NonZeroUsize::new(opt.k.min(points.len())).unwrap_or(NonZeroUsize::MIN);
-    let radii = points
+    // query in Morton order of the centres (neighbouring queries touch the same leaves)
+    let order = spatial_order(&points);
+    let mut radii = vec![0.0f32; points.len()];
+    let sorted: Vec<f32> = order
         .par_iter()
-        .map(|p| {
+        .map(|&i| {
             let found = tree
-                .query(p)
+                .query(&points[i as usize])
                 .nearest_n::<SquaredEuclidean<f32>>(k)
                 .execute();
             let dist_sq = found.iter().fold(0.0f32, |m, r| m.max(r.distance));
             dist_sq.sqrt().max(opt.r_min).min(opt.r_max)
         })
         .collect();
+    for (&i, r) in order.iter().zip(sorted) {
+        radii[i as usize] = r;
+    }
     Ok(radii)
+}
+
+/// Indices of `points` sorted by the Morton code of their position on a `2^10` lattice
+/// over their bounds (ties by index: deterministic).
+fn spatial_order(points: &[[f32; 3]]) -> Vec<u32> {
+    let (lo, hi) = points.iter().fold(
+        ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+        |(lo, hi), p| {
+            (
+                std::array::from_fn(|a| lo[a].min(p[a])),
+                std::array::from_fn(|a| hi[a].max(p[a])),
+            )
+        },
+    );
+    let scale: [f32; 3] = std::array::from_fn(|a| {
+        let e = hi[a] - lo[a];
+        if e > 0.0 { 1023.0 / e } else { 0.0 }
+    });
+    let spread = |x: u64| {
+        let mut x = x & 0x3ff;
+        x = (x | x << 16) & 0x0300_00ff;
+        x = (x | x << 8) & 0x0300_f00f;
+        x = (x | x << 4) & 0x030c_30c3;
+        (x | x << 2) & 0x0924_9249
+    };
+    let mut keyed: Vec<(u32, u32)> = points
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u64).min(1023);
+            (
+                (spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2) as u32,
+                i as u32,
+            )
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 /// `spheres` with every radius replaced by [`density_radii`] of their centres.

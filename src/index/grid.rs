@@ -15,7 +15,7 @@
 //! * **Bounds on degenerate input**: `h` is multiplied (by at least 1.25, more when a cap
 //!   is far off) until the grid has at most `2^21 - 1` cells per axis (keys are 63-bit
 //!   Morton codes), at most `64 n + 2^16` cells in its bounding box (this bounds the
-//!   DDA's steps), and at most `min(32 n + 2^16, 2^32 - 8)` references. Once `h` exceeds
+//!   DDA's steps), and at most `min(32 n + 2^16, 2^31)` references. Once `h` exceeds
 //!   the scene's extent every sphere overlaps at most 8 cells, so the loop ends (it is
 //!   also capped at 400 rounds). Equal centres, planes, lines, zero radii, radii from
 //!   `1e-6` to `1e3` times the scene and one sphere holding everything all build within
@@ -26,13 +26,14 @@
 //!   accept a point outside a ball by at most about `u (3 M + 4 r)` per axis
 //!   (`u = 2^-24`, `M` the largest per-axis distance from the query origin to the grid's
 //!   box); the query computes `E = 2^-20 (M + 2 r_max)`, a bound with a margin of about 5.
-//! * **Storage**: cells sorted by Morton code (neighbouring cells are near in memory), a
-//!   compressed-sparse-row layout: each cell's references are contiguous, and each
-//!   reference carries a copy of its sphere (centre, radius) and input index in five
-//!   columns, so a cell is tested 8 spheres at a time ([`super::simd`]) without
-//!   indirection. The table is open-addressed with linear probing, 16-byte slots
-//!   (Morton key, first reference, count), `next_pow2(max(table_load, 1.25) * cells)`
-//!   slots, hashed with SplitMix64.
+//! * **Storage**: cells sorted by Morton code (neighbouring cells are near in memory) in
+//!   a compressed-sparse-row layout: each cell's references fill whole blocks of 8
+//!   (centres, radii and input indices in lanes, 160 bytes), so a cell is one contiguous
+//!   run tested 8 spheres at a time ([`super::simd`], bit-identical to the scalar tests)
+//!   without indirection. The table is open-addressed with linear probing, 16-byte slots
+//!   (Morton key, first block, count), `next_pow2(max(table_load, 1.25) * cells)` slots,
+//!   hashed with SplitMix64. The DDA probes the next cell before testing the current one,
+//!   so the probe's cache miss overlaps the tests.
 //! * **`covering(p)`**: the huge list, then the one cell holding `p`.
 //! * **`crossing`**: the huge list, then the segment clipped (in `f64`) to the grid's box
 //!   and an Amanatides-Woo DDA in `f64` over the cells it crosses. Each step covers a
@@ -54,8 +55,9 @@
 //! # Complexity and memory
 //!
 //! Build O(n + R log R) for `R` references (sorting the `(cell, sphere)` pairs; a
-//! temporary 8 or 16 bytes per reference). Memory: 20 bytes per reference, 16 bytes per
-//! table slot, 20 per huge sphere; `R` is about `n (1 + d / h)^3` for diameters `d`
+//! temporary 8 or 16 bytes per reference). Memory: 20 bytes per reference plus the
+//! padding of each cell to whole blocks (at most 140 bytes per cell), 16 bytes per table
+//! slot, 160 per 8 huge spheres. `R` is about `n (1 + d / h)^3` for diameters `d`
 //! (8 n when `d = h`), bounded as above. `covering` costs one probe plus the spheres of
 //! one cell; `crossing` one probe per cell crossed (at most the sum of the resolutions)
 //! plus the spheres referenced there. The uniform grid cannot adapt: dense clusters put
