@@ -6,10 +6,11 @@
 //! cargo run --release --example index_baselines -- clustered 1000000 200000 grid,bvh
 //! ```
 //!
-//! Point queries sit near random sphere centres (inside the ball 3/4 of the time);
+//! Point queries sit near random sphere centres (inside the ball about 3/4 of the time);
 //! segments start at random points of the unit cube in random directions, with lengths
 //! of 2 mean radii, a quarter of the extent and the whole extent. Every structure gets the
-//! same queries in the same order. Environment: `GRID_SCALES=0.5,1,2` also builds the
+//! same queries in the same order; each stream runs 3 times and the fastest is printed.
+//! Environment: `GRID_SCALES=0.5,1,2` also builds the
 //! grid at other cell scales, `BVH_LEAVES=4,8,16` the BVH at other leaf sizes.
 
 use hashbeam::datasets::Dataset;
@@ -18,6 +19,14 @@ use hashbeam::math::Vec3;
 use hashbeam::sampling::{Rng, stream, uniform_sphere};
 use std::hint::black_box;
 use std::time::Instant;
+
+/// Timed repetitions of every query stream; the minimum is reported (the machine is
+/// shared, and the minimum is the least disturbed run).
+const REPEATS: usize = 3;
+
+fn min_of(n: usize, mut f: impl FnMut() -> f64) -> f64 {
+    (0..n).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -133,23 +142,27 @@ fn main() {
         for &p in points.iter().take(queries / 10) {
             idx.covering(p, |i| sink += i as u64);
         }
-        let t = Instant::now();
-        for &p in &points {
-            idx.covering(p, |i| sink += i as u64);
-        }
-        let point_ns = t.elapsed().as_secs_f64() * 1e9 / queries as f64;
+        let point_ns = min_of(REPEATS, || {
+            let t = Instant::now();
+            for &p in &points {
+                idx.covering(p, |i| sink += i as u64);
+            }
+            t.elapsed().as_secs_f64() * 1e9 / queries as f64
+        });
         let mut pc = QueryCounts::default();
         for &p in &points {
             idx.covering_counted(p, &mut pc, |_| {});
         }
         let mut first = true;
         for (li, &len) in lengths.iter().enumerate() {
-            let t = Instant::now();
-            for s in &segments {
-                let (o, d) = s[0];
-                idx.crossing(o, d, 0.0, len, |h| sink += h.index as u64);
-            }
-            let seg_ns = t.elapsed().as_secs_f64() * 1e9 / queries as f64;
+            let seg_ns = min_of(REPEATS, || {
+                let t = Instant::now();
+                for s in &segments {
+                    let (o, d) = s[0];
+                    idx.crossing(o, d, 0.0, len, |h| sink += h.index as u64);
+                }
+                t.elapsed().as_secs_f64() * 1e9 / queries as f64
+            });
             let mut sc = QueryCounts::default();
             for s in &segments {
                 let (o, d) = s[0];

@@ -5,5 +5,9 @@ fn main() {
     let n: usize = a[2].parse().unwrap();
     let t = std::time::Instant::now();
     let s = d.generate(n, 1);
-    println!("{d} {n}: {:.2} s wall, mean r {:.4e}", t.elapsed().as_secs_f64(), s.iter().map(|s| s.radius as f64).sum::<f64>() / n as f64);
+    println!(
+        "{d} {n}: {:.2} s wall, mean r {:.4e}",
+        t.elapsed().as_secs_f64(),
+        s.iter().map(|s| s.radius as f64).sum::<f64>() / n as f64
+    );
 }

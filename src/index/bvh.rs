@@ -23,15 +23,18 @@
 //!   node vector that the parent appends (child links are offsets relative to the node, so
 //!   appending needs no fix-up). Partitions and median selections are sequential per
 //!   node. The tree, and so the hit order, is the same for any thread count.
-//! * **Layout**: 32-byte nodes (box, and either the right-child offset and split axis, or
-//!   the first block and sphere count) in one `Vec` in depth-first order (left child
-//!   follows its parent); each leaf's spheres fill whole blocks of 8 (centres, squared
+//! * **Layout**: the binary tree is built with 32-byte nodes and then stored as 64-byte
+//!   traversal nodes (one cache line), one per interior node in depth-first order, each
+//!   holding the boxes of its two children in lanes and per child either a node index or
+//!   a leaf's first block and sphere count; the root's box and reference sit in the
+//!   structure. A query tests both children from their parent, so it fetches only nodes
+//!   whose box it hits. Each leaf's spheres fill whole blocks of 8 (centres, squared
 //!   radii and input indices in lanes, 160 bytes) in tree order, so a leaf is one
 //!   contiguous run tested 8 at a time ([`super::simd::covers8`],
 //!   [`super::simd::Segment8`], bit-identical to the scalar tests).
-//! * **`covering(p)`**: descend every node whose box contains `p` (exact comparisons).
-//! * **`crossing`**: ordered traversal (near child first by the ray's sign on the split
-//!   axis) with a slab test of each node box, widened per query by `e = 2 E` where
+//! * **`covering(p)`**: descend every child whose box contains `p` (exact comparisons).
+//! * **`crossing`**: ordered traversal (of two crossed children, the one entered first is
+//!   descended first) with a slab test of each child box, widened per query by `e = 2 E` where
 //!   `E = 2^-20 (M + 2 r_max)`, `M` is the largest per-axis distance from the origin to the
 //!   root box and `r_max` the largest radius. `E` bounds, with a margin of about 5, how far
 //!   outside a ball the canonical segment test can accept a point (its rounding errors are
@@ -45,9 +48,9 @@
 //! # Complexity and memory
 //!
 //! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
-//! 20 bytes per sphere (centre, box half-size and index, permuted in place). The
-//! structure holds fewer than `2 n / mean leaf size` nodes of 32 bytes and one 160-byte
-//! block per leaf of up to 8 spheres: about 40 bytes per sphere at the default
+//! 20 bytes per sphere (centre, box half-size and index, permuted in place) and 32 per
+//! build node. The structure holds `leaves - 1` traversal nodes of 64 bytes and one
+//! 160-byte block per leaf of up to 8 spheres: about 40 bytes per sphere at the default
 //! `max_leaf = 8` (mean leaf about 5.7 on clustered data). Depth is at
 //! most `min(max_depth, 60)` (the traversal stack holds 64 entries). Queries cost
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
@@ -84,21 +87,79 @@ struct Node {
     b: u32,
 }
 
-impl Node {
+/// A traversal node (64 bytes, one cache line): the boxes of its two children, in lanes,
+/// and per child either a node index (`meta = 0`) or a leaf's first block and
+/// `LEAF | count`. Testing both children from the parent fetches a node only when its box
+/// was hit.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Node2 {
+    min_x: [f32; 2],
+    min_y: [f32; 2],
+    min_z: [f32; 2],
+    max_x: [f32; 2],
+    max_y: [f32; 2],
+    max_z: [f32; 2],
+    child: [u32; 2],
+    meta: [u32; 2],
+}
+
+impl Node2 {
     #[inline(always)]
-    fn contains(&self, p: Vec3) -> bool {
-        p.x >= self.min[0]
-            && p.y >= self.min[1]
-            && p.z >= self.min[2]
-            && p.x <= self.max[0]
-            && p.y <= self.max[1]
-            && p.z <= self.max[2]
+    fn contains(&self, c: usize, p: Vec3) -> bool {
+        p.x >= self.min_x[c]
+            && p.y >= self.min_y[c]
+            && p.z >= self.min_z[c]
+            && p.x <= self.max_x[c]
+            && p.y <= self.max_y[c]
+            && p.z <= self.max_z[c]
     }
+}
+
+/// Turns the binary build tree (depth-first, leaves holding their first block) into
+/// traversal nodes, one per interior node in the same order; returns them and the root's
+/// reference `(child, meta)`.
+fn to_traversal(old: &[Node]) -> (Vec<Node2>, (u32, u32)) {
+    let interior = |nd: &Node| nd.b & LEAF == 0;
+    let mut new_index = vec![u32::MAX; old.len()];
+    let mut k = 0u32;
+    for (i, nd) in old.iter().enumerate() {
+        if interior(nd) {
+            new_index[i] = k;
+            k += 1;
+        }
+    }
+    let reference = |j: usize| -> (u32, u32) {
+        let nd = &old[j];
+        if interior(nd) {
+            (new_index[j], 0)
+        } else {
+            (nd.a, nd.b)
+        }
+    };
+    let mut out = Vec::with_capacity(k as usize);
+    for (i, nd) in old.iter().enumerate().filter(|(_, nd)| interior(nd)) {
+        let kids = [&old[i + 1], &old[i + nd.a as usize]];
+        let refs = [reference(i + 1), reference(i + nd.a as usize)];
+        out.push(Node2 {
+            min_x: kids.map(|c| c.min[0]),
+            min_y: kids.map(|c| c.min[1]),
+            min_z: kids.map(|c| c.min[2]),
+            max_x: kids.map(|c| c.max[0]),
+            max_y: kids.map(|c| c.max[1]),
+            max_z: kids.map(|c| c.max[2]),
+            child: refs.map(|r| r.0),
+            meta: refs.map(|r| r.1),
+        });
+    }
+    (out, reference(0))
 }
 
 /// Binned-SAH bounding-volume hierarchy; see the module docs.
 pub struct Bvh {
-    nodes: Vec<Node>,
+    nodes: Vec<Node2>,
+    root: Option<(u32, u32)>,
+    root_box: Aabb,
     blocks: Vec<Block>,
     r_max: f32,
     stats: IndexStats,
@@ -509,18 +570,30 @@ impl Bvh {
             let b = ctx.bounds(&prims);
             depth = ctx.build(&mut prims, 0, b, 0, &mut nodes);
         }
-        nodes.shrink_to_fit();
         let blocks = pack_leaves(&mut nodes, &prims, spheres);
         drop(prims);
-        let r_max = spheres.iter().fold(0.0f32, |m, s| m.max(s.radius));
+        let root_box = nodes.first().map_or(Aabb::EMPTY, |r| Aabb {
+            min: Vec3::from_array(r.min),
+            max: Vec3::from_array(r.max),
+        });
         let leaves: Vec<u32> = nodes
             .iter()
             .filter(|nd| nd.b & LEAF != 0)
             .map(|nd| nd.b & !LEAF)
             .collect();
+        let (tnodes, root) = if nodes.is_empty() {
+            (Vec::new(), None)
+        } else {
+            let (t, r) = to_traversal(&nodes);
+            (t, Some(r))
+        };
+        drop(nodes);
+        let r_max = spheres.iter().fold(0.0f32, |m, s| m.max(s.radius));
         let max_leaf_seen = leaves.iter().copied().max().unwrap_or(0);
         let mut bvh = Bvh {
-            nodes,
+            nodes: tnodes,
+            root,
+            root_box,
             blocks,
             r_max,
             stats: IndexStats::default(),
@@ -545,19 +618,20 @@ impl Bvh {
         Ok(bvh)
     }
 
-    /// Tests the leaf `nd` against `p` and reports the covering spheres.
+    /// Tests the leaf (`first` block, `count` spheres) against `p`.
     #[inline(always)]
     fn leaf_covering<C: QueryCounter, F: FnMut(u32)>(
         &self,
-        nd: &Node,
+        first: u32,
+        count: u32,
         p: Vec3,
         counter: &mut C,
         f: &mut F,
     ) {
-        let count = (nd.b & !LEAF) as usize;
-        counter.test(count as u32);
-        let first = nd.a as usize;
-        let Some(run) = self.blocks.get(first..first + count.div_ceil(8)) else {
+        counter.visit(1);
+        counter.test(count);
+        let first = first as usize;
+        let Some(run) = self.blocks.get(first..first + (count as usize).div_ceil(8)) else {
             return;
         };
         for b in run {
@@ -577,18 +651,20 @@ impl Bvh {
         }
     }
 
+    /// Tests the leaf (`first` block, `count` spheres) against the segment.
     #[inline(always)]
     fn leaf_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
         &self,
-        nd: &Node,
+        first: u32,
+        count: u32,
         s8: &Segment8,
         counter: &mut C,
         f: &mut F,
     ) {
-        let count = (nd.b & !LEAF) as usize;
-        counter.test(count as u32);
-        let first = nd.a as usize;
-        let Some(run) = self.blocks.get(first..first + count.div_ceil(8)) else {
+        counter.visit(1);
+        counter.test(count);
+        let first = first as usize;
+        let Some(run) = self.blocks.get(first..first + (count as usize).div_ceil(8)) else {
             return;
         };
         for b in run {
@@ -611,39 +687,53 @@ impl Bvh {
         }
     }
 
-    /// Visits every leaf whose box contains `p`.
+    /// Calls `leaf(first, count, counter)` for every leaf whose box contains `p`.
     #[inline(always)]
     fn point_leaves<C: QueryCounter>(
         &self,
         p: Vec3,
         counter: &mut C,
-        mut leaf: impl FnMut(&Node, &mut C),
+        mut leaf: impl FnMut(u32, u32, &mut C),
     ) {
-        if self.nodes.is_empty() {
+        let Some(root) = self.root else {
+            return;
+        };
+        if !self.root_box.contains(p) {
+            return;
+        }
+        if root.1 & LEAF != 0 {
+            leaf(root.0, root.1 & !LEAF, counter);
             return;
         }
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
-        let mut i = 0usize;
+        let mut i = root.0 as usize;
         loop {
             let nd = &self.nodes[i];
             counter.visit(1);
-            if nd.contains(p) {
-                if nd.b & LEAF != 0 {
-                    leaf(nd, counter);
-                } else {
-                    debug_assert!(sp < stack.len());
-                    stack[sp] = (i + nd.a as usize) as u32;
-                    sp += 1;
-                    i += 1;
+            let mut next = None;
+            for c in 0..2 {
+                if !nd.contains(c, p) {
                     continue;
                 }
+                if nd.meta[c] & LEAF != 0 {
+                    leaf(nd.child[c], nd.meta[c] & !LEAF, counter);
+                } else if next.is_none() {
+                    next = Some(nd.child[c]);
+                } else {
+                    debug_assert!(sp < stack.len());
+                    stack[sp] = nd.child[c];
+                    sp += 1;
+                }
             }
-            if sp == 0 {
-                break;
+            match next {
+                Some(n) => i = n as usize,
+                None if sp > 0 => {
+                    sp -= 1;
+                    i = stack[sp] as usize;
+                }
+                None => break,
             }
-            sp -= 1;
-            i = stack[sp] as usize;
         }
     }
 }
@@ -679,7 +769,9 @@ impl SphereIndex for Bvh {
         if !p.is_finite() {
             return;
         }
-        self.point_leaves(p, counter, |nd, c| self.leaf_covering(nd, p, c, &mut f));
+        self.point_leaves(p, counter, |first, count, c| {
+            self.leaf_covering(first, count, p, c, &mut f)
+        });
     }
 
     fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
@@ -694,21 +786,20 @@ impl SphereIndex for Bvh {
         let Some(seg) = Segment::new(origin, dir, t_min, t_max) else {
             return;
         };
-        if self.nodes.is_empty() {
+        let Some(root) = self.root else {
             return;
-        }
+        };
         let s8 = Segment8::new(&seg);
         if seg.is_point() {
-            self.point_leaves(seg.o, counter, |nd, c| {
-                self.leaf_crossing(nd, &s8, c, &mut f)
+            self.point_leaves(seg.o, counter, |first, count, c| {
+                self.leaf_crossing(first, count, &s8, c, &mut f)
             });
             return;
         }
-        let root = &self.nodes[0];
         let o = seg.o;
         let o64 = [o.x as f64, o.y as f64, o.z as f64];
-        let lo64 = root.min.map(|v| v as f64);
-        let hi64 = root.max.map(|v| v as f64);
+        let lo64 = self.root_box.min.to_array().map(|v| v as f64);
+        let hi64 = self.root_box.max.to_array().map(|v| v as f64);
         // M: largest per-axis distance from o to the root box; E bounds the canonical
         // test's reach outside a ball (module docs).
         let m = (0..3).fold(0.0f64, |m, a| {
@@ -740,50 +831,64 @@ impl SphereIndex for Bvh {
         ) else {
             return;
         };
+        counter.visit(1);
+        if root.1 & LEAF != 0 {
+            self.leaf_crossing(root.0, root.1 & !LEAF, &s8, counter, &mut f);
+            return;
+        }
         let s0 = (s0 - (s0.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
         let s1 = (s1 + (s1.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
         let inv = Vec3::ONE / dp;
-        let neg = [dp.x < 0.0, dp.y < 0.0, dp.z < 0.0];
-        let slab = |nd: &Node| -> bool {
+        // entry parameter of child `c` of `nd` (widened slab test), if it is crossed
+        let slab = |nd: &Node2, c: usize| -> Option<f32> {
             let mut tn = s0;
             let mut tf = s1;
+            let lo = [nd.min_x[c], nd.min_y[c], nd.min_z[c]];
+            let hi = [nd.max_x[c], nd.max_y[c], nd.max_z[c]];
             for a in 0..3 {
-                let t_lo = ((nd.min[a] - o[a]) - e) * inv[a];
-                let t_hi = ((nd.max[a] - o[a]) + e) * inv[a];
+                let t_lo = ((lo[a] - o[a]) - e) * inv[a];
+                let t_hi = ((hi[a] - o[a]) + e) * inv[a];
                 tn = tn.max(t_lo.min(t_hi));
                 tf = tf.min(t_lo.max(t_hi));
             }
-            tn <= tf
+            (tn <= tf).then_some(tn)
         };
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
-        let mut i = 0usize;
+        let mut i = root.0 as usize;
         loop {
             let nd = &self.nodes[i];
             counter.visit(1);
-            if slab(nd) {
-                if nd.b & LEAF != 0 {
-                    self.leaf_crossing(nd, &s8, counter, &mut f);
-                } else {
-                    let left = i + 1;
-                    let right = i + nd.a as usize;
-                    let (near, far) = if neg[nd.b as usize] {
-                        (right, left)
-                    } else {
-                        (left, right)
-                    };
-                    debug_assert!(sp < stack.len());
-                    stack[sp] = far as u32;
-                    sp += 1;
-                    i = near;
+            let h0 = slab(nd, 0);
+            let h1 = slab(nd, 1);
+            // near child first
+            let order = match (h0, h1) {
+                (Some(a), Some(b)) if b < a => [1, 0],
+                _ => [0, 1],
+            };
+            let mut next = None;
+            for c in order {
+                if [h0, h1][c].is_none() {
                     continue;
                 }
+                if nd.meta[c] & LEAF != 0 {
+                    self.leaf_crossing(nd.child[c], nd.meta[c] & !LEAF, &s8, counter, &mut f);
+                } else if next.is_none() {
+                    next = Some(nd.child[c]);
+                } else {
+                    debug_assert!(sp < stack.len());
+                    stack[sp] = nd.child[c];
+                    sp += 1;
+                }
             }
-            if sp == 0 {
-                break;
+            match next {
+                Some(n) => i = n as usize,
+                None if sp > 0 => {
+                    sp -= 1;
+                    i = stack[sp] as usize;
+                }
+                None => break,
             }
-            sp -= 1;
-            i = stack[sp] as usize;
         }
     }
 
@@ -840,6 +945,51 @@ mod tests {
         }
     }
 
+    /// Radii from 1e-6 to 1e3 times the scene, planes and zero radii, both queries.
+    #[test]
+    fn extreme_radii_match_brute() {
+        let mut r = Rng::keyed(&[97]);
+        let mut u = || Vec3::new(r.uniform(), r.uniform(), r.uniform());
+        let tiny: Vec<Sphere> = (0..2000).map(|_| Sphere::new(u(), 1e-6)).collect();
+        let huge: Vec<Sphere> = (0..500).map(|_| Sphere::new(u(), 1e3)).collect();
+        let flat: Vec<Sphere> = (0..2000)
+            .map(|i| {
+                let c = u();
+                Sphere::new(
+                    Vec3::new(c.x, c.y, 0.5),
+                    if i % 2 == 0 { 0.0 } else { 0.02 },
+                )
+            })
+            .collect();
+        let mut q = Rng::keyed(&[96]);
+        for set in [&tiny, &huge, &flat] {
+            let b = Bvh::build(set, &BuildOptions::default()).unwrap();
+            let oracle = brute(set);
+            for i in 0..1000 {
+                // half the points exactly on centres, so that tiny spheres are hit
+                let p = if i % 2 == 0 {
+                    set[q.below(set.len() as u32) as usize].center
+                } else {
+                    Vec3::new(q.uniform(), q.uniform(), q.uniform())
+                };
+                assert_eq!(b.covering_vec(p), oracle.covering_vec(p));
+                let d = crate::sampling::uniform_sphere(q.uniform2());
+                let o = p - d * 0.5;
+                let got: Vec<u32> = b
+                    .crossing_vec(o, d, 0.0, 1.0)
+                    .iter()
+                    .map(|h| h.index)
+                    .collect();
+                let want: Vec<u32> = oracle
+                    .crossing_vec(o, d, 0.0, 1.0)
+                    .iter()
+                    .map(|h| h.index)
+                    .collect();
+                assert_eq!(got, want);
+            }
+        }
+    }
+
     #[test]
     fn far_origins_and_extreme_directions_match_brute() {
         let s = Dataset::Clustered.generate(3000, 4);
@@ -878,12 +1028,18 @@ mod tests {
                 .unwrap()
                 .install(|| {
                     let b = Bvh::build(&s, &BuildOptions::default()).unwrap();
-                    let nodes: Vec<(u32, u32, [u32; 6])> = b
+                    let nodes: Vec<[u32; 16]> = b
                         .nodes
                         .iter()
                         .map(|n| {
-                            let bits = [n.min, n.max].concat();
-                            (n.a, n.b, std::array::from_fn(|k| bits[k].to_bits()))
+                            let f = [n.min_x, n.min_y, n.min_z, n.max_x, n.max_y, n.max_z];
+                            let mut w = [0u32; 16];
+                            for (k, v) in f.iter().flatten().enumerate() {
+                                w[k] = v.to_bits();
+                            }
+                            w[12..14].copy_from_slice(&n.child);
+                            w[14..16].copy_from_slice(&n.meta);
+                            w
                         })
                         .collect();
                     (nodes, b.blocks.iter().map(|b| b.idx).collect::<Vec<_>>())

@@ -296,6 +296,46 @@ mod tests {
         }
     }
 
+    /// `Index::build_with_radii` returns the k-NN radii and builds over them.
+    #[test]
+    fn index_builds_over_density_radii() {
+        use crate::index::{BuildOptions, Index, IndexKind, Sphere, SphereIndex};
+        let mut r = Rng::keyed(&[7, 3]);
+        let spheres: Vec<Sphere> = (0..2000)
+            .map(|_| Sphere::new(Vec3::new(r.normal(), r.normal(), r.normal()) * 0.1, 0.0))
+            .collect();
+        let dr = DensityRadius {
+            k: 16,
+            r_min: 1e-3,
+            r_max: 0.2,
+        };
+        let opts = BuildOptions {
+            density_radius: Some(dr),
+            ..BuildOptions::default()
+        };
+        let centers: Vec<Vec3> = spheres.iter().map(|s| s.center).collect();
+        let want = density_radii(&centers, &dr).unwrap();
+        let adjusted: Vec<Sphere> = centers
+            .iter()
+            .zip(&want)
+            .map(|(&c, &r)| Sphere::new(c, r))
+            .collect();
+        let oracle = Index::build(IndexKind::Brute, &adjusted, &BuildOptions::default()).unwrap();
+        for kind in [IndexKind::Brute, IndexKind::Grid, IndexKind::Bvh] {
+            let (idx, radii) = Index::build_with_radii(kind, &spheres, &opts).unwrap();
+            assert_eq!(radii.as_deref(), Some(&want[..]));
+            let plain = Index::build(kind, &spheres, &opts).unwrap();
+            for _ in 0..200 {
+                let p = Vec3::new(r.normal(), r.normal(), r.normal()) * 0.1;
+                assert_eq!(idx.covering_vec(p), oracle.covering_vec(p), "{kind}");
+                assert_eq!(plain.covering_vec(p), oracle.covering_vec(p), "{kind}");
+            }
+        }
+        let (_, none) =
+            Index::build_with_radii(IndexKind::Grid, &spheres, &BuildOptions::default()).unwrap();
+        assert!(none.is_none());
+    }
+
     #[test]
     fn thread_count_does_not_matter() {
         let mut r = Rng::keyed(&[7, 2]);

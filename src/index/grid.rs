@@ -1089,8 +1089,13 @@ mod tests {
                 let dense: f64 = g.lat.res.iter().map(|&r| r as f64).product();
                 assert!(dense <= 64.0 * n as f64 + 65536.0);
                 let oracle = brute(set);
-                for _ in 0..300 {
-                    let p = Vec3::new(r.uniform(), r.uniform(), r.uniform()) * 2.0 - 0.5;
+                for i in 0..300 {
+                    // half the points exactly on centres, so that tiny spheres are hit
+                    let p = if i % 2 == 0 {
+                        set[r.below(set.len() as u32) as usize].center
+                    } else {
+                        Vec3::new(r.uniform(), r.uniform(), r.uniform()) * 2.0 - 0.5
+                    };
                     assert_eq!(g.covering_vec(p), oracle.covering_vec(p));
                     let d = crate::sampling::uniform_sphere(r.uniform2());
                     assert_eq!(
