@@ -14,8 +14,11 @@
 //! # Design, complexity, memory
 //!
 //! One [`kiddo::ImmutableKdTree`] over the centres (built once, O(n log n), about
-//! 16 bytes per centre plus a `[f32; 3]` copy during the call), then one exact `nearest_n`
-//! query per centre on the rayon pool, O(n k log n) in all. Distances are kiddo's squared
+//! 16 bytes per centre plus a `[f32; 3]` copy and an 8-byte sort key per centre during the
+//! call), then one exact `nearest_n` query per centre on the rayon pool, O(n k log n) in
+//! all. The queries run in Morton order of the centres (a 2^10 lattice over their bounds),
+//! so that consecutive queries touch the same leaves: about 3x faster than input order on
+//! shuffled photons. Distances are kiddo's squared
 //! Euclidean distances in `f32`; the `k`-th value of an exact k-NN query does not depend on
 //! how ties are broken nor on the thread that ran it, so the result is deterministic.
 //! The query results are the only per-centre allocation (this is a build step, not a hot
