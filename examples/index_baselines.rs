@@ -9,7 +9,10 @@
 //! Point queries sit near random sphere centres (inside the ball about 3/4 of the time);
 //! segments start at random points of the unit cube in random directions, with lengths
 //! of 2 mean radii, a quarter of the extent and the whole extent. Every structure gets the
-//! same queries in the same order; each stream runs 3 times and the fastest is printed.
+//! same queries in the same order; each stream runs 3 times and the fastest is printed,
+//! timed by the query thread's on-CPU time (Linux `schedstat`; wall time elsewhere), so
+//! that other processes on a shared machine do not inflate the figures. Build times are
+//! wall times.
 //! Environment: `GRID_SCALES=0.5,1,2` also builds the
 //! grid at other cell scales, `BVH_LEAVES=4,8,16` the BVH at other leaf sizes.
 
@@ -26,6 +29,36 @@ const REPEATS: usize = 3;
 
 fn min_of(n: usize, mut f: impl FnMut() -> f64) -> f64 {
     (0..n).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
+
+/// A clock for the query loops: this thread's on-CPU time from
+/// `/proc/thread-self/schedstat` where Linux provides it (so that other processes on a
+/// shared machine do not inflate the figures), else wall time.
+struct Clock {
+    cpu: Option<u64>,
+    wall: Instant,
+}
+
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+impl Clock {
+    fn start() -> Self {
+        Clock {
+            cpu: thread_cpu_ns(),
+            wall: Instant::now(),
+        }
+    }
+
+    /// Nanoseconds since `start`.
+    fn ns(&self) -> f64 {
+        match (self.cpu, thread_cpu_ns()) {
+            (Some(a), Some(b)) => (b - a) as f64,
+            _ => self.wall.elapsed().as_secs_f64() * 1e9,
+        }
+    }
 }
 
 fn main() {
@@ -143,11 +176,11 @@ fn main() {
             idx.covering(p, |i| sink += i as u64);
         }
         let point_ns = min_of(REPEATS, || {
-            let t = Instant::now();
+            let t = Clock::start();
             for &p in &points {
                 idx.covering(p, |i| sink += i as u64);
             }
-            t.elapsed().as_secs_f64() * 1e9 / queries as f64
+            t.ns() / queries as f64
         });
         let mut pc = QueryCounts::default();
         for &p in &points {
@@ -156,12 +189,12 @@ fn main() {
         let mut first = true;
         for (li, &len) in lengths.iter().enumerate() {
             let seg_ns = min_of(REPEATS, || {
-                let t = Instant::now();
+                let t = Clock::start();
                 for s in &segments {
                     let (o, d) = s[0];
                     idx.crossing(o, d, 0.0, len, |h| sink += h.index as u64);
                 }
-                t.elapsed().as_secs_f64() * 1e9 / queries as f64
+                t.ns() / queries as f64
             });
             let mut sc = QueryCounts::default();
             for s in &segments {

@@ -23,18 +23,22 @@
 //!   node vector that the parent appends (child links are offsets relative to the node, so
 //!   appending needs no fix-up). Partitions and median selections are sequential per
 //!   node. The tree, and so the hit order, is the same for any thread count.
-//! * **Layout**: the binary tree is built with 32-byte nodes and then stored as 64-byte
-//!   traversal nodes (one cache line), one per interior node in depth-first order, each
-//!   holding the boxes of its two children in lanes and per child either a node index or
-//!   a leaf's first block and sphere count; the root's box and reference sit in the
-//!   structure. A query tests both children from their parent, so it fetches only nodes
-//!   whose box it hits. Each leaf's spheres fill whole blocks of 8 (centres, squared
-//!   radii and input indices in lanes, 160 bytes) in tree order, so a leaf is one
-//!   contiguous run tested 8 at a time ([`super::simd::covers8`],
-//!   [`super::simd::Segment8`], bit-identical to the scalar tests).
+//! * **Layout**: the binary tree is built with 32-byte nodes and then collapsed into a
+//!   4-wide tree (Embree's BVH4 idea): each node takes its two children and, while it has
+//!   fewer than four, replaces its interior child of largest surface area by that child's
+//!   children. A 4-wide node (128 bytes, two cache lines) holds its children's boxes in
+//!   lanes, tested 4 at a time with `wide::f32x4`, and per child either a node index or a
+//!   leaf's first block and sphere count; the root's box and reference sit in the
+//!   structure. Nodes are depth-first in one `Vec`. Each leaf's spheres fill whole blocks
+//!   of 8 (centres, squared radii and input indices in lanes, 160 bytes) in tree order, so
+//!   a leaf is one contiguous run tested 8 at a time ([`super::simd::covers8`],
+//!   [`super::simd::Segment8`], bit-identical to the scalar tests). On 1e6 clustered
+//!   spheres the 4-wide tree answers both queries about 1.5 to 2 times faster than the
+//!   binary one with child boxes in the parent (measured with `examples/index_baselines`).
 //! * **`covering(p)`**: descend every child whose box contains `p` (exact comparisons).
-//! * **`crossing`**: ordered traversal (of two crossed children, the one entered first is
-//!   descended first) with a slab test of each child box, widened per query by `e = 2 E` where
+//! * **`crossing`**: ordered traversal (crossed children by entry parameter: leaves tested
+//!   nearest first, the nearest interior child descended, the others stacked) with a slab
+//!   test of each child box, widened per query by `e = 2 E` where
 //!   `E = 2^-20 (M + 2 r_max)`, `M` is the largest per-axis distance from the origin to the
 //!   root box and `r_max` the largest radius. `E` bounds, with a margin of about 5, how far
 //!   outside a ball the canonical segment test can accept a point (its rounding errors are
@@ -49,10 +53,12 @@
 //!
 //! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
 //! 20 bytes per sphere (centre, box half-size and index, permuted in place) and 32 per
-//! build node. The structure holds `leaves - 1` traversal nodes of 64 bytes and one
-//! 160-byte block per leaf of up to 8 spheres: about 40 bytes per sphere at the default
-//! `max_leaf = 8` (mean leaf about 5.7 on clustered data). Depth is at
-//! most `min(max_depth, 60)` (the traversal stack holds 64 entries). Queries cost
+//! build node. The structure holds at most `leaves - 1` 4-wide nodes (about half of
+//! that on clustered data, where many nodes end with two leaves) of 128 bytes and one 160-byte block per leaf of up to 8 spheres:
+//! about 39 bytes per sphere at the default `max_leaf = 8` (mean leaf about 5.7 on
+//! clustered data). The binary depth is at
+//! most `min(max_depth, 60)`, so the 4-wide tree is no deeper and the traversal stack
+//! (3 entries per level) has a fixed size. Queries cost
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
 //! overlap the query (one sphere holding everything costs one extra leaf per query).
 
@@ -63,7 +69,7 @@ use crate::math::{Aabb, Vec3};
 use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
-use wide::f32x8;
+use wide::{f32x4, f32x8};
 
 /// SAH bins per axis.
 const BINS: usize = 16;
@@ -73,6 +79,8 @@ const DEPTH_CAP: u32 = 60;
 const PAR_BIN: usize = 1 << 16;
 /// Nodes with at least this many spheres build their children in parallel.
 const PAR_JOIN: usize = 1 << 17;
+/// Traversal stack entries: a 4-wide node pushes at most 3 children per level.
+const STACK: usize = 3 * DEPTH_CAP as usize + 4;
 /// Leaf flag in [`Node::b`].
 const LEAF: u32 = 1 << 31;
 
@@ -87,77 +95,128 @@ struct Node {
     b: u32,
 }
 
-/// A traversal node (64 bytes, one cache line): the boxes of its two children, in lanes,
-/// and per child either a node index (`meta = 0`) or a leaf's first block and
-/// `LEAF | count`. Testing both children from the parent fetches a node only when its box
-/// was hit.
+/// Lanes of an empty child slot.
+const NO_CHILD: u32 = u32::MAX;
+
+/// A 4-wide traversal node (128 bytes, two cache lines): the boxes of up to four children
+/// in lanes, and per child either a node index (`meta = 0`), a leaf's first block and
+/// `LEAF | count`, or nothing (`meta = NO_CHILD`). The four boxes are tested at once.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
-struct Node2 {
-    min_x: [f32; 2],
-    min_y: [f32; 2],
-    min_z: [f32; 2],
-    max_x: [f32; 2],
-    max_y: [f32; 2],
-    max_z: [f32; 2],
-    child: [u32; 2],
-    meta: [u32; 2],
+struct Node4 {
+    min_x: [f32; 4],
+    min_y: [f32; 4],
+    min_z: [f32; 4],
+    max_x: [f32; 4],
+    max_y: [f32; 4],
+    max_z: [f32; 4],
+    child: [u32; 4],
+    meta: [u32; 4],
 }
 
-impl Node2 {
+impl Node4 {
+    /// Bit `c` set when child `c` exists.
     #[inline(always)]
-    fn contains(&self, c: usize, p: Vec3) -> bool {
-        p.x >= self.min_x[c]
-            && p.y >= self.min_y[c]
-            && p.z >= self.min_z[c]
-            && p.x <= self.max_x[c]
-            && p.y <= self.max_y[c]
-            && p.z <= self.max_z[c]
+    fn valid(&self) -> u32 {
+        (0..4).fold(0, |m, c| m | ((self.meta[c] != NO_CHILD) as u32) << c)
+    }
+
+    /// Bit `c` set when child `c`'s box contains `p`.
+    #[inline(always)]
+    fn contains(&self, p: Vec3) -> u32 {
+        let (x, y, z) = (f32x4::splat(p.x), f32x4::splat(p.y), f32x4::splat(p.z));
+        let inside = x.simd_ge(f32x4::new(self.min_x))
+            & y.simd_ge(f32x4::new(self.min_y))
+            & z.simd_ge(f32x4::new(self.min_z))
+            & x.simd_le(f32x4::new(self.max_x))
+            & y.simd_le(f32x4::new(self.max_y))
+            & z.simd_le(f32x4::new(self.max_z));
+        inside.to_bitmask() & self.valid()
     }
 }
 
 /// Turns the binary build tree (depth-first, leaves holding their first block) into
-/// traversal nodes, one per interior node in the same order; returns them and the root's
-/// reference `(child, meta)`.
-fn to_traversal(old: &[Node]) -> (Vec<Node2>, (u32, u32)) {
-    let interior = |nd: &Node| nd.b & LEAF == 0;
-    let mut new_index = vec![u32::MAX; old.len()];
-    let mut k = 0u32;
-    for (i, nd) in old.iter().enumerate() {
-        if interior(nd) {
-            new_index[i] = k;
-            k += 1;
+/// 4-wide traversal nodes: each node takes its two children and, while it has fewer than
+/// four, replaces its interior child of largest surface area by that child's children
+/// (the usual collapse of a binary SAH tree). Returns the nodes (depth-first) and the
+/// root's reference `(child, meta)`.
+fn collapse(old: &[Node]) -> (Vec<Node4>, (u32, u32)) {
+    let interior = |j: usize| old[j].b & LEAF == 0;
+    let kids = |j: usize| [j + 1, j + old[j].a as usize];
+    let area = |j: usize| {
+        Aabb {
+            min: Vec3::from_array(old[j].min),
+            max: Vec3::from_array(old[j].max),
         }
-    }
-    let reference = |j: usize| -> (u32, u32) {
-        let nd = &old[j];
-        if interior(nd) {
-            (new_index[j], 0)
-        } else {
-            (nd.a, nd.b)
-        }
+        .area()
     };
-    let mut out = Vec::with_capacity(k as usize);
-    for (i, nd) in old.iter().enumerate().filter(|(_, nd)| interior(nd)) {
-        let kids = [&old[i + 1], &old[i + nd.a as usize]];
-        let refs = [reference(i + 1), reference(i + nd.a as usize)];
-        out.push(Node2 {
-            min_x: kids.map(|c| c.min[0]),
-            min_y: kids.map(|c| c.min[1]),
-            min_z: kids.map(|c| c.min[2]),
-            max_x: kids.map(|c| c.max[0]),
-            max_y: kids.map(|c| c.max[1]),
-            max_z: kids.map(|c| c.max[2]),
-            child: refs.map(|r| r.0),
-            meta: refs.map(|r| r.1),
+    fn emit(
+        old: &[Node],
+        j: usize,
+        out: &mut Vec<Node4>,
+        interior: &dyn Fn(usize) -> bool,
+        kids: &dyn Fn(usize) -> [usize; 2],
+        area: &dyn Fn(usize) -> f32,
+    ) -> u32 {
+        let mut ch: Vec<usize> = kids(j).to_vec();
+        while ch.len() < 4 {
+            // the interior child of largest area (first on ties)
+            let pick =
+                (0..ch.len())
+                    .filter(|&c| interior(ch[c]))
+                    .fold(None, |best: Option<usize>, c| match best {
+                        Some(b) if area(ch[b]) >= area(ch[c]) => Some(b),
+                        _ => Some(c),
+                    });
+            let Some(c) = pick else { break };
+            let [l, r] = kids(ch[c]);
+            ch[c] = l;
+            ch.insert(c + 1, r);
+        }
+        let me = out.len();
+        out.push(Node4 {
+            min_x: [f32::INFINITY; 4],
+            min_y: [f32::INFINITY; 4],
+            min_z: [f32::INFINITY; 4],
+            max_x: [f32::NEG_INFINITY; 4],
+            max_y: [f32::NEG_INFINITY; 4],
+            max_z: [f32::NEG_INFINITY; 4],
+            child: [0; 4],
+            meta: [NO_CHILD; 4],
         });
+        for (c, &k) in ch.iter().enumerate() {
+            let (child, meta) = if interior(k) {
+                (emit(old, k, out, interior, kids, area), 0)
+            } else {
+                (old[k].a, old[k].b)
+            };
+            let nd = &mut out[me];
+            nd.min_x[c] = old[k].min[0];
+            nd.min_y[c] = old[k].min[1];
+            nd.min_z[c] = old[k].min[2];
+            nd.max_x[c] = old[k].max[0];
+            nd.max_y[c] = old[k].max[1];
+            nd.max_z[c] = old[k].max[2];
+            nd.child[c] = child;
+            nd.meta[c] = meta;
+        }
+        me as u32
     }
-    (out, reference(0))
+    let mut out = Vec::new();
+    if old.is_empty() {
+        return (out, (0, LEAF));
+    }
+    if !interior(0) {
+        return (out, (old[0].a, old[0].b));
+    }
+    let root = emit(old, 0, &mut out, &interior, &kids, &area);
+    out.shrink_to_fit();
+    (out, (root, 0))
 }
 
 /// Binned-SAH bounding-volume hierarchy; see the module docs.
 pub struct Bvh {
-    nodes: Vec<Node2>,
+    nodes: Vec<Node4>,
     root: Option<(u32, u32)>,
     root_box: Aabb,
     blocks: Vec<Block>,
@@ -584,7 +643,7 @@ impl Bvh {
         let (tnodes, root) = if nodes.is_empty() {
             (Vec::new(), None)
         } else {
-            let (t, r) = to_traversal(&nodes);
+            let (t, r) = collapse(&nodes);
             (t, Some(r))
         };
         drop(nodes);
@@ -705,17 +764,17 @@ impl Bvh {
             leaf(root.0, root.1 & !LEAF, counter);
             return;
         }
-        let mut stack = [0u32; 64];
+        let mut stack = [0u32; STACK];
         let mut sp = 0usize;
         let mut i = root.0 as usize;
         loop {
             let nd = &self.nodes[i];
             counter.visit(1);
+            let mut m = nd.contains(p);
             let mut next = None;
-            for c in 0..2 {
-                if !nd.contains(c, p) {
-                    continue;
-                }
+            while m != 0 {
+                let c = m.trailing_zeros() as usize;
+                m &= m - 1;
                 if nd.meta[c] & LEAF != 0 {
                     leaf(nd.child[c], nd.meta[c] & !LEAF, counter);
                 } else if next.is_none() {
@@ -839,46 +898,62 @@ impl SphereIndex for Bvh {
         let s0 = (s0 - (s0.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
         let s1 = (s1 + (s1.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
         let inv = Vec3::ONE / dp;
-        // entry parameter of child `c` of `nd` (widened slab test), if it is crossed
-        let slab = |nd: &Node2, c: usize| -> Option<f32> {
-            let mut tn = s0;
-            let mut tf = s1;
-            let lo = [nd.min_x[c], nd.min_y[c], nd.min_z[c]];
-            let hi = [nd.max_x[c], nd.max_y[c], nd.max_z[c]];
-            for a in 0..3 {
-                let t_lo = ((lo[a] - o[a]) - e) * inv[a];
-                let t_hi = ((hi[a] - o[a]) + e) * inv[a];
-                tn = tn.max(t_lo.min(t_hi));
-                tf = tf.min(t_lo.max(t_hi));
-            }
-            (tn <= tf).then_some(tn)
+        let (ox, oy, oz) = (f32x4::splat(o.x), f32x4::splat(o.y), f32x4::splat(o.z));
+        let (ix, iy, iz) = (
+            f32x4::splat(inv.x),
+            f32x4::splat(inv.y),
+            f32x4::splat(inv.z),
+        );
+        let (e4, s0_4, s1_4) = (f32x4::splat(e), f32x4::splat(s0), f32x4::splat(s1));
+        // entry parameters of the four children (widened slab test) and the crossed mask
+        let slab = |nd: &Node4| -> (u32, [f32; 4]) {
+            let axis = |lo: [f32; 4], hi: [f32; 4], o: f32x4, inv: f32x4| {
+                let t_lo = ((f32x4::new(lo) - o) - e4) * inv;
+                let t_hi = ((f32x4::new(hi) - o) + e4) * inv;
+                (t_lo.min(t_hi), t_lo.max(t_hi))
+            };
+            let (nx, fx) = axis(nd.min_x, nd.max_x, ox, ix);
+            let (ny, fy) = axis(nd.min_y, nd.max_y, oy, iy);
+            let (nz, fz) = axis(nd.min_z, nd.max_z, oz, iz);
+            let tn = s0_4.max(nx).max(ny).max(nz);
+            let tf = s1_4.min(fx).min(fy).min(fz);
+            (tn.simd_le(tf).to_bitmask() & nd.valid(), tn.to_array())
         };
-        let mut stack = [0u32; 64];
+        let mut stack = [0u32; STACK];
         let mut sp = 0usize;
         let mut i = root.0 as usize;
         loop {
             let nd = &self.nodes[i];
             counter.visit(1);
-            let h0 = slab(nd, 0);
-            let h1 = slab(nd, 1);
-            // near child first
-            let order = match (h0, h1) {
-                (Some(a), Some(b)) if b < a => [1, 0],
-                _ => [0, 1],
-            };
-            let mut next = None;
-            for c in order {
-                if [h0, h1][c].is_none() {
-                    continue;
+            let (mut m, tn) = slab(nd);
+            // crossed children by entry parameter, nearest first
+            let mut order = [0usize; 4];
+            let mut n = 0;
+            while m != 0 {
+                let c = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let mut k = n;
+                while k > 0 && tn[order[k - 1]] > tn[c] {
+                    order[k] = order[k - 1];
+                    k -= 1;
                 }
+                order[k] = c;
+                n += 1;
+            }
+            let mut next = None;
+            // far interior children are pushed first, so they pop last
+            for &c in order[..n].iter().rev() {
+                if nd.meta[c] & LEAF == 0
+                    && let Some(prev) = next.replace(nd.child[c])
+                {
+                    debug_assert!(sp < stack.len());
+                    stack[sp] = prev;
+                    sp += 1;
+                }
+            }
+            for &c in &order[..n] {
                 if nd.meta[c] & LEAF != 0 {
                     self.leaf_crossing(nd.child[c], nd.meta[c] & !LEAF, &s8, counter, &mut f);
-                } else if next.is_none() {
-                    next = Some(nd.child[c]);
-                } else {
-                    debug_assert!(sp < stack.len());
-                    stack[sp] = nd.child[c];
-                    sp += 1;
                 }
             }
             match next {
@@ -1028,17 +1103,14 @@ mod tests {
                 .unwrap()
                 .install(|| {
                     let b = Bvh::build(&s, &BuildOptions::default()).unwrap();
-                    let nodes: Vec<[u32; 16]> = b
+                    let nodes: Vec<Vec<u32>> = b
                         .nodes
                         .iter()
                         .map(|n| {
                             let f = [n.min_x, n.min_y, n.min_z, n.max_x, n.max_y, n.max_z];
-                            let mut w = [0u32; 16];
-                            for (k, v) in f.iter().flatten().enumerate() {
-                                w[k] = v.to_bits();
-                            }
-                            w[12..14].copy_from_slice(&n.child);
-                            w[14..16].copy_from_slice(&n.meta);
+                            let mut w: Vec<u32> = f.iter().flatten().map(|v| v.to_bits()).collect();
+                            w.extend(n.child);
+                            w.extend(n.meta);
                             w
                         })
                         .collect();
