@@ -8,10 +8,12 @@
 //! * **Cell size** `h = grid_cell_scale * mean diameter` ([`BuildOptions::grid_cell_scale`],
 //!   default 1), then raised where needed to keep the structure bounded (below). pbrt-v4
 //!   uses the largest radius; the mean suits density-adaptive radii, whose spread is wide.
-//! * **Huge spheres** (`r >= 7.4375 h`, which would span more than 16 cells per axis) are
-//!   kept out of the grid in a separate list that every query tests; `h` is raised first
-//!   so that at most 64 spheres are huge. Every other sphere spans at most 16 x 16 x 16
-//!   cells.
+//! * **Huge spheres** (`r >= 32 h`, which would span more than 66 cells per axis) are kept
+//!   out of the grid in a separate list that every query tests, so that a few spheres far
+//!   larger than the rest neither stretch the grid's box nor flood its cells; `h` is
+//!   raised first so that at most 64 spheres are huge. Every other sphere spans at most
+//!   66 cells per axis; large but not huge spheres (isolated photons with k-NN radii) stay
+//!   in the grid, where they cost references but no per-query tests.
 //! * **Bounds on degenerate input**: `h` is multiplied (by at least 1.25, more when a cap
 //!   is far off) until the grid has at most `2^21 - 1` cells per axis (keys are 63-bit
 //!   Morton codes), at most `64 n + 2^16` cells in its bounding box (this bounds the
@@ -31,8 +33,8 @@
 //!   (centres, radii and input indices in lanes, 160 bytes), so a cell is one contiguous
 //!   run tested 8 spheres at a time ([`super::simd`], bit-identical to the scalar tests)
 //!   without indirection. The table is open-addressed with linear probing, 16-byte slots
-//!   (Morton key, first block, count), `next_pow2(max(table_load, 1.25) * cells)` slots,
-//!   hashed with SplitMix64. The DDA probes the next cell before testing the current one,
+//!   (Morton key, first block, count), `max(table_load, 1.25) * cells` slots (at least
+//!   one free), hashed with SplitMix64 and mapped onto the table by multiply-shift. The DDA probes the next cell before testing the current one,
 //!   so the probe's cache miss overlaps the tests.
 //! * **`covering(p)`**: the huge list, then the one cell holding `p`.
 //! * **`crossing`**: the huge list, then the segment clipped (in `f64`) to the grid's box
@@ -74,8 +76,8 @@ use wide::f32x8;
 
 /// At most this many spheres are kept out of the grid.
 const BIG_CAP: usize = 64;
-/// A sphere with `r >= BIG_RATIO * h` would span more than 16 cells per axis.
-const BIG_RATIO: f64 = 7.4375;
+/// A sphere with `r >= BIG_RATIO * h` would span more than 66 cells per axis.
+const BIG_RATIO: f64 = 32.0;
 /// Largest resolution per axis (21-bit Morton coordinates).
 const RES_MAX: i64 = (1 << 21) - 1;
 /// Marks a free table slot (no Morton code of 21-bit coordinates reaches it).
@@ -90,6 +92,13 @@ struct Slot {
     key: u64,
     start: u32,
     len: u32,
+}
+
+/// Home slot of `key` in a table of `n` slots (SplitMix64, then multiply-shift onto
+/// `0..n`, so any table size works).
+#[inline(always)]
+fn home(key: u64, n: usize) -> usize {
+    ((mix64(key) as u128 * n as u128) >> 64) as usize
 }
 
 /// Spreads the low 21 bits of `x` to every third bit.
@@ -178,7 +187,6 @@ pub struct HashGrid {
     /// Largest radius of a sphere in the grid.
     r_max: f32,
     slots: Vec<Slot>,
-    mask: usize,
     cells: usize,
     blocks: Vec<Block>,
     big: Vec<Block>,
@@ -475,7 +483,7 @@ impl HashGrid {
             0.0
         };
         let mut h = (opts.grid_cell_scale as f64 * mean_d)
-            .max(r_big / 7.0)
+            .max(r_big / (BIG_RATIO - 0.5))
             .max(c_ext / 1048576.0);
         if !(h > 0.0 && h.is_finite()) {
             h = if c_ext > 0.0 { c_ext } else { 1.0 };
@@ -506,8 +514,7 @@ impl HashGrid {
         let (blocks, first) = pack_cells(spheres, &refs, &cell_list);
         let load = opts.table_load.max(1.25) as f64;
         let want = ((cells as f64 * load).ceil() as usize).max(cells + 1);
-        let n_slots = want.next_power_of_two();
-        let mask = n_slots - 1;
+        let n_slots = want;
         let mut slots = vec![
             Slot {
                 key: EMPTY,
@@ -518,9 +525,9 @@ impl HashGrid {
         ];
         for (c, &(key, start)) in cell_list.iter().enumerate() {
             let end = cell_list.get(c + 1).map_or(refs.len(), |e| e.1 as usize);
-            let mut j = mix64(key) as usize & mask;
+            let mut j = home(key, n_slots);
             while slots[j].key != EMPTY {
-                j = (j + 1) & mask;
+                j = if j + 1 == n_slots { 0 } else { j + 1 };
             }
             slots[j] = Slot {
                 key,
@@ -540,7 +547,6 @@ impl HashGrid {
             dom_hi: raw_hi.map(|v| v + lat.pad),
             r_max,
             slots,
-            mask,
             cells,
             blocks,
             big: big_blocks,
@@ -582,7 +588,8 @@ impl HashGrid {
     #[inline(always)]
     fn lookup(&self, cell: [i64; 3]) -> Option<(usize, usize)> {
         let key = morton(cell);
-        let mut j = mix64(key) as usize & self.mask;
+        let n = self.slots.len();
+        let mut j = home(key, n);
         loop {
             let s = self.slots[j];
             if s.key == key {
@@ -591,7 +598,7 @@ impl HashGrid {
             if s.key == EMPTY {
                 return None;
             }
-            j = (j + 1) & self.mask;
+            j = if j + 1 == n { 0 } else { j + 1 };
         }
     }
 
