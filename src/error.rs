@@ -50,6 +50,18 @@ pub enum Error {
         /// What is wrong, with the byte offset or element where it was found.
         what: String,
     },
+    /// An error in a file referenced by a field of another file (an OBJ or VDB named by
+    /// a scene), with the field that referenced it.
+    #[error("{}: field `{field}`: {source}", file.display())]
+    Within {
+        /// The referencing file (the scene).
+        file: PathBuf,
+        /// Path of the referencing field, e.g. `shapes[3].file`.
+        field: String,
+        /// The error in the referenced file.
+        #[source]
+        source: Box<Error>,
+    },
     /// Input handed to a photon-sphere index is unusable.
     #[error(transparent)]
     Index(#[from] crate::index::IndexError),
@@ -94,6 +106,37 @@ impl Error {
         Error::Format {
             file: file.into(),
             what: what.into(),
+        }
+    }
+}
+
+impl Error {
+    /// Places an [`Error::Invalid`] raised by a constructor (which knows only its own field
+    /// names) in the caller's input: sets the file when the error has none, and prefixes
+    /// the field path, e.g. `sigma_s` in `media[2]` becomes `media[2].sigma_s`. Other
+    /// variants pass through unchanged.
+    pub fn in_field(self, file: impl Into<PathBuf>, prefix: &str) -> Error {
+        match self {
+            Error::Invalid {
+                file: f,
+                field,
+                expected,
+                found,
+            } => Error::Invalid {
+                file: if f.as_os_str().is_empty() {
+                    file.into()
+                } else {
+                    f
+                },
+                field: match (prefix.is_empty(), field.is_empty()) {
+                    (true, _) => field,
+                    (false, true) => prefix.to_string(),
+                    (false, false) => format!("{prefix}.{field}"),
+                },
+                expected,
+                found,
+            },
+            other => other,
         }
     }
 }

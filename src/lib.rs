@@ -8,17 +8,29 @@
 //! | layer | modules |
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
-//! | 1 | [`sampling`] |
-//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`] |
+//! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
+//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG) |
+//! | 3 | [`scene`] (JSON scene files validated into a runtime scene) |
+//! | 4 | [`integrator`] (the path tracer), [`render`] (the parallel render loop) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
 
+pub mod camera;
 pub mod datasets;
 pub mod error;
+pub mod film;
+pub mod geometry;
 pub mod index;
+pub mod integrator;
+pub mod light;
+pub mod material;
 pub mod math;
+pub mod medium;
+pub mod render;
 pub mod sampling;
+pub mod scene;
 pub mod spectrum;
+pub mod volume;
 
 pub use error::{Error, Result};
