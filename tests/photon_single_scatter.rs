@@ -248,7 +248,6 @@ fn quadrature_matches_closed_form() {
     }
 }
 
-
 /// The radius of pass `i` for a first radius `r0` and `alpha`.
 fn pass_radius(r0: f64, alpha: f32, i: u32) -> f64 {
     r0 * progressive_scale_sq(i, alpha).sqrt()
@@ -258,7 +257,16 @@ fn pass_radius(r0: f64, alpha: f32, i: u32) -> f64 {
 /// radii used (default `alpha`, a first radius `r0` of about 0.1-0.15 mean free paths).
 fn check_case(c: &Case, g: f64, r0: f64, photons: u64, n_passes: u32) {
     let alpha = 2.0 / 3.0;
-    let x = run(c, g, photons, n_passes, r0 as f32, alpha, SingleScatter::Photons, 1);
+    let x = run(
+        c,
+        g,
+        photons,
+        n_passes,
+        r0 as f32,
+        alpha,
+        SingleScatter::Photons,
+        1,
+    );
     let (m, se) = mean_se(&x);
     let l_ss = reference(c, g);
     let e_r: f64 = (1..=n_passes)
@@ -272,9 +280,21 @@ fn check_case(c: &Case, g: f64, r0: f64, photons: u64, n_passes: u32) {
         100.0 * (m / l_ss - 1.0),
         100.0 * (e_r / l_ss - 1.0)
     );
-    assert!(5.0 * se < 0.007 * l_ss, "case {}: too noisy for the bound", c.name);
-    assert!((m - l_ss).abs() < 0.01 * l_ss, "case {} g {g}: {m} vs {l_ss}", c.name);
-    assert!((m - e_r).abs() < 5.0 * se, "case {} g {g}: {m} vs E_r {e_r}", c.name);
+    assert!(
+        5.0 * se < 0.007 * l_ss,
+        "case {}: too noisy for the bound",
+        c.name
+    );
+    assert!(
+        (m - l_ss).abs() < 0.01 * l_ss,
+        "case {} g {g}: {m} vs {l_ss}",
+        c.name
+    );
+    assert!(
+        (m - e_r).abs() < 5.0 * se,
+        "case {} g {g}: {m} vs E_r {e_r}",
+        c.name
+    );
 }
 
 #[test]
@@ -309,7 +329,16 @@ fn beam_estimate_case_e() {
 #[test]
 fn error_falls_as_passes_shrink_the_radius() {
     let (r0, alpha, n) = (0.6, 0.5f32, 32u32);
-    let x = run(&B, 0.0, 50_000, n, r0 as f32, alpha, SingleScatter::Photons, 1);
+    let x = run(
+        &B,
+        0.0,
+        50_000,
+        n,
+        r0 as f32,
+        alpha,
+        SingleScatter::Photons,
+        1,
+    );
     let l_ss = reference(&B, 0.0);
     let q = (n / 4) as usize;
     let mut errs = Vec::new();
@@ -354,7 +383,11 @@ fn nee_single_scattering_matches_the_airlight() {
                 100.0 * se / l_ss,
                 100.0 * (m / l_ss - 1.0)
             );
-            assert!((m - l_ss).abs() < 5.0 * se + 1e-6 * l_ss, "case {} g {g}", c.name);
+            assert!(
+                (m - l_ss).abs() < 5.0 * se + 1e-6 * l_ss,
+                "case {} g {g}",
+                c.name
+            );
             assert!((m - l_ss).abs() < 0.01 * l_ss, "case {} g {g}", c.name);
         }
     }
@@ -368,8 +401,26 @@ fn nee_single_scattering_matches_the_airlight() {
 fn photon_and_nee_single_scattering_agree() {
     let (r0, n) = (0.2, 24u32);
     let alpha = 2.0 / 3.0;
-    let ph = run(&A, 0.5, 100_000, n, r0 as f32, alpha, SingleScatter::Photons, 64);
-    let ne = run(&A, 0.5, 100_000, n, r0 as f32, alpha, SingleScatter::Nee, 64);
+    let ph = run(
+        &A,
+        0.5,
+        100_000,
+        n,
+        r0 as f32,
+        alpha,
+        SingleScatter::Photons,
+        64,
+    );
+    let ne = run(
+        &A,
+        0.5,
+        100_000,
+        n,
+        r0 as f32,
+        alpha,
+        SingleScatter::Nee,
+        64,
+    );
     let (mp, sp) = mean_se(&ph);
     let (mn, sn) = mean_se(&ne);
     let bias: f64 = (1..=n)
@@ -383,5 +434,8 @@ fn photon_and_nee_single_scattering_agree() {
         reference(&A, 0.5)
     );
     assert!((mp - mn - bias).abs() < 5.0 * se, "{mp} vs {mn}");
-    assert!(mp > 1.5 * reference(&A, 0.5), "multiple scattering is counted");
+    assert!(
+        mp > 1.5 * reference(&A, 0.5),
+        "multiple scattering is counted"
+    );
 }
