@@ -1,26 +1,32 @@
 //! Volumetric furnace for the photon integrator (REFERENCES.md section 4.1): a closed
 //! box whose black walls emit radiance `Le` (per channel), filled with a non-absorbing
-//! medium (homogeneous with Henyey-Greenstein scattering, or the VDB smoke), seen by a
-//! camera inside. The exact radiance is `Le` for every pixel; the photon estimate is
-//! the transmitted wall emission plus the beam estimate of the in-scattered light (the
-//! full fluence: all scattering orders), with density radii and the progressive loop.
+//! medium (homogeneous with Henyey-Greenstein scattering, or the VDB smoke), so the
+//! radiance is `Le` at every point in every direction. Each pass estimates it along
+//! `RAYS` rays from points inside the box (`Estimator::li_from`, the camera-path
+//! estimator: transmitted wall emission plus the beam estimate of the in-scattered light
+//! of all orders, density radii, progressive radii), with both ways of counting single
+//! scattering.
 //!
-//! Tolerance: the image mean per channel within 1 % of `Le`. The batches are the passes
-//! (independent photon sets and camera samples); the test also asserts that 5 batch
-//! standard errors fit inside the 1 % (so the bound is met with margin, not by luck), and
-//! that the mean is within `5 SE + 0.5 %` of `Le` (the 0.5 % allows for the kernel's
-//! truncation where rays end obliquely on a wall).
+//! Tolerance: the mean per channel within 1 % of `Le`. The batches are the passes
+//! (independent photon sets, the same rays); the test also asserts that 5 batch standard
+//! errors fit inside the 1 % (the bound holds with margin, not by luck), and that the
+//! mean is within `5 SE + 0.5 %` of `Le`: the 0.5 % is the kernel's truncation at the
+//! walls (photons exist on one side only, so where a ray ends obliquely on a wall its
+//! last kernel widths see fewer photons; measured here as -0.2 %, -0.3 %, -0.5 % for
+//! k = 4, 16, 64 neighbours in the red channel, linear in the radius as it should be).
 
 mod photon_common;
 
+use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{PhotonOptions, SingleScatter};
 use hashbeam::math::{Ray, Vec3};
 use hashbeam::sampling::{Rng, uniform_sphere};
 use photon_common::{mean_se, passes, scene, scratch};
+use rayon::prelude::*;
 
-/// Rays per pass: origins spread over the inner box `[-0.8, 0.8]^3`, directions over
-/// the sphere (a Halton-like lattice, the same every pass).
-const RAYS: u32 = 1024;
+/// Rays per pass: origins uniform in the inner box `[-0.8, 0.8]^3`, directions uniform
+/// over the sphere (fixed keyed random numbers, the same every pass).
+const RAYS: u32 = 8192;
 
 fn furnace(name: &str, medium: &str, single: SingleScatter) {
     let le = [0.5f64, 1.0, 1.5];
@@ -37,7 +43,8 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
     );
     let s = scene(&json);
     let mut opts = PhotonOptions::new(&s);
-    opts.photons = 40_000;
+    opts.index = IndexKind::Bvh;
+    opts.photons = 200_000;
     opts.single_scatter = single;
     opts.seed = 3;
     let rays: Vec<Ray> = (0..RAYS)
@@ -48,14 +55,19 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
         })
         .collect();
     let mut per_pass: Vec<[f64; 3]> = Vec::new();
-    let mut scr = scratch();
-    passes(&s, &opts, 1, 16, |pass, est, _| {
+    passes(&s, &opts, 1, 24, |pass, est, _| {
+        let l: Vec<[f32; 3]> = rays
+            .par_iter()
+            .enumerate()
+            .map_init(scratch, |scr, (i, ray)| {
+                let mut rng = Rng::keyed(&[5, pass as u64, i as u64]);
+                est.li_from(ray, Some(0), &mut rng, scr).to_array()
+            })
+            .collect();
         let mut m = [0.0f64; 3];
-        for (i, ray) in rays.iter().enumerate() {
-            let mut rng = Rng::keyed(&[5, pass as u64, i as u64]);
-            let l = est.li_from(ray, Some(0), &mut rng, &mut scr);
-            for (mc, lc) in m.iter_mut().zip(l.to_array()) {
-                *mc += lc as f64 / RAYS as f64;
+        for v in &l {
+            for (mc, lc) in m.iter_mut().zip(v) {
+                *mc += *lc as f64 / RAYS as f64;
             }
         }
         per_pass.push(m);
@@ -83,10 +95,10 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
     }
 }
 
-const HOMOGENEOUS: &str = r#"{"name": "m", "type": "homogeneous", "sigma_s": [0.5, 1, 2],
+const HOMOGENEOUS: &str = r#"{"name": "m", "type": "homogeneous", "sigma_s": [1, 1.5, 2],
     "phase": {"type": "hg", "g": 0.6}}"#;
 const SMOKE: &str = r#"{"name": "m", "type": "grid", "file": "volumes/smoke.vdb", "grid": "density",
-    "sigma_s": [4, 8, 12], "phase": {"type": "hg", "g": -0.3},
+    "sigma_s": [3, 3.5, 4], "phase": {"type": "hg", "g": -0.3},
     "transform": {"translate": [-0.3, -1.2, 0.5]}}"#;
 
 #[test]

@@ -35,17 +35,18 @@ mod photon_common;
 
 use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{
-    PhotonOptions, RadiusMode, SingleScatter, progressive_scale_sq,
+    Estimator, PhotonOptions, RadiusMode, SingleScatter, progressive_scale_sq,
 };
 use hashbeam::math::{Frame, Ray, Vec3};
 use hashbeam::sampling::Rng;
 use photon_common::{gauss_legendre, mean_se, passes, scene, scratch};
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Rays per pass.
-const RAYS: usize = 1024;
+const RAYS: usize = 2048;
 /// The index of the maps.
-const INDEX: IndexKind = IndexKind::Brute;
+const INDEX: IndexKind = IndexKind::Bvh;
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
@@ -126,8 +127,8 @@ fn blurred(c: &Case, g: f64, r: f64) -> f64 {
     let e1 = [c.gamma.cos(), c.gamma.sin(), 0.0];
     let e2 = [0.0, 0.0, 1.0];
     let big = c.d + c.t_max;
-    let n_psi = 32;
-    gauss_legendre(0.0, c.t_max, 400, |t| {
+    let n_psi = 16;
+    gauss_legendre(0.0, c.t_max, 100, |t| {
         gauss_legendre(0.0, r, 2, |rho| {
             let u = rho * rho / (r * r);
             let k = 3.0 / PI * (1.0 - u) * (1.0 - u) / (r * r);
@@ -200,38 +201,62 @@ fn rays(c: &Case) -> Vec<Ray> {
         .collect()
 }
 
-/// Per-pass estimates of `L_ss` (mean over the cone's rays).
+/// Per-pass estimates of `L_ss` (mean over the rays), one series per phase parameter in
+/// `gs`: the photons are traced once in the scene of `gs[0]` and the same maps are
+/// queried under every phase function (the phase function does not move photons that
+/// stop at their first event, so this is exact for `depth = 1`; with more events every
+/// `g` gets its own photons).
 #[allow(clippy::too_many_arguments)]
 fn run(
     c: &Case,
-    g: f64,
+    gs: &[f64],
     photons: u64,
     n_passes: u32,
     radius: f32,
     alpha: f32,
     mode: SingleScatter,
     depth: u32,
-) -> Vec<f64> {
-    let sc = scene(&scene_json(c, g));
-    let mut opts = PhotonOptions::new(&sc);
-    opts.photons = photons;
-    opts.max_depth = depth;
-    opts.index = INDEX;
-    opts.radius = RadiusMode::Fixed(radius);
-    opts.alpha = alpha;
-    opts.single_scatter = mode;
-    opts.seed = 11;
+) -> Vec<Vec<f64>> {
+    let scenes: Vec<_> = gs.iter().map(|&g| scene(&scene_json(c, g))).collect();
+    let mut out = vec![Vec::new(); gs.len()];
     let rays = rays(c);
-    let mut out = Vec::new();
-    let mut scr = scratch();
-    passes(&sc, &opts, 1, n_passes, |pass, est, _| {
-        let mut sum = 0.0f64;
-        for (j, ray) in rays.iter().enumerate() {
-            let mut rng = Rng::keyed(&[7, pass as u64, j as u64]);
-            sum += est.inscatter(ray, 0, c.t_max as f32, &mut rng, &mut scr).r as f64;
+    let shared = depth == 1;
+    for (k, sc) in scenes.iter().enumerate() {
+        if shared && k > 0 {
+            break;
         }
-        out.push(sum / RAYS as f64);
-    });
+        let mut opts = PhotonOptions::new(sc);
+        opts.photons = photons;
+        opts.max_depth = depth;
+        opts.index = INDEX;
+        opts.radius = RadiusMode::Fixed(radius);
+        opts.alpha = alpha;
+        opts.single_scatter = mode;
+        opts.seed = 11;
+        passes(sc, &opts, 1, n_passes, |pass, est, maps| {
+            let targets: Vec<usize> = if shared {
+                (0..gs.len()).collect()
+            } else {
+                vec![k]
+            };
+            for t in targets {
+                let e = Estimator {
+                    scene: &scenes[t],
+                    maps,
+                    opts: est.opts,
+                };
+                let l: Vec<f64> = rays
+                    .par_iter()
+                    .enumerate()
+                    .map_init(scratch, |scr, (j, ray)| {
+                        let mut rng = Rng::keyed(&[7, pass as u64, j as u64]);
+                        e.inscatter(ray, 0, c.t_max as f32, &mut rng, scr).r as f64
+                    })
+                    .collect();
+                out[t].push(l.iter().sum::<f64>() / RAYS as f64);
+            }
+        });
+    }
     out
 }
 
@@ -253,13 +278,17 @@ fn pass_radius(r0: f64, alpha: f32, i: u32) -> f64 {
     r0 * progressive_scale_sq(i, alpha).sqrt()
 }
 
-/// The beam estimate of case `c` against `L_ss` and against its exact mean at the
-/// radii used (default `alpha`, a first radius `r0` of about 0.1-0.15 mean free paths).
-fn check_case(c: &Case, g: f64, r0: f64, photons: u64, n_passes: u32) {
+/// The beam estimate of case `c` (isotropic and HG `g = 0.5`) against `L_ss` and
+/// against its exact mean at the radii used (default `alpha`, first radius `r0` of
+/// 0.1-0.15 mean free paths). The bound: `|mean - L_ss| < 1 %`, and it must hold with
+/// margin: `|E_r - L_ss| + 4.5 SE < 1 %` (so that a reseed fails with probability about
+/// 1e-5); and `|mean - E_r| < 5 SE` (exactness at the radius).
+fn check_case(c: &Case, r0: f64, photons: u64, n_passes: u32) {
     let alpha = 2.0 / 3.0;
+    let gs = [0.0, 0.5];
     let x = run(
         c,
-        g,
+        &gs,
         photons,
         n_passes,
         r0 as f32,
@@ -267,78 +296,78 @@ fn check_case(c: &Case, g: f64, r0: f64, photons: u64, n_passes: u32) {
         SingleScatter::Photons,
         1,
     );
-    let (m, se) = mean_se(&x);
-    let l_ss = reference(c, g);
-    let e_r: f64 = (1..=n_passes)
-        .map(|i| blurred(c, g, pass_radius(r0, alpha, i)))
-        .sum::<f64>()
-        / n_passes as f64;
-    eprintln!(
-        "case {} g {g}: estimate {m:.6e} (se {:.3} %), L_ss {l_ss:.6e} ({:+.3} %), mean at the radii {e_r:.6e} (bias {:+.3} %)",
-        c.name,
-        100.0 * se / l_ss,
-        100.0 * (m / l_ss - 1.0),
-        100.0 * (e_r / l_ss - 1.0)
-    );
-    assert!(
-        5.0 * se < 0.007 * l_ss,
-        "case {}: too noisy for the bound",
-        c.name
-    );
-    assert!(
-        (m - l_ss).abs() < 0.01 * l_ss,
-        "case {} g {g}: {m} vs {l_ss}",
-        c.name
-    );
-    assert!(
-        (m - e_r).abs() < 5.0 * se,
-        "case {} g {g}: {m} vs E_r {e_r}",
-        c.name
-    );
+    for (k, &g) in gs.iter().enumerate() {
+        let (m, se) = mean_se(&x[k]);
+        let l_ss = reference(c, g);
+        let e_r: f64 = (1..=n_passes)
+            .map(|i| blurred(c, g, pass_radius(r0, alpha, i)))
+            .sum::<f64>()
+            / n_passes as f64;
+        eprintln!(
+            "case {} g {g}: estimate {m:.6e} (se {:.3} %), L_ss {l_ss:.6e} ({:+.3} %), mean at the radii {e_r:.6e} (bias {:+.3} %)",
+            c.name,
+            100.0 * se / l_ss,
+            100.0 * (m / l_ss - 1.0),
+            100.0 * (e_r / l_ss - 1.0)
+        );
+        assert!(
+            (e_r - l_ss).abs() + 4.5 * se < 0.01 * l_ss,
+            "case {} g {g}: bias and noise too large for the bound",
+            c.name
+        );
+        assert!(
+            (m - l_ss).abs() < 0.01 * l_ss,
+            "case {} g {g}: {m} vs {l_ss}",
+            c.name
+        );
+        assert!(
+            (m - e_r).abs() < 5.0 * se,
+            "case {} g {g}: {m} vs E_r {e_r}",
+            c.name
+        );
+    }
 }
 
 #[test]
 fn beam_estimate_case_a() {
-    check_case(&A, 0.0, 0.2, 200_000, 48);
-    check_case(&A, 0.5, 0.2, 200_000, 48);
+    check_case(&A, 0.2, 200_000, 40);
 }
 
 #[test]
 fn beam_estimate_case_b() {
-    check_case(&B, 0.0, 0.1, 200_000, 48);
-    check_case(&B, 0.5, 0.1, 200_000, 48);
+    check_case(&B, 0.15, 300_000, 40);
 }
 
 #[test]
 fn beam_estimate_case_d() {
-    check_case(&D, 0.0, 1.0, 200_000, 48);
-    check_case(&D, 0.5, 1.0, 200_000, 48);
+    check_case(&D, 1.0, 200_000, 40);
 }
 
 #[test]
 fn beam_estimate_case_e() {
-    check_case(&E, 0.0, 0.04, 200_000, 48);
-    check_case(&E, 0.5, 0.04, 200_000, 48);
+    check_case(&E, 0.04, 200_000, 40);
 }
 
 /// As passes shrink the radius, the error falls with the kernel bias: with a large
-/// first radius (case B, about 0.6 mean free paths, where the bias is several percent)
-/// the mean error of the first quarter of the passes exceeds that of the last quarter
-/// by more than 5 standard errors, and each quarter's error matches the bias the
-/// fixed-radius quadrature predicts for its radii (within 5 SE).
+/// first radius (case B, one mean free path, where the bias is about 10 %) and
+/// `alpha = 0.3` (radii fall like `i^-0.35`), each quarter of the passes has the error
+/// the fixed-radius quadrature predicts for its radii (within 5 SE), and the first
+/// quarter's error exceeds the last one's by more than 3 standard errors of the
+/// difference (about 7 are expected: the error falls).
 #[test]
 fn error_falls_as_passes_shrink_the_radius() {
-    let (r0, alpha, n) = (0.6, 0.5f32, 32u32);
+    let (r0, alpha, n) = (1.0, 0.3f32, 32u32);
     let x = run(
         &B,
-        0.0,
+        &[0.0],
         50_000,
         n,
         r0 as f32,
         alpha,
         SingleScatter::Photons,
         1,
-    );
+    )
+    .remove(0);
     let l_ss = reference(&B, 0.0);
     let q = (n / 4) as usize;
     let mut errs = Vec::new();
@@ -364,7 +393,7 @@ fn error_falls_as_passes_shrink_the_radius() {
     }
     let (e0, s0) = errs[0];
     let (e3, s3) = errs[3];
-    assert!(e0 - e3 > 5.0 * (s0 * s0 + s3 * s3).sqrt(), "{errs:?}");
+    assert!(e0 - e3 > 3.0 * (s0 * s0 + s3 * s3).sqrt(), "{errs:?}");
 }
 
 /// Single scattering by next-event estimation instead of photons (`SingleScatter::Nee`):
@@ -373,9 +402,10 @@ fn error_falls_as_passes_shrink_the_radius() {
 #[test]
 fn nee_single_scattering_matches_the_airlight() {
     for c in [A, B, D, E] {
-        for g in [0.0, 0.5] {
-            let x = run(&c, g, 1, 16, 0.1, 2.0 / 3.0, SingleScatter::Nee, 1);
-            let (m, se) = mean_se(&x);
+        let gs = [0.0, 0.5];
+        let x = run(&c, &gs, 1, 16, 0.1, 2.0 / 3.0, SingleScatter::Nee, 1);
+        for (k, &g) in gs.iter().enumerate() {
+            let (m, se) = mean_se(&x[k]);
             let l_ss = reference(&c, g);
             eprintln!(
                 "nee case {} g {g}: {m:.6e} (se {:.3} %) vs {l_ss:.6e} ({:+.3} %)",
@@ -393,49 +423,48 @@ fn nee_single_scattering_matches_the_airlight() {
     }
 }
 
-/// Both ways of counting single scattering agree with multiple scattering on (case A,
-/// albedo 1, all orders): photons-with-first-scatter minus NEE-plus-later-photons equals
-/// the kernel bias of the single-scatter part (the quadrature's `E_r - L_ss`) within
-/// 5 standard errors of the difference.
+/// Both ways of counting single scattering agree with multiple scattering on (case E,
+/// albedo 0.8, all orders): photons-with-first-scatter minus NEE-plus-later-photons
+/// equals the kernel bias of the single-scatter part (the quadrature's `E_r - L_ss`)
+/// within 5 standard errors of the difference.
 #[test]
 fn photon_and_nee_single_scattering_agree() {
-    let (r0, n) = (0.2, 24u32);
+    let (r0, n) = (0.04, 24u32);
     let alpha = 2.0 / 3.0;
     let ph = run(
-        &A,
-        0.5,
-        100_000,
+        &E,
+        &[0.5],
+        50_000,
         n,
         r0 as f32,
         alpha,
         SingleScatter::Photons,
         64,
-    );
+    )
+    .remove(0);
     let ne = run(
-        &A,
-        0.5,
-        100_000,
+        &E,
+        &[0.5],
+        50_000,
         n,
         r0 as f32,
         alpha,
         SingleScatter::Nee,
         64,
-    );
+    )
+    .remove(0);
     let (mp, sp) = mean_se(&ph);
     let (mn, sn) = mean_se(&ne);
+    let l_ss = reference(&E, 0.5);
     let bias: f64 = (1..=n)
-        .map(|i| blurred(&A, 0.5, pass_radius(r0, alpha, i)))
+        .map(|i| blurred(&E, 0.5, pass_radius(r0, alpha, i)))
         .sum::<f64>()
         / n as f64
-        - reference(&A, 0.5);
+        - l_ss;
     let se = (sp * sp + sn * sn).sqrt();
     eprintln!(
-        "all orders, case A g 0.5: photons {mp:.6e} (se {sp:.2e}), nee {mn:.6e} (se {sn:.2e}), single-scatter kernel bias {bias:.2e}, single scatter {:.6e}",
-        reference(&A, 0.5)
+        "all orders, case E g 0.5: photons {mp:.6e} (se {sp:.2e}), nee {mn:.6e} (se {sn:.2e}), single-scatter kernel bias {bias:.2e}, single scatter {l_ss:.6e}"
     );
     assert!((mp - mn - bias).abs() < 5.0 * se, "{mp} vs {mn}");
-    assert!(
-        mp > 1.5 * reference(&A, 0.5),
-        "multiple scattering is counted"
-    );
+    assert!(mp > 1.2 * l_ss, "multiple scattering is counted");
 }

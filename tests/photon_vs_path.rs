@@ -13,6 +13,7 @@
 mod photon_common;
 
 use hashbeam::film::Film;
+use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{self, PhotonOptions};
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{RenderOptions, render};
@@ -96,6 +97,8 @@ fn compare(name: &str, pt: &[Vec<[f64; 3]>], ph: &[Vec<[f64; 3]>], z: f64, b: f6
     let n = pt[0].len();
     let mut worst = 0.0f64;
     let mut rel_sum = 0.0;
+    let mut failures = 0;
+    let (mut se_pt_sum, mut se_ph_sum) = (0.0, 0.0);
     for r in 0..n {
         for c in 0..3 {
             let a: Vec<f64> = pt.iter().map(|v| v[r][c]).collect();
@@ -103,61 +106,99 @@ fn compare(name: &str, pt: &[Vec<[f64; 3]>], ph: &[Vec<[f64; 3]>], z: f64, b: f6
             let (ma, sa) = mean_se(&a);
             let (mp, sp) = mean_se(&p);
             let se = (sa * sa + sp * sp).sqrt();
+            se_pt_sum += sa / ma.abs().max(1e-12);
+            se_ph_sum += sp / ma.abs().max(1e-12);
             let d = (mp - ma).abs();
             worst = worst.max(d / se.max(1e-30));
             rel_sum += (mp - ma) / ma.abs().max(1e-12);
-            assert!(
-                d <= z * se + b * ma.abs(),
-                "{name}: region {r} channel {c}: photon {mp:.5} (se {sp:.1e}), path {ma:.5} (se {sa:.1e})"
-            );
+            if d > z * se + b * ma.abs() {
+                eprintln!(
+                    "{name}: region {r} channel {c}: photon {mp:.5} (se {sp:.1e}), path {ma:.5} (se {sa:.1e}) FAIL"
+                );
+                failures += 1;
+            }
         }
     }
     eprintln!(
-        "{name}: {n} regions x 3 channels, largest |diff| / se = {worst:.2}, mean relative diff {:+.3} %",
-        100.0 * rel_sum / (3 * n) as f64
+        "{name}: {n} regions x 3 channels, largest |diff| / se = {worst:.2}, mean relative diff {:+.3} %, mean relative se: path {:.2} %, photon {:.2} %",
+        100.0 * rel_sum / (3 * n) as f64,
+        100.0 * se_pt_sum / (3 * n) as f64,
+        100.0 * se_ph_sum / (3 * n) as f64
     );
+    assert_eq!(failures, 0, "{name}: regions outside the bound");
     worst
 }
 
-/// A test-sized Cornell box in homogeneous haze with a glass ball (surface and
-/// volumetric caustic).
-const CORNELL: &str = r#"{
-  "camera": {"position": [0, 1, 3.9], "look_at": [0, 1, 0], "fov": 39.3, "resolution": [32, 32]},
-  "render": {"max_depth": 64},
-  "media": [{"name": "haze", "type": "homogeneous", "sigma_a": 0.02, "sigma_s": 0.2,
-             "phase": {"type": "hg", "g": 0.5}}],
-  "medium": "haze",
+/// `scenes/cornell_fog.json` (fog in a null box, a glass ball with vacuum inside making
+/// a volumetric and a surface caustic) at `res` pixels.
+fn cornell_fog(res: u32) -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
+    let mut s = Scene::load(&path).unwrap();
+    s.camera = s.camera.clone().with_resolution(res, res);
+    s
+}
+
+/// A small VDB scene: the smoke cloud of `scenes/smoke.json` in its null box over a
+/// floor, lit by a small sphere light whose light a glass ball focuses into the cloud (a
+/// volumetric caustic in a heterogeneous medium), and a dim sky. The key light is an
+/// area light, not the spot of `smoke.json`: the path tracer cannot find light from a
+/// delta light through glass (`L S+ D`, `L S+ V` paths), so it would not be a reference.
+const SMOKE: &str = r#"{
+  "camera": {"position": [0, 1.5, 5.2], "look_at": [0, 1.15, 0], "fov": 36, "resolution": [32, 24]},
+  "render": {"max_depth": 32},
+  "media": [{"name": "smoke", "type": "grid", "file": "volumes/smoke.vdb", "grid": "density",
+             "sigma_a": 1.5, "sigma_s": 8, "phase": {"type": "hg", "g": 0.3},
+             "transform": {"translate": [-0.3, 0.35, 0.5]}}],
   "materials": [
-    {"name": "white", "type": "diffuse", "albedo": [0.73, 0.73, 0.73]},
-    {"name": "red", "type": "diffuse", "albedo": [0.65, 0.05, 0.05]},
-    {"name": "green", "type": "diffuse", "albedo": [0.12, 0.45, 0.15]},
+    {"name": "floor", "type": "diffuse", "albedo": [0.55, 0.55, 0.52]},
+    {"name": "wall", "type": "diffuse", "albedo": [0.35, 0.38, 0.42]},
     {"name": "glass", "type": "dielectric", "ior": 1.5}
   ],
   "shapes": [
-    {"name": "floor", "type": "quad", "corner": [-1, 0, -1], "edge_u": [0, 0, 2], "edge_v": [2, 0, 0], "material": "white"},
-    {"name": "ceiling", "type": "quad", "corner": [-1, 2, -1], "edge_u": [2, 0, 0], "edge_v": [0, 0, 2], "material": "white"},
-    {"name": "back", "type": "quad", "corner": [-1, 0, -1], "edge_u": [2, 0, 0], "edge_v": [0, 2, 0], "material": "white"},
-    {"name": "left", "type": "quad", "corner": [-1, 0, -1], "edge_u": [0, 2, 0], "edge_v": [0, 0, 2], "material": "red"},
-    {"name": "right", "type": "quad", "corner": [1, 0, -1], "edge_u": [0, 0, 2], "edge_v": [0, 2, 0], "material": "green"},
-    {"name": "light", "type": "quad", "corner": [-0.25, 1.98, -0.2], "edge_u": [0.5, 0, 0], "edge_v": [0, 0, 0.4],
-     "emission": [17, 12, 4]},
-    {"name": "glass ball", "type": "sphere", "center": [0.1, 0.75, 0.0], "radius": 0.35, "material": "glass"}
+    {"name": "floor", "type": "quad", "corner": [-6, 0, -3], "edge_u": [0, 0, 9], "edge_v": [12, 0, 0], "material": "floor"},
+    {"name": "back wall", "type": "quad", "corner": [-6, 0, -3], "edge_u": [12, 0, 0], "edge_v": [0, 6, 0], "material": "wall"},
+    {"name": "smoke bounds", "type": "box", "min": [-1.2, 0.3, -1.2], "max": [1.2, 2.7, 1.2],
+     "material": {"type": "null"}, "interior": "smoke"},
+    {"name": "lens", "type": "sphere", "center": [-1.75, 2.5, 0.65], "radius": 0.3, "material": "glass"},
+    {"name": "sky", "type": "quad", "corner": [-6, 6, -3], "edge_u": [12, 0, 0], "edge_v": [0, 0, 9],
+     "emission": [0.08, 0.1, 0.14]},
+    {"name": "key", "type": "sphere", "center": [-3.2, 3.6, 1.2], "radius": 0.15, "emission": [40, 36, 30]}
   ]
 }"#;
 
 #[test]
-fn cornell_haze_glass_photon_matches_path() {
-    let s = scene(CORNELL);
+fn cornell_fog_photon_matches_path() {
+    let s = cornell_fog(32);
     let t = Instant::now();
     let pt = path_batches(&s, 16, 64, 8);
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
+    opts.index = IndexKind::Bvh;
     opts.photons = 50_000;
     opts.passes = 16;
+    opts.pass_spp = 4;
     opts.seed = 5;
     let t = Instant::now();
     let ph = photon_batches(&s, &opts, 8);
     let t_ph = t.elapsed();
-    eprintln!("path {t_pt:.2?}, photon {t_ph:.2?}");
-    compare("cornell haze", &pt, &ph, 5.0, 0.03);
+    eprintln!("cornell fog: path {t_pt:.2?}, photon {t_ph:.2?}");
+    compare("cornell fog", &pt, &ph, 5.0, 0.01);
+}
+
+#[test]
+fn vdb_smoke_photon_matches_path() {
+    let s = scene(SMOKE);
+    let t = Instant::now();
+    let pt = path_batches(&s, 16, 64, 8);
+    let t_pt = t.elapsed();
+    let mut opts = PhotonOptions::new(&s);
+    opts.index = IndexKind::Bvh;
+    opts.photons = 100_000;
+    opts.passes = 32;
+    opts.seed = 5;
+    let t = Instant::now();
+    let ph = photon_batches(&s, &opts, 8);
+    let t_ph = t.elapsed();
+    eprintln!("vdb smoke: path {t_pt:.2?}, photon {t_ph:.2?}");
+    compare("vdb smoke", &pt, &ph, 5.0, 0.01);
 }

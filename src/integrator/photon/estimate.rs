@@ -9,15 +9,17 @@
 //!   photons `p` of the medium's volume map reported by `crossing` with `t_p` (the
 //!   projection of the centre) inside the segment, both ends checked. With
 //!   `SingleScatter::Nee` it also adds single scattering of direct light by next-event
-//!   estimation along the segment (equiangular sampling towards point and spot lights,
-//!   free-flight sampling otherwise; a shadow ray with transmittance). Then
+//!   estimation along the segment (equiangular sampling towards point and spot lights;
+//!   free-flight sampling and MIS direct lighting for area and directional lights).
+//!   Then
 //!   `beta *= T^(end)`.
 //! * **Area light hit** while the path has only specular (and null) events: its
 //!   emission.
 //! * **Null surface**: passed, the medium changes.
 //! * **Diffuse surface**: direct light by next-event estimation (one light chosen by
-//!   power, a shadow ray through null surfaces weighted by the media's transmittance, no
-//!   MIS because emitters are never reached by BSDF sampling here), caustics from the
+//!   power, a shadow ray through null surfaces weighted by the media's transmittance;
+//!   for area lights also one BSDF-sampled ray to an emitter, the two combined by the
+//!   power heuristic, as in the path tracer), caustics from the
 //!   shape's caustic map and indirect light from its global map, both with `covering`:
 //!   `sum_p K(|x - x_p|^2 / r_p^2) / r_p^2 * f(wo, -w_p) * Phi_p` over photons whose
 //!   surface normal is within [`NORMAL_COS`] of the hit's. With final gathering, the
@@ -42,7 +44,7 @@ use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Phase, Transmittance};
 use crate::profile::{Probe, Stage};
-use crate::sampling::Rng;
+use crate::sampling::{Rng, power_heuristic};
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
@@ -150,7 +152,12 @@ impl Estimator<'_> {
                     l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
                     break;
                 }
-                l += beta * self.direct(&hit, mat, wo, medium, rng, scratch);
+                let v = Vertex::Surface {
+                    hit: &hit,
+                    mat,
+                    medium,
+                };
+                l += beta * self.direct(&v, wo, false, rng, scratch);
                 l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
                 if !opts.final_gather {
                     l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
@@ -278,47 +285,119 @@ impl Estimator<'_> {
         sum
     }
 
-    /// Direct light at a diffuse surface by next-event estimation.
+    /// Direct light at a scattering vertex: one light chosen by power and sampled,
+    /// with a shadow ray; for area lights also one BSDF (or phase) sampled direction
+    /// that finds an emitter through null surfaces; the two combined by the power
+    /// heuristic (as the path tracer does). `skip_positional` leaves point and spot
+    /// lights out (the single-scatter estimate counts them by equiangular sampling).
     fn direct(
         &self,
-        hit: &SurfaceHit,
-        mat: &Material,
+        v: &Vertex,
         wo: Vec3,
-        medium: Option<u32>,
+        skip_positional: bool,
         rng: &mut Rng,
         scratch: &mut Scratch,
     ) -> Rgb {
         let scene = self.scene;
+        let shapes = scene.geometry.shapes();
+        let p = v.position();
+        let mut l = Rgb::BLACK;
+        // light sampling
         let u_light = rng.uniform();
         let u = rng.uniform2();
-        let Some((li, pmf)) = scene.light_sampler.sample(u_light) else {
-            return Rgb::BLACK;
+        if let Some((li, pmf)) = scene.light_sampler.sample(u_light) {
+            let light = &scene.lights[li];
+            let positional = matches!(light, Light::Point { .. } | Light::Spot { .. });
+            if !(skip_positional && positional)
+                && let Some(ls) = light.sample_li(shapes, p, u)
+                && !ls.li.is_black()
+                && ls.pdf > 0.0
+            {
+                let (f, pdf_s) = v.eval(wo, ls.wi);
+                if !f.is_black() {
+                    let (origin, m) = v.toward(ls.p, ls.wi, scene);
+                    let tr = shadow_transmittance(scene, origin, ls.p, m, rng, &mut scratch.probe);
+                    if !tr.is_black() {
+                        let pdf_l = pmf * ls.pdf;
+                        let w = if ls.is_delta {
+                            1.0
+                        } else {
+                            power_heuristic(pdf_l, pdf_s)
+                        };
+                        l += f * ls.li * tr * (w / pdf_l);
+                    }
+                }
+            }
+        }
+        // BSDF / phase sampling towards area lights
+        if !scene.lights.iter().any(|x| matches!(x, Light::Area { .. })) {
+            return l;
+        }
+        let u_lobe = rng.uniform();
+        let u = rng.uniform2();
+        let Some((wi, weight, pdf_s)) = v.sample(wo, u_lobe, u) else {
+            return l;
         };
-        let light = &scene.lights[li];
-        let Some(ls) = light.sample_li(scene.geometry.shapes(), hit.p, u) else {
-            return Rgb::BLACK;
-        };
-        if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
-            return Rgb::BLACK;
+        let (ray, m) = v.spawn(wi, scene);
+        l + weight * self.emission_mis(ray, m, p, pdf_s, rng, scratch)
+    }
+
+    /// Emission reached from `p` along `ray` (through null surfaces, attenuated by the
+    /// media's transmittance), each emitter weighted by the power heuristic against
+    /// light sampling (`pdf_s`: the solid-angle pdf that sampled the direction).
+    fn emission_mis(
+        &self,
+        mut ray: Ray,
+        mut medium: Option<u32>,
+        p: Vec3,
+        pdf_s: f32,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
+        let scene = self.scene;
+        let mut tr = Rgb::WHITE;
+        let mut l = Rgb::BLACK;
+        for _ in 0..MAX_NULL_CROSSINGS {
+            let hit = intersect(scene, &ray, &mut scratch.probe);
+            if let Some(m) = medium {
+                let end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
+                if end > 0.0 {
+                    tr *= scene.media[m as usize].transmittance(&ray, end, rng);
+                }
+                if tr.is_black() {
+                    return l;
+                }
+            }
+            let Some(hit) = hit else {
+                return l;
+            };
+            if let Some((li, light)) = scene.area_light(&hit) {
+                let le = light.radiance(hit.ng, -ray.d);
+                if !le.is_black() {
+                    let pdf_l = scene.light_sampler.pmf(li)
+                        * light.pdf_li(scene.geometry.shapes(), p, hit.p, hit.ng);
+                    l += tr * le * power_heuristic(pdf_s, pdf_l);
+                }
+            }
+            if !scene.material(&hit).is_null() {
+                return l;
+            }
+            medium = scene.medium_after(&hit, ray.d, medium);
+            ray = hit.spawn(ray.d);
         }
-        let f = mat.eval(wo, ls.wi, hit, TransportMode::Radiance) * ls.wi.dot(hit.ns).abs();
-        if f.is_black() {
-            return Rgb::BLACK;
-        }
-        let origin = offset_ray_origin(hit.p, hit.err, hit.ng, ls.p - hit.p);
-        let m = scene.medium_after(hit, ls.wi, medium);
-        let tr = shadow_transmittance(scene, origin, ls.p, m, rng, &mut scratch.probe);
-        if tr.is_black() {
-            return Rgb::BLACK;
-        }
-        f * ls.li * tr / (pmf * ls.pdf)
+        l
     }
 
     /// Single scattering of direct light along the medium segment `sub`, `[0, len]`, of
-    /// medium `m`, by next-event estimation: one light by power; for point and spot
-    /// lights an equiangular distance (Kulla & Fajardo 2012) weighted by the track's
-    /// `T^(t)` and `sigma_s(x_t)`, otherwise a free-flight distance
-    /// (`Medium::sample_interaction`, whose weight holds `sigma_s T / pdf`).
+    /// medium `m`, by next-event estimation, as the sum of two unbiased parts that count
+    /// every light once:
+    /// * point and spot lights: one chosen by power (the others' share of the choice
+    ///   gives nothing), an equiangular distance towards it (Kulla & Fajardo 2012)
+    ///   weighted by the track's `T^(t)` and `sigma_s(x_t)`, a shadow ray;
+    /// * area and directional lights: a free-flight distance (`sample_interaction`,
+    ///   whose weight holds `sigma_s T / pdf`) and direct light there from these lights
+    ///   ([`Estimator::direct`] without point and spot lights: light and phase sampling
+    ///   combined by MIS).
     fn single_scatter(
         &self,
         m: u32,
@@ -329,38 +408,117 @@ impl Estimator<'_> {
     ) -> Rgb {
         let scene = self.scene;
         let med = &scene.media[m as usize];
-        let Some((li, pmf)) = scene.light_sampler.sample(rng.uniform()) else {
-            return Rgb::BLACK;
-        };
-        let light = &scene.lights[li];
-        let (x, weight) = match light {
-            Light::Point { position, .. } | Light::Spot { position, .. } => {
-                let Some((t, pdf)) = equiangular(*position, sub, len, rng.uniform()) else {
-                    return Rgb::BLACK;
-                };
+        let phase = med.phase();
+        let wo = -sub.d;
+        let mut l = Rgb::BLACK;
+        let positional = |x: &Light| matches!(x, Light::Point { .. } | Light::Spot { .. });
+        if scene.lights.iter().any(positional) {
+            let u_light = rng.uniform();
+            let u_t = rng.uniform();
+            let u = rng.uniform2();
+            if let Some((li, pmf)) = scene.light_sampler.sample(u_light)
+                && let light @ (Light::Point { position, .. } | Light::Spot { position, .. }) =
+                    &scene.lights[li]
+                && let Some((t, pdf_t)) = equiangular(*position, sub, len, u_t)
+            {
                 let x = sub.at(t);
-                (x, scratch.track.eval(t) * med.sigma_s(x) / pdf)
+                let weight = scratch.track.eval(t) * med.sigma_s(x) / pdf_t;
+                if !weight.is_black()
+                    && let Some(ls) = light.sample_li(scene.geometry.shapes(), x, u)
+                    && !ls.li.is_black()
+                {
+                    let tr = shadow_transmittance(scene, x, ls.p, Some(m), rng, &mut scratch.probe);
+                    l += weight * ls.li * tr * (phase.eval(wo, ls.wi) / (pmf * ls.pdf));
+                }
             }
-            _ => match med.sample_interaction(sub, len, rng) {
-                MediumEvent::Scatter { p, weight, .. } => (p, weight),
-                _ => return Rgb::BLACK,
-            },
-        };
-        if weight.is_black() {
-            return Rgb::BLACK;
         }
-        let Some(ls) = light.sample_li(scene.geometry.shapes(), x, rng.uniform2()) else {
-            return Rgb::BLACK;
-        };
-        if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
-            return Rgb::BLACK;
+        if scene.lights.iter().any(|x| !positional(x))
+            && let MediumEvent::Scatter { p, weight, .. } = med.sample_interaction(sub, len, rng)
+        {
+            let v = Vertex::Medium {
+                p,
+                phase,
+                medium: m,
+            };
+            l += weight * self.direct(&v, wo, true, rng, scratch);
         }
-        let phase = med.phase().eval(-sub.d, ls.wi);
-        let tr = shadow_transmittance(scene, x, ls.p, Some(m), rng, &mut scratch.probe);
-        if tr.is_black() {
-            return Rgb::BLACK;
+        l
+    }
+}
+
+/// A scattering vertex for direct lighting.
+enum Vertex<'a> {
+    /// A diffuse surface point; `medium` is the medium on the incoming side.
+    Surface {
+        hit: &'a SurfaceHit,
+        mat: &'a Material,
+        medium: Option<u32>,
+    },
+    /// A point in medium `medium`.
+    Medium { p: Vec3, phase: Phase, medium: u32 },
+}
+
+impl Vertex<'_> {
+    #[inline]
+    fn position(&self) -> Vec3 {
+        match self {
+            Vertex::Surface { hit, .. } => hit.p,
+            Vertex::Medium { p, .. } => *p,
         }
-        weight * ls.li * tr * (phase / (pmf * ls.pdf))
+    }
+
+    /// The scattering function (times the cosine on surfaces) and its sampling pdf.
+    #[inline]
+    fn eval(&self, wo: Vec3, wi: Vec3) -> (Rgb, f32) {
+        match self {
+            Vertex::Surface { hit, mat, .. } => (
+                mat.eval(wo, wi, hit, TransportMode::Radiance) * wi.dot(hit.ns).abs(),
+                mat.pdf(wo, wi, hit),
+            ),
+            Vertex::Medium { phase, .. } => (Rgb::splat(phase.eval(wo, wi)), phase.pdf(wo, wi)),
+        }
+    }
+
+    /// A sampled direction, its weight (`f |cos| / pdf`) and pdf; `None` for delta
+    /// lobes or failures.
+    #[inline]
+    fn sample(&self, wo: Vec3, u_lobe: f32, u: crate::math::Vec2) -> Option<(Vec3, Rgb, f32)> {
+        match self {
+            Vertex::Surface { hit, mat, .. } => {
+                let bs = mat.sample(wo, hit, u_lobe, u, TransportMode::Radiance)?;
+                if bs.is_specular || bs.pdf <= 0.0 {
+                    return None;
+                }
+                Some((bs.wi, bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf), bs.pdf))
+            }
+            Vertex::Medium { phase, .. } => {
+                let ps = phase.sample(wo, u)?;
+                Some((ps.wi, Rgb::splat(ps.value / ps.pdf), ps.pdf))
+            }
+        }
+    }
+
+    /// The origin of a shadow ray towards `target` (direction `wi`) and its medium.
+    #[inline]
+    fn toward(&self, target: Vec3, wi: Vec3, scene: &Scene) -> (Vec3, Option<u32>) {
+        match self {
+            Vertex::Surface { hit, medium, .. } => (
+                offset_ray_origin(hit.p, hit.err, hit.ng, target - hit.p),
+                scene.medium_after(hit, wi, *medium),
+            ),
+            Vertex::Medium { p, medium, .. } => (*p, Some(*medium)),
+        }
+    }
+
+    /// A ray leaving in direction `wi` and its medium.
+    #[inline]
+    fn spawn(&self, wi: Vec3, scene: &Scene) -> (Ray, Option<u32>) {
+        match self {
+            Vertex::Surface { hit, medium, .. } => {
+                (hit.spawn(wi), scene.medium_after(hit, wi, *medium))
+            }
+            Vertex::Medium { p, medium, .. } => (Ray::new(*p, wi), Some(*medium)),
+        }
     }
 }
 

@@ -28,12 +28,11 @@
 use super::{Kernel, RadiusMode};
 use crate::error::{Error, Result};
 use crate::index::{
-    BuildOptions, DensityRadius, Index, IndexError, IndexKind, Sphere, SphereIndex,
+    BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
 };
 use crate::math::Vec3;
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
-use rayon::prelude::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -270,50 +269,6 @@ pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap]) -> Result<()> {
     write_ply(path, &set)
 }
 
-/// The radius of the ball around each centre holding its `opt.k` nearest centres
-/// (itself included), clamped to `[opt.r_min, opt.r_max]`; parallel and deterministic.
-///
-/// Stand-in with the signature of the index module's `density_radii` (branch
-/// `gridbvh`), to be replaced by it when that lands.
-///
-/// # Errors
-/// [`IndexError::Option`] for `k = 0`.
-fn density_radii(
-    centers: &[Vec3],
-    opt: &DensityRadius,
-) -> std::result::Result<Vec<f32>, IndexError> {
-    use kiddo::{ImmutableKdTree, SquaredEuclidean};
-    use std::num::NonZeroUsize;
-    if opt.k == 0 {
-        return Err(IndexError::Option {
-            option: "density_radius.k",
-            expected: "an integer >= 1",
-            found: "0".into(),
-        });
-    }
-    if centers.is_empty() {
-        return Ok(Vec::new());
-    }
-    let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
-    let tree: ImmutableKdTree<f32, 3> =
-        ImmutableKdTree::new_from_slice(&points).map_err(|_| IndexError::TooMany {
-            count: centers.len(),
-            max: u32::MAX as usize - 1,
-        })?;
-    let k = NonZeroUsize::new(opt.k.min(points.len())).unwrap_or(NonZeroUsize::MIN);
-    Ok(points
-        .par_iter()
-        .map(|p| {
-            let found = tree
-                .query(p)
-                .nearest_n::<SquaredEuclidean<f32>>(k)
-                .execute();
-            let d2 = found.iter().fold(0.0f32, |m, r| m.max(r.distance));
-            d2.sqrt().max(opt.r_min).min(opt.r_max)
-        })
-        .collect())
-}
-
 /// The kernel weight `K(u) / r^2` of a photon at squared distance `dist_sq` with radius
 /// squared `radius_sq`; 0 outside the disk or for a zero radius.
 #[inline(always)]
@@ -340,20 +295,5 @@ mod tests {
         // falls like i^(alpha - 1): s_i^2 i^(1 - alpha) tends to 1 / Gamma(1 + alpha)
         let c = progressive_scale_sq(100_000, a) * 100_000f64.powf(1.0 - a as f64);
         assert!((c - 1.0 / 0.902_745_292_950_934).abs() < 1e-3, "{c}");
-    }
-
-    #[test]
-    fn density_radii_are_kth_neighbour_distances() {
-        let pts: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect();
-        let opt = DensityRadius {
-            k: 3,
-            r_min: 0.0,
-            r_max: f32::INFINITY,
-        };
-        let r = density_radii(&pts, &opt).unwrap();
-        // itself, then two neighbours at distance 1 (interior) or 1 and 2 (ends)
-        assert_eq!(r[0], 2.0);
-        assert_eq!(r[5], 1.0);
-        assert_eq!(r[9], 2.0);
     }
 }
