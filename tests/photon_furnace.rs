@@ -55,7 +55,7 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
         })
         .collect();
     let mut per_pass: Vec<[f64; 3]> = Vec::new();
-    passes(&s, &opts, 1, 24, |pass, est, _| {
+    passes(&s, &opts, 1, 16, |pass, est, _| {
         let l: Vec<[f32; 3]> = rays
             .par_iter()
             .enumerate()

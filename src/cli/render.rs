@@ -573,21 +573,22 @@ fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {
     println!();
     println!("last pass's maps:");
     println!(
-        "{:<28} {:>10} {:>10} {:>10} {:>10} {:>12} {:>10}",
-        "map", "photons", "r min", "r mean", "r max", "index bytes", "build ms"
+        "{:<28} {:>10} {:>10} {:>10} {:>10} {:>12} {:>10} {:>10}",
+        "map", "photons", "r min", "r mean", "r max", "index bytes", "build ms", "radii ms"
     );
     let mut maps = s.last_maps.clone();
     maps.sort_by_key(|m| std::cmp::Reverse(m.photons));
     for m in &maps {
         println!(
-            "{:<28} {:>10} {:>10.5} {:>10.5} {:>10.5} {:>12} {:>10.2}",
+            "{:<28} {:>10} {:>10.5} {:>10.5} {:>10.5} {:>12} {:>10.2} {:>10.2}",
             m.name,
             m.photons,
             m.r_min,
             m.r_mean,
             m.r_max,
             m.index_bytes,
-            m.build_time.as_secs_f64() * 1e3
+            m.build_time.as_secs_f64() * 1e3,
+            m.radii_time.as_secs_f64() * 1e3
         );
     }
 }

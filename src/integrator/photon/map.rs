@@ -5,11 +5,13 @@
 //!
 //! A map holds the photons of one [`MapKey`]: the volume photons of one medium, or the
 //! caustic or global surface photons of one shape (PAPER.md section 5: "maps are grouped
-//! by scene object parts"). A camera segment in medium `m` queries only the volume map
+//! by scene object parts"). Inside a map photons are sorted by the Morton code of their
+//! position (ties by tracing order), so that the photons one query reports lie close
+//! in memory. A camera segment in medium `m` queries only the volume map
 //! of `m`, a diffuse hit on shape `s` only the maps of `s`; photons of one medium never
 //! blur into another across a boundary, nor photons of one shape onto a neighbour.
-//! Photons keep the order in which tracing produced them (photon index, then event
-//! order), so maps are deterministic.
+//! Tracing order (photon index, then event order) breaks ties, so maps are
+//! deterministic.
 //!
 //! # Radii
 //!
@@ -26,13 +28,15 @@
 //! for surface photons (12 bytes), plus the index (see its `IndexStats::bytes`).
 
 use super::{Kernel, RadiusMode};
+use crate::bench::streams::morton;
 use crate::error::{Error, Result};
 use crate::index::{
     BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
 };
-use crate::math::Vec3;
+use crate::math::{Aabb, Vec3};
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
+use rayon::prelude::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -113,6 +117,8 @@ pub struct PhotonMap {
     pub index: Index,
     /// Time of the density radii and the index build.
     pub build_time: Duration,
+    /// Time of the density radii alone.
+    pub radii_time: Duration,
 }
 
 /// Facts about a map, for `--stats`.
@@ -136,6 +142,8 @@ pub struct MapStats {
     pub photon_bytes: usize,
     /// Density radii plus index build time.
     pub build_time: Duration,
+    /// Density radii time.
+    pub radii_time: Duration,
 }
 
 impl PhotonMap {
@@ -169,6 +177,7 @@ impl PhotonMap {
             index_bytes: self.index.stats().bytes,
             photon_bytes: n * (12 + 12 + 12 + 4) + self.normal.len() * 12,
             build_time: self.build_time,
+            radii_time: self.radii_time,
         }
     }
 
@@ -186,6 +195,19 @@ impl PhotonMap {
         opts: &BuildOptions,
     ) -> Result<PhotonMap> {
         let t0 = Instant::now();
+        // Morton order of the positions (ties by tracing order: deterministic), so that
+        // photons near in space are near in memory for the kernel sums
+        let bounds = photons.iter().fold(Aabb::EMPTY, |mut b, p| {
+            b.grow(p.p);
+            b
+        });
+        let mut order: Vec<(u64, u32)> = photons
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (morton(p.p, &bounds), i as u32))
+            .collect();
+        order.par_sort_unstable();
+        let photons: Vec<Photon> = order.iter().map(|&(_, i)| photons[i as usize]).collect();
         let position: Vec<Vec3> = photons.iter().map(|p| p.p).collect();
         let dir = photons.iter().map(|p| p.dir).collect();
         let power = photons.iter().map(|p| p.power).collect();
@@ -210,6 +232,7 @@ impl PhotonMap {
             )
             .map_err(Error::from)?,
         };
+        let radii_time = t0.elapsed();
         let scale = scale_sq.sqrt() as f32;
         let spheres: Vec<Sphere> = position
             .iter()
@@ -231,6 +254,7 @@ impl PhotonMap {
             radius_sq,
             index,
             build_time: t0.elapsed(),
+            radii_time,
         })
     }
 
