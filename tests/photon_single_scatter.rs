@@ -31,6 +31,7 @@
 //! (the bound holds with margin, not by luck), and `|mean - E_r| < 5 SE` (the estimator
 //! is exact at its radius).
 
+mod common;
 mod photon_common;
 
 use hashbeam::index::IndexKind;
@@ -260,6 +261,9 @@ fn run(
     out
 }
 
+/// The quadrature here against REFERENCES 2.3's closed-form values (isotropic) and
+/// against the shared references of `tests/common/reference.rs` (the same integral in
+/// the angle variable, isotropic and HG).
 #[test]
 fn quadrature_matches_closed_form() {
     for c in [A, B, D, E] {
@@ -269,6 +273,21 @@ fn quadrature_matches_closed_form() {
             "case {}: quadrature {q:e}, closed form {:e}",
             c.name,
             c.table
+        );
+        let a = common::reference::Airlight {
+            sigma_s: c.sigma_s,
+            sigma_t: c.sigma_t,
+            d: c.d,
+            gamma: c.gamma,
+            t_max: c.t_max,
+            i0: 1.0,
+        };
+        let theta = common::reference::airlight_theta(&a, |mu| common::reference::hg(0.5, mu));
+        let q = reference(&c, 0.5);
+        assert!(
+            ((q - theta) / theta).abs() < 1e-8,
+            "case {} HG: {q:e} vs {theta:e}",
+            c.name
         );
     }
 }

@@ -68,7 +68,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub write_every: Option<f64>,
     /// photon: the index of every photon map: brute, kdtree, grid, bvh, hashtree
-    /// [default: brute].
+    /// [default: bvh].
     #[arg(long, value_parser = parse_index)]
     pub index: Option<IndexKind>,
     /// photon: print the stage profile (the paper's Table 1 layout), photons stored per
@@ -88,7 +88,7 @@ pub struct RenderArgs {
     /// photon: neighbours for the density radius [default: 16].
     #[arg(long)]
     pub k: Option<usize>,
-    /// photon: largest density radius (scene units) [default: 5% of the scene diagonal].
+    /// photon: largest density radius (scene units) [default: 2% of the scene diagonal].
     #[arg(long)]
     pub r_max: Option<f32>,
     /// photon: one fixed first-pass radius (scene units) instead of density radii.

@@ -76,10 +76,10 @@
 //! | `photons` | photons emitted per pass | 200 000 |
 //! | `passes` | passes (an upper bound with `time_limit`) | 16 |
 //! | `pass_spp` | camera samples per pixel per pass | 1 |
-//! | `index` | the index structure of every map | `brute` |
+//! | `index` | the index structure of every map | `bvh` |
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
-//! | `radius` | `Density { k, r_max }` or `Fixed(r)` (scene units) | `Density { k: 16, r_max: 0.05 * scene diagonal }` |
+//! | `radius` | `Density { k, r_max }` or `Fixed(r)` (scene units) | `Density { k: 16, r_max: 0.02 * scene diagonal }` (the diagonal of `Scene::world_bounds`) |
 //! | `single_scatter` | `Photons` or `Nee` | `Photons` |
 //! | `final_gather` | one gather ray at the first diffuse hit | false |
 //! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
@@ -250,14 +250,14 @@ impl PhotonOptions {
             pass_spp: 1,
             seed: 0,
             threads: None,
-            index: IndexKind::Brute,
+            index: IndexKind::Bvh,
             build: BuildOptions::default(),
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             radius: RadiusMode::Density {
                 k: 16,
                 r_max: if diag.is_finite() && diag > 0.0 {
-                    0.05 * diag
+                    0.02 * diag
                 } else {
                     1.0
                 },

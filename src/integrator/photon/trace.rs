@@ -28,7 +28,8 @@
 //!   `min(1, max_c(beta') / max_c(beta))` for the new weight `beta'` and divides by it,
 //!   so surviving photons keep their power (a grey albedo `a` gives survival `a`).
 //!
-//! `max_depth` bounds the number of events (stores included) per photon.
+//! `max_depth` bounds the number of events (stores included) per photon: with 1 only
+//! the first event is stored, with 0 none.
 
 use super::SingleScatter;
 use super::map::{MapKey, MapKind, Photon};
@@ -202,6 +203,9 @@ pub fn trace_photon(
                 let med = &scene.media[m as usize];
                 match med.sample_interaction(&sub, t1 - t0, &mut rng) {
                     MediumEvent::Scatter { p, weight, .. } => {
+                        if depth >= s.max_depth {
+                            return;
+                        }
                         let power = beta * weight;
                         if !(s.single_scatter == SingleScatter::Nee && history == History::Direct) {
                             out.push(Photon {
@@ -254,6 +258,9 @@ pub fn trace_photon(
             continue;
         }
         nulls = 0;
+        if depth >= s.max_depth {
+            return;
+        }
         // a black diffuse surface reflects nothing: no photon to store
         let reflects = !matches!(mat, Material::Diffuse { albedo } if albedo.is_black());
         if !mat.is_specular() && reflects {
