@@ -65,7 +65,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub pass_spp: Option<u32>,
     /// photon: write the image so far every this many seconds (atomically).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub write_every: Option<f64>,
     /// photon: the index of every photon map: brute, kdtree, grid, bvh, hashtree
     /// [default: bvh].
@@ -83,16 +83,16 @@ pub struct RenderArgs {
     #[arg(long)]
     pub kernel: Option<Kernel>,
     /// photon: progressive radius parameter alpha in (0, 1) [default: 0.6667].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub alpha: Option<f32>,
     /// photon: neighbours for the density radius [default: 16].
     #[arg(long)]
     pub k: Option<usize>,
     /// photon: largest density radius (scene units) [default: 2% of the scene diagonal].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub r_max: Option<f32>,
     /// photon: one fixed first-pass radius (scene units) instead of density radii.
-    #[arg(long, conflicts_with_all = ["k", "r_max"])]
+    #[arg(long, conflicts_with_all = ["k", "r_max"], allow_negative_numbers = true)]
     pub radius: Option<f32>,
     /// photon: single scattering of direct light from photons, or by next-event
     /// estimation along camera rays (nee) [default: photons].
