@@ -51,9 +51,14 @@
 
 pub mod brute;
 pub mod geom;
+pub mod hashtree;
+pub mod kdtree;
 pub mod simd;
+pub(crate) mod split;
 
 pub use brute::BruteForce;
+pub use hashtree::{HashTree, HashTreeParams};
+pub use kdtree::KdTree;
 pub use geom::{CrossingHit, Segment};
 
 use crate::math::{Aabb, Vec3};
@@ -415,6 +420,10 @@ pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
 pub enum Index {
     /// See [`BruteForce`].
     Brute(BruteForce),
+    /// See [`KdTree`].
+    Kdtree(KdTree),
+    /// See [`HashTree`].
+    Hashtree(HashTree),
 }
 
 impl Index {
@@ -431,6 +440,8 @@ impl Index {
         validate(spheres)?;
         match kind {
             IndexKind::Brute => Ok(Index::Brute(BruteForce::build(spheres, opts)?)),
+            IndexKind::Kdtree => Ok(Index::Kdtree(KdTree::build(spheres, opts)?)),
+            IndexKind::Hashtree => Ok(Index::Hashtree(HashTree::build(spheres, opts)?)),
             other => Err(IndexError::Option {
                 option: "kind",
                 expected: "an implemented structure",
@@ -443,6 +454,8 @@ impl Index {
     pub fn kind(&self) -> IndexKind {
         match self {
             Index::Brute(_) => IndexKind::Brute,
+            Index::Kdtree(_) => IndexKind::Kdtree,
+            Index::Hashtree(_) => IndexKind::Hashtree,
         }
     }
 }
@@ -452,6 +465,8 @@ impl SphereIndex for Index {
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
         match self {
             Index::Brute(x) => x.covering_counted(p, counter, f),
+            Index::Kdtree(x) => x.covering_counted(p, counter, f),
+            Index::Hashtree(x) => x.covering_counted(p, counter, f),
         }
     }
 
@@ -467,12 +482,16 @@ impl SphereIndex for Index {
     ) {
         match self {
             Index::Brute(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Kdtree(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Hashtree(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
         }
     }
 
     fn stats(&self) -> &IndexStats {
         match self {
             Index::Brute(x) => x.stats(),
+            Index::Kdtree(x) => x.stats(),
+            Index::Hashtree(x) => x.stats(),
         }
     }
 }

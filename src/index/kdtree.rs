@@ -1,0 +1,664 @@
+//! `kdtree`: the paper's baseline, a centre-split kd-tree with per-node sphere bounds.
+//!
+//! # Design
+//!
+//! * **Tree**: the centre-split tree of [`super::split`] (geometric halving along the
+//!   longest axis of each level's cell, leaves of at most `max_leaf` spheres). Levels on
+//!   which a node's spheres all fall on one side are not stored, so every internal node
+//!   has two non-empty children.
+//! * **Nodes**: 32 bytes each, in one `Vec`, 32-byte aligned: the node's *ball bounds*
+//!   (the box of its spheres' balls, rounded outward to `f32`, each radius inflated by
+//!   `2^-20` and a margin of `2^-14` of the scene scale, see below) and two `u32`s: for an
+//!   internal node the index of its first child (the second child is next to it, so the
+//!   pair shares one 64-byte line), for a leaf the range of its spheres. Nodes are in
+//!   depth-first order with sibling pairs adjacent.
+//! * **Leaf data**: columns `cx, cy, cz, radius_sq, index` permuted into tree order, so a
+//!   leaf is a contiguous slice, tested 8 at a time with [`super::simd`] (or one at a time
+//!   by the scalar path: same results).
+//! * **Queries**: root-to-leaf traversal with a fixed-size stack array (no allocation):
+//!   a child is visited when `p` lies in its ball bounds (`covering`) or when the segment
+//!   meets them by the slab test (`crossing`; the segment is first clipped to the root
+//!   bounds). Both children of a node are tested together, from the parent.
+//!
+//! # Exactness
+//!
+//! Pruning is conservative: a point in a ball lies in its (inflated, outward-rounded) box,
+//! so `covering` needs no margin. For `crossing`, the canonical test decides with rounded
+//! arithmetic whose error is at most about `2 * 2^-24 * |c - o|` in position; the margin
+//! covers that and the `f32` slab-test rounding for any origin within about 200 scene
+//! diameters of the centre box. A segment whose origin is farther away is traversed with
+//! the slab intervals widened by a per-query pad computed from its distance (exact, a
+//! little slower).
+//!
+//! # Complexity and memory
+//!
+//! Build `O(n log n)` (the split's sort). A query costs `O(depth + nodes whose bounds
+//! contain the query + their spheres)`. Memory: 20 bytes per sphere (+ 7 padding
+//! entries) and 32 bytes per node, with at most `2 * leaves - 1` nodes
+//! (about `2n / max_leaf * 32` bytes at the default leaf size).
+
+use super::geom::{CrossingHit, Segment};
+use super::simd::{Segment8, covers8};
+use super::split::{NONE, SplitTree};
+use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
+use crate::math::Vec3;
+use rayon::prelude::*;
+use std::time::Instant;
+use wide::f32x8;
+
+/// One node: ball bounds and either two children or a leaf range.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct Node {
+    /// Lower corner of the ball bounds.
+    pub min: [f32; 3],
+    /// Internal: first child. Leaf: first sphere (tree order).
+    pub a: u32,
+    /// Upper corner of the ball bounds.
+    pub max: [f32; 3],
+    /// Internal: 0. Leaf: number of spheres (`>= 1`).
+    pub b: u32,
+}
+
+/// Traversal stack size: at most one pending sibling per stored level.
+const STACK: usize = 64;
+
+/// Lanes of the 8-wide tests.
+const W: usize = 8;
+
+/// Largest `f32` not above `x`.
+#[inline]
+pub(crate) fn f32_down(x: f64) -> f32 {
+    let v = x as f32;
+    if v as f64 > x { v.next_down() } else { v }
+}
+
+/// Smallest `f32` not below `x`.
+#[inline]
+pub(crate) fn f32_up(x: f64) -> f32 {
+    let v = x as f32;
+    if (v as f64) < x { v.next_up() } else { v }
+}
+
+/// Leaf data columns in tree order, padded with [`W`]` - 1` dummy spheres that never hit.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Columns {
+    pub cx: Vec<f32>,
+    pub cy: Vec<f32>,
+    pub cz: Vec<f32>,
+    pub radius_sq: Vec<f32>,
+    pub index: Vec<u32>,
+}
+
+impl Columns {
+    /// Columns of `spheres` in the order `order`.
+    pub fn gather(spheres: &[Sphere], order: &[u32]) -> Self {
+        let n = order.len() + W - 1;
+        let pick = |f: &(dyn Fn(&Sphere) -> f32 + Sync), pad: f32| {
+            let mut v: Vec<f32> = Vec::with_capacity(n);
+            order
+                .par_iter()
+                .map(|&i| f(&spheres[i as usize]))
+                .collect_into_vec(&mut v);
+            v.reserve_exact(W - 1);
+            v.extend(std::iter::repeat_n(pad, W - 1));
+            v
+        };
+        let mut index = Vec::with_capacity(n);
+        index.extend_from_slice(order);
+        index.extend(std::iter::repeat_n(u32::MAX, W - 1));
+        Self {
+            cx: pick(&|s| s.center.x, 0.0),
+            cy: pick(&|s| s.center.y, 0.0),
+            cz: pick(&|s| s.center.z, 0.0),
+            // a negative squared radius is never reached by a squared distance
+            radius_sq: pick(&|s| s.radius * s.radius, -1.0),
+            index,
+        }
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        vec_bytes(&self.cx)
+            + vec_bytes(&self.cy)
+            + vec_bytes(&self.cz)
+            + vec_bytes(&self.radius_sq)
+            + vec_bytes(&self.index)
+    }
+
+    #[inline(always)]
+    fn load(v: &[f32], i: usize) -> f32x8 {
+        let a: [f32; W] = v[i..i + W].try_into().unwrap_or([0.0; W]);
+        f32x8::from(a)
+    }
+
+    /// Reports the spheres `start..start + count` that cover `p`.
+    #[inline(always)]
+    pub fn covering<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
+        &self,
+        start: usize,
+        count: usize,
+        p: Vec3,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        counter.test(count as u32);
+        if SIMD {
+            let mut i = start;
+            let end = start + count;
+            while i < end {
+                let valid = if end - i >= W { 0xff } else { (1u32 << (end - i)) - 1 };
+                let m = covers8(
+                    p,
+                    Self::load(&self.cx, i),
+                    Self::load(&self.cy, i),
+                    Self::load(&self.cz, i),
+                    Self::load(&self.radius_sq, i),
+                ) & valid;
+                let mut m = m;
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    counter.hit();
+                    f(self.index[i + k]);
+                }
+                i += W;
+            }
+        } else {
+            for i in start..start + count {
+                let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
+                if super::geom::covers(p, c, self.radius_sq[i]) {
+                    counter.hit();
+                    f(self.index[i]);
+                }
+            }
+        }
+    }
+
+    /// Reports the spheres `start..start + count` that meet `seg`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn crossing<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        start: usize,
+        count: usize,
+        seg: &Segment,
+        seg8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        counter.test(count as u32);
+        if SIMD {
+            let mut i = start;
+            let end = start + count;
+            while i < end {
+                let valid = if end - i >= W { 0xff } else { (1u32 << (end - i)) - 1 };
+                let (m, tp, ds) = seg8.test(
+                    Self::load(&self.cx, i),
+                    Self::load(&self.cy, i),
+                    Self::load(&self.cz, i),
+                    Self::load(&self.radius_sq, i),
+                );
+                let mut m = m & valid;
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    counter.hit();
+                    f(CrossingHit {
+                        index: self.index[i + k],
+                        t_proj: tp[k],
+                        dist_sq: ds[k],
+                    });
+                }
+                i += W;
+            }
+        } else {
+            for i in start..start + count {
+                let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
+                if let Some((t_proj, dist_sq)) = seg.test(c, self.radius_sq[i]) {
+                    counter.hit();
+                    f(CrossingHit {
+                        index: self.index[i],
+                        t_proj,
+                        dist_sq,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Checks the options every tree uses.
+pub(crate) fn check_options(opts: &BuildOptions) -> Result<(), IndexError> {
+    if opts.max_leaf == 0 || opts.max_leaf > u32::MAX as usize {
+        return Err(IndexError::Option {
+            option: "max_leaf",
+            expected: "an integer in 1..=4294967295",
+            found: opts.max_leaf.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// Squared-distance-free scale of a query's rounding: distance from `o` to the centre box.
+#[inline]
+pub(crate) fn dist_to_box(o: Vec3, lo: [f64; 3], ext: [f64; 3]) -> f64 {
+    let mut s = 0.0f64;
+    for a in 0..3 {
+        let x = o[a] as f64;
+        let d = (lo[a] - x).max(x - (lo[a] + ext[a])).max(0.0);
+        s += d * d;
+    }
+    s.sqrt()
+}
+
+/// The centre-split kd-tree with ball bounds (see the module docs).
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    nodes: Vec<Node>,
+    cols: Columns,
+    /// Centre box (for the per-query rounding bound).
+    lo: [f64; 3],
+    ext: [f64; 3],
+    scale_len: f64,
+    margin: f64,
+    stats: IndexStats,
+}
+
+/// Per-query terms of the slab test.
+struct Slab {
+    o: [f32; 3],
+    inv: [f32; 3],
+    /// Widening of each axis' interval (parameter units); 0 on the fast path.
+    pad: [f32; 3],
+}
+
+impl KdTree {
+    /// Builds the tree.
+    ///
+    /// # Errors
+    /// Non-finite or negative sphere data ([`super::validate`]), `max_leaf == 0`.
+    pub fn build(spheres: &[Sphere], opts: &BuildOptions) -> Result<Self, IndexError> {
+        super::validate(spheres)?;
+        check_options(opts)?;
+        let t0 = Instant::now();
+        let tree = SplitTree::build(spheres, opts.max_leaf, opts.max_depth);
+        let mut kd = Self::from_split(spheres, &tree);
+        kd.stats.build_time = t0.elapsed();
+        Ok(kd)
+    }
+
+    /// The kd-tree over an already built split tree.
+    pub(crate) fn from_split(spheres: &[Sphere], tree: &SplitTree) -> Self {
+        let g = &tree.grid;
+        let cols = Columns::gather(spheres, &tree.order);
+        let sn = &tree.nodes;
+        let mut nodes = Vec::new();
+        let n = spheres.len();
+        if n > 0 {
+            // ball bounds of every split node (leaves in parallel, internal bottom-up)
+            let empty = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            let union = |a: ([f64; 3], [f64; 3]), b: ([f64; 3], [f64; 3])| {
+                (
+                    std::array::from_fn(|k| a.0[k].min(b.0[k])),
+                    std::array::from_fn(|k| a.1[k].max(b.1[k])),
+                )
+            };
+            let mut bounds: Vec<([f64; 3], [f64; 3])> = sn
+                .par_iter()
+                .map(|nd| {
+                    if !nd.is_leaf() {
+                        return empty;
+                    }
+                    let mut b = empty;
+                    for i in nd.start..nd.start + nd.count {
+                        let s = spheres[tree.order[i as usize] as usize];
+                        b = union(b, g.ball_box(s.center, s.radius));
+                    }
+                    b
+                })
+                .collect();
+            for i in (0..sn.len()).rev() {
+                if !sn[i].is_leaf() {
+                    let c = sn[i].child as usize;
+                    bounds[i] = union(bounds[c], bounds[c + 1]);
+                }
+            }
+            let make = |i: usize| -> Node {
+                let (lo, hi) = bounds[i];
+                let nd = sn[i];
+                let (a, b) = if nd.is_leaf() { (nd.start, nd.count) } else { (NONE, 0) };
+                Node {
+                    min: lo.map(f32_down),
+                    a,
+                    max: hi.map(f32_up),
+                    b,
+                }
+            };
+            // depth-first relayout, sibling pairs adjacent
+            nodes.reserve_exact(sn.len());
+            nodes.push(make(0));
+            let mut stack = vec![(0usize, 0usize)]; // (split index, new index)
+            while let Some((si, ni)) = stack.pop() {
+                let nd = sn[si];
+                if nd.is_leaf() {
+                    continue;
+                }
+                let c = nodes.len();
+                nodes[ni].a = c as u32;
+                nodes.push(make(nd.child as usize));
+                nodes.push(make(nd.child as usize + 1));
+                // right pushed first so the left subtree is laid out first
+                stack.push((nd.child as usize + 1, c + 1));
+                stack.push((nd.child as usize, c));
+            }
+        }
+        let leaves = nodes.iter().filter(|x| x.b > 0).count();
+        let bytes = vec_bytes(&nodes) + cols.bytes();
+        let stats = IndexStats {
+            spheres: n,
+            bytes,
+            build_time: Default::default(),
+            depth: tree.max_leaf_level(),
+            nodes: nodes.len(),
+            details: vec![
+                ("leaves", leaves.to_string()),
+                ("levels", tree.grid.depth.to_string()),
+                (
+                    "mean leaf size",
+                    format!("{:.2}", n as f64 / leaves.max(1) as f64),
+                ),
+                ("node bytes", std::mem::size_of::<Node>().to_string()),
+            ],
+        };
+        Self {
+            nodes,
+            cols,
+            lo: g.lo,
+            ext: g.ext,
+            scale_len: g.scale_len,
+            margin: g.margin,
+            stats,
+        }
+    }
+
+    #[inline(always)]
+    fn contains(nd: &Node, p: Vec3) -> bool {
+        nd.min[0] <= p.x
+            && p.x <= nd.max[0]
+            && nd.min[1] <= p.y
+            && p.y <= nd.max[1]
+            && nd.min[2] <= p.z
+            && p.z <= nd.max[2]
+    }
+
+    /// Visits every leaf whose bounds contain `p`.
+    #[inline(always)]
+    fn point_walk<C: QueryCounter>(&self, p: Vec3, counter: &mut C, mut leaf: impl FnMut(usize, usize, &mut C)) {
+        let nodes = &self.nodes[..];
+        if nodes.is_empty() {
+            return;
+        }
+        counter.visit(1);
+        if !Self::contains(&nodes[0], p) {
+            return;
+        }
+        let mut stack = [0u32; STACK];
+        let mut sp = 0usize;
+        let mut cur = 0usize;
+        loop {
+            let nd = &nodes[cur];
+            if nd.b != 0 {
+                leaf(nd.a as usize, nd.b as usize, counter);
+            } else {
+                let c = nd.a as usize;
+                counter.visit(2);
+                let in0 = Self::contains(&nodes[c], p);
+                let in1 = Self::contains(&nodes[c + 1], p);
+                if in0 {
+                    if in1 && sp < STACK {
+                        stack[sp] = (c + 1) as u32;
+                        sp += 1;
+                    }
+                    cur = c;
+                    continue;
+                } else if in1 {
+                    cur = c + 1;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            cur = stack[sp] as usize;
+        }
+    }
+
+    /// The parameter interval of the segment inside `nd`'s bounds, within `[t0, t1]`.
+    #[inline(always)]
+    fn slab<const FAR: bool>(nd: &Node, s: &Slab, t0: f32, t1: f32) -> (f32, f32) {
+        let mut lo = t0;
+        let mut hi = t1;
+        for a in 0..3 {
+            let ta = (nd.min[a] - s.o[a]) * s.inv[a];
+            let tb = (nd.max[a] - s.o[a]) * s.inv[a];
+            if FAR {
+                lo = lo.max(ta.min(tb) - s.pad[a]);
+                hi = hi.min(ta.max(tb) + s.pad[a]);
+            } else {
+                lo = lo.max(ta.min(tb));
+                hi = hi.min(ta.max(tb));
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Visits every leaf whose bounds the segment meets.
+    #[inline(always)]
+    fn segment_walk<const FAR: bool, C: QueryCounter>(
+        &self,
+        s: &Slab,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        mut leaf: impl FnMut(usize, usize, &mut C),
+    ) {
+        let nodes = &self.nodes[..];
+        counter.visit(1);
+        let (t0, t1) = Self::slab::<FAR>(&nodes[0], s, t_min, t_max);
+        if !(t0 <= t1) {
+            return;
+        }
+        let mut stack = [0u32; STACK];
+        let mut sp = 0usize;
+        let mut cur = 0usize;
+        loop {
+            let nd = &nodes[cur];
+            if nd.b != 0 {
+                leaf(nd.a as usize, nd.b as usize, counter);
+            } else {
+                let c = nd.a as usize;
+                counter.visit(2);
+                let (a0, a1) = Self::slab::<FAR>(&nodes[c], s, t0, t1);
+                let (b0, b1) = Self::slab::<FAR>(&nodes[c + 1], s, t0, t1);
+                let in0 = a0 <= a1;
+                let in1 = b0 <= b1;
+                if in0 {
+                    if in1 && sp < STACK {
+                        stack[sp] = (c + 1) as u32;
+                        sp += 1;
+                    }
+                    cur = c;
+                    continue;
+                } else if in1 {
+                    cur = c + 1;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            cur = stack[sp] as usize;
+        }
+    }
+
+    /// [`SphereIndex::covering_counted`] on the 8-wide (`SIMD = true`) or the scalar path;
+    /// both report the same spheres in the same order.
+    pub fn covering_with<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        if !p.is_finite() {
+            return;
+        }
+        self.point_walk(p, counter, |start, count, counter| {
+            self.cols.covering::<SIMD, C, F>(start, count, p, counter, &mut f)
+        });
+    }
+
+    /// [`SphereIndex::crossing_counted`] on the 8-wide (`SIMD = true`) or the scalar path;
+    /// both report the same hits in the same order.
+    pub fn crossing_with<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        let Some(seg) = Segment::new(origin, dir, t_min, t_max) else {
+            return;
+        };
+        if self.nodes.is_empty() {
+            return;
+        }
+        let seg8 = Segment8::new(&seg);
+        let mut leaf = |start: usize, count: usize, counter: &mut C| {
+            self.cols
+                .crossing::<SIMD, C, F>(start, count, &seg, &seg8, counter, &mut f)
+        };
+        if seg.is_point() {
+            // the segment is the point `o`: the point walk is conservative for it
+            self.point_walk(seg.o, counter, leaf);
+            return;
+        }
+        let inv = [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z];
+        // rounding of the canonical test and of the slab test, relative to |c - o|
+        let u = f32::EPSILON as f64 * 0.5;
+        let err = 6.0 * u * (dist_to_box(origin, self.lo, self.ext) + self.scale_len);
+        if err <= 0.5 * self.margin {
+            let s = Slab {
+                o: origin.to_array(),
+                inv,
+                pad: [0.0; 3],
+            };
+            self.segment_walk::<false, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
+        } else {
+            let pad = (16.0 / 6.0 * err) as f32;
+            let s = Slab {
+                o: origin.to_array(),
+                inv,
+                pad: inv.map(|i| pad * i.abs()),
+            };
+            self.segment_walk::<true, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
+        }
+    }
+}
+
+impl SphereIndex for KdTree {
+    #[inline]
+    fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
+        self.covering_with::<true, C, F>(p, counter, f)
+    }
+
+    #[inline]
+    fn crossing_counted<C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        f: F,
+    ) {
+        self.crossing_with::<true, C, F>(origin, dir, t_min, t_max, counter, f)
+    }
+
+    fn stats(&self) -> &IndexStats {
+        &self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::datasets::Dataset;
+    use crate::index::{BruteForce, NoCount, QueryCounts};
+    use crate::sampling::{Rng, uniform_sphere};
+
+    #[test]
+    fn node_is_32_bytes() {
+        assert_eq!(std::mem::size_of::<Node>(), 32);
+        assert_eq!(std::mem::align_of::<Node>(), 32);
+    }
+
+    #[test]
+    fn simd_and_scalar_paths_agree() {
+        let s = Dataset::Clustered.generate(20_000, 4);
+        let kd = KdTree::build(&s, &BuildOptions::default()).unwrap();
+        let mut r = Rng::keyed(&[77]);
+        for _ in 0..3000 {
+            let p = Vec3::new(r.uniform(), r.uniform(), r.uniform());
+            let d = uniform_sphere(r.uniform2());
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            kd.covering_with::<true, _, _>(p, &mut NoCount, |i| a.push(i));
+            kd.covering_with::<false, _, _>(p, &mut NoCount, |i| b.push(i));
+            assert_eq!(a, b);
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            kd.crossing_with::<true, _, _>(p, d, 0.0, 0.3, &mut NoCount, |h| a.push(h));
+            kd.crossing_with::<false, _, _>(p, d, 0.0, 0.3, &mut NoCount, |h| b.push(h));
+            assert_eq!(a, b);
+        }
+    }
+
+
+    #[test]
+    fn far_origins_are_exact() {
+        // origins thousands of scene diameters away use the widened slab test
+        let s = Dataset::Uniform.generate(5000, 8);
+        let kd = KdTree::build(&s, &BuildOptions::default()).unwrap();
+        let bf = BruteForce::build(&s, &BuildOptions::default()).unwrap();
+        let mut r = Rng::keyed(&[5]);
+        for i in 0..2000 {
+            let target = Vec3::new(r.uniform(), r.uniform(), r.uniform());
+            let d = uniform_sphere(r.uniform2());
+            let far = [1e2f32, 1e3, 1e4, 1e5][i % 4];
+            let o = target - d * far;
+            let want = bf.crossing_vec(o, d, 0.0, 2.0 * far);
+            let got = kd.crossing_vec(o, d, 0.0, 2.0 * far);
+            assert_eq!(want, got, "origin at distance {far}");
+        }
+    }
+
+    #[test]
+    fn counters_count_and_empty_input() {
+        let s = Dataset::Uniform.generate(10_000, 2);
+        let kd = KdTree::build(&s, &BuildOptions::default()).unwrap();
+        let mut c = QueryCounts::default();
+        let mut n = 0;
+        kd.covering_counted(s[5].center, &mut c, |_| n += 1);
+        assert_eq!(c.hits, n);
+        assert!(c.tested >= c.hits && c.visited > 0);
+        let e = KdTree::build(&[], &BuildOptions::default()).unwrap();
+        assert!(e.covering_vec(Vec3::ZERO).is_empty());
+        assert!(e.crossing_vec(Vec3::ZERO, Vec3::X, 0.0, 1.0).is_empty());
+        assert!(KdTree::build(&s, &BuildOptions { max_leaf: 0, ..Default::default() }).is_err());
+    }
+}
