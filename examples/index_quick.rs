@@ -187,6 +187,8 @@ fn main() {
                             "big" => p.big_cells = val.parse().unwrap(),
                             "auto" => p.auto_table_depth = val.parse().unwrap(),
                             "fixed" => p.fixed_levels = val.parse().unwrap(),
+                            "absorb" => p.absorb = val.parse().unwrap(),
+                            "budget" => p.budget = val.parse().unwrap(),
                             "depth" => o.table_depth = val.parse().unwrap(),
                             "leaf" => o.max_leaf = val.parse().unwrap(),
                             "load" => o.table_load = val.parse().unwrap(),

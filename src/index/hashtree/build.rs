@@ -1,6 +1,6 @@
 //! Building the tree of hash tables (see the parent module's docs for the design).
 
-use super::{Bucket, EMPTY, Entry, HOME, HashTree, HashTreeParams, Refs, Table};
+use super::{Bucket, EMPTY, Entry, HashTree, HashTreeParams, Table};
 use crate::index::kdtree::check_options;
 use crate::index::split::{Grid, NONE, SplitNode, SplitTree};
 use crate::index::{BuildOptions, IndexError, IndexStats, Sphere, vec_bytes};
@@ -29,15 +29,13 @@ struct Ctx<'a> {
     /// Spheres in tree order.
     sph: &'a [Sphere],
     params: HashTreeParams,
+    max_leaf: usize,
     depth_bound: u32,
     load: f64,
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Cand {
-    pos: u32,
-    intro: bool,
-}
+/// A sphere (by tree position) whose bounds overlap a table's region.
+type Cand = u32;
 
 /// A table under construction, with its sub-tables.
 struct TableBuild {
@@ -54,12 +52,12 @@ struct TableBuild {
 /// What one candidate contributes to a table.
 #[derive(Default)]
 struct Acc {
-    /// `(key << 32 | class << 31 | pos, flags)`; class 0 = segment+point, 1 = point only.
+    /// `(key << 32 | pos, flags)`.
     refs: Vec<(u64, u8)>,
-    /// `(sub-table index, pos, introduced there)`.
-    pushes: Vec<(u32, u32, bool)>,
-    /// `(class << 32 | pos, flags)`.
-    bigs: Vec<(u64, u8)>,
+    /// `(sub-table index, pos)`: handed down to a sub-table.
+    pushes: Vec<(u32, u32)>,
+    /// Tree positions of the big spheres.
+    bigs: Vec<u32>,
 }
 
 impl Acc {
@@ -74,7 +72,6 @@ impl Acc {
 /// Geometry of one table's grid.
 #[derive(Clone, Copy)]
 struct Frame {
-    level: u32,
     shift: [u32; 3],
     base: [u64; 3],
     dims_m1: [u32; 3],
@@ -149,6 +146,7 @@ pub(super) fn build(
         nodes: &tree.nodes,
         sph: &sph,
         params: *params,
+        max_leaf: opts.max_leaf,
         depth_bound,
         load: (opts.table_load as f64).max(1.0),
     };
@@ -159,7 +157,10 @@ pub(super) fn build(
         tables: Vec::new(),
         buckets: Vec::new(),
         entries: Vec::new(),
-        refs: Refs::default(),
+        ref_pos: Vec::new(),
+        ref_flags: Vec::new(),
+        data: Vec::new(),
+        index: Vec::new(),
         clip_lo: [0.0; 3],
         clip_hi: [0.0; 3],
         empty: n == 0,
@@ -180,11 +181,28 @@ pub(super) fn build(
             );
         ht.clip_lo = lo;
         ht.clip_hi = hi;
-        let cands: Vec<Cand> = (0..n as u32).map(|pos| Cand { pos, intro: true }).collect();
+        let cands: Vec<Cand> = (0..n as u32).collect();
         let root = build_table(&ctx, 0, 0, cands);
         let mut pos_flags: Vec<(u32, u8)> = Vec::new();
         flatten(root, &mut ht, &mut pos_flags);
-        ht.refs = gather_refs(&sph, &tree.order, &pos_flags);
+        let m = pos_flags.len();
+        ht.ref_pos.reserve_exact(m + 8);
+        ht.ref_flags.reserve_exact(m + 8);
+        ht.ref_pos.extend(pos_flags.iter().map(|x| x.0));
+        ht.ref_flags.extend(pos_flags.iter().map(|x| x.1));
+        drop(pos_flags);
+        // padding: the dummy sphere, every neighbour bit set (never a run start)
+        ht.ref_pos.extend(std::iter::repeat_n(n as u32, 8));
+        ht.ref_flags.extend(std::iter::repeat_n(0x3f, 8));
+        ht.data.reserve_exact(n + 1);
+        sph.par_iter()
+            .map(|s| [s.center.x, s.center.y, s.center.z, s.radius])
+            .collect_into_vec(&mut ht.data);
+        ht.data.reserve_exact(1);
+        // the dummy: a NaN centre fails every comparison
+        ht.data.push([f32::NAN, f32::NAN, f32::NAN, 0.0]);
+        ht.index.reserve_exact(n);
+        ht.index.extend_from_slice(&tree.order);
         ht.tables.shrink_to_fit();
         ht.buckets.shrink_to_fit();
         ht.entries.shrink_to_fit();
@@ -192,44 +210,6 @@ pub(super) fn build(
     ht.stats = stats(&ht, &tree, n, depth_bound);
     ht.stats.build_time = t0.elapsed();
     Ok(ht)
-}
-
-/// The columns of the references.
-fn gather_refs(sph: &[Sphere], order: &[u32], pos_flags: &[(u32, u8)]) -> Refs {
-    let m = pos_flags.len() + 7;
-    let col = |f: &(dyn Fn(&Sphere) -> f32 + Sync), pad: f32| {
-        let mut v: Vec<f32> = Vec::with_capacity(m);
-        pos_flags
-            .par_iter()
-            .map(|&(p, _)| f(&sph[p as usize]))
-            .collect_into_vec(&mut v);
-        v.reserve_exact(7);
-        v.extend(std::iter::repeat_n(pad, 7));
-        v
-    };
-    let mut index: Vec<u32> = Vec::with_capacity(m);
-    pos_flags
-        .par_iter()
-        .map(|&(p, _)| order[p as usize])
-        .collect_into_vec(&mut index);
-    index.reserve_exact(7);
-    index.extend(std::iter::repeat_n(u32::MAX, 7));
-    let mut flags: Vec<u8> = Vec::with_capacity(m);
-    pos_flags
-        .par_iter()
-        .map(|&(_, f)| f)
-        .collect_into_vec(&mut flags);
-    flags.reserve_exact(7);
-    // dummies: every neighbour bit set (never needed by a face entry), not home
-    flags.extend(std::iter::repeat_n(0x3f, 7));
-    Refs {
-        cx: col(&|s| s.center.x, 0.0),
-        cy: col(&|s| s.center.y, 0.0),
-        cz: col(&|s| s.center.z, 0.0),
-        radius_sq: col(&|s| s.radius * s.radius, -1.0),
-        index,
-        flags,
-    }
 }
 
 /// Per-level leaf statistics of the sub-tree under `root`.
@@ -305,7 +285,6 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     // the core: the cell of the root node on its own level
     let c0 = ctx.sph[nd.start as usize].center;
     let mut frame = Frame {
-        level,
         shift: [0; 3],
         base: [0; 3],
         dims_m1: [0; 3],
@@ -332,6 +311,10 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
                 continue;
             }
             if mn.level as u32 >= level {
+                if (mn.count as u64) <= ctx.params.absorb as u64 * ctx.max_leaf as u64 {
+                    // small enough to stay in its cell
+                    continue;
+                }
                 let c = ctx.sph[mn.start as usize].center;
                 let cell = std::array::from_fn(|a| {
                     frame.local(a, g.quant(a, c[a] as f64) >> frame.shift[a])
@@ -346,10 +329,44 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     }
     let sub_keys: Vec<u32> = subs_found.iter().map(|s| s.0).collect();
 
+    // the big-list threshold: `big_cells`, lowered until the references fit the budget
+    let cell_count = |pos: u32| -> f64 {
+        let s = ctx.sph[pos as usize];
+        let (blo, bhi) = g.ball_box(s.center, s.radius);
+        let mut cells = 1.0f64;
+        for a in 0..3 {
+            let glo = g.quant(a, blo[a]) >> frame.shift[a];
+            let ghi = g.quant(a, bhi[a]) >> frame.shift[a];
+            cells *= (ghi - glo + 1) as f64;
+        }
+        cells
+    };
+    let mut big_cells = ctx.params.big_cells as f64;
+    let budget = ctx.params.budget as f64 * cands.len() as f64;
+    let mut counts: Vec<f64> = if cands.len() >= PAR_MIN {
+        cands.par_iter().map(|&p| cell_count(p)).collect()
+    } else {
+        cands.iter().map(|&p| cell_count(p)).collect()
+    };
+    let total: f64 = counts.iter().filter(|&&c| c <= big_cells).sum();
+    if total > budget {
+        counts.sort_unstable_by(|a, b| a.total_cmp(b));
+        let mut acc = 0.0;
+        big_cells = 0.0;
+        for &c in &counts {
+            if acc + c > budget {
+                break;
+            }
+            acc += c;
+            big_cells = c;
+        }
+        // keep at least the spheres of one cell
+        big_cells = big_cells.max(1.0);
+    }
+    drop(counts);
     // references, hand-downs and big spheres of every candidate
-    let big_cells = ctx.params.big_cells as f64;
-    let process = |mut acc: Acc, cand: &Cand| -> Acc {
-        let s = ctx.sph[cand.pos as usize];
+    let process = |mut acc: Acc, &pos: &Cand| -> Acc {
+        let s = ctx.sph[pos as usize];
         let (blo, bhi) = g.ball_box(s.center, s.radius);
         let mut lo = [0u32; 3];
         let mut hi = [0u32; 3];
@@ -361,63 +378,48 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
             lo[a] = frame.local(a, glo);
             hi[a] = frame.local(a, ghi);
         }
-        let pos = cand.pos as u64;
-        if cand.intro && lo == hi {
-            if let Ok(k) = sub_keys.binary_search(&frame.key(lo)) {
-                acc.pushes.push((k as u32, cand.pos, true));
-                return acc;
-            }
-        }
         if cells > big_cells {
-            if cand.intro {
-                acc.bigs.push((pos, HOME));
-            } else {
-                acc.bigs.push((1 << 32 | pos, 0));
-            }
+            acc.bigs.push(pos);
             return acc;
         }
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    let c = [x, y, z];
-                    let key = frame.key(c);
-                    let flags = if cand.intro {
-                        let mut f = 0u8;
-                        for a in 0..3 {
-                            if c[a] > lo[a] {
-                                f |= 1 << (2 * a);
-                            }
-                            if c[a] < hi[a] {
-                                f |= 1 << (2 * a + 1);
-                            }
-                        }
-                        if c == lo {
-                            f |= HOME;
-                        }
-                        f
-                    } else {
-                        0
-                    };
-                    let sub = if sub_keys.is_empty() {
-                        Err(0)
-                    } else {
-                        sub_keys.binary_search(&key)
-                    };
-                    match sub {
-                        Ok(k) => {
-                            if cand.intro {
-                                // pass-through reference for segments
-                                acc.refs.push(((key as u64) << 32 | pos, flags));
-                            }
-                            acc.pushes.push((k as u32, cand.pos, false));
-                        }
-                        Err(_) => {
-                            let class = if cand.intro { 0 } else { 1u64 << 31 };
-                            acc.refs.push(((key as u64) << 32 | class | pos, flags));
-                        }
+        let cells_in_range = || {
+            (lo[2]..=hi[2]).flat_map(move |z| {
+                (lo[1]..=hi[1]).flat_map(move |y| (lo[0]..=hi[0]).map(move |x| [x, y, z]))
+            })
+        };
+        let is_sub = |key: u32| -> Option<usize> {
+            if sub_keys.is_empty() {
+                None
+            } else {
+                sub_keys.binary_search(&key).ok()
+            }
+        };
+        for c in cells_in_range() {
+            let key = frame.key(c);
+            if let Some(k) = is_sub(key) {
+                // a case-2 cell: the sub-table references the sphere
+                acc.pushes.push((k as u32, pos));
+                continue;
+            }
+            // face bits: the neighbour is in the range and is a cell of this table
+            let mut flags = 0u8;
+            for a in 0..3 {
+                if c[a] > lo[a] {
+                    let mut n = c;
+                    n[a] -= 1;
+                    if is_sub(frame.key(n)).is_none() {
+                        flags |= 1 << (2 * a);
+                    }
+                }
+                if c[a] < hi[a] {
+                    let mut n = c;
+                    n[a] += 1;
+                    if is_sub(frame.key(n)).is_none() {
+                        flags |= 1 << (2 * a + 1);
                     }
                 }
             }
+            acc.refs.push(((key as u64) << 32 | pos as u64, flags));
         }
         acc
     };
@@ -440,14 +442,13 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     } else {
         refs.sort_unstable_by_key(|r| r.0);
     }
-    bigs.sort_unstable_by_key(|r| r.0);
+    bigs.sort_unstable();
     pushes.par_sort_unstable();
 
     // the table's references: big list, then cells in key order
-    let big_seg = bigs.iter().filter(|b| b.0 >> 32 == 0).count() as u32;
-    let big_all = bigs.len() as u32;
+    let big_count = bigs.len() as u32;
     let mut out_refs: Vec<(u32, u8)> = Vec::with_capacity(bigs.len() + refs.len());
-    out_refs.extend(bigs.iter().map(|&(k, f)| (k as u32, f)));
+    out_refs.extend(bigs.iter().map(|&p| (p, 0x3f)));
     let mut entries: Vec<Entry> = Vec::new();
     let mut keys: Vec<u32> = Vec::new();
     let mut i = 0;
@@ -457,12 +458,8 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
         let sk = sub_keys.get(si).copied().unwrap_or(u32::MAX);
         let key = rk.min(sk);
         let start = out_refs.len() as u32;
-        let mut n_seg = 0;
         while i < refs.len() && (refs[i].0 >> 32) as u32 == key {
-            if refs[i].0 & (1 << 31) == 0 {
-                n_seg += 1;
-            }
-            out_refs.push((refs[i].0 as u32 & 0x7fff_ffff, refs[i].1));
+            out_refs.push((refs[i].0 as u32, refs[i].1));
             i += 1;
         }
         let sub = if sk == key {
@@ -473,8 +470,7 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
         };
         entries.push(Entry {
             start,
-            n_seg,
-            n_all: out_refs.len() as u32 - start,
+            count: out_refs.len() as u32 - start,
             sub,
         });
         keys.push(key);
@@ -506,8 +502,8 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
 
     // sub-tables, in key order, in parallel
     let mut lists: Vec<Vec<Cand>> = vec![Vec::new(); subs_found.len()];
-    for (k, pos, intro) in pushes {
-        lists[k as usize].push(Cand { pos, intro });
+    for (k, pos) in pushes {
+        lists[k as usize].push(pos);
     }
     let subs: Vec<TableBuild> = lists
         .into_par_iter()
@@ -526,8 +522,7 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
             bucket_start: 0,
             bucket_bits: bits,
             big_start: 0,
-            big_seg,
-            big_all,
+            big_count,
             level,
             core_level,
             nesting,
@@ -577,49 +572,35 @@ fn flatten(tb: TableBuild, ht: &mut HashTree, pos_flags: &mut Vec<(u32, u8)>) ->
 }
 
 fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexStats {
-    let refs = ht.refs.index.len().saturating_sub(7);
-    let seg_refs: u64 = ht.entries.iter().map(|e| e.n_seg as u64).sum::<u64>()
-        + ht.tables.iter().map(|t| t.big_seg as u64).sum::<u64>();
-    let big: u64 = ht.tables.iter().map(|t| t.big_all as u64).sum();
+    let refs = ht.ref_pos.len().saturating_sub(8);
+    let big: u64 = ht.tables.iter().map(|t| t.big_count as u64).sum();
     let nesting = ht.tables.iter().map(|t| t.nesting).max().unwrap_or(0);
     let mut per_nesting = vec![(0usize, 0usize); nesting as usize + 1];
     for t in &ht.tables {
         per_nesting[t.nesting as usize].0 += 1;
-    }
-    for (ti, t) in ht.tables.iter().enumerate() {
-        let next = ht
-            .tables
-            .get(ti + 1)
-            .map(|x| x.bucket_start)
-            .unwrap_or(ht.buckets.len() as u32);
-        let _ = next;
         per_nesting[t.nesting as usize].1 += 1usize << t.bucket_bits;
     }
+    let join = |v: Vec<String>| v.join("/");
     let root = ht.tables.first();
-    let bytes = ht.refs.bytes()
+    let ref_bytes = vec_bytes(&ht.ref_pos) + vec_bytes(&ht.ref_flags);
+    let bytes = ref_bytes
+        + vec_bytes(&ht.data)
+        + vec_bytes(&ht.index)
         + vec_bytes(&ht.tables)
         + vec_bytes(&ht.buckets)
         + vec_bytes(&ht.entries)
         + vec_bytes(&ht.grid.axis)
         + vec_bytes(&ht.grid.splits);
-    let mut details = vec![
+    let details = vec![
         ("tables", ht.tables.len().to_string()),
         ("table nesting", (nesting + 1).to_string()),
         (
             "tables per nesting",
-            per_nesting
-                .iter()
-                .map(|x| x.0.to_string())
-                .collect::<Vec<_>>()
-                .join("/"),
+            join(per_nesting.iter().map(|x| x.0.to_string()).collect()),
         ),
         (
             "buckets per nesting",
-            per_nesting
-                .iter()
-                .map(|x| x.1.to_string())
-                .collect::<Vec<_>>()
-                .join("/"),
+            join(per_nesting.iter().map(|x| x.1.to_string()).collect()),
         ),
         (
             "root table",
@@ -634,8 +615,8 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
             "references per sphere",
             format!("{:.2}", refs as f64 / n.max(1) as f64),
         ),
-        ("segment references", seg_refs.to_string()),
         ("big references", big.to_string()),
+        ("reference bytes", ref_bytes.to_string()),
         (
             "leaves per level",
             tree.leaves_per_level
@@ -645,7 +626,6 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
                 .join(","),
         ),
     ];
-    details.push(("reference bytes", ht.refs.bytes().to_string()));
     IndexStats {
         spheres: n,
         bytes,

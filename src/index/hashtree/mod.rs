@@ -88,19 +88,15 @@
 mod build;
 mod query;
 
-use super::split::Grid;
-use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use super::geom::CrossingHit;
+use super::split::Grid;
+use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex};
 use crate::math::Vec3;
-
-/// Bits of the reference flags: bit `2a` = the neighbour at `-a` is in the sphere's range,
-/// bit `2a + 1` = the neighbour at `+a` is; [`HOME`] marks one reference per sphere.
-pub(crate) const HOME: u8 = 1 << 6;
 
 /// Empty key slot.
 pub(crate) const EMPTY: u32 = u32::MAX;
 
-/// A bucket: 8 keys and the entry ids they map to.
+/// A bucket: 8 keys and the entry ids they map to (one 64-byte line).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C, align(64))]
 pub(crate) struct Bucket {
@@ -108,14 +104,12 @@ pub(crate) struct Bucket {
     pub vals: [u32; 8],
 }
 
-/// A stored cell: its references `start .. start + n_all`, of which the first `n_seg`
-/// are used by segments (introduced here) and the rest by points only; `sub` is the
-/// sub-table of a case-2 cell or [`super::split::NONE`].
+/// A stored cell: its references `start .. start + count` (a case-1/3/4 cell) or its
+/// sub-table (a case-2 cell, no references); `sub` is [`super::split::NONE`] for the former.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Entry {
     pub start: u32,
-    pub n_seg: u32,
-    pub n_all: u32,
+    pub count: u32,
     pub sub: u32,
 }
 
@@ -136,39 +130,15 @@ pub(crate) struct Table {
     pub bucket_start: u32,
     /// log2 of the bucket count.
     pub bucket_bits: u32,
-    /// Big list: references `big_start .. big_start + big_all`, the first `big_seg` for
-    /// segments.
+    /// Big list: references `big_start .. big_start + big_count`.
     pub big_start: u32,
-    pub big_seg: u32,
-    pub big_all: u32,
+    pub big_count: u32,
     /// kd level of the cells.
     pub level: u32,
     /// kd level of the core.
     pub core_level: u32,
     /// Nesting depth (root = 0).
     pub nesting: u32,
-}
-
-/// Reference columns (padded with 7 dummies that never hit).
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Refs {
-    pub cx: Vec<f32>,
-    pub cy: Vec<f32>,
-    pub cz: Vec<f32>,
-    pub radius_sq: Vec<f32>,
-    pub index: Vec<u32>,
-    pub flags: Vec<u8>,
-}
-
-impl Refs {
-    fn bytes(&self) -> usize {
-        vec_bytes(&self.cx)
-            + vec_bytes(&self.cy)
-            + vec_bytes(&self.cz)
-            + vec_bytes(&self.radius_sq)
-            + vec_bytes(&self.index)
-            + vec_bytes(&self.flags)
-    }
 }
 
 /// The tree of hash tables (see the module docs).
@@ -178,7 +148,15 @@ pub struct HashTree {
     tables: Vec<Table>,
     buckets: Vec<Bucket>,
     entries: Vec<Entry>,
-    refs: Refs,
+    /// References: tree position of the sphere (padded with 8 dummies).
+    ref_pos: Vec<u32>,
+    /// References: face bits (bit `2a` / `2a + 1`: the neighbour at `-a` / `+a` is a
+    /// cell of the same table that lists the sphere too; padded).
+    ref_flags: Vec<u8>,
+    /// Spheres in tree order: `[cx, cy, cz, radius]`, plus one dummy that never hits.
+    data: Vec<[f32; 4]>,
+    /// Original index of each tree position.
+    index: Vec<u32>,
     /// Bounds of every sphere's inflated box: segments are clipped to it.
     clip_lo: [f64; 3],
     clip_hi: [f64; 3],
@@ -197,14 +175,22 @@ pub struct HashTreeParams {
     /// Fixed table level offset (levels below the core) instead of the filling
     /// criterion; 0 = use the criterion.
     pub fixed_levels: u32,
+    /// A sub-tree crossing a table's level with at most `absorb * max_leaf` spheres
+    /// stays in its cell instead of getting a sub-table.
+    pub absorb: u32,
+    /// Reference budget of a table, per sphere overlapping it: when the spheres' cell
+    /// counts would exceed it, the big-list threshold of that table is lowered.
+    pub budget: u32,
 }
 
 impl Default for HashTreeParams {
     fn default() -> Self {
         Self {
-            big_cells: 64,
+            big_cells: 512,
             auto_table_depth: 16,
             fixed_levels: 0,
+            absorb: 4,
+            budget: 32,
         }
     }
 }
@@ -258,3 +244,28 @@ impl SphereIndex for HashTree {
 
 #[cfg(test)]
 mod tests;
+
+impl HashTree {
+    /// Per table: `(nesting, core level, level, stored cells, big-list length,
+    /// references)`, in table order (for measurements).
+    #[doc(hidden)]
+    pub fn table_summary(&self) -> Vec<(u32, u32, u32, usize, u32, u64)> {
+        let mut cells = vec![0usize; self.tables.len()];
+        let mut refs = vec![0u64; self.tables.len()];
+        for (ti, t) in self.tables.iter().enumerate() {
+            for b in &self.buckets[t.bucket_start as usize..][..1usize << t.bucket_bits] {
+                for k in 0..8 {
+                    if b.keys[k] != EMPTY {
+                        cells[ti] += 1;
+                        refs[ti] += self.entries[b.vals[k] as usize].count as u64;
+                    }
+                }
+            }
+        }
+        self.tables
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.nesting, t.core_level, t.level, cells[i], t.big_count, refs[i]))
+            .collect()
+    }
+}
