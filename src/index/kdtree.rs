@@ -126,10 +126,11 @@ impl Columns {
             + vec_bytes(&self.index)
     }
 
+    /// Lanes `i..i + 8` of a column (the padding makes the read always in bounds).
     #[inline(always)]
-    fn load(v: &[f32], i: usize) -> f32x8 {
-        let a: [f32; W] = v[i..i + W].try_into().unwrap_or([0.0; W]);
-        f32x8::from(a)
+    pub(crate) fn load(v: &[f32], i: usize) -> f32x8 {
+        let a: &[f32; W] = v[i..i + W].try_into().expect("padded column");
+        f32x8::from(*a)
     }
 
     /// Reports the spheres `start..start + count` that cover `p`.
@@ -175,17 +176,18 @@ impl Columns {
         }
     }
 
-    /// Reports the spheres `start..start + count` that meet `seg`.
+    /// Calls `hit(i, t_proj, dist_sq)` for the spheres `i` in `start..start + count` that
+    /// meet `seg` (8 at a time, or one at a time: same hits in the same order).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub fn crossing<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+    pub fn crossing_hits<const SIMD: bool, C: QueryCounter>(
         &self,
         start: usize,
         count: usize,
         seg: &Segment,
         seg8: &Segment8,
         counter: &mut C,
-        f: &mut F,
+        mut hit: impl FnMut(usize, f32, f32, &mut C),
     ) {
         counter.test(count as u32);
         if SIMD {
@@ -203,12 +205,7 @@ impl Columns {
                 while m != 0 {
                     let k = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    counter.hit();
-                    f(CrossingHit {
-                        index: self.index[i + k],
-                        t_proj: tp[k],
-                        dist_sq: ds[k],
-                    });
+                    hit(i + k, tp[k], ds[k], counter);
                 }
                 i += W;
             }
@@ -216,15 +213,32 @@ impl Columns {
             for i in start..start + count {
                 let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
                 if let Some((t_proj, dist_sq)) = seg.test(c, self.radius_sq[i]) {
-                    counter.hit();
-                    f(CrossingHit {
-                        index: self.index[i],
-                        t_proj,
-                        dist_sq,
-                    });
+                    hit(i, t_proj, dist_sq, counter);
                 }
             }
         }
+    }
+
+    /// Reports the spheres `start..start + count` that meet `seg`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn crossing<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        start: usize,
+        count: usize,
+        seg: &Segment,
+        seg8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        self.crossing_hits::<SIMD, C>(start, count, seg, seg8, counter, |i, t_proj, dist_sq, counter| {
+            counter.hit();
+            f(CrossingHit {
+                index: self.index[i],
+                t_proj,
+                dist_sq,
+            });
+        });
     }
 }
 
@@ -252,6 +266,16 @@ pub(crate) fn dist_to_box(o: Vec3, lo: [f64; 3], ext: [f64; 3]) -> f64 {
     s.sqrt()
 }
 
+/// Bound on the position error (world units) of the canonical segment test plus the
+/// `f32` slab test for a segment from `o`: `6 * 2^-24 * (distance from o to the centre box
+/// + scene scale)`. Pruning by bounds inflated by `margin` is exact while this is at most
+/// `margin / 2`.
+#[inline]
+pub(crate) fn slab_error(o: Vec3, lo: [f64; 3], ext: [f64; 3], scale_len: f64) -> f64 {
+    let u = f32::EPSILON as f64 * 0.5;
+    6.0 * u * (dist_to_box(o, lo, ext) + scale_len)
+}
+
 /// The centre-split kd-tree with ball bounds (see the module docs).
 #[derive(Clone, Debug)]
 pub struct KdTree {
@@ -266,11 +290,11 @@ pub struct KdTree {
 }
 
 /// Per-query terms of the slab test.
-struct Slab {
-    o: [f32; 3],
-    inv: [f32; 3],
+pub(crate) struct Slab {
+    pub o: [f32; 3],
+    pub inv: [f32; 3],
     /// Widening of each axis' interval (parameter units); 0 on the fast path.
-    pad: [f32; 3],
+    pub pad: [f32; 3],
 }
 
 impl KdTree {
@@ -383,7 +407,7 @@ impl KdTree {
     }
 
     #[inline(always)]
-    fn contains(nd: &Node, p: Vec3) -> bool {
+    pub(crate) fn contains(nd: &Node, p: Vec3) -> bool {
         nd.min[0] <= p.x
             && p.x <= nd.max[0]
             && nd.min[1] <= p.y
@@ -436,19 +460,32 @@ impl KdTree {
     }
 
     /// The parameter interval of the segment inside `nd`'s bounds, within `[t0, t1]`.
+    ///
+    /// Uses compare-and-select minima (one instruction each); a NaN can only appear as
+    /// `0 * inf` for a segment parallel to an axis whose origin lies exactly on a bounds
+    /// plane, and the margin makes either answer safe there (no sphere inside the bounds
+    /// can be hit by such a segment).
     #[inline(always)]
-    fn slab<const FAR: bool>(nd: &Node, s: &Slab, t0: f32, t1: f32) -> (f32, f32) {
+    pub(crate) fn slab<const FAR: bool>(nd: &Node, s: &Slab, t0: f32, t1: f32) -> (f32, f32) {
+        #[inline(always)]
+        fn min(a: f32, b: f32) -> f32 {
+            if a < b { a } else { b }
+        }
+        #[inline(always)]
+        fn max(a: f32, b: f32) -> f32 {
+            if a > b { a } else { b }
+        }
         let mut lo = t0;
         let mut hi = t1;
         for a in 0..3 {
             let ta = (nd.min[a] - s.o[a]) * s.inv[a];
             let tb = (nd.max[a] - s.o[a]) * s.inv[a];
             if FAR {
-                lo = lo.max(ta.min(tb) - s.pad[a]);
-                hi = hi.min(ta.max(tb) + s.pad[a]);
+                lo = max(lo, min(ta, tb) - s.pad[a]);
+                hi = min(hi, max(ta, tb) + s.pad[a]);
             } else {
-                lo = lo.max(ta.min(tb));
-                hi = hi.min(ta.max(tb));
+                lo = max(lo, min(ta, tb));
+                hi = min(hi, max(ta, tb));
             }
         }
         (lo, hi)
@@ -548,9 +585,7 @@ impl KdTree {
             return;
         }
         let inv = [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z];
-        // rounding of the canonical test and of the slab test, relative to |c - o|
-        let u = f32::EPSILON as f64 * 0.5;
-        let err = 6.0 * u * (dist_to_box(origin, self.lo, self.ext) + self.scale_len);
+        let err = slab_error(origin, self.lo, self.ext, self.scale_len);
         if err <= 0.5 * self.margin {
             let s = Slab {
                 o: origin.to_array(),

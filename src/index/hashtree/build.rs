@@ -1,7 +1,7 @@
 //! Building the tree of hash tables (see the parent module's docs for the design).
 
-use super::{Bucket, EMPTY, Entry, HashTree, HashTreeParams, Table};
-use crate::index::kdtree::check_options;
+use super::{Bucket, EMPTY, HAS_SUB, HashTree, HashTreeParams, SUB, Table};
+use crate::index::kdtree::{Columns, Node, check_options, f32_down, f32_up};
 use crate::index::split::{Grid, NONE, SplitNode, SplitTree};
 use crate::index::{BuildOptions, IndexError, IndexStats, Sphere, vec_bytes};
 use rayon::prelude::*;
@@ -28,23 +28,34 @@ struct Ctx<'a> {
     nodes: &'a [SplitNode],
     /// Spheres in tree order.
     sph: &'a [Sphere],
+    /// Quantised group bounds.
+    group_q: &'a [[u64; 6]],
     params: HashTreeParams,
     max_leaf: usize,
     depth_bound: u32,
     load: f64,
 }
 
-/// A sphere (by tree position) whose bounds overlap a table's region.
+/// A group (by id) whose bounds overlap a table's region.
 type Cand = u32;
 
 /// A table under construction, with its sub-tables.
+/// A stored cell during the build: references `start .. start + count` (relative to the
+/// table) or the sub-table `sub` (an index into `subs`).
+#[derive(Clone, Copy)]
+struct Entry {
+    start: u32,
+    count: u32,
+    sub: u32,
+}
+
 struct TableBuild {
     table: Table,
     buckets: Vec<Bucket>,
     /// `start` relative to this table's references (after the big list); `sub` is the
     /// index into `subs`.
     entries: Vec<Entry>,
-    /// `(tree position, flags)`: the big list, then the cells in entry order.
+    /// `(group, flags)`: the big list, then the cells in entry order.
     refs: Vec<(u32, u8)>,
     subs: Vec<TableBuild>,
 }
@@ -52,11 +63,11 @@ struct TableBuild {
 /// What one candidate contributes to a table.
 #[derive(Default)]
 struct Acc {
-    /// `(key << 32 | pos, flags)`.
+    /// `(key << 32 | group, flags)`.
     refs: Vec<(u64, u8)>,
-    /// `(sub-table index, pos)`: handed down to a sub-table.
+    /// `(sub-table index, group)`: handed down to a sub-table.
     pushes: Vec<(u32, u32)>,
-    /// Tree positions of the big spheres.
+    /// The big groups.
     bigs: Vec<u32>,
 }
 
@@ -136,6 +147,8 @@ pub(super) fn build(
         .par_iter()
         .map(|&i| spheres[i as usize])
         .collect();
+    let (group_order, groups) = make_groups(spheres, &tree);
+    let group_q: Vec<[u64; 6]> = groups.par_iter().map(|nd| quant_bounds(g, nd)).collect();
     let depth_bound = if opts.table_depth == 0 {
         params.auto_table_depth.clamp(1, MAX_TABLE_LEVELS)
     } else {
@@ -145,6 +158,7 @@ pub(super) fn build(
         grid: g,
         nodes: &tree.nodes,
         sph: &sph,
+        group_q: &group_q,
         params: *params,
         max_leaf: opts.max_leaf,
         depth_bound,
@@ -156,20 +170,23 @@ pub(super) fn build(
         grid: g.clone(),
         tables: Vec::new(),
         buckets: Vec::new(),
-        entries: Vec::new(),
-        ref_pos: Vec::new(),
+        ref_start: Vec::new(),
+        ref_len: Vec::new(),
+        refs: Vec::new(),
         ref_flags: Vec::new(),
-        data: Vec::new(),
-        index: Vec::new(),
+        groups: Vec::new(),
+        ref_bounds: Default::default(),
+        group_q: Vec::new(),
+        cols: Columns::default(),
         clip_lo: [0.0; 3],
         clip_hi: [0.0; 3],
         empty: n == 0,
         stats: IndexStats::default(),
     };
     if n > 0 {
-        let (lo, hi) = sph
+        let (lo, hi) = groups
             .par_iter()
-            .map(|s| g.ball_box(s.center, s.radius))
+            .map(|nd| (nd.min.map(|x| x as f64), nd.max.map(|x| x as f64)))
             .reduce(
                 || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
                 |a, b| {
@@ -181,35 +198,127 @@ pub(super) fn build(
             );
         ht.clip_lo = lo;
         ht.clip_hi = hi;
-        let cands: Vec<Cand> = (0..n as u32).collect();
+        let cands: Vec<Cand> = (0..groups.len() as u32).collect();
         let root = build_table(&ctx, 0, 0, cands);
-        let mut pos_flags: Vec<(u32, u8)> = Vec::new();
-        flatten(root, &mut ht, &mut pos_flags);
-        let m = pos_flags.len();
-        ht.ref_pos.reserve_exact(m + 8);
+        let mut refs: Vec<(u32, u8)> = Vec::new();
+        flatten(root, &mut ht, &mut refs);
+        let m = refs.len();
+        ht.refs.reserve_exact(m + 8);
         ht.ref_flags.reserve_exact(m + 8);
-        ht.ref_pos.extend(pos_flags.iter().map(|x| x.0));
-        ht.ref_flags.extend(pos_flags.iter().map(|x| x.1));
-        drop(pos_flags);
-        // padding: the dummy sphere, every neighbour bit set (never a run start)
-        ht.ref_pos.extend(std::iter::repeat_n(n as u32, 8));
+        ht.refs.extend(refs.iter().map(|x| x.0));
+        ht.ref_flags.extend(refs.iter().map(|x| x.1));
+        drop(refs);
+        // padding: every neighbour bit set (never a run start)
+        ht.refs.extend(std::iter::repeat_n(0, 8));
         ht.ref_flags.extend(std::iter::repeat_n(0x3f, 8));
-        ht.data.reserve_exact(n + 1);
-        sph.par_iter()
-            .map(|s| [s.center.x, s.center.y, s.center.z, s.radius])
-            .collect_into_vec(&mut ht.data);
-        ht.data.reserve_exact(1);
-        // the dummy: a NaN centre fails every comparison
-        ht.data.push([f32::NAN, f32::NAN, f32::NAN, 0.0]);
-        ht.index.reserve_exact(n);
-        ht.index.extend_from_slice(&tree.order);
+        ht.cols = Columns::gather(spheres, &group_order);
         ht.tables.shrink_to_fit();
         ht.buckets.shrink_to_fit();
-        ht.entries.shrink_to_fit();
     }
+    ht.ref_bounds = std::array::from_fn(|j| {
+        let mut v: Vec<f32> = Vec::with_capacity(ht.refs.len());
+        ht.refs
+            .par_iter()
+            .map(|&gi| {
+                let nd = &groups[gi as usize];
+                if j < 3 { nd.min[j] } else { nd.max[j - 3] }
+            })
+            .collect_into_vec(&mut v);
+        v
+    });
+    ht.ref_start = ht.refs.iter().map(|&gi| groups[gi as usize].a).collect();
+    ht.ref_len = ht.refs.iter().map(|&gi| groups[gi as usize].b).collect();
+    ht.groups = groups;
+    ht.group_q = group_q;
     ht.stats = stats(&ht, &tree, n, depth_bound);
     ht.stats.build_time = t0.elapsed();
     Ok(ht)
+}
+
+/// Splits every kd leaf into groups of similar radius: the spheres of a leaf sorted by
+/// radius, a new group starting where a radius exceeds twice the group's first radius
+/// plus the leaf's centre spread (so one large sphere does not inflate the bounds of its
+/// small neighbours). Returns the original indices in group order and the groups with
+/// their ball bounds (radius inflated and margin added, rounded outward to `f32`).
+fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
+    let g = &tree.grid;
+    let mut leaves: Vec<&SplitNode> = tree.nodes.iter().filter(|nd| nd.is_leaf() && nd.count > 0).collect();
+    leaves.sort_unstable_by_key(|nd| nd.start);
+    let per_leaf: Vec<(Vec<u32>, Vec<Node>)> = leaves
+        .par_iter()
+        .map(|nd| {
+            let mut ids: Vec<u32> = tree.order[nd.start as usize..(nd.start + nd.count) as usize].to_vec();
+            ids.sort_unstable_by(|&a, &b| {
+                spheres[a as usize]
+                    .radius
+                    .total_cmp(&spheres[b as usize].radius)
+                    .then(a.cmp(&b))
+            });
+            let mut clo = [f32::INFINITY; 3];
+            let mut chi = [f32::NEG_INFINITY; 3];
+            for &i in &ids {
+                let c = spheres[i as usize].center;
+                for a in 0..3 {
+                    clo[a] = clo[a].min(c[a]);
+                    chi[a] = chi[a].max(c[a]);
+                }
+            }
+            let spread = (0..3).map(|a| chi[a] - clo[a]).fold(0.0f32, f32::max);
+            let mut out = Vec::new();
+            let mut k = 0usize;
+            while k < ids.len() {
+                let r0 = spheres[ids[k] as usize].radius;
+                let mut e = k + 1;
+                while e < ids.len() && spheres[ids[e] as usize].radius <= 2.0 * r0 + spread {
+                    e += 1;
+                }
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
+                for &i in &ids[k..e] {
+                    let s = spheres[i as usize];
+                    let (bl, bh) = g.ball_box(s.center, s.radius);
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(bl[a]);
+                        hi[a] = hi[a].max(bh[a]);
+                    }
+                }
+                out.push(Node {
+                    min: lo.map(f32_down),
+                    a: (nd.start as usize + k) as u32,
+                    max: hi.map(f32_up),
+                    b: (e - k) as u32,
+                });
+                k = e;
+            }
+            (ids, out)
+        })
+        .collect();
+    let mut order = Vec::with_capacity(spheres.len());
+    let mut groups = Vec::new();
+    for (ids, gs) in per_leaf {
+        order.extend_from_slice(&ids);
+        groups.extend_from_slice(&gs);
+    }
+    (order, groups)
+}
+
+/// Finest quantised coordinates of a group's bounds (`[lo; 3]`, `[hi; 3]`).
+fn quant_bounds(g: &Grid, nd: &Node) -> [u64; 6] {
+    let mut q = [0u64; 6];
+    for a in 0..3 {
+        q[a] = g.quant(a, nd.min[a] as f64);
+        q[3 + a] = g.quant(a, nd.max[a] as f64);
+    }
+    q
+}
+
+/// Cell range of a group's bounds on a table's grid, in global level coordinates.
+#[inline(always)]
+pub(crate) fn group_range(q: &[u64; 6], shift: [u32; 3]) -> ([u64; 3], [u64; 3]) {
+    (
+        std::array::from_fn(|a| q[a] >> shift[a]),
+        std::array::from_fn(|a| q[3 + a] >> shift[a]),
+    )
 }
 
 /// Per-level leaf statistics of the sub-tree under `root`.
@@ -330,16 +439,9 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     let sub_keys: Vec<u32> = subs_found.iter().map(|s| s.0).collect();
 
     // the big-list threshold: `big_cells`, lowered until the references fit the budget
-    let cell_count = |pos: u32| -> f64 {
-        let s = ctx.sph[pos as usize];
-        let (blo, bhi) = g.ball_box(s.center, s.radius);
-        let mut cells = 1.0f64;
-        for a in 0..3 {
-            let glo = g.quant(a, blo[a]) >> frame.shift[a];
-            let ghi = g.quant(a, bhi[a]) >> frame.shift[a];
-            cells *= (ghi - glo + 1) as f64;
-        }
-        cells
+    let cell_count = |gi: u32| -> f64 {
+        let (glo, ghi) = group_range(&ctx.group_q[gi as usize], frame.shift);
+        (0..3).map(|a| (ghi[a] - glo[a] + 1) as f64).product()
     };
     let mut big_cells = ctx.params.big_cells as f64;
     let budget = ctx.params.budget as f64 * cands.len() as f64;
@@ -366,17 +468,14 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     drop(counts);
     // references, hand-downs and big spheres of every candidate
     let process = |mut acc: Acc, &pos: &Cand| -> Acc {
-        let s = ctx.sph[pos as usize];
-        let (blo, bhi) = g.ball_box(s.center, s.radius);
+        let (glo, ghi) = group_range(&ctx.group_q[pos as usize], frame.shift);
         let mut lo = [0u32; 3];
         let mut hi = [0u32; 3];
         let mut cells = 1.0f64;
         for a in 0..3 {
-            let glo = g.quant(a, blo[a]) >> frame.shift[a];
-            let ghi = g.quant(a, bhi[a]) >> frame.shift[a];
-            cells *= (ghi - glo + 1) as f64;
-            lo[a] = frame.local(a, glo);
-            hi[a] = frame.local(a, ghi);
+            cells *= (ghi[a] - glo[a] + 1) as f64;
+            lo[a] = frame.local(a, glo[a]);
+            hi[a] = frame.local(a, ghi[a]);
         }
         if cells > big_cells {
             acc.bigs.push(pos);
@@ -394,15 +493,16 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
                 sub_keys.binary_search(&key).ok()
             }
         };
+        let has_sub = !sub_keys.is_empty() && cells_in_range().any(|c| is_sub(frame.key(c)).is_some());
         for c in cells_in_range() {
             let key = frame.key(c);
             if let Some(k) = is_sub(key) {
-                // a case-2 cell: the sub-table references the sphere
+                // a case-2 cell: the sub-table references the group
                 acc.pushes.push((k as u32, pos));
                 continue;
             }
             // face bits: the neighbour is in the range and is a cell of this table
-            let mut flags = 0u8;
+            let mut flags = if has_sub { HAS_SUB } else { 0 };
             for a in 0..3 {
                 if c[a] > lo[a] {
                     let mut n = c;
@@ -484,16 +584,18 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     let mut buckets = vec![
         Bucket {
             keys: [EMPTY; 8],
-            vals: [0; 8],
+            start: [0; 8],
+            count: [0; 8],
         };
         nb
     ];
+    // slots hold the entry index for now; `flatten` turns them into cells
     for (e, &key) in keys.iter().enumerate() {
         let mut b = hash(key, bits) as usize;
         loop {
             if let Some(slot) = buckets[b].keys.iter().position(|&k| k == EMPTY) {
                 buckets[b].keys[slot] = key;
-                buckets[b].vals[slot] = e as u32;
+                buckets[b].start[slot] = e as u32;
                 break;
             }
             b = (b + 1) & (nb - 1);
@@ -545,22 +647,19 @@ fn flatten(tb: TableBuild, ht: &mut HashTree, pos_flags: &mut Vec<(u32, u8)>) ->
         .collect();
     let ref_off = pos_flags.len() as u32;
     pos_flags.extend_from_slice(&tb.refs);
-    let entry_off = ht.entries.len() as u32;
-    ht.entries.extend(tb.entries.iter().map(|e| Entry {
-        start: e.start + ref_off,
-        sub: if e.sub == NONE {
-            NONE
-        } else {
-            child_ids[e.sub as usize]
-        },
-        ..*e
-    }));
     let bucket_off = ht.buckets.len() as u32;
     ht.buckets.extend(tb.buckets.iter().map(|b| {
         let mut b = *b;
         for k in 0..8 {
             if b.keys[k] != EMPTY {
-                b.vals[k] += entry_off;
+                let e = tb.entries[b.start[k] as usize];
+                if e.sub == NONE {
+                    b.start[k] = e.start + ref_off;
+                    b.count[k] = e.count;
+                } else {
+                    b.start[k] = child_ids[e.sub as usize];
+                    b.count[k] = SUB;
+                }
             }
         }
         b
@@ -572,7 +671,7 @@ fn flatten(tb: TableBuild, ht: &mut HashTree, pos_flags: &mut Vec<(u32, u8)>) ->
 }
 
 fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexStats {
-    let refs = ht.ref_pos.len().saturating_sub(8);
+    let refs = ht.refs.len().saturating_sub(8);
     let big: u64 = ht.tables.iter().map(|t| t.big_count as u64).sum();
     let nesting = ht.tables.iter().map(|t| t.nesting).max().unwrap_or(0);
     let mut per_nesting = vec![(0usize, 0usize); nesting as usize + 1];
@@ -582,13 +681,16 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
     }
     let join = |v: Vec<String>| v.join("/");
     let root = ht.tables.first();
-    let ref_bytes = vec_bytes(&ht.ref_pos) + vec_bytes(&ht.ref_flags);
+    let ref_bytes = vec_bytes(&ht.refs) + vec_bytes(&ht.ref_flags);
     let bytes = ref_bytes
-        + vec_bytes(&ht.data)
-        + vec_bytes(&ht.index)
+        + vec_bytes(&ht.groups)
+        + vec_bytes(&ht.group_q)
+        + ht.ref_bounds.iter().map(vec_bytes).sum::<usize>()
+        + ht.cols.bytes()
+        + vec_bytes(&ht.ref_start)
+        + vec_bytes(&ht.ref_len)
         + vec_bytes(&ht.tables)
         + vec_bytes(&ht.buckets)
-        + vec_bytes(&ht.entries)
         + vec_bytes(&ht.grid.axis)
         + vec_bytes(&ht.grid.splits);
     let details = vec![
@@ -608,12 +710,20 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
                 .unwrap_or_default(),
         ),
         ("table depth bound", depth_bound.to_string()),
-        ("entries", ht.entries.len().to_string()),
+        (
+            "cells",
+            ht.buckets
+                .iter()
+                .map(|b| b.keys.iter().filter(|&&k| k != EMPTY).count())
+                .sum::<usize>()
+                .to_string(),
+        ),
         ("buckets", ht.buckets.len().to_string()),
         ("references", refs.to_string()),
+        ("groups", ht.groups.len().to_string()),
         (
-            "references per sphere",
-            format!("{:.2}", refs as f64 / n.max(1) as f64),
+            "references per group",
+            format!("{:.2}", refs as f64 / ht.groups.len().max(1) as f64),
         ),
         ("big references", big.to_string()),
         ("reference bytes", ref_bytes.to_string()),
@@ -631,7 +741,7 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
         bytes,
         build_time: Default::default(),
         depth: tree.max_leaf_level(),
-        nodes: ht.entries.len(),
+        nodes: ht.groups.len(),
         details,
     }
 }

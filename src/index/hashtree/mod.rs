@@ -89,28 +89,30 @@ mod build;
 mod query;
 
 use super::geom::CrossingHit;
+use super::kdtree::{Columns, Node};
 use super::split::Grid;
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex};
 use crate::math::Vec3;
 
+/// Flag bit of a reference: the group's range in this table holds a sub-table cell, so a
+/// run may end early (bits `2a` / `2a + 1` are the face bits).
+pub(crate) const HAS_SUB: u8 = 1 << 6;
+
 /// Empty key slot.
 pub(crate) const EMPTY: u32 = u32::MAX;
 
-/// A bucket: 8 keys and the entry ids they map to (one 64-byte line).
+/// `Bucket::count` of a case-2 cell: `Bucket::start` is then its sub-table.
+pub(crate) const SUB: u32 = u32::MAX;
+
+/// A bucket: 8 keys and their cells, in one 96-byte block: a cell is its references
+/// `start .. start + count` (cases 1, 3, 4), or `count == SUB` and `start` is its
+/// sub-table (case 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(64))]
+#[repr(C, align(32))]
 pub(crate) struct Bucket {
     pub keys: [u32; 8],
-    pub vals: [u32; 8],
-}
-
-/// A stored cell: its references `start .. start + count` (a case-1/3/4 cell) or its
-/// sub-table (a case-2 cell, no references); `sub` is [`super::split::NONE`] for the former.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct Entry {
-    pub start: u32,
-    pub count: u32,
-    pub sub: u32,
+    pub start: [u32; 8],
+    pub count: [u32; 8],
 }
 
 /// One hash table: a sparse grid of one level's cells inside a kd cell.
@@ -147,16 +149,25 @@ pub struct HashTree {
     grid: Grid,
     tables: Vec<Table>,
     buckets: Vec<Bucket>,
-    entries: Vec<Entry>,
-    /// References: tree position of the sphere (padded with 8 dummies).
-    ref_pos: Vec<u32>,
+    /// References: the group's first sphere (padded with 8 entries).
+    ref_start: Vec<u32>,
+    /// References: the group's number of spheres (padded).
+    ref_len: Vec<u32>,
+    /// References: group id (padded).
+    refs: Vec<u32>,
+    /// References: the group's bounds, columns `min x, y, z, max x, y, z` (a copy per
+    /// reference so that 8 references are tested by contiguous loads; padded).
+    ref_bounds: [Vec<f32>; 6],
     /// References: face bits (bit `2a` / `2a + 1`: the neighbour at `-a` / `+a` is a
-    /// cell of the same table that lists the sphere too; padded).
+    /// cell of the same table that lists the group too; padded).
     ref_flags: Vec<u8>,
-    /// Spheres in tree order: `[cx, cy, cz, radius]`, plus one dummy that never hits.
-    data: Vec<[f32; 4]>,
-    /// Original index of each tree position.
-    index: Vec<u32>,
+    /// Groups: a contiguous range of spheres (a kd leaf, or part of one, split by radius)
+    /// with its ball bounds.
+    groups: Vec<Node>,
+    /// Finest quantised coordinates of each group's bounds: `[lo; 3]`, `[hi; 3]`.
+    group_q: Vec<[u64; 6]>,
+    /// Sphere columns in group order.
+    cols: Columns,
     /// Bounds of every sphere's inflated box: segments are clipped to it.
     clip_lo: [f64; 3],
     clip_hi: [f64; 3],
@@ -257,7 +268,9 @@ impl HashTree {
                 for k in 0..8 {
                     if b.keys[k] != EMPTY {
                         cells[ti] += 1;
-                        refs[ti] += self.entries[b.vals[k] as usize].count as u64;
+                        if b.count[k] != SUB {
+                            refs[ti] += b.count[k] as u64;
+                        }
                     }
                 }
             }

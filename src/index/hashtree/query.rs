@@ -1,13 +1,13 @@
 //! The two queries of the tree of hash tables (see the parent module's docs).
 
-use super::build::hash;
-use super::{EMPTY, HashTree, Table};
+use super::build::{group_range, hash};
+use super::{Bucket, EMPTY, HAS_SUB, HashTree, SUB, Table};
 use crate::index::QueryCounter;
-use crate::index::geom::{CrossingHit, Segment, covers};
-use crate::index::kdtree::dist_to_box;
-use crate::index::simd::{Segment8, covers8};
-use crate::index::split::NONE;
+use crate::index::geom::{CrossingHit, Segment};
+use crate::index::kdtree::{Columns, KdTree, Slab, slab_error};
+use crate::index::simd::Segment8;
 use crate::math::Vec3;
+use std::mem::MaybeUninit;
 use wide::{f32x8, u32x8};
 
 /// All lanes.
@@ -33,10 +33,51 @@ fn valid_mask(left: usize) -> u32 {
     if left >= 8 { ALL } else { (1u32 << left) - 1 }
 }
 
+/// The bounds of references `i..i + 8` as lanes: `min x, y, z, max x, y, z`.
+#[inline(always)]
+fn bounds8(rb: &[Vec<f32>; 6], i: usize) -> [f32x8; 6] {
+    [
+        Columns::load(&rb[0], i),
+        Columns::load(&rb[1], i),
+        Columns::load(&rb[2], i),
+        Columns::load(&rb[3], i),
+        Columns::load(&rb[4], i),
+        Columns::load(&rb[5], i),
+    ]
+}
+
+/// Lanes whose box holds `p` (`min <= p <= max` on every axis).
+#[inline(always)]
+fn contains8(b: &[f32x8; 6], p: Vec3) -> u32 {
+    let px = f32x8::splat(p.x);
+    let py = f32x8::splat(p.y);
+    let pz = f32x8::splat(p.z);
+    (b[0].simd_le(px) & px.simd_le(b[3]) & b[1].simd_le(py) & py.simd_le(b[4]) & b[2].simd_le(pz) & pz.simd_le(b[5]))
+        .to_bitmask()
+}
+
+/// Lanes whose box the segment meets within `[t0, t1]` (slab test; see
+/// [`KdTree::slab`] for the rounding and NaN argument).
+#[inline(always)]
+fn slab8(b: &[f32x8; 6], s: &Slab, t0: f32, t1: f32) -> u32 {
+    let mut lo = f32x8::splat(t0);
+    let mut hi = f32x8::splat(t1);
+    for a in 0..3 {
+        let o = f32x8::splat(s.o[a]);
+        let inv = f32x8::splat(s.inv[a]);
+        let ta = (b[a] - o) * inv;
+        let tb = (b[3 + a] - o) * inv;
+        lo = lo.max(ta.min(tb));
+        hi = hi.min(ta.max(tb));
+    }
+    lo.simd_le(hi).to_bitmask()
+}
+
 /// Per-query terms of a segment.
 struct Query<'s> {
     seg: &'s Segment,
     seg8: Segment8,
+    slab: Slab,
     o: [f64; 3],
     d: [f64; 3],
     inv: [f64; 3],
@@ -46,6 +87,9 @@ struct Query<'s> {
 /// One table's pass: what hit decisions need.
 struct PassCtx<'t> {
     t: &'t Table,
+    /// Per axis: `lo + base * width - o`, so that the wall of local plane `j` lies at
+    /// parameter `(wall0 + j * width) * inv` (see [`HashTree::wall`]).
+    wall0: [f64; 3],
     /// The DDA stops before any wall at or beyond this parameter.
     t_exit: f64,
     /// Upper end of the pass's ownership interval.
@@ -74,37 +118,59 @@ struct Pending {
 /// Capacity of the pending buffer (a full buffer resolves new hits by walking ahead).
 const PENDING: usize = 64;
 
-/// The pending hits of the current pass (a fixed array: no allocation).
+/// The pending hits of the current pass: a fixed array on the stack (no allocation, and
+/// no initialisation cost: slots `0..n` are the only ones ever read).
 struct Pend {
-    items: [Pending; PENDING],
+    items: [MaybeUninit<Pending>; PENDING],
     n: usize,
 }
 
+impl Pend {
+    #[inline(always)]
+    fn new() -> Self {
+        Self {
+            items: [const { MaybeUninit::uninit() }; PENDING],
+            n: 0,
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, p: Pending) -> bool {
+        if self.n == PENDING {
+            return false;
+        }
+        self.items[self.n].write(p);
+        self.n += 1;
+        true
+    }
+
+    #[inline(always)]
+    fn get(&self, k: usize) -> Pending {
+        assert!(k < self.n);
+        // SAFETY: slots below `n` were written by `push` (or moved there by
+        // `swap_remove`, which only moves written slots).
+        unsafe { self.items[k].assume_init() }
+    }
+
+    /// Removes slot `k` (`< n`), moving the last item into it.
+    #[inline(always)]
+    fn swap_remove(&mut self, k: usize) {
+        debug_assert!(k < self.n);
+        self.n -= 1;
+        self.items[k] = self.items[self.n];
+    }
+}
+
 impl HashTree {
-    /// Gathers 8 spheres (tree positions `pos`) into lanes: centre and squared radius.
+    /// The cell `(start, count)` of `key` in table `t` (`count == SUB`: `start` is a
+    /// sub-table), comparing the 8 keys of a bucket at once (`SIMD`) or one by one.
     #[inline(always)]
-    fn gather(&self, pos: &[u32; 8]) -> (f32x8, f32x8, f32x8, f32x8) {
-        let s: [[f32; 4]; 8] = std::array::from_fn(|k| {
-            self.data
-                .get(pos[k] as usize)
-                .copied()
-                .unwrap_or([f32::NAN, f32::NAN, f32::NAN, 0.0])
-        });
-        let col = |j: usize| f32x8::from(std::array::from_fn::<f32, 8, _>(|k| s[k][j]));
-        let r = col(3);
-        (col(0), col(1), col(2), r * r)
-    }
-
-    #[inline(always)]
-    fn sphere(&self, pos: u32) -> (Vec3, f32) {
-        let s = self.data[pos as usize];
-        (Vec3::new(s[0], s[1], s[2]), s[3])
-    }
-
-    /// Entry id of `key` in table `t`, comparing the 8 keys of a bucket at once (`SIMD`)
-    /// or one by one.
-    #[inline(always)]
-    fn probe<const SIMD: bool, C: QueryCounter>(&self, t: &Table, key: u32, counter: &mut C) -> Option<u32> {
+    fn probe<const SIMD: bool, C: QueryCounter>(
+        &self,
+        t: &Table,
+        key: u32,
+        counter: &mut C,
+    ) -> Option<(u32, u32)> {
         let mask = (1u32 << t.bucket_bits) - 1;
         let mut b = hash(key, t.bucket_bits);
         loop {
@@ -115,15 +181,33 @@ impl HashTree {
                     .simd_eq(u32x8::splat(key))
                     .to_bitmask();
                 if m != 0 {
-                    return Some(bucket.vals[m.trailing_zeros() as usize]);
+                    let k = m.trailing_zeros() as usize;
+                    return Some((bucket.start[k], bucket.count[k]));
                 }
             } else if let Some(k) = bucket.keys.iter().position(|&x| x == key) {
-                return Some(bucket.vals[k]);
+                return Some((bucket.start[k], bucket.count[k]));
             }
             if bucket.keys[7] == EMPTY {
                 return None;
             }
             b = (b + 1) & mask;
+        }
+    }
+
+    /// Hints the cache to fetch the home bucket of `key` in table `t`.
+    #[inline(always)]
+    fn prefetch(&self, t: &Table, key: u32) {
+        let i = (t.bucket_start + hash(key, t.bucket_bits)) as usize;
+        if let Some(b) = self.buckets.get(i) {
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
+            // SAFETY: a prefetch never faults and has no architectural effect; the
+            // pointer comes from a live reference.
+            unsafe {
+                use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+                _mm_prefetch::<_MM_HINT_T0>(b as *const Bucket as *const i8);
+            }
+            #[cfg(not(all(target_arch = "x86_64", target_feature = "sse")))]
+            let _ = b;
         }
     }
 
@@ -141,46 +225,8 @@ impl HashTree {
         c[0] << t.key_shift[0] | c[1] << t.key_shift[1] | c[2] << t.key_shift[2]
     }
 
-    /// Reports the references `start..start + count` that cover `p`.
-    #[inline(always)]
-    fn test_points<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
-        &self,
-        start: usize,
-        count: usize,
-        p: Vec3,
-        counter: &mut C,
-        f: &mut F,
-    ) {
-        counter.test(count as u32);
-        let end = start + count;
-        if SIMD {
-            let mut i = start;
-            while i < end {
-                let pos: [u32; 8] = self.ref_pos[i..i + 8].try_into().unwrap_or([u32::MAX; 8]);
-                let (cx, cy, cz, rsq) = self.gather(&pos);
-                let mut m = covers8(p, cx, cy, cz, rsq) & valid_mask(end - i);
-                while m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    counter.hit();
-                    f(self.index[pos[k] as usize]);
-                }
-                i += 8;
-            }
-        } else {
-            for i in start..end {
-                let pos = self.ref_pos[i];
-                let (c, r) = self.sphere(pos);
-                if covers(p, c, r * r) {
-                    counter.hit();
-                    f(self.index[pos as usize]);
-                }
-            }
-        }
-    }
-
     /// Walks the chain of tables holding `p`: `list(start, count)` for every big list and
-    /// the final cell's list.
+    /// the final cell's list (ranges of references).
     #[inline(always)]
     fn point_walk<const SIMD: bool, C: QueryCounter>(
         &self,
@@ -201,15 +247,14 @@ impl HashTree {
                 list(t.big_start as usize, t.big_count as usize, counter);
             }
             let c = std::array::from_fn(|a| Self::local(t, a, q[a] >> t.shift[a]));
-            let Some(e) = self.probe::<SIMD, C>(t, Self::key(t, c), counter) else {
+            let Some((start, count)) = self.probe::<SIMD, C>(t, Self::key(t, c), counter) else {
                 return;
             };
-            let e = self.entries[e as usize];
-            if e.sub == NONE {
-                list(e.start as usize, e.count as usize, counter);
+            if count != SUB {
+                list(start as usize, count as usize, counter);
                 return;
             }
-            ti = e.sub as usize;
+            ti = start as usize;
         }
     }
 
@@ -226,7 +271,35 @@ impl HashTree {
             return;
         }
         self.point_walk::<SIMD, C>(p, counter, |start, count, counter| {
-            self.test_points::<SIMD, C, F>(start, count, p, counter, &mut f)
+            counter.visit(count as u32);
+            if SIMD {
+                // group bounds 8 at a time
+                let mut i = start;
+                let end = start + count;
+                while i < end {
+                    let mut m = contains8(&bounds8(&self.ref_bounds, i), p) & valid_mask(end - i);
+                    while m != 0 {
+                        let k = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.cols.covering::<SIMD, C, F>(
+                            self.ref_start[i + k] as usize,
+                            self.ref_len[i + k] as usize,
+                            p,
+                            counter,
+                            &mut f,
+                        );
+                    }
+                    i += 8;
+                }
+            } else {
+                for &gi in &self.refs[start..start + count] {
+                    let nd = &self.groups[gi as usize];
+                    if KdTree::contains(nd, p) {
+                        self.cols
+                            .covering::<SIMD, C, F>(nd.a as usize, nd.b as usize, p, counter, &mut f);
+                    }
+                }
+            }
         });
     }
 
@@ -251,48 +324,41 @@ impl HashTree {
         if seg.is_point() {
             // the point `o`: the point walk finds every ball that can hold it
             self.point_walk::<SIMD, C>(seg.o, counter, |start, count, counter| {
-                for i in start..start + count {
-                    let pos = self.ref_pos[i];
-                    let (c, r) = self.sphere(pos);
-                    counter.test(1);
-                    if let Some((t_proj, dist_sq)) = seg.test(c, r * r) {
-                        counter.hit();
-                        f(CrossingHit {
-                            index: self.index[pos as usize],
-                            t_proj,
-                            dist_sq,
-                        });
+                counter.visit(count as u32);
+                for &gi in &self.refs[start..start + count] {
+                    let nd = &self.groups[gi as usize];
+                    if KdTree::contains(nd, seg.o) {
+                        self.cols.crossing::<SIMD, C, F>(
+                            nd.a as usize,
+                            nd.b as usize,
+                            &seg,
+                            &seg8,
+                            counter,
+                            &mut f,
+                        );
                     }
                 }
             });
             return;
         }
-        // rounding bound of the canonical test (and the f64 DDA), checked against the margin
         let g = &self.grid;
-        let u = f32::EPSILON as f64 * 0.5;
-        let mag = origin.abs().max_element() as f64 + g.magnitude + g.scale_len;
-        let err = 2.0001 * u * (dist_to_box(origin, g.lo, g.ext) + g.scale_len) + mag * 2f64.powi(-44);
-        if err > 0.5 * g.margin {
-            // too far for the margin: scan every sphere once
+        if slab_error(origin, g.lo, g.ext, g.scale_len) > 0.5 * g.margin {
+            // too far for the margin: test every sphere once
             counter.visit(1);
-            counter.test((self.data.len() - 1) as u32);
-            for pos in 0..self.data.len() as u32 - 1 {
-                let (c, r) = self.sphere(pos);
-                if let Some((t_proj, dist_sq)) = seg.test(c, r * r) {
-                    counter.hit();
-                    f(CrossingHit {
-                        index: self.index[pos as usize],
-                        t_proj,
-                        dist_sq,
-                    });
-                }
-            }
+            let n = self.cols.index.len() - 7;
+            self.cols
+                .crossing::<SIMD, C, F>(0, n, &seg, &seg8, counter, &mut f);
             return;
         }
         let d = [dir.x as f64, dir.y as f64, dir.z as f64];
         let q = Query {
             seg: &seg,
             seg8,
+            slab: Slab {
+                o: origin.to_array(),
+                inv: [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z],
+                pad: [0.0; 3],
+            },
             o: [origin.x as f64, origin.y as f64, origin.z as f64],
             d,
             inv: d.map(|x| 1.0 / x),
@@ -324,19 +390,7 @@ impl HashTree {
         if !(t0 <= t1) {
             return;
         }
-        let mut pend = Pend {
-            items: [Pending {
-                tc: 0.0,
-                lo: [0; 3],
-                hi: [0; 3],
-                hit: CrossingHit {
-                    index: 0,
-                    t_proj: 0.0,
-                    dist_sq: 0.0,
-                },
-            }; PENDING],
-            n: 0,
-        };
+        let mut pend = Pend::new();
         self.pass::<SIMD, C, F>(
             0,
             &q,
@@ -351,72 +405,79 @@ impl HashTree {
     }
 
     /// Parameter of the wall of cell `ca` ahead along axis `a` (infinite at the core's
-    /// border). The DDA and the resolution of pending hits use this one function.
+    /// border). The DDA, the run ends and the resolution of pending hits all use this one
+    /// function, so they agree exactly on where a cell ends.
     #[inline(always)]
-    fn wall(&self, t: &Table, q: &Query, a: usize, ca: u32) -> f64 {
+    fn wall(p: &PassCtx, q: &Query, a: usize, ca: u32) -> f64 {
         let j = match q.step[a] {
-            1 if ca < t.dims_m1[a] => ca as u64 + 1,
-            -1 if ca > 0 => ca as u64,
+            1 if ca < p.t.dims_m1[a] => ca + 1,
+            -1 if ca > 0 => ca,
             _ => return f64::INFINITY,
         };
-        let x = self.grid.lo[a] + (t.base[a] + j) as f64 * t.width[a];
-        (x - q.o[a]) * q.inv[a]
+        (p.wall0[a] + j as f64 * p.t.width[a]) * q.inv[a]
     }
 
-    /// The sphere's range of cells in table `t`.
+    /// The cell range of group `gi` in table `t` (as the build computed it).
     #[inline(always)]
-    fn range(&self, t: &Table, pos: u32) -> ([u32; 3], [u32; 3]) {
-        let g = &self.grid;
-        let (c, r) = self.sphere(pos);
-        let (blo, bhi) = g.ball_box(c, r);
-        let mut lo = [0u32; 3];
-        let mut hi = [0u32; 3];
-        for a in 0..3 {
-            lo[a] = Self::local(t, a, g.quant(a, blo[a]) >> t.shift[a]);
-            hi[a] = Self::local(t, a, g.quant(a, bhi[a]) >> t.shift[a]);
+    fn range(&self, t: &Table, gi: u32) -> ([u32; 3], [u32; 3]) {
+        let (glo, ghi) = group_range(&self.group_q[gi as usize], t.shift);
+        (
+            std::array::from_fn(|a| Self::local(t, a, glo[a])),
+            std::array::from_fn(|a| Self::local(t, a, ghi[a])),
+        )
+    }
+
+    /// The axis whose wall is crossed at `tn` (ties: x before y before z).
+    #[inline(always)]
+    fn axis_of(next: &[f64; 3], tn: f64) -> usize {
+        if next[0] == tn {
+            0
+        } else if next[1] == tn {
+            1
+        } else {
+            2
         }
-        (lo, hi)
     }
 
-    /// Decides a hit found in its run-start cell (see the module docs): reported at once
-    /// when `tc` falls in this cell, dropped when before it, else kept pending until the
-    /// DDA reaches the cell of `tc` along cells of this table that list the sphere.
-    #[allow(clippy::too_many_arguments)]
+    /// The end of a group's run in the current table when its range holds no sub-table
+    /// cell: the first wall of the range ahead (or the pass's end).
     #[inline(always)]
-    fn decide<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+    fn run_end(&self, q: &Query, p: &PassCtx, gi: u32) -> f64 {
+        let (lo, hi) = self.range(p.t, gi);
+        let mut end = p.own_hi;
+        for a in 0..3 {
+            let w = match q.step[a] {
+                1 => Self::wall(p, q, a, hi[a]),
+                -1 => Self::wall(p, q, a, lo[a]),
+                _ => f64::INFINITY,
+            };
+            if w < p.t_exit && w < end {
+                end = w;
+            }
+        }
+        end
+    }
+
+    /// A hit of a group whose range holds a sub-table cell, with `tc` beyond its run-start
+    /// cell: kept pending until the DDA reaches the cell of `tc` along cells of this
+    /// table that list the group (or resolved by walking ahead when the buffer is full).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    #[cold]
+    fn defer<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
         &self,
         q: &Query,
         p: &PassCtx,
         cell: &CellCtx,
-        pos: u32,
-        t_proj: f32,
-        dist_sq: f32,
+        gi: u32,
+        tc: f64,
+        hit: CrossingHit,
         pend: &mut Pend,
         counter: &mut C,
         f: &mut F,
     ) {
-        let tc = t_proj.max(q.seg.t_min).min(q.seg.t_max) as f64;
-        if tc < cell.lo {
-            return;
-        }
-        let hit = CrossingHit {
-            index: self.index[pos as usize],
-            t_proj,
-            dist_sq,
-        };
-        if tc < cell.hi {
-            counter.hit();
-            f(hit);
-            return;
-        }
-        if cell.hi >= p.own_hi {
-            // the last cell of the pass (or a big list): tc lies beyond the pass
-            return;
-        }
-        let (lo, hi) = self.range(p.t, pos);
-        if pend.n < PENDING {
-            pend.items[pend.n] = Pending { tc, lo, hi, hit };
-            pend.n += 1;
+        let (lo, hi) = self.range(p.t, gi);
+        if pend.push(Pending { tc, lo, hi, hit }) {
             return;
         }
         // buffer full: walk ahead along the DDA to the cell of tc
@@ -434,10 +495,10 @@ impl HashTree {
                 return;
             }
             match self.probe::<SIMD, C>(t, Self::key(t, c), counter) {
-                Some(e) if self.entries[e as usize].sub == NONE => {}
+                Some((_, count)) if count != SUB => {}
                 _ => return,
             }
-            next[a] = self.wall(t, q, a, c[a]);
+            next[a] = Self::wall(p, q, a, c[a]);
             let tn2 = next[0].min(next[1]).min(next[2]);
             let cell_hi = if tn2 < p.t_exit { tn2 } else { p.own_hi };
             if tc < cell_hi {
@@ -448,19 +509,89 @@ impl HashTree {
         }
     }
 
-    /// The axis whose wall is crossed at `tn` (ties: x before y before z).
+    /// Tests the spheres of group `gi` (found at its run start) and reports the hits the
+    /// run owns: `tc` in this cell, or beyond it but before the run's end (see the module
+    /// docs).
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn axis_of(next: &[f64; 3], tn: f64) -> usize {
-        if next[0] == tn {
-            0
-        } else if next[1] == tn {
-            1
-        } else {
-            2
+    fn test_group<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        q: &Query,
+        p: &PassCtx,
+        cell: &CellCtx,
+        r: usize,
+        pend: &mut Pend,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let (gi, flags) = (self.refs[r], self.ref_flags[r]);
+        let start = self.ref_start[r] as usize;
+        let end = start + self.ref_len[r] as usize;
+        let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
+        let mut run_end = f64::NAN;
+        counter.test(self.ref_len[r]);
+        let mut i = start;
+        while i < end {
+            let (mut m, tp, ds) = if SIMD {
+                let cols = &self.cols;
+                let (m, tp, ds) = q.seg8.test(
+                    Columns::load(&cols.cx, i),
+                    Columns::load(&cols.cy, i),
+                    Columns::load(&cols.cz, i),
+                    Columns::load(&cols.radius_sq, i),
+                );
+                (m & valid_mask(end - i), tp, ds)
+            } else {
+                let mut m = 0u32;
+                let mut tp = [0.0f32; 8];
+                let mut ds = [0.0f32; 8];
+                for k in 0..(end - i).min(8) {
+                    let j = i + k;
+                    let c = Vec3::new(self.cols.cx[j], self.cols.cy[j], self.cols.cz[j]);
+                    if let Some((t, d)) = q.seg.test(c, self.cols.radius_sq[j]) {
+                        m |= 1 << k;
+                        tp[k] = t;
+                        ds[k] = d;
+                    }
+                }
+                (m, tp, ds)
+            };
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let tc = tp[k].max(t_min).min(t_max) as f64;
+                if tc < cell.lo {
+                    continue;
+                }
+                let hit = CrossingHit {
+                    index: self.cols.index[i + k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                };
+                if tc < cell.hi {
+                    counter.hit();
+                    f(hit);
+                } else if cell.hi < p.own_hi {
+                    if flags & HAS_SUB == 0 {
+                        if run_end.is_nan() {
+                            run_end = self.run_end(q, p, gi);
+                        }
+                        if tc < run_end {
+                            counter.hit();
+                            f(hit);
+                        }
+                    } else {
+                        self.defer::<SIMD, C, F>(q, p, cell, gi, tc, hit, pend, counter, f);
+                    }
+                }
+            }
+            i += 8;
         }
     }
 
-    /// Tests the references `start..start + count` selected by `need` against the segment.
+    /// Tests the groups of references `start..start + count` selected by `need`: the
+    /// segment against the group's bounds (8 groups at a time on the SIMD path), then
+    /// against its spheres.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cell<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
@@ -476,52 +607,33 @@ impl HashTree {
         f: &mut F,
     ) {
         let end = start + count;
+        let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
         if SIMD {
-            // compact the run starts, then test them 8 at a time
-            let mut buf = [0u32; 16];
-            let mut nb = 0usize;
+            // run starts whose bounds the segment meets, 8 references at a time
             let mut i = start;
-            let mut flush = |buf: &[u32; 16], nb: usize, pend: &mut Pend, counter: &mut C| {
-                let mut pos = [u32::MAX; 8];
-                pos[..nb].copy_from_slice(&buf[..nb]);
-                counter.test(nb as u32);
-                let (cx, cy, cz, rsq) = self.gather(&pos);
-                let (m, tp, ds) = q.seg8.test(cx, cy, cz, rsq);
-                let mut m = m & valid_mask(nb);
-                while m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    self.decide::<SIMD, C, F>(q, p, cell, pos[k], tp[k], ds[k], pend, counter, f);
-                }
-            };
             while i < end {
-                let mut m = need_mask(&self.ref_flags, i, need) & valid_mask(end - i);
-                while m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    buf[nb] = self.ref_pos[i + k];
-                    nb += 1;
-                }
-                if nb >= 8 {
-                    flush(&buf, 8, pend, counter);
-                    buf.copy_within(8..16, 0);
-                    nb -= 8;
+                let need_m = need_mask(&self.ref_flags, i, need) & valid_mask(end - i);
+                if need_m != 0 {
+                    counter.visit(need_m.count_ones());
+                    let mut m = slab8(&bounds8(&self.ref_bounds, i), &q.slab, t_min, t_max) & need_m;
+                    while m != 0 {
+                        let k = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.test_group::<SIMD, C, F>(q, p, cell, i + k, pend, counter, f);
+                    }
                 }
                 i += 8;
             }
-            if nb > 0 {
-                flush(&buf, nb, pend, counter);
-            }
         } else {
             for i in start..end {
-                if need != NEED_ALL && (self.ref_flags[i] >> need) & 1 == 1 {
+                let flags = self.ref_flags[i];
+                if need != NEED_ALL && (flags >> need) & 1 == 1 {
                     continue;
                 }
-                counter.test(1);
-                let pos = self.ref_pos[i];
-                let (c, r) = self.sphere(pos);
-                if let Some((t_proj, dist_sq)) = q.seg.test(c, r * r) {
-                    self.decide::<SIMD, C, F>(q, p, cell, pos, t_proj, dist_sq, pend, counter, f);
+                counter.visit(1);
+                let (a, b) = KdTree::slab::<false>(&self.groups[self.refs[i] as usize], &q.slab, t_min, t_max);
+                if a <= b {
+                    self.test_group::<SIMD, C, F>(q, p, cell, i, pend, counter, f);
                 }
             }
         }
@@ -544,7 +656,12 @@ impl HashTree {
     ) {
         let g = &self.grid;
         let t = &self.tables[ti];
-        let p = PassCtx { t, t_exit, own_hi };
+        let p = PassCtx {
+            t,
+            wall0: std::array::from_fn(|a| g.lo[a] + t.base[a] as f64 * t.width[a] - q.o[a]),
+            t_exit,
+            own_hi,
+        };
         // start cell: the point at t_enter, clamped into the table
         let mut c = [0u32; 3];
         for a in 0..3 {
@@ -553,11 +670,11 @@ impl HashTree {
         }
         let mut next = [0.0f64; 3];
         for a in 0..3 {
-            next[a] = self.wall(t, q, a, c[a]);
+            next[a] = Self::wall(&p, q, a, c[a]);
         }
         debug_assert_eq!(pend.n, 0);
         if t.big_count > 0 {
-            // big spheres: the pass is their run
+            // big groups: the pass is their run
             let cell = CellCtx {
                 c,
                 next,
@@ -585,16 +702,21 @@ impl HashTree {
             let tn = next[0].min(next[1]).min(next[2]);
             let last = !(tn < t_exit);
             let hi = if last { own_hi } else { tn };
-            let e = self
-                .probe::<SIMD, C>(t, Self::key(t, c), counter)
-                .map(|e| self.entries[e as usize]);
-            let leaf = matches!(e, Some(e) if e.sub == NONE);
-            // pending hits: still in the sphere's run here? owned here?
+            let e = self.probe::<SIMD, C>(t, Self::key(t, c), counter);
+            let leaf = matches!(e, Some((_, count)) if count != SUB);
+            if !last {
+                // the next cell's bucket, while this one is processed
+                let a = Self::axis_of(&next, tn);
+                let mut cn = c;
+                cn[a] = (cn[a] as i64 + q.step[a] as i64) as u32;
+                self.prefetch(t, Self::key(t, cn));
+            }
+            // pending hits: still in the group's run here? owned here?
             if pend.n > 0 {
                 let a = step_axis;
                 let mut k = 0;
                 while k < pend.n {
-                    let it = pend.items[k];
+                    let it = pend.get(k);
                     let keep = leaf && c[a] >= it.lo[a] && c[a] <= it.hi[a];
                     if keep && it.tc >= hi {
                         k += 1;
@@ -604,19 +726,18 @@ impl HashTree {
                         counter.hit();
                         f(it.hit);
                     }
-                    pend.n -= 1;
-                    pend.items[k] = pend.items[pend.n];
+                    pend.swap_remove(k);
                 }
             }
-            if let Some(e) = e {
-                if e.sub == NONE {
+            if let Some((start, count)) = e {
+                if count != SUB {
                     let cell = CellCtx { c, next, lo, hi };
                     self.test_cell::<SIMD, C, F>(
                         q,
                         &p,
                         &cell,
-                        e.start as usize,
-                        e.count as usize,
+                        start as usize,
+                        count as usize,
                         need,
                         pend,
                         counter,
@@ -624,7 +745,7 @@ impl HashTree {
                     );
                 } else {
                     self.pass::<SIMD, C, F>(
-                        e.sub as usize,
+                        start as usize,
                         q,
                         t_cur,
                         tn.min(t_exit),
@@ -649,7 +770,7 @@ impl HashTree {
                 need = 2 * a as u32 + 1;
             }
             step_axis = a;
-            next[a] = self.wall(t, q, a, c[a]);
+            next[a] = Self::wall(&p, q, a, c[a]);
             t_cur = tn;
             lo = tn;
         }
