@@ -191,6 +191,7 @@ fn main() {
                             "budget" => p.budget = val.parse().unwrap(),
                             "depth" => o.table_depth = val.parse().unwrap(),
                             "leaf" => o.max_leaf = val.parse().unwrap(),
+                            "factor" => p.leaf_factor = val.parse().unwrap(),
                             "load" => o.table_load = val.parse().unwrap(),
                             _ => panic!("unknown key {k}"),
                         }

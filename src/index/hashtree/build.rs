@@ -140,7 +140,8 @@ pub(super) fn build(
         });
     }
     let t0 = Instant::now();
-    let tree = SplitTree::build(spheres, opts.max_leaf, opts.max_depth);
+    let leaf = opts.max_leaf.saturating_mul(params.leaf_factor.max(1) as usize);
+    let tree = SplitTree::build(spheres, leaf, opts.max_depth);
     let g = &tree.grid;
     let sph: Vec<Sphere> = tree
         .order
@@ -160,7 +161,7 @@ pub(super) fn build(
         sph: &sph,
         group_q: &group_q,
         params: *params,
-        max_leaf: opts.max_leaf,
+        max_leaf: leaf,
         depth_bound,
         load: (opts.table_load as f64).max(1.0),
     };
@@ -181,6 +182,7 @@ pub(super) fn build(
         clip_lo: [0.0; 3],
         clip_hi: [0.0; 3],
         empty: n == 0,
+        pending_cap: params.pending.min(64),
         stats: IndexStats::default(),
     };
     if n > 0 {

@@ -172,6 +172,8 @@ pub struct HashTree {
     clip_lo: [f64; 3],
     clip_hi: [f64; 3],
     empty: bool,
+    /// Capacity of the pending buffer of a segment query.
+    pending_cap: usize,
     stats: IndexStats,
 }
 
@@ -189,9 +191,17 @@ pub struct HashTreeParams {
     /// A sub-tree crossing a table's level with at most `absorb * max_leaf` spheres
     /// stays in its cell instead of getting a sub-table.
     pub absorb: u32,
-    /// Reference budget of a table, per sphere overlapping it: when the spheres' cell
+    /// Reference budget of a table, per group overlapping it: when the groups' cell
     /// counts would exceed it, the big-list threshold of that table is lowered.
     pub budget: u32,
+    /// The hashtree's kd leaves (its groups) hold up to `leaf_factor * max_leaf` spheres:
+    /// its bounds tests run 8 groups at a time and each group is one contiguous slice,
+    /// so larger groups than the kd-tree's pay off (measured: 4, i.e. 32 at the default
+    /// `max_leaf`).
+    pub leaf_factor: u32,
+    /// Capacity (at most 64) of a segment query's buffer of pending hits; when it is full,
+    /// a hit is resolved by walking ahead along the DDA instead (same result, slower).
+    pub pending: usize,
 }
 
 impl Default for HashTreeParams {
@@ -202,6 +212,8 @@ impl Default for HashTreeParams {
             fixed_levels: 0,
             absorb: 4,
             budget: 32,
+            leaf_factor: 4,
+            pending: 64,
         }
     }
 }

@@ -123,20 +123,22 @@ const PENDING: usize = 64;
 struct Pend {
     items: [MaybeUninit<Pending>; PENDING],
     n: usize,
+    cap: usize,
 }
 
 impl Pend {
     #[inline(always)]
-    fn new() -> Self {
+    fn new(cap: usize) -> Self {
         Self {
             items: [const { MaybeUninit::uninit() }; PENDING],
             n: 0,
+            cap: cap.min(PENDING),
         }
     }
 
     #[inline(always)]
     fn push(&mut self, p: Pending) -> bool {
-        if self.n == PENDING {
+        if self.n >= self.cap {
             return false;
         }
         self.items[self.n].write(p);
@@ -390,7 +392,7 @@ impl HashTree {
         if !(t0 <= t1) {
             return;
         }
-        let mut pend = Pend::new();
+        let mut pend = Pend::new(self.pending_cap);
         self.pass::<SIMD, C, F>(
             0,
             &q,

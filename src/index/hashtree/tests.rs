@@ -1,1 +1,351 @@
+//! Unit tests of the tree of hash tables: the SIMD and scalar paths agree on whole
+//! structures, every internal mechanism (sub-tables, big lists, absorbed sub-trees,
+//! pending hits and their overflow walk, the far-origin scan) is exact against the
+//! brute-force oracle, and degenerate input stays bounded.
 
+use super::*;
+use crate::datasets::Dataset;
+use crate::index::{BruteForce, CrossingHit, NoCount, QueryCounts};
+use crate::sampling::{Rng, uniform_sphere};
+
+type Seg = (Vec3, Vec3, f32, f32);
+
+fn queries(s: &[Sphere], n: usize, seed: u64) -> (Vec<Vec3>, Vec<Seg>) {
+    let mut r = Rng::keyed(&[seed, 17]);
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for x in s {
+        lo = lo.min(x.center);
+        hi = hi.max(x.center);
+    }
+    let ext = (hi - lo).max_element().max(1e-3);
+    let pad = Vec3::splat(0.2 * ext);
+    let mut pt = |r: &mut Rng| lo - pad + (hi - lo + 2.0 * pad) * Vec3::new(r.uniform(), r.uniform(), r.uniform());
+    let mut pts = Vec::new();
+    let mut segs = Vec::new();
+    for i in 0..n {
+        let p = if i % 2 == 0 && !s.is_empty() {
+            let sp = s[r.below(s.len() as u32) as usize];
+            sp.center + uniform_sphere(r.uniform2()) * sp.radius * r.uniform()
+        } else {
+            pt(&mut r)
+        };
+        pts.push(p);
+        let d = uniform_sphere(r.uniform2()) * (0.5 + r.uniform());
+        let len = ext * [0.03, 0.3, 2.0][i % 3];
+        segs.push((p, d, -0.1 * len, len));
+    }
+    (pts, segs)
+}
+
+fn sorted(mut v: Vec<CrossingHit>) -> Vec<CrossingHit> {
+    v.sort_by_key(|h| h.index);
+    v
+}
+
+/// Exact against brute force, no duplicates, and SIMD == scalar (same hits, same order).
+fn check(ht: &HashTree, s: &[Sphere], n: usize, seed: u64, what: &str) {
+    let bf = BruteForce::build(s, &BuildOptions::default()).unwrap();
+    let (pts, segs) = queries(s, n, seed);
+    for &p in &pts {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        ht.covering_with::<true, _, _>(p, &mut NoCount, |i| a.push(i));
+        ht.covering_with::<false, _, _>(p, &mut NoCount, |i| b.push(i));
+        assert_eq!(a, b, "{what}: SIMD and scalar points differ at {p:?}");
+        a.sort_unstable();
+        assert_eq!(a, bf.covering_vec(p), "{what}: point {p:?}");
+    }
+    for &(o, d, t0, t1) in &segs {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        ht.crossing_with::<true, _, _>(o, d, t0, t1, &mut NoCount, |h| a.push(h));
+        ht.crossing_with::<false, _, _>(o, d, t0, t1, &mut NoCount, |h| b.push(h));
+        assert_eq!(a, b, "{what}: SIMD and scalar segments differ: {o:?} {d:?}");
+        let want = bf.crossing_vec(o, d, t0, t1);
+        assert_eq!(sorted(a), want, "{what}: segment {o:?} + t {d:?}, t in [{t0}, {t1}]");
+    }
+}
+
+#[test]
+fn simd_and_scalar_agree_and_are_exact_on_datasets() {
+    for d in Dataset::ALL {
+        let s = d.generate(20_000, 21);
+        let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+        check(&ht, &s, 1500, 1, d.name());
+    }
+}
+
+#[test]
+fn every_mechanism_is_exact() {
+    let s = Dataset::Clustered.generate(30_000, 5);
+    let variants: Vec<(&str, BuildOptions, HashTreeParams)> = vec![
+        // deep nesting: two levels per table, no absorption
+        (
+            "nested",
+            BuildOptions {
+                table_depth: 2,
+                max_leaf: 4,
+                ..Default::default()
+            },
+            HashTreeParams {
+                absorb: 0,
+                ..Default::default()
+            },
+        ),
+        // big lists everywhere
+        (
+            "big",
+            BuildOptions::default(),
+            HashTreeParams {
+                big_cells: 2,
+                ..Default::default()
+            },
+        ),
+        // a tight reference budget
+        (
+            "budget",
+            BuildOptions::default(),
+            HashTreeParams {
+                budget: 2,
+                ..Default::default()
+            },
+        ),
+        // no pending buffer: every deferred hit walks ahead
+        (
+            "walk",
+            BuildOptions {
+                table_depth: 3,
+                ..Default::default()
+            },
+            HashTreeParams {
+                pending: 0,
+                absorb: 0,
+                ..Default::default()
+            },
+        ),
+        (
+            "pending-1",
+            BuildOptions {
+                table_depth: 3,
+                ..Default::default()
+            },
+            HashTreeParams {
+                pending: 1,
+                absorb: 0,
+                ..Default::default()
+            },
+        ),
+        // fixed table levels, crowded buckets
+        (
+            "fixed",
+            BuildOptions {
+                table_load: 0.1,
+                ..Default::default()
+            },
+            HashTreeParams {
+                fixed_levels: 5,
+                ..Default::default()
+            },
+        ),
+    ];
+    for (name, o, p) in variants {
+        let ht = HashTree::build_with(&s, &o, &p).unwrap();
+        if name == "nested" {
+            assert!(ht.tables.len() > 10 && ht.tables.iter().any(|t| t.nesting >= 3), "{name}");
+        }
+        if name == "big" {
+            assert!(ht.tables.iter().any(|t| t.big_count > 0), "{name}");
+        }
+        check(&ht, &s, 700, 2, name);
+    }
+}
+
+#[test]
+fn far_origins_use_the_exact_scan() {
+    let s = Dataset::Uniform.generate(4000, 3);
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    let bf = BruteForce::build(&s, &BuildOptions::default()).unwrap();
+    let mut r = Rng::keyed(&[8]);
+    for i in 0..600 {
+        let target = Vec3::new(r.uniform(), r.uniform(), r.uniform());
+        let d = uniform_sphere(r.uniform2());
+        let far = [10.0f32, 1e3, 1e5][i % 3];
+        let o = target - d * far;
+        assert_eq!(
+            sorted(ht.crossing_vec(o, d, 0.0, 2.0 * far)),
+            bf.crossing_vec(o, d, 0.0, 2.0 * far),
+            "origin {far} away"
+        );
+    }
+}
+
+#[test]
+fn huge_and_tiny_radii() {
+    let mut r = Rng::keyed(&[9]);
+    let mut s: Vec<Sphere> = (0..3000)
+        .map(|_| {
+            let e = -6.0 + 9.0 * r.uniform();
+            Sphere::new(Vec3::new(r.uniform(), r.uniform(), r.uniform()), 10f32.powf(e))
+        })
+        .collect();
+    s.push(Sphere::new(Vec3::splat(0.5), 1e3));
+    s.push(Sphere::new(Vec3::splat(0.5), 0.0));
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    check(&ht, &s, 600, 4, "radii 1e-6..1e3");
+}
+
+#[test]
+fn degenerate_input_is_bounded() {
+    // a million equal centres: one leaf, one cell, O(n) memory
+    let s = vec![Sphere::new(Vec3::new(0.3, -2.0, 7.0), 0.01); 1_000_000];
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    assert_eq!(ht.tables.len(), 1);
+    assert!(ht.stats().depth == 0);
+    assert!(ht.stats().bytes < 64 * s.len(), "{} bytes", ht.stats().bytes);
+    let mut n = 0;
+    ht.covering(Vec3::new(0.3, -2.0, 7.0), |_| n += 1);
+    assert_eq!(n, s.len());
+    n = 0;
+    ht.crossing(Vec3::new(0.0, -2.0, 7.0), Vec3::X, 0.0, 1.0, |_| n += 1);
+    assert_eq!(n, s.len());
+    // planes and lines with the largest depth
+    let mut r = Rng::keyed(&[10]);
+    let plane: Vec<Sphere> = (0..20_000)
+        .map(|_| Sphere::new(Vec3::new(r.uniform(), r.uniform(), 0.5), 0.01 * r.uniform()))
+        .collect();
+    let line: Vec<Sphere> = (0..20_000)
+        .map(|_| Sphere::new(Vec3::new(r.uniform(), 0.5, 0.5), 0.01 * r.uniform()))
+        .collect();
+    for (name, s) in [("plane", plane), ("line", line)] {
+        let o = BuildOptions {
+            max_leaf: 1,
+            max_depth: 1000,
+            ..Default::default()
+        };
+        let ht = HashTree::build(&s, &o).unwrap();
+        assert!(ht.stats().depth <= crate::index::split::MAX_LEVELS);
+        assert!(ht.stats().bytes < 4096 * s.len(), "{name}: {} bytes", ht.stats().bytes);
+        check(&ht, &s, 400, 5, name);
+    }
+    // empty and single sphere
+    let e = HashTree::build(&[], &BuildOptions::default()).unwrap();
+    assert!(e.covering_vec(Vec3::ZERO).is_empty());
+    assert!(e.crossing_vec(Vec3::ZERO, Vec3::X, 0.0, 1.0).is_empty());
+    let one = [Sphere::new(Vec3::ONE, 0.5)];
+    let ht = HashTree::build(&one, &BuildOptions::default()).unwrap();
+    check(&ht, &one, 200, 6, "one");
+}
+
+#[test]
+fn garbage_queries_do_not_panic() {
+    let s = Dataset::Clustered.generate(5000, 1);
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    let bf = BruteForce::build(&s, &BuildOptions::default()).unwrap();
+    let vals = [
+        0.0f32,
+        -0.0,
+        1e-30,
+        -1e-30,
+        1e-20,
+        0.5,
+        -3.0,
+        1e20,
+        -1e30,
+        f32::MAX,
+        f32::MIN_POSITIVE,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+    ];
+    let mut r = Rng::keyed(&[12]);
+    for _ in 0..3000 {
+        let mut v = || vals[r.below(vals.len() as u32) as usize];
+        let o = Vec3::new(v(), v(), v());
+        let d = Vec3::new(v(), v(), v());
+        let (a, b) = (v(), v());
+        // compare bit patterns: degenerate directions can make the canonical test itself
+        // produce NaN distances (the same NaN for every structure)
+        let bits = |v: Vec<CrossingHit>| -> Vec<(u32, u32, u32)> {
+            v.iter()
+                .map(|h| (h.index, h.t_proj.to_bits(), h.dist_sq.to_bits()))
+                .collect()
+        };
+        let got = bits(sorted(ht.crossing_vec(o, d, a, b)));
+        assert_eq!(got, bits(bf.crossing_vec(o, d, a, b)), "{o:?} {d:?} [{a}, {b}]");
+        assert_eq!(ht.covering_vec(o), bf.covering_vec(o));
+    }
+}
+
+#[test]
+fn options_are_checked() {
+    let s = Dataset::Uniform.generate(100, 1);
+    let bad = [
+        BuildOptions {
+            max_leaf: 0,
+            ..Default::default()
+        },
+        BuildOptions {
+            table_load: f32::NAN,
+            ..Default::default()
+        },
+        BuildOptions {
+            table_load: -1.0,
+            ..Default::default()
+        },
+        BuildOptions {
+            table_depth: 32,
+            ..Default::default()
+        },
+    ];
+    for o in bad {
+        assert!(HashTree::build(&s, &o).is_err(), "{o:?}");
+    }
+    let p = HashTreeParams {
+        big_cells: 0,
+        ..Default::default()
+    };
+    assert!(HashTree::build_with(&s, &BuildOptions::default(), &p).is_err());
+}
+
+#[test]
+fn same_structure_for_any_thread_count() {
+    let s = Dataset::Clustered.generate(80_000, 3);
+    let (pts, segs) = queries(&s, 300, 7);
+    let run = |k| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(k)
+            .build()
+            .unwrap()
+            .install(|| {
+                let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+                let mut out = Vec::new();
+                for &p in &pts {
+                    ht.covering(p, |i| out.push(i));
+                }
+                for &(o, d, a, b) in &segs {
+                    ht.crossing(o, d, a, b, |h| out.push(h.index));
+                }
+                (ht.tables, ht.buckets, ht.refs, ht.stats.bytes, out)
+            })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn counters_count() {
+    let s = Dataset::Uniform.generate(20_000, 2);
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    let mut c = QueryCounts::default();
+    let mut n = 0u64;
+    ht.covering_counted(s[3].center, &mut c, |_| n += 1);
+    assert_eq!(c.hits, n);
+    assert!(c.visited >= 1 && c.tested >= c.hits && n >= 1);
+    let mut c = QueryCounts::default();
+    let mut n = 0u64;
+    ht.crossing_counted(s[3].center, Vec3::X, -0.2, 0.2, &mut c, |_| n += 1);
+    assert_eq!(c.hits, n);
+    assert!(c.tested >= c.hits && n >= 1);
+    let st = ht.stats();
+    assert!(st.bytes > 0 && st.spheres == s.len() && !st.details.is_empty());
+}
