@@ -5,6 +5,11 @@
 //! cargo run --release --example index_quick -- [N=1000000] [datasets=uniform,clustered,beam,plane] [reps=5]
 //! ```
 //!
+//! Rows: `kdtree` at the default leaf size 8 (the baseline) and at 16 (its best measured
+//! leaf size), `hashtree` at the defaults, and the `HT_VARIANTS` hashtree variants
+//! (`HT_VARIANTS="factor=2;depth=6"`: keys big, auto, fixed, absorb, budget, depth, leaf,
+//! factor, load). Ratios are kdtree time / hashtree time from the same run.
+//!
 //! Spheres: `Dataset::generate(N, 1)`. Point queries: 100 000 points in the balls of
 //! random spheres, sorted along a Morton curve (spatially coherent). Segment queries:
 //! rays of a pinhole camera looking at the data, 64x64-pixel tiles in raster order, clipped
@@ -28,12 +33,14 @@ fn morton(p: Vec3, lo: Vec3, ext: Vec3) -> u64 {
     let spread = |mut v: u64| {
         let mut r = 0u64;
         for b in 0..10 {
-            r |= ((v & 1) << (3 * b)) as u64;
+            r |= (v & 1) << (3 * b);
             v >>= 1;
         }
         r
     };
-    spread(q(p.x, lo.x, ext.x)) | spread(q(p.y, lo.y, ext.y)) << 1 | spread(q(p.z, lo.z, ext.z)) << 2
+    spread(q(p.x, lo.x, ext.x))
+        | spread(q(p.y, lo.y, ext.y)) << 1
+        | spread(q(p.z, lo.z, ext.z)) << 2
 }
 
 fn bounds(s: &[Sphere]) -> Aabb {
@@ -108,7 +115,12 @@ struct Row {
     sums: Vec<u64>,
 }
 
-fn run<I: SphereIndex>(idx: &I, pts: &[Vec3], segs: &[Vec<Seg>], reps: usize) -> (Vec<f64>, Vec<f64>, Vec<u64>) {
+fn run<I: SphereIndex>(
+    idx: &I,
+    pts: &[Vec3],
+    segs: &[Vec<Seg>],
+    reps: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<u64>) {
     let mut ns = Vec::new();
     let mut tph = Vec::new();
     let mut sums = Vec::new();
@@ -121,7 +133,12 @@ fn run<I: SphereIndex>(idx: &I, pts: &[Vec3], segs: &[Vec<Seg>], reps: usize) ->
     tph.push(c.tested as f64 / c.hits.max(1) as f64);
     if std::env::var("HT_DETAILS").is_ok() {
         let q = pts.len() as f64;
-        eprintln!("  points: visited {:.1} tested {:.1} hits {:.1} per query", c.visited as f64 / q, c.tested as f64 / q, c.hits as f64 / q);
+        eprintln!(
+            "  points: visited {:.1} tested {:.1} hits {:.1} per query",
+            c.visited as f64 / q,
+            c.tested as f64 / q,
+            c.hits as f64 / q
+        );
     }
     sums.push(sum);
     let mut times = Vec::new();
@@ -140,12 +157,19 @@ fn run<I: SphereIndex>(idx: &I, pts: &[Vec3], segs: &[Vec<Seg>], reps: usize) ->
         let mut c = QueryCounts::default();
         let mut sum = 0u64;
         for &(o, d, a, b) in set {
-            idx.crossing_counted(o, d, a, b, &mut c, |h| sum = sum.wrapping_add(h.index as u64));
+            idx.crossing_counted(o, d, a, b, &mut c, |h| {
+                sum = sum.wrapping_add(h.index as u64)
+            });
         }
         tph.push(c.tested as f64 / c.hits.max(1) as f64);
         if std::env::var("HT_DETAILS").is_ok() {
             let q = set.len() as f64;
-            eprintln!("  segments: visited {:.1} tested {:.1} hits {:.1} per query", c.visited as f64 / q, c.tested as f64 / q, c.hits as f64 / q);
+            eprintln!(
+                "  segments: visited {:.1} tested {:.1} hits {:.1} per query",
+                c.visited as f64 / q,
+                c.tested as f64 / q,
+                c.hits as f64 / q
+            );
         }
         sums.push(sum);
         let mut times = Vec::new();
@@ -166,7 +190,10 @@ fn run<I: SphereIndex>(idx: &I, pts: &[Vec3], segs: &[Vec<Seg>], reps: usize) ->
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1_000_000);
+    let n: usize = args
+        .get(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1_000_000);
     let sets: Vec<Dataset> = args
         .get(2)
         .map(|s| s.split(',').map(|x| x.parse().expect("dataset")).collect())
@@ -201,12 +228,28 @@ fn main() {
                 .collect()
         })
         .unwrap_or_default();
-    let kd_leaf: usize = std::env::var("KD_LEAF").ok().and_then(|s| s.parse().ok()).unwrap_or(8);
+    let kd_leaf: usize = std::env::var("KD_LEAF")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(8);
 
-    println!("n = {n}, single thread, median of {reps} runs after a warm-up; points sorted (Morton), segments in 64x64 tiles");
+    println!(
+        "n = {n}, single thread, median of {reps} runs after a warm-up; points sorted (Morton), segments in 64x64 tiles"
+    );
     println!(
         "{:<10} {:<28} {:>9} {:>8} | {:>9} {:>6} | {:>9} {:>6} | {:>9} {:>6} | {:>9} {:>6}",
-        "dataset", "structure", "build ms", "MB", "point ns", "t/hit", "seg2r ns", "t/hit", "seg1/4", "t/hit", "segfull", "t/hit"
+        "dataset",
+        "structure",
+        "build ms",
+        "MB",
+        "point ns",
+        "t/hit",
+        "seg2r ns",
+        "t/hit",
+        "seg1/4",
+        "t/hit",
+        "segfull",
+        "t/hit"
     );
     for d in sets {
         let s = d.generate(n, 1);
@@ -232,10 +275,23 @@ fn main() {
                 Index::build(IndexKind::Kdtree, &s2, &o).unwrap()
             }),
         ));
+        let s5 = s.clone();
+        builds.push((
+            "kdtree[leaf=16]".into(),
+            Box::new(move || {
+                let o = BuildOptions {
+                    max_leaf: 16,
+                    ..BuildOptions::default()
+                };
+                Index::build(IndexKind::Kdtree, &s5, &o).unwrap()
+            }),
+        ));
         let s3 = s.clone();
         builds.push((
             "hashtree".into(),
-            Box::new(move || Index::build(IndexKind::Hashtree, &s3, &BuildOptions::default()).unwrap()),
+            Box::new(move || {
+                Index::build(IndexKind::Hashtree, &s3, &BuildOptions::default()).unwrap()
+            }),
         ));
         for (name, o, p) in &variants {
             let s4 = s.clone();
@@ -247,10 +303,11 @@ fn main() {
         }
         let only = std::env::var("ONLY").ok();
         for (name, b) in builds {
-            if let Some(o) = &only {
-                if !name.starts_with(o.as_str()) && !name.starts_with("kdtree") {
-                    continue;
-                }
+            if let Some(o) = &only
+                && !name.starts_with(o.as_str())
+                && !name.starts_with("kdtree")
+            {
+                continue;
             }
             let t = Instant::now();
             let idx = b();
@@ -270,15 +327,30 @@ fn main() {
             });
         }
         for r in &rows {
-            assert_eq!(r.sums, rows[0].sums, "{}: results differ from {}", r.name, rows[0].name);
-            print!("{:<10} {:<28} {:>9.1} {:>8.1}", d.name(), r.name, r.build_ms, r.mb);
+            assert_eq!(
+                r.sums, rows[0].sums,
+                "{}: results differ from {}",
+                r.name, rows[0].name
+            );
+            print!(
+                "{:<10} {:<28} {:>9.1} {:>8.1}",
+                d.name(),
+                r.name,
+                r.build_ms,
+                r.mb
+            );
             for k in 0..4 {
                 print!(" | {:>9.1} {:>6.2}", r.ns[k], r.tph[k]);
             }
             println!();
         }
         for r in &rows[1..] {
-            print!("{:<10} {:<28} {:>18}", d.name(), format!("kdtree / {}", r.name), "");
+            print!(
+                "{:<10} {:<28} {:>18}",
+                d.name(),
+                format!("kdtree / {}", r.name),
+                ""
+            );
             for k in 0..4 {
                 print!(" | {:>9.2}x {:>5}", rows[0].ns[k] / r.ns[k], "");
             }

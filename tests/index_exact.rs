@@ -43,7 +43,12 @@ fn degenerate_cases() -> Vec<Case> {
     push(
         "plane",
         (0..1500)
-            .map(|_| Sphere::new(Vec3::new(r.uniform(), r.uniform(), 0.25), 0.03 * r.uniform()))
+            .map(|_| {
+                Sphere::new(
+                    Vec3::new(r.uniform(), r.uniform(), 0.25),
+                    0.03 * r.uniform(),
+                )
+            })
             .collect(),
     );
     push(
@@ -57,7 +62,10 @@ fn degenerate_cases() -> Vec<Case> {
         (0..1500)
             .map(|_| {
                 let e = -6.0 + 9.0 * r.uniform();
-                Sphere::new(Vec3::new(r.uniform(), r.uniform(), r.uniform()), 10f32.powf(e))
+                Sphere::new(
+                    Vec3::new(r.uniform(), r.uniform(), r.uniform()),
+                    10f32.powf(e),
+                )
             })
             .collect(),
     );
@@ -79,7 +87,10 @@ fn degenerate_cases() -> Vec<Case> {
         (0..2000)
             .map(|_| {
                 let q = |x: f32| (x * 8.0).floor() / 8.0;
-                Sphere::new(Vec3::new(q(r.uniform()), q(r.uniform()), q(r.uniform())), 0.125)
+                Sphere::new(
+                    Vec3::new(q(r.uniform()), q(r.uniform()), q(r.uniform())),
+                    0.125,
+                )
             })
             .collect(),
     );
@@ -183,17 +194,32 @@ fn check(kind: IndexKind, case: &Case, opts: &BuildOptions, queries: usize) {
     let oracle = Index::build(IndexKind::Brute, &case.spheres, opts).unwrap();
     let idx = Index::build(kind, &case.spheres, opts)
         .unwrap_or_else(|e| panic!("{kind} on {}: build failed: {e}", case.name));
-    for (qi, p) in point_queries(&case.spheres, queries, 3).into_iter().enumerate() {
+    for (qi, p) in point_queries(&case.spheres, queries, 3)
+        .into_iter()
+        .enumerate()
+    {
         let want = oracle.covering_vec(p);
         let mut got = Vec::new();
         idx.covering(p, |i| got.push(i));
         let n = got.len();
         got.sort_unstable();
         got.dedup();
-        assert_eq!(n, got.len(), "{kind} on {}: point query {qi} reported a sphere twice", case.name);
-        assert_eq!(got, want, "{kind} on {}: point query {qi} at {p:?}", case.name);
+        assert_eq!(
+            n,
+            got.len(),
+            "{kind} on {}: point query {qi} reported a sphere twice",
+            case.name
+        );
+        assert_eq!(
+            got, want,
+            "{kind} on {}: point query {qi} at {p:?}",
+            case.name
+        );
     }
-    for (qi, (o, d, t0, t1)) in segment_queries(&case.spheres, queries, 4).into_iter().enumerate() {
+    for (qi, (o, d, t0, t1)) in segment_queries(&case.spheres, queries, 4)
+        .into_iter()
+        .enumerate()
+    {
         let want = oracle.crossing_vec(o, d, t0, t1);
         let mut got = Vec::new();
         idx.crossing(o, d, t0, t1, |h| got.push(h));
@@ -208,7 +234,11 @@ fn check(kind: IndexKind, case: &Case, opts: &BuildOptions, queries: usize) {
         );
         let gi: Vec<u32> = got.iter().map(|h| h.index).collect();
         let wi: Vec<u32> = want.iter().map(|h| h.index).collect();
-        assert_eq!(gi, wi, "{kind} on {}: segment {qi} ({o:?} + t {d:?}, t in [{t0}, {t1}])", case.name);
+        assert_eq!(
+            gi, wi,
+            "{kind} on {}: segment {qi} ({o:?} + t {d:?}, t in [{t0}, {t1}])",
+            case.name
+        );
         for (g, w) in got.iter().zip(&want) {
             assert!(
                 close(g.t_proj, w.t_proj) && close(g.dist_sq, w.dist_sq),
@@ -224,10 +254,22 @@ fn check(kind: IndexKind, case: &Case, opts: &BuildOptions, queries: usize) {
     idx.covering(Vec3::new(nan, 0.0, 0.0), |_| n += 1);
     idx.covering(Vec3::splat(f32::INFINITY), |_| n += 1);
     idx.crossing(Vec3::new(0.5, nan, 0.5), Vec3::X, 0.0, 1.0, |_| n += 1);
-    idx.crossing(Vec3::splat(0.5), Vec3::new(nan, 1.0, 0.0), 0.0, 1.0, |_| n += 1);
+    idx.crossing(Vec3::splat(0.5), Vec3::new(nan, 1.0, 0.0), 0.0, 1.0, |_| {
+        n += 1
+    });
     idx.crossing(Vec3::splat(0.5), Vec3::X, nan, 1.0, |_| n += 1);
-    idx.crossing(Vec3::splat(0.5), Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, 1.0, |_| n += 1);
-    assert_eq!(n, 0, "{kind} on {}: non-finite query reported hits", case.name);
+    idx.crossing(
+        Vec3::splat(0.5),
+        Vec3::new(f32::INFINITY, 0.0, 0.0),
+        0.0,
+        1.0,
+        |_| n += 1,
+    );
+    assert_eq!(
+        n, 0,
+        "{kind} on {}: non-finite query reported hits",
+        case.name
+    );
 }
 
 fn option_sets() -> Vec<BuildOptions> {
@@ -280,11 +322,15 @@ fn bad_sphere_data_is_rejected() {
         let mut s = Dataset::Uniform.generate(100, 1);
         s[17].center.y = f32::NAN;
         s[40].radius = f32::INFINITY;
-        let e = Index::build(kind, &s, &BuildOptions::default()).err().unwrap();
+        let e = Index::build(kind, &s, &BuildOptions::default())
+            .err()
+            .unwrap();
         assert!(e.to_string().contains("17"), "{kind}: {e}");
         let mut s = Dataset::Uniform.generate(100, 1);
         s[3].radius = -1.0;
-        let e = Index::build(kind, &s, &BuildOptions::default()).err().unwrap();
+        let e = Index::build(kind, &s, &BuildOptions::default())
+            .err()
+            .unwrap();
         assert!(e.to_string().contains("sphere 3"), "{kind}: {e}");
     }
 }
@@ -297,7 +343,10 @@ fn hit_order_independent_of_threads() {
     let segs = segment_queries(&spheres, 300, 6);
     for kind in IndexKind::ALL {
         let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
             pool.install(|| {
                 let idx = Index::build(kind, &spheres, &BuildOptions::default()).unwrap();
                 let mut out: Vec<u32> = Vec::new();

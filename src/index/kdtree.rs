@@ -25,10 +25,10 @@
 //! Pruning is conservative: a point in a ball lies in its (inflated, outward-rounded) box,
 //! so `covering` needs no margin. For `crossing`, the canonical test decides with rounded
 //! arithmetic whose error is at most about `2 * 2^-24 * |c - o|` in position; the margin
-//! covers that and the `f32` slab-test rounding for any origin within about 200 scene
-//! diameters of the centre box. A segment whose origin is farther away is traversed with
-//! the slab intervals widened by a per-query pad computed from its distance (exact, a
-//! little slower).
+//! covers that and the `f32` slab-test rounding for any origin within about 80 scene
+//! diameters of the centre box (checked per query). A segment whose origin is farther
+//! away is traversed with the slab intervals widened by a per-query pad computed from its
+//! distance (exact, a little slower).
 //!
 //! # Complexity and memory
 //!
@@ -148,7 +148,11 @@ impl Columns {
             let mut i = start;
             let end = start + count;
             while i < end {
-                let valid = if end - i >= W { 0xff } else { (1u32 << (end - i)) - 1 };
+                let valid = if end - i >= W {
+                    0xff
+                } else {
+                    (1u32 << (end - i)) - 1
+                };
                 let m = covers8(
                     p,
                     Self::load(&self.cx, i),
@@ -194,7 +198,11 @@ impl Columns {
             let mut i = start;
             let end = start + count;
             while i < end {
-                let valid = if end - i >= W { 0xff } else { (1u32 << (end - i)) - 1 };
+                let valid = if end - i >= W {
+                    0xff
+                } else {
+                    (1u32 << (end - i)) - 1
+                };
                 let (m, tp, ds) = seg8.test(
                     Self::load(&self.cx, i),
                     Self::load(&self.cy, i),
@@ -231,14 +239,21 @@ impl Columns {
         counter: &mut C,
         f: &mut F,
     ) {
-        self.crossing_hits::<SIMD, C>(start, count, seg, seg8, counter, |i, t_proj, dist_sq, counter| {
-            counter.hit();
-            f(CrossingHit {
-                index: self.index[i],
-                t_proj,
-                dist_sq,
-            });
-        });
+        self.crossing_hits::<SIMD, C>(
+            start,
+            count,
+            seg,
+            seg8,
+            counter,
+            |i, t_proj, dist_sq, counter| {
+                counter.hit();
+                f(CrossingHit {
+                    index: self.index[i],
+                    t_proj,
+                    dist_sq,
+                });
+            },
+        );
     }
 }
 
@@ -351,7 +366,11 @@ impl KdTree {
             let make = |i: usize| -> Node {
                 let (lo, hi) = bounds[i];
                 let nd = sn[i];
-                let (a, b) = if nd.is_leaf() { (nd.start, nd.count) } else { (NONE, 0) };
+                let (a, b) = if nd.is_leaf() {
+                    (nd.start, nd.count)
+                } else {
+                    (NONE, 0)
+                };
                 Node {
                     min: lo.map(f32_down),
                     a,
@@ -418,7 +437,12 @@ impl KdTree {
 
     /// Visits every leaf whose bounds contain `p`.
     #[inline(always)]
-    fn point_walk<C: QueryCounter>(&self, p: Vec3, counter: &mut C, mut leaf: impl FnMut(usize, usize, &mut C)) {
+    fn point_walk<C: QueryCounter>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut leaf: impl FnMut(usize, usize, &mut C),
+    ) {
         let nodes = &self.nodes[..];
         if nodes.is_empty() {
             return;
@@ -504,7 +528,9 @@ impl KdTree {
         let nodes = &self.nodes[..];
         counter.visit(1);
         let (t0, t1) = Self::slab::<FAR>(&nodes[0], s, t_min, t_max);
-        if !(t0 <= t1) {
+        let meets = t0 <= t1;
+        if !meets {
+            // also when a bound is NaN
             return;
         }
         let mut stack = [0u32; STACK];
@@ -553,7 +579,8 @@ impl KdTree {
             return;
         }
         self.point_walk(p, counter, |start, count, counter| {
-            self.cols.covering::<SIMD, C, F>(start, count, p, counter, &mut f)
+            self.cols
+                .covering::<SIMD, C, F>(start, count, p, counter, &mut f)
         });
     }
 
@@ -663,7 +690,6 @@ mod tests {
         }
     }
 
-
     #[test]
     fn far_origins_are_exact() {
         // origins thousands of scene diameters away use the widened slab test
@@ -694,6 +720,15 @@ mod tests {
         let e = KdTree::build(&[], &BuildOptions::default()).unwrap();
         assert!(e.covering_vec(Vec3::ZERO).is_empty());
         assert!(e.crossing_vec(Vec3::ZERO, Vec3::X, 0.0, 1.0).is_empty());
-        assert!(KdTree::build(&s, &BuildOptions { max_leaf: 0, ..Default::default() }).is_err());
+        assert!(
+            KdTree::build(
+                &s,
+                &BuildOptions {
+                    max_leaf: 0,
+                    ..Default::default()
+                }
+            )
+            .is_err()
+        );
     }
 }

@@ -54,12 +54,12 @@ pub mod geom;
 pub mod hashtree;
 pub mod kdtree;
 pub mod simd;
-pub(crate) mod split;
+pub mod split;
 
 pub use brute::BruteForce;
+pub use geom::{CrossingHit, Segment};
 pub use hashtree::{HashTree, HashTreeParams};
 pub use kdtree::KdTree;
-pub use geom::{CrossingHit, Segment};
 
 use crate::math::{Aabb, Vec3};
 use std::fmt;
@@ -417,6 +417,9 @@ pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
 }
 
 /// Any of the five structures, dispatched by `match`.
+// Built once per photon map and then only borrowed: the size of the largest variant
+// costs nothing, boxing it would cost an indirection per query.
+#[allow(clippy::large_enum_variant)]
 pub enum Index {
     /// See [`BruteForce`].
     Brute(BruteForce),

@@ -7,9 +7,9 @@
 //!   axis: the longest axis of the level's cell (ties go to the lowest axis index, x before
 //!   y before z). Because the root box is halved geometrically and every cell of a level
 //!   is split along the same axis, all cells of one level are congruent and form a regular
-//!   grid ([`Grid`]): the cell of level `l` holding a point is found by integer arithmetic,
+//!   grid (`Grid`): the cell of level `l` holding a point is found by integer arithmetic,
 //!   which is what lets the hash tables of the hashtree address kd cells directly.
-//! * A centre is placed by one **quantiser** per axis ([`Grid::quant`]): the integer
+//! * A centre is placed by one **quantiser** per axis (`Grid::quant`): the integer
 //!   coordinate of the finest cell holding it, `floor((x - lo) * 2^bits / extent)`
 //!   clamped to the grid. The cell of level `l` is a right shift of that integer, so the
 //!   levels nest exactly (no rounding can put a point in a child that is not inside its
@@ -31,7 +31,8 @@
 //! all centres are equal is never split, so planes and lines build 2-D and 1-D trees; all
 //! centres equal builds a single leaf. Since every stored internal node has two non-empty
 //! children, there are at most `2 * leaves - 1 <= 2n - 1` nodes whatever the input:
-//! memory is `O(n)` (12 bytes of code+order per sphere and 16 bytes per node).
+//! memory is `O(n)` (4 bytes of order per sphere and 16 bytes per node, plus 12 bytes per
+//! sphere of codes while building).
 //!
 //! # Determinism and cost
 //!
@@ -81,8 +82,6 @@ pub(crate) struct Grid {
     pub margin: f64,
     /// Scene scale: diameter of the centre box plus twice the largest radius.
     pub scale_len: f64,
-    /// Largest absolute centre coordinate.
-    pub magnitude: f64,
 }
 
 impl Grid {
@@ -125,10 +124,6 @@ impl Grid {
         });
         let diam = (ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]).sqrt();
         let scale_len = diam + 2.0 * r_max as f64;
-        let magnitude = lo64
-            .iter()
-            .chain(hi64.iter())
-            .fold(0.0f64, |m, v| m.max(v.abs()));
         Self {
             lo: lo64,
             ext,
@@ -139,7 +134,6 @@ impl Grid {
             splits: all,
             margin: MARGIN_FRACTION * scale_len + f32::MIN_POSITIVE as f64,
             scale_len,
-            magnitude,
         }
     }
 
@@ -229,14 +223,10 @@ pub(crate) struct SplitTree {
     pub grid: Grid,
     /// Original index of the sphere at each tree position.
     pub order: Vec<u32>,
-    /// Code of the sphere at each tree position (sorted).
-    pub codes: Vec<u64>,
     /// Nodes, one generation after the other, children adjacent; root at 0.
     pub nodes: Vec<SplitNode>,
     /// Number of leaves on each level (`depth + 1` entries).
     pub leaves_per_level: Vec<u32>,
-    /// Number of spheres in the leaves of each level.
-    pub spheres_per_level: Vec<u64>,
 }
 
 /// Leaves of more than this many spheres split their work across threads.
@@ -249,14 +239,30 @@ impl SplitTree {
         let (lo, hi, r_max) = spheres
             .par_iter()
             .fold(
-                || (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0.0f32),
+                || {
+                    (
+                        Vec3::splat(f32::INFINITY),
+                        Vec3::splat(f32::NEG_INFINITY),
+                        0.0f32,
+                    )
+                },
                 |(lo, hi, r), s| (lo.min(s.center), hi.max(s.center), r.max(s.radius)),
             )
             .reduce(
-                || (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0.0f32),
+                || {
+                    (
+                        Vec3::splat(f32::INFINITY),
+                        Vec3::splat(f32::NEG_INFINITY),
+                        0.0f32,
+                    )
+                },
                 |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.max(b.2)),
             );
-        let (lo, hi) = if n == 0 { (Vec3::ZERO, Vec3::ZERO) } else { (lo, hi) };
+        let (lo, hi) = if n == 0 {
+            (Vec3::ZERO, Vec3::ZERO)
+        } else {
+            (lo, hi)
+        };
         let grid = Grid::new(lo, hi, r_max, max_depth);
 
         // codes, sorted with the original index as tie-break: a total order
@@ -270,20 +276,16 @@ impl SplitTree {
 
         let nodes = build_nodes(&codes, grid.depth, max_leaf.max(1));
         let mut leaves_per_level = vec![0u32; grid.depth as usize + 1];
-        let mut spheres_per_level = vec![0u64; grid.depth as usize + 1];
         for nd in &nodes {
             if nd.is_leaf() && nd.count > 0 {
                 leaves_per_level[nd.level as usize] += 1;
-                spheres_per_level[nd.level as usize] += nd.count as u64;
             }
         }
         Self {
             grid,
             order,
-            codes,
             nodes,
             leaves_per_level,
-            spheres_per_level,
         }
     }
 
@@ -294,20 +296,18 @@ impl SplitTree {
             .rposition(|&c| c > 0)
             .unwrap_or(0) as u32
     }
-
-    /// Bytes held by the tree's buffers.
-    pub fn bytes(&self) -> usize {
-        super::vec_bytes(&self.order)
-            + super::vec_bytes(&self.codes)
-            + super::vec_bytes(&self.nodes)
-            + super::vec_bytes(&self.leaves_per_level)
-            + super::vec_bytes(&self.spheres_per_level)
-    }
 }
 
 /// Decides one node: a leaf, or the level it splits at and the first index of its
 /// second child.
-fn split_node(codes: &[u64], start: usize, end: usize, chain: u32, depth: u32, max_leaf: usize) -> Option<(u32, usize)> {
+fn split_node(
+    codes: &[u64],
+    start: usize,
+    end: usize,
+    chain: u32,
+    depth: u32,
+    max_leaf: usize,
+) -> Option<(u32, usize)> {
     let count = end - start;
     if count <= max_leaf || chain >= depth {
         return None;
@@ -377,20 +377,25 @@ mod tests {
 
     fn check_invariants(t: &SplitTree, spheres: &[Sphere], max_leaf: usize) {
         let g = &t.grid;
+        let codes: Vec<u64> = t
+            .order
+            .iter()
+            .map(|&i| g.code(spheres[i as usize].center))
+            .collect();
         // order is a permutation
         let mut seen = vec![false; spheres.len()];
         for &i in &t.order {
             assert!(!seen[i as usize]);
             seen[i as usize] = true;
         }
-        assert!(t.codes.windows(2).all(|w| w[0] <= w[1]));
+        assert!(codes.windows(2).all(|w| w[0] <= w[1]));
         // every node: children partition it, split by the level's bit; leaves obey max_leaf
         let mut leaf_total = 0u64;
         for nd in &t.nodes {
             let r = nd.start as usize..(nd.start + nd.count) as usize;
             if nd.is_leaf() {
                 leaf_total += nd.count as u64;
-                let c = &t.codes[r.clone()];
+                let c = &codes[r.clone()];
                 assert!(
                     nd.count as usize <= max_leaf
                         || nd.level as u32 >= g.depth
@@ -408,18 +413,14 @@ mod tests {
             assert!(nd.level >= nd.chain);
             let bit = g.depth - 1 - nd.level as u32;
             for i in r {
-                let side = (t.codes[i] >> bit) & 1;
+                let side = (codes[i] >> bit) & 1;
                 assert_eq!(side == 1, i >= b.start as usize);
-                // the code is the centre's code
-                assert_eq!(t.codes[i], g.code(spheres[t.order[i] as usize].center));
             }
         }
         assert_eq!(leaf_total, spheres.len() as u64);
         assert!(t.nodes.len() <= 2 * spheres.len().max(1));
-        assert_eq!(
-            t.spheres_per_level.iter().sum::<u64>(),
-            spheres.len() as u64
-        );
+        let leaves = t.nodes.iter().filter(|n| n.is_leaf()).count();
+        assert_eq!(t.leaves_per_level.iter().sum::<u32>() as usize, leaves);
     }
 
     #[test]

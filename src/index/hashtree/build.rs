@@ -140,7 +140,9 @@ pub(super) fn build(
         });
     }
     let t0 = Instant::now();
-    let leaf = opts.max_leaf.saturating_mul(params.leaf_factor.max(1) as usize);
+    let leaf = opts
+        .max_leaf
+        .saturating_mul(params.leaf_factor.max(1) as usize);
     let tree = SplitTree::build(spheres, leaf, opts.max_depth);
     let g = &tree.grid;
     let sph: Vec<Sphere> = tree
@@ -244,12 +246,17 @@ pub(super) fn build(
 /// their ball bounds (radius inflated and margin added, rounded outward to `f32`).
 fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
     let g = &tree.grid;
-    let mut leaves: Vec<&SplitNode> = tree.nodes.iter().filter(|nd| nd.is_leaf() && nd.count > 0).collect();
+    let mut leaves: Vec<&SplitNode> = tree
+        .nodes
+        .iter()
+        .filter(|nd| nd.is_leaf() && nd.count > 0)
+        .collect();
     leaves.sort_unstable_by_key(|nd| nd.start);
     let per_leaf: Vec<(Vec<u32>, Vec<Node>)> = leaves
         .par_iter()
         .map(|nd| {
-            let mut ids: Vec<u32> = tree.order[nd.start as usize..(nd.start + nd.count) as usize].to_vec();
+            let mut ids: Vec<u32> =
+                tree.order[nd.start as usize..(nd.start + nd.count) as usize].to_vec();
             ids.sort_unstable_by(|&a, &b| {
                 spheres[a as usize]
                     .radius
@@ -495,7 +502,8 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
                 sub_keys.binary_search(&key).ok()
             }
         };
-        let has_sub = !sub_keys.is_empty() && cells_in_range().any(|c| is_sub(frame.key(c)).is_some());
+        let has_sub =
+            !sub_keys.is_empty() && cells_in_range().any(|c| is_sub(frame.key(c)).is_some());
         for c in cells_in_range() {
             let key = frame.key(c);
             if let Some(k) = is_sub(key) {
@@ -683,14 +691,15 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
     }
     let join = |v: Vec<String>| v.join("/");
     let root = ht.tables.first();
-    let ref_bytes = vec_bytes(&ht.refs) + vec_bytes(&ht.ref_flags);
+    let ref_bytes = vec_bytes(&ht.refs)
+        + vec_bytes(&ht.ref_flags)
+        + vec_bytes(&ht.ref_start)
+        + vec_bytes(&ht.ref_len)
+        + ht.ref_bounds.iter().map(vec_bytes).sum::<usize>();
     let bytes = ref_bytes
         + vec_bytes(&ht.groups)
         + vec_bytes(&ht.group_q)
-        + ht.ref_bounds.iter().map(vec_bytes).sum::<usize>()
         + ht.cols.bytes()
-        + vec_bytes(&ht.ref_start)
-        + vec_bytes(&ht.ref_len)
         + vec_bytes(&ht.tables)
         + vec_bytes(&ht.buckets)
         + vec_bytes(&ht.grid.axis)

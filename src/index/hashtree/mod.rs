@@ -1,89 +1,119 @@
-//! `hashtree`: the paper's tree of hash tables over the centre-split kd-tree.
-//!
-//! (Design, exactness argument and memory are documented in the section below; the
-//! measured figures are in `README`/the bench output.)
+//! `hashtree`: the paper's tree of hash tables over the centre-split kd-tree, exact for any
+//! radii.
 //!
 //! # Structure
 //!
-//! The centre-split tree of [`super::split`] gives, per level, a regular grid whose
-//! cells are kd cells. A **table** is a sparse grid of the cells of one level `L` inside
-//! one kd cell (its *core*, the cell of the table's root node), stored as a hash table
-//! keyed by the cell's local linear index. Cells on the border of the core are extended
-//! outward to the table's region (for the root table: to infinity), so every point of the
-//! region falls in exactly one cell by clamping its coordinates.
+//! * **Tree and groups.** The centre-split tree of [`super::split`] with leaves of at most
+//!   `leaf_factor * max_leaf` spheres ([`HashTreeParams::leaf_factor`], 4 by default).
+//!   Each leaf's spheres, sorted by radius, form one or more *groups*: a new group starts
+//!   where a radius exceeds twice the group's first radius plus the leaf's centre spread,
+//!   so one huge sphere does not inflate the bounds of its small neighbours. A group is a
+//!   contiguous slice of the sphere columns (`cx, cy, cz, radius_sq, index`) with *ball
+//!   bounds*: the box of its balls, radii inflated by `2^-20` plus a margin of `2^-14` of
+//!   the scene scale, rounded outward to `f32`.
+//! * **Tables.** Every level of the split tree is a regular grid (kd cells), and one
+//!   quantiser gives every level's cell of a point by shifts, so the levels nest exactly.
+//!   A table is a sparse grid of the cells of one level `L` inside one kd cell (its
+//!   *core*, the cell of the table's root node), stored as a hash table keyed by the
+//!   cell's local index. Cells on the core's border extend outward to the table's
+//!   region (for the root table: to infinity): every point of the region falls in
+//!   exactly one cell by clamping.
+//! * **The four fill cases** (PAPER.md 3.6), for each cell of `L` in the core:
+//!   1. nothing near it: not stored;
+//!   2. it holds an internal kd node whose sub-tree goes deeper and holds more than
+//!      `absorb * leaf` spheres: the cell points to a **sub-table** rooted at that node
+//!      (built the same way, with its own level, recursively; a smaller sub-tree is
+//!      *absorbed*: its spheres stay in the cell);
+//!   3. it is the cell of a non-empty leaf on level `L`: it lists the leaf's groups;
+//!   4. a leaf above `L` covers several cells: each cell its groups overlap lists them.
+//! * **Table levels: maximal filling by terminal leaves within a depth bound.** For a
+//!   table whose core is on level `C`, `L` is the level in `C + 1 ..= C + D` (`D` =
+//!   [`BuildOptions::table_depth`], or [`HashTreeParams::auto_table_depth`] = 16 when it
+//!   is 0) that maximises the *filling*: spheres in leaves at or above `L` per cell they
+//!   need on `L` (a leaf of level `d <= L` needs `2^(L-d)` cells, a sub-tree crossing `L`
+//!   one cell). Deeper levels resolve more leaves directly but split the shallow ones
+//!   into more cells; the maximum is where the region's leaves mostly are (uniform data:
+//!   one table; clustered data: a root table on the background's level and one or two
+//!   levels of sub-tables for the clusters). Fixed levels and depth bounds 6, 9 and 12
+//!   were measured against it (`examples/index_quick.rs`); none was better overall.
+//! * **Buckets** hold 8 keys and their cells in 96 bytes (`keys`, then `start` and
+//!   `count` of the cell's references, or the sub-table). A probe hashes the key
+//!   (Fibonacci hashing), compares the bucket's 8 keys at once (`wide::u32x8` equality and
+//!   a move-mask) and goes on to the next bucket only when the bucket is full. A table
+//!   has at least `table_load` slots per cell, and always one free slot.
 //!
-//! Every stored cell is one of the fill cases of PAPER.md 3.6:
+//! # Border spheres (the paper's gap)
 //!
-//! 1. a cell with no sphere anywhere near it is not stored (empty leaf);
-//! 2. a cell holding an internal kd node (a sub-tree deeper than `L`) points to a **sub-table**
-//!    rooted at that node, built the same way with its own level, recursively;
-//! 3. a cell on the level of a non-empty leaf gets an entry with the leaf's spheres;
-//! 4. a leaf above the level covers several cells: every cell its spheres' bounds
-//!    overlap gets an entry.
+//! A cell lists **every group whose bounds overlap it**, not only the groups of the leaf
+//! it belongs to: the query point or segment may reach a sphere whose centre lies in a
+//! neighbouring leaf or in an empty cell. A reference carries a copy of its group's
+//! bounds (so 8 references are bounds-tested by contiguous 8-wide loads), the group's
+//! sphere range, its id and 6 *face bits* (bit `2a` / `2a + 1`: the neighbour cell at
+//! `-a` / `+a` is a cell of the same table that lists the group too): 37 bytes.
+//! Cells and bounds go through the same monotone quantiser, so a point inside a ball
+//! always lands in a cell that lists the ball's group. A table lists every group
+//! overlapping its region; in a case-2 cell the group is handed down to the sub-table.
+//! A group whose bounds cover more than [`HashTreeParams::big_cells`] (512) cells of a
+//! table's level goes to the table's **big list** instead (tested by every query that
+//! enters the table); per table the threshold is lowered until the references fit a
+//! budget of [`HashTreeParams::budget`] (32) per group, which bounds the memory.
 //!
-//! **Table levels** follow the paper's criterion, *maximal filling by terminal leaves within a
-//! depth bound*: for a table whose core is a kd cell of level `C`, the level is the
-//! `L` in `C+1 ..= C+D` (`D` = [`BuildOptions::table_depth`], or 16 when 0) that
-//! maximises the number of spheres in leaves at or above `L` per table cell they need
-//! (a leaf of level `d <= L` occupies `2^(L-d)` cells; a sub-tree crossing `L` needs one
-//! cell for its sub-table). Deeper levels resolve more leaves directly but split shallow
-//! leaves into more cells; the maximum is where the leaves of the region mostly are.
+//! # Queries
 //!
-//! **Buckets** hold 8 keys and 8 entry ids (64 bytes, one cache line). A probe hashes the
-//! key (Fibonacci hashing), compares the 8 keys of the bucket at once (`u32x8` equality
-//! and a move-mask), and moves to the next bucket only when the bucket is full.
+//! * **`covering(p)`** walks the chain of tables holding `p` (one probe each; usually one
+//!   or two), tests the big lists on the way and the final cell's list: the bounds of 8
+//!   references at once, then the spheres of each group whose bounds hold `p`, 8 at a
+//!   time. Each covering sphere's group is on exactly one of these lists.
+//! * **`crossing(o, d, t_min, t_max)`** clips the segment to the bounds of all groups and
+//!   runs a 3-D DDA (Amanatides-Woo, in `f64`) over the cells of the root table; in a
+//!   case-2 cell it runs the sub-table's DDA over the part of the segment inside the cell
+//!   (PAPER.md 4.2), then goes on in the parent DDA. Each cell owns a parameter interval
+//!   of the segment, `[t at entry, t at exit)`, the first and last cells extended to
+//!   `-inf` and `+inf`: the intervals partition the line.
+//!   The DDA's cells in one table form a face-connected path that is monotone along each
+//!   axis, so the cells of a group's (box-shaped) range that it visits, until it meets a
+//!   case-2 cell, are consecutive: a **run**. A group is tested once per run, in the run's
+//!   first cell: entering a cell through a face, only references whose face bit for that
+//!   face is clear are tested (all of them in a pass's first cell). A hit is reported by
+//!   the run whose interval holds `tc`, the canonical clamped parameter
+//!   `clamp(t_proj, t_min, t_max)` (the point of the segment nearest the centre, which
+//!   lies in the ball): at once if `tc` lies in the run's first cell; else, if the group's
+//!   range in this table holds no case-2 cell, when `tc` is before the run's end (the
+//!   first wall of the range ahead, computed by the same function as the DDA's walls);
+//!   else it waits in a fixed buffer of pending hits until the DDA reaches `tc`'s cell
+//!   along cells that list the group (a full buffer walks ahead instead). Big lists are
+//!   tested when a pass enters the table and report `tc` in the pass's interval. Every
+//!   hit is reported exactly once: `tc` lies in exactly one cell, that cell lists the
+//!   group (below), and exactly one run covers it. No per-query memory beyond a fixed
+//!   stack buffer, whatever the rounding of the DDA.
 //!
-//! # Border spheres (the paper's gap) and exactness
+//! # Exactness
 //!
-//! A cell lists **every sphere whose bounds overlap it**, not only the spheres whose
-//! centres lie in it, with the sphere's data copied into the reference (columns
-//! `cx, cy, cz, radius_sq, index, flags`, contiguous per cell, tested 8 at a time). The
-//! bounds are the ball's box with the radius inflated by `2^-20` and by a margin of
-//! `2^-14` of the scene scale. Cells and bounds are compared through the same monotone
-//! quantiser, so a point inside a ball always lands in a cell that lists the ball.
-//!
-//! Every sphere is *introduced* in one table: the deepest table whose region holds its
-//! whole bounds in a single cell that is a sub-table (starting from the root). There it
-//! is either **big** (its bounds cover more than 64 cells of the level: it goes to
-//! the table's short big list, tested once by every query entering the table) or
-//! referenced by every cell of the table its bounds overlap. Where such a cell is a
-//! sub-table, the reference is a *pass-through* reference used by segments, and the
-//! sphere is also handed down to the sub-table as a *point-only* sphere (referenced by
-//! the sub-cells it overlaps, or by the sub-table's point-only big list).
-//!
-//! * `covering` walks the chain of tables holding `p` (one probe per table), tests each
-//!   table's big list and the final cell's list: each covering sphere is on exactly one
-//!   list along the chain.
-//! * `crossing` clips the segment to the bounds of all spheres, then runs a 3-D DDA
-//!   (Amanatides-Woo, in `f64`) over the cells of the root table; in a sub-table cell it
-//!   runs the sub-table's DDA over the part of the segment inside the cell, then goes on
-//!   in the parent DDA. The sequence of cells of one table's DDA is face-connected and
-//!   monotone along each axis, so the cells of a sphere's (box-shaped) range that it
-//!   visits are consecutive: a sphere is tested **once**, in the first such cell, and
-//!   reported if the canonical test says so. Each reference carries six *face bits*
-//!   ("the neighbour across this face is also in the sphere's range"); entering a cell
-//!   through a face, only references whose bit for that face is clear are tested. No
-//!   per-query memory, no duplicates, whatever the rounding of the DDA.
-//! * The margin makes sure a sphere accepted by the canonical test lies in a cell the
-//!   DDA visits: the test's rounding moves its decision by at most about
-//!   `2 * 2^-24 * |c - o|`, which the margin covers for origins within several hundred
-//!   scene diameters of the data. A segment whose origin is farther away (the rounding
-//!   bound is checked per query) is answered by a scan of one *home* reference per sphere:
-//!   exact, `O(references)`.
+//! Decisions use the canonical tests ([`super::geom`]); pruning and cells must only be
+//! conservative. The canonical segment test decides with rounded arithmetic whose error
+//! is at most about `2 * 2^-24 * |c - o|` in position, and the `f32` slab test of the
+//! group bounds adds about `3 * 2^-24 * |bounds - o|`. The margin covers both for an
+//! origin within about 80 scene diameters of the centre box (checked per query); a hit
+//! then lies in a cell the DDA visits that lists its group, and in the bounds tested. A
+//! segment from farther away is answered by testing every sphere once (exact, `O(n)`).
+//! The point query needs no margin: a point inside a ball is inside its bounds.
 //!
 //! # Memory
 //!
-//! References dominate: 21 bytes each (`4 f32 + u32 + u8`), on average
-//! `(1 + 2 r / w)^3`-ish per sphere for radius `r` and cell edge `w` on the sphere's
-//! level, at most 64 per table a sphere reaches, plus one pass-through reference per
-//! overlapped sub-table cell. Entries take 16 bytes, buckets 64 bytes per 8 slots
-//! (at `table_load` slots per entry). [`SphereIndex::stats`] counts every buffer.
+//! Sphere columns: 20 bytes per sphere. Groups: 80 bytes each (bounds, range, quantised
+//! bounds). References: 37 bytes each; a group of cell size `w` and bounds of size `b`
+//! is listed by about `(b / w + 1)^3` cells (measured: 26 per group on 1M clustered
+//! spheres at the default options, 0.8 per sphere), at most
+//! `max(budget * groups, big-list size)` per table. Buckets: 96 bytes per 8 slots.
+//! Measured totals are 40-70 bytes per sphere (see the bench tables);
+//! [`SphereIndex::stats`] counts every buffer.
 //!
 //! # Complexity
 //!
-//! Build `O(n log n)` (sorts) plus `O(references)`. `covering`: one probe per table level
-//! (usually one or two) and the final cell's list. `crossing`: one probe per visited cell
-//! plus one test per sphere whose range the segment crosses.
+//! Build `O(n log n)` (sorts) plus `O(references)`, parallel and deterministic. `covering`:
+//! one probe per table level and one 8-wide bounds test per 8 references of the final
+//! cell. `crossing`: one probe per visited cell, one bounds test per run start and one
+//! test per sphere of each group whose bounds the segment meets.
 
 mod build;
 mod query;
@@ -267,30 +297,3 @@ impl SphereIndex for HashTree {
 
 #[cfg(test)]
 mod tests;
-
-impl HashTree {
-    /// Per table: `(nesting, core level, level, stored cells, big-list length,
-    /// references)`, in table order (for measurements).
-    #[doc(hidden)]
-    pub fn table_summary(&self) -> Vec<(u32, u32, u32, usize, u32, u64)> {
-        let mut cells = vec![0usize; self.tables.len()];
-        let mut refs = vec![0u64; self.tables.len()];
-        for (ti, t) in self.tables.iter().enumerate() {
-            for b in &self.buckets[t.bucket_start as usize..][..1usize << t.bucket_bits] {
-                for k in 0..8 {
-                    if b.keys[k] != EMPTY {
-                        cells[ti] += 1;
-                        if b.count[k] != SUB {
-                            refs[ti] += b.count[k] as u64;
-                        }
-                    }
-                }
-            }
-        }
-        self.tables
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.nesting, t.core_level, t.level, cells[i], t.big_count, refs[i]))
-            .collect()
-    }
-}

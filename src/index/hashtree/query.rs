@@ -52,8 +52,13 @@ fn contains8(b: &[f32x8; 6], p: Vec3) -> u32 {
     let px = f32x8::splat(p.x);
     let py = f32x8::splat(p.y);
     let pz = f32x8::splat(p.z);
-    (b[0].simd_le(px) & px.simd_le(b[3]) & b[1].simd_le(py) & py.simd_le(b[4]) & b[2].simd_le(pz) & pz.simd_le(b[5]))
-        .to_bitmask()
+    (b[0].simd_le(px)
+        & px.simd_le(b[3])
+        & b[1].simd_le(py)
+        & py.simd_le(b[4])
+        & b[2].simd_le(pz)
+        & pz.simd_le(b[5]))
+    .to_bitmask()
 }
 
 /// Lanes whose box the segment meets within `[t0, t1]` (slab test; see
@@ -297,8 +302,13 @@ impl HashTree {
                 for &gi in &self.refs[start..start + count] {
                     let nd = &self.groups[gi as usize];
                     if KdTree::contains(nd, p) {
-                        self.cols
-                            .covering::<SIMD, C, F>(nd.a as usize, nd.b as usize, p, counter, &mut f);
+                        self.cols.covering::<SIMD, C, F>(
+                            nd.a as usize,
+                            nd.b as usize,
+                            p,
+                            counter,
+                            &mut f,
+                        );
                     }
                 }
             }
@@ -389,7 +399,9 @@ impl HashTree {
             t0 = t0.max(ta.min(tb));
             t1 = t1.min(ta.max(tb));
         }
-        if !(t0 <= t1) {
+        let meets = t0 <= t1;
+        if !meets {
+            // also when a bound is NaN
             return;
         }
         let mut pend = Pend::new(self.pending_cap);
@@ -488,7 +500,7 @@ impl HashTree {
         let mut next = cell.next;
         loop {
             let tn = next[0].min(next[1]).min(next[2]);
-            if !(tn < p.t_exit) {
+            if tn >= p.t_exit || tn.is_nan() {
                 return;
             }
             let a = Self::axis_of(&next, tn);
@@ -617,7 +629,8 @@ impl HashTree {
                 let need_m = need_mask(&self.ref_flags, i, need) & valid_mask(end - i);
                 if need_m != 0 {
                     counter.visit(need_m.count_ones());
-                    let mut m = slab8(&bounds8(&self.ref_bounds, i), &q.slab, t_min, t_max) & need_m;
+                    let mut m =
+                        slab8(&bounds8(&self.ref_bounds, i), &q.slab, t_min, t_max) & need_m;
                     while m != 0 {
                         let k = m.trailing_zeros() as usize;
                         m &= m - 1;
@@ -633,7 +646,12 @@ impl HashTree {
                     continue;
                 }
                 counter.visit(1);
-                let (a, b) = KdTree::slab::<false>(&self.groups[self.refs[i] as usize], &q.slab, t_min, t_max);
+                let (a, b) = KdTree::slab::<false>(
+                    &self.groups[self.refs[i] as usize],
+                    &q.slab,
+                    t_min,
+                    t_max,
+                );
                 if a <= b {
                     self.test_group::<SIMD, C, F>(q, p, cell, i, pend, counter, f);
                 }
@@ -665,11 +683,11 @@ impl HashTree {
             own_hi,
         };
         // start cell: the point at t_enter, clamped into the table
-        let mut c = [0u32; 3];
-        for a in 0..3 {
+        let c0: [u32; 3] = std::array::from_fn(|a| {
             let x = q.o[a] + t_enter * q.d[a];
-            c[a] = Self::local(t, a, g.quant(a, x) >> t.shift[a]);
-        }
+            Self::local(t, a, g.quant(a, x) >> t.shift[a])
+        });
+        let mut c = c0;
         let mut next = [0.0f64; 3];
         for a in 0..3 {
             next[a] = Self::wall(&p, q, a, c[a]);
@@ -702,7 +720,7 @@ impl HashTree {
         let mut lo = own_lo;
         loop {
             let tn = next[0].min(next[1]).min(next[2]);
-            let last = !(tn < t_exit);
+            let last = tn >= t_exit || tn.is_nan();
             let hi = if last { own_hi } else { tn };
             let e = self.probe::<SIMD, C>(t, Self::key(t, c), counter);
             let leaf = matches!(e, Some((_, count)) if count != SUB);

@@ -20,7 +20,9 @@ fn queries(s: &[Sphere], n: usize, seed: u64) -> (Vec<Vec3>, Vec<Seg>) {
     }
     let ext = (hi - lo).max_element().max(1e-3);
     let pad = Vec3::splat(0.2 * ext);
-    let mut pt = |r: &mut Rng| lo - pad + (hi - lo + 2.0 * pad) * Vec3::new(r.uniform(), r.uniform(), r.uniform());
+    let pt = |r: &mut Rng| {
+        lo - pad + (hi - lo + 2.0 * pad) * Vec3::new(r.uniform(), r.uniform(), r.uniform())
+    };
     let mut pts = Vec::new();
     let mut segs = Vec::new();
     for i in 0..n {
@@ -63,7 +65,11 @@ fn check(ht: &HashTree, s: &[Sphere], n: usize, seed: u64, what: &str) {
         ht.crossing_with::<false, _, _>(o, d, t0, t1, &mut NoCount, |h| b.push(h));
         assert_eq!(a, b, "{what}: SIMD and scalar segments differ: {o:?} {d:?}");
         let want = bf.crossing_vec(o, d, t0, t1);
-        assert_eq!(sorted(a), want, "{what}: segment {o:?} + t {d:?}, t in [{t0}, {t1}]");
+        assert_eq!(
+            sorted(a),
+            want,
+            "{what}: segment {o:?} + t {d:?}, t in [{t0}, {t1}]"
+        );
     }
 }
 
@@ -152,7 +158,10 @@ fn every_mechanism_is_exact() {
     for (name, o, p) in variants {
         let ht = HashTree::build_with(&s, &o, &p).unwrap();
         if name == "nested" {
-            assert!(ht.tables.len() > 10 && ht.tables.iter().any(|t| t.nesting >= 3), "{name}");
+            assert!(
+                ht.tables.len() > 10 && ht.tables.iter().any(|t| t.nesting >= 3),
+                "{name}"
+            );
         }
         if name == "big" {
             assert!(ht.tables.iter().any(|t| t.big_count > 0), "{name}");
@@ -186,7 +195,10 @@ fn huge_and_tiny_radii() {
     let mut s: Vec<Sphere> = (0..3000)
         .map(|_| {
             let e = -6.0 + 9.0 * r.uniform();
-            Sphere::new(Vec3::new(r.uniform(), r.uniform(), r.uniform()), 10f32.powf(e))
+            Sphere::new(
+                Vec3::new(r.uniform(), r.uniform(), r.uniform()),
+                10f32.powf(e),
+            )
         })
         .collect();
     s.push(Sphere::new(Vec3::splat(0.5), 1e3));
@@ -202,7 +214,11 @@ fn degenerate_input_is_bounded() {
     let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
     assert_eq!(ht.tables.len(), 1);
     assert!(ht.stats().depth == 0);
-    assert!(ht.stats().bytes < 64 * s.len(), "{} bytes", ht.stats().bytes);
+    assert!(
+        ht.stats().bytes < 64 * s.len(),
+        "{} bytes",
+        ht.stats().bytes
+    );
     let mut n = 0;
     ht.covering(Vec3::new(0.3, -2.0, 7.0), |_| n += 1);
     assert_eq!(n, s.len());
@@ -225,7 +241,11 @@ fn degenerate_input_is_bounded() {
         };
         let ht = HashTree::build(&s, &o).unwrap();
         assert!(ht.stats().depth <= crate::index::split::MAX_LEVELS);
-        assert!(ht.stats().bytes < 4096 * s.len(), "{name}: {} bytes", ht.stats().bytes);
+        assert!(
+            ht.stats().bytes < 4096 * s.len(),
+            "{name}: {} bytes",
+            ht.stats().bytes
+        );
         check(&ht, &s, 400, 5, name);
     }
     // empty and single sphere
@@ -272,7 +292,11 @@ fn garbage_queries_do_not_panic() {
                 .collect()
         };
         let got = bits(sorted(ht.crossing_vec(o, d, a, b)));
-        assert_eq!(got, bits(bf.crossing_vec(o, d, a, b)), "{o:?} {d:?} [{a}, {b}]");
+        assert_eq!(
+            got,
+            bits(bf.crossing_vec(o, d, a, b)),
+            "{o:?} {d:?} [{a}, {b}]"
+        );
         assert_eq!(ht.covering_vec(o), bf.covering_vec(o));
     }
 }
