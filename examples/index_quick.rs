@@ -344,17 +344,19 @@ fn main() {
             }
             println!();
         }
-        for r in &rows[1..] {
-            print!(
-                "{:<10} {:<28} {:>18}",
-                d.name(),
-                format!("kdtree / {}", r.name),
-                ""
-            );
-            for k in 0..4 {
-                print!(" | {:>9.2}x {:>5}", rows[0].ns[k] / r.ns[k], "");
+        for base in 0..2.min(rows.len()) {
+            for r in rows.iter().skip(2) {
+                print!(
+                    "{:<10} {:<28} {:>18}",
+                    d.name(),
+                    format!("{} / {}", rows[base].name, r.name),
+                    ""
+                );
+                for k in 0..4 {
+                    print!(" | {:>9.2}x {:>5}", rows[base].ns[k] / r.ns[k], "");
+                }
+                println!();
             }
-            println!();
         }
     }
 }

@@ -103,7 +103,7 @@
 //! Sphere columns: 20 bytes per sphere. Groups: 80 bytes each (bounds, range, quantised
 //! bounds). References: 37 bytes each; a group of cell size `w` and bounds of size `b`
 //! is listed by about `(b / w + 1)^3` cells (measured: 26 per group on 1M clustered
-//! spheres at the default options, 0.8 per sphere), at most
+//! spheres at the default options, 1.2 per sphere), at most
 //! `max(budget * groups, big-list size)` per table. Buckets: 96 bytes per 8 slots.
 //! Measured totals are 40-70 bytes per sphere (see the bench tables);
 //! [`SphereIndex::stats`] counts every buffer.
