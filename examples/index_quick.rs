@@ -298,7 +298,9 @@ fn main() {
             let (o, p) = (o.clone(), *p);
             builds.push((
                 name.clone(),
-                Box::new(move || Index::Hashtree(HashTree::build_with(&s4, &o, &p).unwrap())),
+                Box::new(move || {
+                    Index::Hashtree(Box::new(HashTree::build_with(&s4, &o, &p).unwrap()))
+                }),
             ));
         }
         let only = std::env::var("ONLY").ok();
