@@ -2,7 +2,7 @@
 //!
 //! Every struct denies unknown fields. Kind-specific fields of shapes, materials and
 //! lights live in one flat struct per element with a `type` tag; validation
-//! ([`super::build`]) rejects fields that the given type does not take. This keeps the
+//! (`scene::build`) rejects fields that the given type does not take. This keeps the
 //! exact line and column of every syntax and type error (serde reports them while it
 //! reads the field), which an internally tagged enum would lose by buffering.
 
