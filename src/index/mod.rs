@@ -54,13 +54,18 @@ pub mod bvh;
 pub mod density;
 pub mod geom;
 pub mod grid;
+pub mod hashtree;
+pub mod kdtree;
 pub mod simd;
+pub mod split;
 
 pub use brute::BruteForce;
 pub use bvh::Bvh;
 pub use density::density_radii;
 pub use geom::{CrossingHit, Segment};
 pub use grid::HashGrid;
+pub use hashtree::{HashTree, HashTreeParams};
+pub use kdtree::KdTree;
 
 use crate::math::{Aabb, Vec3};
 use std::fmt;
@@ -423,10 +428,14 @@ pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
 pub enum Index {
     /// See [`BruteForce`].
     Brute(BruteForce),
+    /// See [`KdTree`] (boxed: a few hundred bytes of handles, moved rarely).
+    Kdtree(Box<KdTree>),
     /// See [`HashGrid`].
     Grid(HashGrid),
     /// See [`Bvh`].
     Bvh(Bvh),
+    /// See [`HashTree`] (boxed: a few hundred bytes of handles, moved rarely).
+    Hashtree(Box<HashTree>),
 }
 
 impl Index {
@@ -453,13 +462,10 @@ impl Index {
         };
         match kind {
             IndexKind::Brute => Ok(Index::Brute(BruteForce::build(spheres, opts)?)),
+            IndexKind::Kdtree => Ok(Index::Kdtree(Box::new(KdTree::build(spheres, opts)?))),
             IndexKind::Grid => Ok(Index::Grid(HashGrid::build(spheres, opts)?)),
             IndexKind::Bvh => Ok(Index::Bvh(Bvh::build(spheres, opts)?)),
-            other => Err(IndexError::Option {
-                option: "kind",
-                expected: "an implemented structure",
-                found: other.to_string(),
-            }),
+            IndexKind::Hashtree => Ok(Index::Hashtree(Box::new(HashTree::build(spheres, opts)?))),
         }
     }
 
@@ -491,8 +497,10 @@ impl Index {
     pub fn kind(&self) -> IndexKind {
         match self {
             Index::Brute(_) => IndexKind::Brute,
+            Index::Kdtree(_) => IndexKind::Kdtree,
             Index::Grid(_) => IndexKind::Grid,
             Index::Bvh(_) => IndexKind::Bvh,
+            Index::Hashtree(_) => IndexKind::Hashtree,
         }
     }
 }
@@ -502,8 +510,10 @@ impl SphereIndex for Index {
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
         match self {
             Index::Brute(x) => x.covering_counted(p, counter, f),
+            Index::Kdtree(x) => x.covering_counted(p, counter, f),
             Index::Grid(x) => x.covering_counted(p, counter, f),
             Index::Bvh(x) => x.covering_counted(p, counter, f),
+            Index::Hashtree(x) => x.covering_counted(p, counter, f),
         }
     }
 
@@ -519,16 +529,20 @@ impl SphereIndex for Index {
     ) {
         match self {
             Index::Brute(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Kdtree(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
             Index::Grid(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
             Index::Bvh(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+            Index::Hashtree(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
         }
     }
 
     fn stats(&self) -> &IndexStats {
         match self {
             Index::Brute(x) => x.stats(),
+            Index::Kdtree(x) => x.stats(),
             Index::Grid(x) => x.stats(),
             Index::Bvh(x) => x.stats(),
+            Index::Hashtree(x) => x.stats(),
         }
     }
 }

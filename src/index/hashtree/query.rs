@@ -1,0 +1,800 @@
+//! The two queries of the tree of hash tables (see the parent module's docs).
+
+use super::build::{group_range, hash};
+use super::{Bucket, EMPTY, HAS_SUB, HashTree, SUB, Table};
+use crate::index::QueryCounter;
+use crate::index::geom::{CrossingHit, Segment};
+use crate::index::kdtree::{Columns, KdTree, Slab, slab_error};
+use crate::index::simd::Segment8;
+use crate::math::Vec3;
+use std::mem::MaybeUninit;
+use wide::{f32x8, u32x8};
+
+/// All lanes.
+const ALL: u32 = 0xff;
+
+/// `need` selector meaning "every reference is a run start" (first cell of a pass).
+const NEED_ALL: u32 = 8;
+
+/// Lanes `i..i + 8` whose flag bit `bit` is clear (`bit = NEED_ALL`: all lanes).
+#[inline(always)]
+fn need_mask(flags: &[u8], i: usize, bit: u32) -> u32 {
+    if bit == NEED_ALL {
+        return ALL;
+    }
+    let b: [u8; 8] = flags[i..i + 8].try_into().unwrap_or([0xff; 8]);
+    let x = (!u64::from_le_bytes(b) >> bit) & 0x0101_0101_0101_0101;
+    // gathers the low bit of every byte into one byte
+    (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32
+}
+
+#[inline(always)]
+fn valid_mask(left: usize) -> u32 {
+    if left >= 8 { ALL } else { (1u32 << left) - 1 }
+}
+
+/// The bounds of references `i..i + 8` as lanes: `min x, y, z, max x, y, z`.
+#[inline(always)]
+fn bounds8(rb: &[Vec<f32>; 6], i: usize) -> [f32x8; 6] {
+    [
+        Columns::load(&rb[0], i),
+        Columns::load(&rb[1], i),
+        Columns::load(&rb[2], i),
+        Columns::load(&rb[3], i),
+        Columns::load(&rb[4], i),
+        Columns::load(&rb[5], i),
+    ]
+}
+
+/// Lanes whose box holds `p` (`min <= p <= max` on every axis).
+#[inline(always)]
+fn contains8(b: &[f32x8; 6], p: Vec3) -> u32 {
+    let px = f32x8::splat(p.x);
+    let py = f32x8::splat(p.y);
+    let pz = f32x8::splat(p.z);
+    (b[0].simd_le(px)
+        & px.simd_le(b[3])
+        & b[1].simd_le(py)
+        & py.simd_le(b[4])
+        & b[2].simd_le(pz)
+        & pz.simd_le(b[5]))
+    .to_bitmask()
+}
+
+/// Lanes whose box the segment meets within `[t0, t1]` (slab test; see
+/// [`KdTree::slab`] for the rounding and NaN argument).
+#[inline(always)]
+fn slab8(b: &[f32x8; 6], s: &Slab, t0: f32, t1: f32) -> u32 {
+    let mut lo = f32x8::splat(t0);
+    let mut hi = f32x8::splat(t1);
+    for a in 0..3 {
+        let o = f32x8::splat(s.o[a]);
+        let inv = f32x8::splat(s.inv[a]);
+        let ta = (b[a] - o) * inv;
+        let tb = (b[3 + a] - o) * inv;
+        lo = lo.max(ta.min(tb));
+        hi = hi.min(ta.max(tb));
+    }
+    lo.simd_le(hi).to_bitmask()
+}
+
+/// Per-query terms of a segment.
+struct Query<'s> {
+    seg: &'s Segment,
+    seg8: Segment8,
+    slab: Slab,
+    o: [f64; 3],
+    d: [f64; 3],
+    inv: [f64; 3],
+    step: [i32; 3],
+}
+
+/// One table's pass: what hit decisions need.
+struct PassCtx<'t> {
+    t: &'t Table,
+    /// Per axis: `lo + base * width - o`, so that the wall of local plane `j` lies at
+    /// parameter `(wall0 + j * width) * inv` (see [`HashTree::wall`]).
+    wall0: [f64; 3],
+    /// The DDA stops before any wall at or beyond this parameter.
+    t_exit: f64,
+    /// Upper end of the pass's ownership interval.
+    own_hi: f64,
+}
+
+/// The cell a candidate is tested in, with the DDA state there.
+struct CellCtx {
+    c: [u32; 3],
+    /// Parameters of the next wall per axis.
+    next: [f64; 3],
+    /// Ownership interval of the cell.
+    lo: f64,
+    hi: f64,
+}
+
+/// A hit whose `tc` lies beyond its run-start cell, waiting for the DDA to reach `tc`.
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    tc: f64,
+    lo: [u32; 3],
+    hi: [u32; 3],
+    hit: CrossingHit,
+}
+
+/// Capacity of the pending buffer (a full buffer resolves new hits by walking ahead).
+const PENDING: usize = 64;
+
+/// The pending hits of the current pass: a fixed array on the stack (no allocation, and
+/// no initialisation cost: slots `0..n` are the only ones ever read).
+struct Pend {
+    items: [MaybeUninit<Pending>; PENDING],
+    n: usize,
+    cap: usize,
+}
+
+impl Pend {
+    #[inline(always)]
+    fn new(cap: usize) -> Self {
+        Self {
+            items: [const { MaybeUninit::uninit() }; PENDING],
+            n: 0,
+            cap: cap.min(PENDING),
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, p: Pending) -> bool {
+        if self.n >= self.cap {
+            return false;
+        }
+        self.items[self.n].write(p);
+        self.n += 1;
+        true
+    }
+
+    #[inline(always)]
+    fn get(&self, k: usize) -> Pending {
+        assert!(k < self.n);
+        // SAFETY: slots below `n` were written by `push` (or moved there by
+        // `swap_remove`, which only moves written slots).
+        unsafe { self.items[k].assume_init() }
+    }
+
+    /// Removes slot `k` (`< n`), moving the last item into it.
+    #[inline(always)]
+    fn swap_remove(&mut self, k: usize) {
+        debug_assert!(k < self.n);
+        self.n -= 1;
+        self.items[k] = self.items[self.n];
+    }
+}
+
+impl HashTree {
+    /// The cell `(start, count)` of `key` in table `t` (`count == SUB`: `start` is a
+    /// sub-table), comparing the 8 keys of a bucket at once (`SIMD`) or one by one.
+    #[inline(always)]
+    fn probe<const SIMD: bool, C: QueryCounter>(
+        &self,
+        t: &Table,
+        key: u32,
+        counter: &mut C,
+    ) -> Option<(u32, u32)> {
+        let mask = (1u32 << t.bucket_bits) - 1;
+        let mut b = hash(key, t.bucket_bits);
+        loop {
+            counter.visit(1);
+            let bucket = &self.buckets[(t.bucket_start + b) as usize];
+            if SIMD {
+                let m = u32x8::from(bucket.keys)
+                    .simd_eq(u32x8::splat(key))
+                    .to_bitmask();
+                if m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    return Some((bucket.start[k], bucket.count[k]));
+                }
+            } else if let Some(k) = bucket.keys.iter().position(|&x| x == key) {
+                return Some((bucket.start[k], bucket.count[k]));
+            }
+            if bucket.keys[7] == EMPTY {
+                return None;
+            }
+            b = (b + 1) & mask;
+        }
+    }
+
+    /// Hints the cache to fetch the home bucket of `key` in table `t`.
+    #[inline(always)]
+    fn prefetch(&self, t: &Table, key: u32) {
+        let i = (t.bucket_start + hash(key, t.bucket_bits)) as usize;
+        if let Some(b) = self.buckets.get(i) {
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
+            // SAFETY: a prefetch never faults and has no architectural effect; the
+            // pointer comes from a live reference.
+            unsafe {
+                use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+                _mm_prefetch::<_MM_HINT_T0>(b as *const Bucket as *const i8);
+            }
+            #[cfg(not(all(target_arch = "x86_64", target_feature = "sse")))]
+            let _ = b;
+        }
+    }
+
+    #[inline(always)]
+    fn local(t: &Table, a: usize, level_coord: u64) -> u32 {
+        if level_coord <= t.base[a] {
+            0
+        } else {
+            (level_coord - t.base[a]).min(t.dims_m1[a] as u64) as u32
+        }
+    }
+
+    #[inline(always)]
+    fn key(t: &Table, c: [u32; 3]) -> u32 {
+        c[0] << t.key_shift[0] | c[1] << t.key_shift[1] | c[2] << t.key_shift[2]
+    }
+
+    /// Walks the chain of tables holding `p`: `list(start, count)` for every big list and
+    /// the final cell's list (ranges of references).
+    #[inline(always)]
+    fn point_walk<const SIMD: bool, C: QueryCounter>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut list: impl FnMut(usize, usize, &mut C),
+    ) {
+        let g = &self.grid;
+        let q = [
+            g.quant(0, p.x as f64),
+            g.quant(1, p.y as f64),
+            g.quant(2, p.z as f64),
+        ];
+        let mut ti = 0usize;
+        loop {
+            let t = &self.tables[ti];
+            if t.big_count > 0 {
+                list(t.big_start as usize, t.big_count as usize, counter);
+            }
+            let c = std::array::from_fn(|a| Self::local(t, a, q[a] >> t.shift[a]));
+            let Some((start, count)) = self.probe::<SIMD, C>(t, Self::key(t, c), counter) else {
+                return;
+            };
+            if count != SUB {
+                list(start as usize, count as usize, counter);
+                return;
+            }
+            ti = start as usize;
+        }
+    }
+
+    /// [`crate::index::SphereIndex::covering_counted`] on the 8-wide (`SIMD = true`) or
+    /// the scalar path (scalar probes and sphere tests); both report the same spheres in
+    /// the same order.
+    pub fn covering_with<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        if self.empty || !p.is_finite() {
+            return;
+        }
+        self.point_walk::<SIMD, C>(p, counter, |start, count, counter| {
+            counter.visit(count as u32);
+            if SIMD {
+                // group bounds 8 at a time
+                let mut i = start;
+                let end = start + count;
+                while i < end {
+                    let mut m = contains8(&bounds8(&self.ref_bounds, i), p) & valid_mask(end - i);
+                    while m != 0 {
+                        let k = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.cols.covering::<SIMD, C, F>(
+                            self.ref_start[i + k] as usize,
+                            self.ref_len[i + k] as usize,
+                            p,
+                            counter,
+                            &mut f,
+                        );
+                    }
+                    i += 8;
+                }
+            } else {
+                for &gi in &self.refs[start..start + count] {
+                    let nd = &self.groups[gi as usize];
+                    if KdTree::contains(nd, p) {
+                        self.cols.covering::<SIMD, C, F>(
+                            nd.a as usize,
+                            nd.b as usize,
+                            p,
+                            counter,
+                            &mut f,
+                        );
+                    }
+                }
+            }
+        });
+    }
+
+    /// [`crate::index::SphereIndex::crossing_counted`] on the 8-wide (`SIMD = true`) or
+    /// the scalar path; both report the same hits in the same order.
+    pub fn crossing_with<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        counter: &mut C,
+        mut f: F,
+    ) {
+        if self.empty {
+            return;
+        }
+        let Some(seg) = Segment::new(origin, dir, t_min, t_max) else {
+            return;
+        };
+        let seg8 = Segment8::new(&seg);
+        if seg.is_point() {
+            // the point `o`: the point walk finds every ball that can hold it
+            self.point_walk::<SIMD, C>(seg.o, counter, |start, count, counter| {
+                counter.visit(count as u32);
+                for &gi in &self.refs[start..start + count] {
+                    let nd = &self.groups[gi as usize];
+                    if KdTree::contains(nd, seg.o) {
+                        self.cols.crossing::<SIMD, C, F>(
+                            nd.a as usize,
+                            nd.b as usize,
+                            &seg,
+                            &seg8,
+                            counter,
+                            &mut f,
+                        );
+                    }
+                }
+            });
+            return;
+        }
+        let g = &self.grid;
+        if slab_error(origin, g.lo, g.ext, g.scale_len) > 0.5 * g.margin {
+            // too far for the margin: test every sphere once
+            counter.visit(1);
+            let n = self.cols.index.len() - 7;
+            self.cols
+                .crossing::<SIMD, C, F>(0, n, &seg, &seg8, counter, &mut f);
+            return;
+        }
+        let d = [dir.x as f64, dir.y as f64, dir.z as f64];
+        let q = Query {
+            seg: &seg,
+            seg8,
+            slab: Slab {
+                o: origin.to_array(),
+                inv: [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z],
+                pad: [0.0; 3],
+            },
+            o: [origin.x as f64, origin.y as f64, origin.z as f64],
+            d,
+            inv: d.map(|x| 1.0 / x),
+            step: d.map(|x| {
+                if x > 0.0 {
+                    1
+                } else if x < 0.0 {
+                    -1
+                } else {
+                    0
+                }
+            }),
+        };
+        // clip to the bounds of all spheres
+        let mut t0 = seg.t_min as f64;
+        let mut t1 = seg.t_max as f64;
+        for a in 0..3 {
+            if q.d[a] == 0.0 {
+                if q.o[a] < self.clip_lo[a] || q.o[a] > self.clip_hi[a] {
+                    return;
+                }
+                continue;
+            }
+            let ta = (self.clip_lo[a] - q.o[a]) * q.inv[a];
+            let tb = (self.clip_hi[a] - q.o[a]) * q.inv[a];
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        let meets = t0 <= t1;
+        if !meets {
+            // also when a bound is NaN
+            return;
+        }
+        let mut pend = Pend::new(self.pending_cap);
+        self.pass::<SIMD, C, F>(
+            0,
+            &q,
+            t0,
+            t1,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            &mut pend,
+            counter,
+            &mut f,
+        );
+    }
+
+    /// Parameter of the wall of cell `ca` ahead along axis `a` (infinite at the core's
+    /// border). The DDA, the run ends and the resolution of pending hits all use this one
+    /// function, so they agree exactly on where a cell ends.
+    #[inline(always)]
+    fn wall(p: &PassCtx, q: &Query, a: usize, ca: u32) -> f64 {
+        let j = match q.step[a] {
+            1 if ca < p.t.dims_m1[a] => ca + 1,
+            -1 if ca > 0 => ca,
+            _ => return f64::INFINITY,
+        };
+        (p.wall0[a] + j as f64 * p.t.width[a]) * q.inv[a]
+    }
+
+    /// The cell range of group `gi` in table `t` (as the build computed it).
+    #[inline(always)]
+    fn range(&self, t: &Table, gi: u32) -> ([u32; 3], [u32; 3]) {
+        let (glo, ghi) = group_range(&self.group_q[gi as usize], t.shift);
+        (
+            std::array::from_fn(|a| Self::local(t, a, glo[a])),
+            std::array::from_fn(|a| Self::local(t, a, ghi[a])),
+        )
+    }
+
+    /// The axis whose wall is crossed at `tn` (ties: x before y before z).
+    #[inline(always)]
+    fn axis_of(next: &[f64; 3], tn: f64) -> usize {
+        if next[0] == tn {
+            0
+        } else if next[1] == tn {
+            1
+        } else {
+            2
+        }
+    }
+
+    /// The end of a group's run in the current table when its range holds no sub-table
+    /// cell: the first wall of the range ahead (or the pass's end).
+    #[inline(always)]
+    fn run_end(&self, q: &Query, p: &PassCtx, gi: u32) -> f64 {
+        let (lo, hi) = self.range(p.t, gi);
+        let mut end = p.own_hi;
+        for a in 0..3 {
+            let w = match q.step[a] {
+                1 => Self::wall(p, q, a, hi[a]),
+                -1 => Self::wall(p, q, a, lo[a]),
+                _ => f64::INFINITY,
+            };
+            if w < p.t_exit && w < end {
+                end = w;
+            }
+        }
+        end
+    }
+
+    /// A hit of a group whose range holds a sub-table cell, with `tc` beyond its run-start
+    /// cell: kept pending until the DDA reaches the cell of `tc` along cells of this
+    /// table that list the group (or resolved by walking ahead when the buffer is full).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
+    #[cold]
+    fn defer<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        q: &Query,
+        p: &PassCtx,
+        cell: &CellCtx,
+        gi: u32,
+        tc: f64,
+        hit: CrossingHit,
+        pend: &mut Pend,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let (lo, hi) = self.range(p.t, gi);
+        if pend.push(Pending { tc, lo, hi, hit }) {
+            return;
+        }
+        // buffer full: walk ahead along the DDA to the cell of tc
+        let t = p.t;
+        let mut c = cell.c;
+        let mut next = cell.next;
+        loop {
+            let tn = next[0].min(next[1]).min(next[2]);
+            if tn >= p.t_exit || tn.is_nan() {
+                return;
+            }
+            let a = Self::axis_of(&next, tn);
+            c[a] = (c[a] as i64 + q.step[a] as i64) as u32;
+            if c[a] < lo[a] || c[a] > hi[a] {
+                return;
+            }
+            match self.probe::<SIMD, C>(t, Self::key(t, c), counter) {
+                Some((_, count)) if count != SUB => {}
+                _ => return,
+            }
+            next[a] = Self::wall(p, q, a, c[a]);
+            let tn2 = next[0].min(next[1]).min(next[2]);
+            let cell_hi = if tn2 < p.t_exit { tn2 } else { p.own_hi };
+            if tc < cell_hi {
+                counter.hit();
+                f(hit);
+                return;
+            }
+        }
+    }
+
+    /// Tests the spheres of group `gi` (found at its run start) and reports the hits the
+    /// run owns: `tc` in this cell, or beyond it but before the run's end (see the module
+    /// docs).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn test_group<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        q: &Query,
+        p: &PassCtx,
+        cell: &CellCtx,
+        r: usize,
+        pend: &mut Pend,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let (gi, flags) = (self.refs[r], self.ref_flags[r]);
+        let start = self.ref_start[r] as usize;
+        let end = start + self.ref_len[r] as usize;
+        let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
+        let mut run_end = f64::NAN;
+        counter.test(self.ref_len[r]);
+        let mut i = start;
+        while i < end {
+            let (mut m, tp, ds) = if SIMD {
+                let cols = &self.cols;
+                let (m, tp, ds) = q.seg8.test(
+                    Columns::load(&cols.cx, i),
+                    Columns::load(&cols.cy, i),
+                    Columns::load(&cols.cz, i),
+                    Columns::load(&cols.radius_sq, i),
+                );
+                (m & valid_mask(end - i), tp, ds)
+            } else {
+                let mut m = 0u32;
+                let mut tp = [0.0f32; 8];
+                let mut ds = [0.0f32; 8];
+                for k in 0..(end - i).min(8) {
+                    let j = i + k;
+                    let c = Vec3::new(self.cols.cx[j], self.cols.cy[j], self.cols.cz[j]);
+                    if let Some((t, d)) = q.seg.test(c, self.cols.radius_sq[j]) {
+                        m |= 1 << k;
+                        tp[k] = t;
+                        ds[k] = d;
+                    }
+                }
+                (m, tp, ds)
+            };
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let tc = tp[k].max(t_min).min(t_max) as f64;
+                if tc < cell.lo {
+                    continue;
+                }
+                let hit = CrossingHit {
+                    index: self.cols.index[i + k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                };
+                if tc < cell.hi {
+                    counter.hit();
+                    f(hit);
+                } else if cell.hi < p.own_hi {
+                    if flags & HAS_SUB == 0 {
+                        if run_end.is_nan() {
+                            run_end = self.run_end(q, p, gi);
+                        }
+                        if tc < run_end {
+                            counter.hit();
+                            f(hit);
+                        }
+                    } else {
+                        self.defer::<SIMD, C, F>(q, p, cell, gi, tc, hit, pend, counter, f);
+                    }
+                }
+            }
+            i += 8;
+        }
+    }
+
+    /// Tests the groups of references `start..start + count` selected by `need`: the
+    /// segment against the group's bounds (8 groups at a time on the SIMD path), then
+    /// against its spheres.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn test_cell<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        q: &Query,
+        p: &PassCtx,
+        cell: &CellCtx,
+        start: usize,
+        count: usize,
+        need: u32,
+        pend: &mut Pend,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let end = start + count;
+        let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
+        if SIMD {
+            // run starts whose bounds the segment meets, 8 references at a time
+            let mut i = start;
+            while i < end {
+                let need_m = need_mask(&self.ref_flags, i, need) & valid_mask(end - i);
+                if need_m != 0 {
+                    counter.visit(need_m.count_ones());
+                    let mut m =
+                        slab8(&bounds8(&self.ref_bounds, i), &q.slab, t_min, t_max) & need_m;
+                    while m != 0 {
+                        let k = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.test_group::<SIMD, C, F>(q, p, cell, i + k, pend, counter, f);
+                    }
+                }
+                i += 8;
+            }
+        } else {
+            for i in start..end {
+                let flags = self.ref_flags[i];
+                if need != NEED_ALL && (flags >> need) & 1 == 1 {
+                    continue;
+                }
+                counter.visit(1);
+                let (a, b) = KdTree::slab::<false>(
+                    &self.groups[self.refs[i] as usize],
+                    &q.slab,
+                    t_min,
+                    t_max,
+                );
+                if a <= b {
+                    self.test_group::<SIMD, C, F>(q, p, cell, i, pend, counter, f);
+                }
+            }
+        }
+    }
+
+    /// One table's DDA over `[t_enter, t_exit]`; `[own_lo, own_hi)` is the ownership
+    /// interval of the pass (its parent cell's).
+    #[allow(clippy::too_many_arguments)]
+    fn pass<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        ti: usize,
+        q: &Query,
+        t_enter: f64,
+        t_exit: f64,
+        own_lo: f64,
+        own_hi: f64,
+        pend: &mut Pend,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let g = &self.grid;
+        let t = &self.tables[ti];
+        let p = PassCtx {
+            t,
+            wall0: std::array::from_fn(|a| g.lo[a] + t.base[a] as f64 * t.width[a] - q.o[a]),
+            t_exit,
+            own_hi,
+        };
+        // start cell: the point at t_enter, clamped into the table
+        let c0: [u32; 3] = std::array::from_fn(|a| {
+            let x = q.o[a] + t_enter * q.d[a];
+            Self::local(t, a, g.quant(a, x) >> t.shift[a])
+        });
+        let mut c = c0;
+        let mut next = [0.0f64; 3];
+        for a in 0..3 {
+            next[a] = Self::wall(&p, q, a, c[a]);
+        }
+        debug_assert_eq!(pend.n, 0);
+        if t.big_count > 0 {
+            // big groups: the pass is their run
+            let cell = CellCtx {
+                c,
+                next,
+                lo: own_lo,
+                hi: own_hi,
+            };
+            self.test_cell::<SIMD, C, F>(
+                q,
+                &p,
+                &cell,
+                t.big_start as usize,
+                t.big_count as usize,
+                NEED_ALL,
+                pend,
+                counter,
+                f,
+            );
+            debug_assert_eq!(pend.n, 0);
+        }
+        let mut need = NEED_ALL;
+        let mut step_axis = 0usize;
+        let mut t_cur = t_enter;
+        let mut lo = own_lo;
+        loop {
+            let tn = next[0].min(next[1]).min(next[2]);
+            let last = tn >= t_exit || tn.is_nan();
+            let hi = if last { own_hi } else { tn };
+            let e = self.probe::<SIMD, C>(t, Self::key(t, c), counter);
+            let leaf = matches!(e, Some((_, count)) if count != SUB);
+            if !last {
+                // the next cell's bucket, while this one is processed
+                let a = Self::axis_of(&next, tn);
+                let mut cn = c;
+                cn[a] = (cn[a] as i64 + q.step[a] as i64) as u32;
+                self.prefetch(t, Self::key(t, cn));
+            }
+            // pending hits: still in the group's run here? owned here?
+            if pend.n > 0 {
+                let a = step_axis;
+                let mut k = 0;
+                while k < pend.n {
+                    let it = pend.get(k);
+                    let keep = leaf && c[a] >= it.lo[a] && c[a] <= it.hi[a];
+                    if keep && it.tc >= hi {
+                        k += 1;
+                        continue;
+                    }
+                    if keep {
+                        counter.hit();
+                        f(it.hit);
+                    }
+                    pend.swap_remove(k);
+                }
+            }
+            if let Some((start, count)) = e {
+                if count != SUB {
+                    let cell = CellCtx { c, next, lo, hi };
+                    self.test_cell::<SIMD, C, F>(
+                        q,
+                        &p,
+                        &cell,
+                        start as usize,
+                        count as usize,
+                        need,
+                        pend,
+                        counter,
+                        f,
+                    );
+                } else {
+                    self.pass::<SIMD, C, F>(
+                        start as usize,
+                        q,
+                        t_cur,
+                        tn.min(t_exit),
+                        lo,
+                        hi,
+                        pend,
+                        counter,
+                        f,
+                    );
+                }
+            }
+            if last {
+                break;
+            }
+            let a = Self::axis_of(&next, tn);
+            if q.step[a] > 0 {
+                c[a] += 1;
+                // entered through the low face: the -a neighbour is the cell we left
+                need = 2 * a as u32;
+            } else {
+                c[a] -= 1;
+                need = 2 * a as u32 + 1;
+            }
+            step_axis = a;
+            next[a] = Self::wall(&p, q, a, c[a]);
+            t_cur = tn;
+            lo = tn;
+        }
+        // what is still pending lies beyond the pass: owned elsewhere
+        pend.n = 0;
+    }
+}
