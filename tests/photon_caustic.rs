@@ -18,7 +18,6 @@
 
 mod photon_common;
 
-use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{MapKind, PhotonOptions, RadiusMode};
 use hashbeam::math::{Ray, Vec3};
 use photon_common::{mean_se, passes, scene, scratch};
@@ -173,7 +172,6 @@ fn caustic_power_is_conserved_and_the_estimate_integrates_to_it() {
     );
     let s = scene(&json());
     let mut opts = PhotonOptions::new(&s);
-    opts.index = IndexKind::Bvh;
     opts.photons = 100_000;
     // a fixed radius, resolved by the integration grid below (5 points per radius)
     opts.radius = RadiusMode::Fixed(r as f32);

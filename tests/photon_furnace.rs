@@ -17,7 +17,6 @@
 
 mod photon_common;
 
-use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{PhotonOptions, SingleScatter};
 use hashbeam::math::{Ray, Vec3};
 use hashbeam::sampling::{Rng, uniform_sphere};
@@ -43,7 +42,6 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
     );
     let s = scene(&json);
     let mut opts = PhotonOptions::new(&s);
-    opts.index = IndexKind::Bvh;
     opts.photons = 200_000;
     opts.single_scatter = single;
     opts.seed = 3;

@@ -34,7 +34,6 @@
 mod common;
 mod photon_common;
 
-use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{
     Estimator, PhotonOptions, RadiusMode, SingleScatter, progressive_scale_sq,
 };
@@ -46,8 +45,6 @@ use std::f64::consts::PI;
 
 /// Rays per pass.
 const RAYS: usize = 2048;
-/// The index of the maps.
-const INDEX: IndexKind = IndexKind::Bvh;
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
@@ -229,7 +226,6 @@ fn run(
         let mut opts = PhotonOptions::new(sc);
         opts.photons = photons;
         opts.max_depth = depth;
-        opts.index = INDEX;
         opts.radius = RadiusMode::Fixed(radius);
         opts.alpha = alpha;
         opts.single_scatter = mode;

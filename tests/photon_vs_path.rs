@@ -13,7 +13,6 @@
 mod photon_common;
 
 use hashbeam::film::Film;
-use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{self, PhotonOptions};
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{RenderOptions, render};
@@ -173,7 +172,6 @@ fn cornell_fog_photon_matches_path() {
     let pt = path_batches(&s, 16, 64, 8);
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
-    opts.index = IndexKind::Bvh;
     opts.photons = 50_000;
     opts.passes = 16;
     opts.pass_spp = 4;
@@ -192,7 +190,6 @@ fn vdb_smoke_photon_matches_path() {
     let pt = path_batches(&s, 16, 64, 8);
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
-    opts.index = IndexKind::Bvh;
     opts.photons = 100_000;
     opts.passes = 32;
     opts.seed = 5;
