@@ -161,7 +161,7 @@ const SMOKE: &str = r#"{
     {"name": "lens", "type": "sphere", "center": [-1.75, 2.5, 0.65], "radius": 0.3, "material": "glass"},
     {"name": "sky", "type": "quad", "corner": [-6, 6, -3], "edge_u": [12, 0, 0], "edge_v": [0, 0, 9],
      "emission": [0.08, 0.1, 0.14]},
-    {"name": "key", "type": "sphere", "center": [-3.2, 3.6, 1.2], "radius": 0.15, "emission": [40, 36, 30]}
+    {"name": "key", "type": "sphere", "center": [-3.2, 3.6, 1.2], "radius": 0.15, "emission": [400, 360, 300]}
   ]
 }"#;
 

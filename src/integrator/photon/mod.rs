@@ -25,7 +25,7 @@
 //! * **Photon power** is `beta` of the light path: `Le cos / (pdf_pos pdf_dir)` divided
 //!   by the light's selection probability and by the photons per pass, times the path's
 //!   BSDF and medium weights and Russian roulette. Over one pass, the sum of the emitted
-//!   powers estimates the scenes's total light power.
+//!   powers estimates the scene's total light power.
 //! * **Volume photons store the power after the scattering weight**: at a real event the
 //!   free-flight weight `sigma_s T / pdf` (homogeneous) or `beta sigma_s / (m P_s)`
 //!   (spectral delta tracking) is already in the stored power, so that
@@ -68,6 +68,17 @@
 //! Photons, maps and camera samples depend only on the seed and their indices; index
 //! builds are deterministic, so an image is bit-identical for any thread count, and
 //! differs between index kinds only by the summation order of the estimates.
+//!
+//! # Cost and memory
+//!
+//! Per pass: tracing `O(photons x path length)` (one BVH query per segment, the media's
+//! tracking cost); maps: a Morton sort and the `k` nearest neighbours of every photon
+//! (`O(n k log n)`, the bulk of the build on the shipped scenes) plus the index build;
+//! camera pass: per sample one transmittance walk and one `crossing` query per medium
+//! segment, one `covering` query per surface map at the diffuse hit, one or two shadow
+//! rays. Memory: 56 bytes per traced photon while the pass's maps are built, then per
+//! map 44 bytes per photon (56 for surface photons) plus the index (its
+//! `IndexStats::bytes`, printed by `--stats`); only one pass's maps are alive at a time.
 //!
 //! # Options
 //!
@@ -233,7 +244,12 @@ pub struct PhotonOptions {
     /// Events per photon path; surface events per camera path.
     pub max_depth: u32,
     /// Build the maps of a pass concurrently, largest first (else one after the other,
-    /// each build parallel inside).
+    /// each build parallel inside). Measured on two busy cores (map-build wall time,
+    /// mean of 3 renders of 3 passes, 200 000 photons): cornell_fog 1.94 s against
+    /// 2.20 s sequential (-12 %), room 1.52 against 1.52, light_guide 0.43 against 0.43,
+    /// smoke 0.50 against 0.47 (within the noise). Every single build is parallel
+    /// already, so two cores leave little idle time to recover; it is kept because it
+    /// helps the scene with many mid-sized maps and costs nothing elsewhere.
     pub parallel_build: bool,
     /// Measure the stage profile.
     pub profile: bool,
