@@ -8,7 +8,11 @@
 //! region passes when `|m_ph - m_pt| <= z sqrt(se_pt^2 + se_ph^2) + b |m_pt|`, with
 //! `z = 5` and `b` an allowance for the photon estimate's kernel bias (its size is
 //! printed; the radii here are small against the regions). The path tracer's noise
-//! dominates the bound, which is the point of the comparison.
+//! dominates the bound, which is the point of the comparison. Light focused by glass
+//! reaches the path tracer only through BSDF- and phase-sampled paths that happen to hit
+//! the small emitter, so its batch means are heavy-tailed (rare large samples); its
+//! budget is sized so that the batch standard error is trustworthy (with 16 x 64
+//! samples the VDB scene's largest deviation was 4.0 SE, with 32 x 128 it is 1.3).
 
 mod photon_common;
 
@@ -187,7 +191,7 @@ fn cornell_fog_photon_matches_path() {
 fn vdb_smoke_photon_matches_path() {
     let s = scene(SMOKE);
     let t = Instant::now();
-    let pt = path_batches(&s, 16, 64, 8);
+    let pt = path_batches(&s, 32, 128, 8);
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 100_000;
