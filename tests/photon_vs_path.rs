@@ -17,7 +17,7 @@
 mod photon_common;
 
 use hashbeam::film::Film;
-use hashbeam::integrator::photon::{self, PhotonOptions};
+use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{RenderOptions, render};
 use hashbeam::scene::Scene;
@@ -185,6 +185,24 @@ fn cornell_fog_photon_matches_path() {
     let t_ph = t.elapsed();
     eprintln!("cornell fog: path {t_pt:.2?}, photon {t_ph:.2?}");
     compare("cornell fog", &pt, &ph, 5.0, 0.01);
+}
+
+/// The same with final gathering (one BSDF-sampled gather ray at the first diffuse hit,
+/// the global maps then holding direct photons too) and single scattering by NEE: the
+/// other bookkeeping of the same light paths.
+#[test]
+fn cornell_fog_final_gather_and_nee_match_path() {
+    let s = cornell_fog(32);
+    let pt = path_batches(&s, 16, 64, 8);
+    let mut opts = PhotonOptions::new(&s);
+    opts.photons = 50_000;
+    opts.passes = 16;
+    opts.pass_spp = 4;
+    opts.final_gather = true;
+    opts.single_scatter = SingleScatter::Nee;
+    opts.seed = 6;
+    let ph = photon_batches(&s, &opts, 8);
+    compare("cornell fog, final gather, nee", &pt, &ph, 5.0, 0.01);
 }
 
 #[test]
