@@ -21,12 +21,17 @@ It writes
                        grid "velocity" (vec3s): a wrong-type grid for the error tests;
                        grid "density_half" (float saved as half): the ramp again, saved
                        with half-float compression (which vdb-rs 0.6 alone misparses).
+  volumes/plume.vdb    grid "density" (float): a rising smoke plume (scenes/smoke.json), 48 x 96
+                       x 48 voxels of 3 cm: a column widening and drifting as it rises,
+                       its edge and interior broken up by fractal value noise (an integer
+                       hash on a lattice, smoothly interpolated), thinning with height;
+                       index-to-world puts the column's foot at the origin.
   volumes/expected.json what OpenVDB itself reads back from those files: transforms, active
                        voxel counts, bounding boxes, value ranges, tiles and sample voxels,
                        so the Rust tests compare vdb-rs against OpenVDB, not against
                        themselves.
 The voxel data are deterministic (no random numbers; OpenVDB itself writes a fresh file
-UUID each run) and small (about 0.5 MB in all).
+UUID each run) and small (about 0.8 MB in all).
 """
 
 import json
@@ -65,6 +70,81 @@ def smoke_grid():
     g.fill((-8, -8, -8), (7, 7, 7), 1.25, True)
     t = vdb.createLinearTransform(voxelSize=0.04)
     t.translate((0.3, 1.2, -0.5))
+    g.transform = t
+    g.gridClass = vdb.GridClass.FOG_VOLUME
+    return g
+
+
+def hash_lattice(ix, iy, iz, salt):
+    """A deterministic pseudo-random value in [-1, 1] per integer lattice point (an
+    integer hash, no random number generator)."""
+    h = (ix * 73856093) ^ (iy * 19349663) ^ (iz * 83492791) ^ (salt * 2654435761)
+    h = h & 0xFFFFFFFF
+    h = (h ^ (h >> 13)) * 1274126177 & 0xFFFFFFFF
+    h = h ^ (h >> 16)
+    return (h & 0xFFFF).astype(np.float64) / 32767.5 - 1.0
+
+
+def value_noise(x, y, z, salt):
+    """Smooth value noise: the lattice values interpolated with a smoothstep weight."""
+    x0, y0, z0 = np.floor(x), np.floor(y), np.floor(z)
+    fx, fy, fz = x - x0, y - y0, z - z0
+    wx, wy, wz = (fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy), fz * fz * (3 - 2 * fz))
+    x0, y0, z0 = x0.astype(np.int64), y0.astype(np.int64), z0.astype(np.int64)
+    out = 0.0
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = (wx if dx else 1 - wx) * (wy if dy else 1 - wy) * (wz if dz else 1 - wz)
+                out = out + w * hash_lattice(x0 + dx, y0 + dy, z0 + dz, salt)
+    return out
+
+
+def fbm(x, y, z, octaves, salt):
+    """Fractal sum of value noise, roughly in [-1, 1]."""
+    total, amp, norm = 0.0, 1.0, 0.0
+    for o in range(octaves):
+        f = 2.0 ** o
+        total = total + amp * value_noise(x * f, y * f, z * f, salt + 17 * o)
+        norm += amp
+        amp *= 0.5
+    return total / norm
+
+
+PLUME_N = (48, 96, 48)
+PLUME_VOXEL = 0.03
+
+
+def plume_grid():
+    """A rising smoke plume: a column that starts narrow at the bottom of index space,
+    widens and drifts sideways as it rises, with its edge and interior broken up by
+    fractal value noise and its density thinning with height. 48 x 96 x 48 voxels of
+    3 cm (1.44 x 2.88 x 1.44 m), origin at the column's foot."""
+    nx, ny, nz = PLUME_N
+    i, j, k = np.meshgrid(
+        np.arange(nx, dtype=np.float64),
+        np.arange(ny, dtype=np.float64),
+        np.arange(nz, dtype=np.float64),
+        indexing="ij",
+    )
+    t = j / (ny - 1)  # 0 at the foot, 1 at the top
+    cx = nx / 2 + 7.0 * t * t + 2.0 * np.sin(5.0 * t)
+    cz = nz / 2 - 3.0 * np.sin(3.5 * t)
+    radius = 2.5 + 19.0 * t ** 0.75
+    # turbulence advected upwards: stretched vertically at the bottom, billowy above
+    warp = fbm(i / 9.0, j / 12.0, k / 9.0, 3, 11)
+    d = np.sqrt((i - cx - 3.0 * warp) ** 2 + (k - cz + 2.0 * warp) ** 2) / radius
+    edge = fbm(i / 7.0, j / 7.0 - 0.3 * t, k / 7.0, 4, 5)
+    shape = np.clip((1.0 - d + 0.55 * edge) / 0.45, 0.0, 1.0)
+    puffs = np.clip(0.55 + 0.9 * fbm(i / 5.0, j / 5.0, k / 5.0, 3, 23), 0.0, 1.0)
+    fade = np.clip(t / 0.05, 0.0, 1.0) * (1.0 - t) ** 1.3 * (1.0 + 1.5 * np.exp(-t / 0.12))
+    dens = shape ** 1.6 * puffs * fade
+    dens[dens < 2e-3] = 0.0
+    g = vdb.FloatGrid()
+    g.name = "density"
+    g.copyFromArray(dens.astype(np.float32), ijk=(0, 0, 0), tolerance=0.0)
+    t = vdb.createLinearTransform(voxelSize=PLUME_VOXEL)
+    t.translate((-nx / 2 * PLUME_VOXEL, 0.0, -nz / 2 * PLUME_VOXEL))
     g.transform = t
     g.gridClass = vdb.GridClass.FOG_VOLUME
     return g
@@ -178,9 +258,10 @@ def main():
     half.name = "density_half"
     half.saveFloatAsHalf = True
     vdb.write(os.path.join(OUT, "ramp.vdb"), grids=[ramp, tiles, vel, half])
+    vdb.write(os.path.join(OUT, "plume.vdb"), grids=[plume_grid()])
 
     # read back with OpenVDB and record what it sees
-    expected = {"smoke.vdb": {}, "ramp.vdb": {}}
+    expected = {"smoke.vdb": {}, "ramp.vdb": {}, "plume.vdb": {}}
     for g in vdb.readAll(os.path.join(OUT, "smoke.vdb"))[0]:
         extra = [(0, 0, 0), (-8, -8, -8), (7, 7, 7), (-9, 0, 0), (8, 3, -2), (27, 27, 27)]
         expected["smoke.vdb"][g.name] = describe(g, sample_coords(-30, 29, 300, 1) + extra)
@@ -191,6 +272,10 @@ def main():
         else:
             samples = sample_coords(0, RAMP_N - 1, 100, 7)
         expected["ramp.vdb"][g.name] = describe(g, samples)
+    for g in vdb.readAll(os.path.join(OUT, "plume.vdb"))[0]:
+        n = PLUME_N
+        samples = sample_coords(0, max(n) - 1, 300, 3) + [(24, 10, 24), (24, 40, 24), (30, 70, 26)]
+        expected["plume.vdb"][g.name] = describe(g, samples)
     expected["ramp.vdb"]["density"]["field"] = {
         "alpha": RAMP_ALPHA,
         "beta": list(RAMP_BETA),
@@ -205,7 +290,7 @@ def main():
     with open(os.path.join(OUT, "expected.json"), "w") as f:
         json.dump(expected, f, indent=1, sort_keys=True)
         f.write("\n")
-    for name in ("smoke.vdb", "ramp.vdb", "expected.json"):
+    for name in ("smoke.vdb", "ramp.vdb", "plume.vdb", "expected.json"):
         print(name, os.path.getsize(os.path.join(OUT, name)), "bytes")
 
 

@@ -731,6 +731,8 @@ fn vdb_values_bounds_and_counts_match_openvdb() {
     // half-float compression (vdb-rs 0.6 alone misparses it: see volume/vdb.rs)
     check_grid_against_openvdb("ramp.vdb", "density_half", Mat4::IDENTITY);
     check_grid_against_openvdb("smoke.vdb", "density_half", Mat4::IDENTITY);
+    // the plume of scenes/smoke.json
+    check_grid_against_openvdb("plume.vdb", "density", Mat4::IDENTITY);
 }
 
 #[test]

@@ -153,9 +153,39 @@ pub fn run(args: InfoArgs) -> Result<()> {
         st.depth,
         st.bytes as f64 / (1 << 20) as f64
     );
+    let set = &scene.settings;
+    let mut photon = Vec::new();
+    if let Some(n) = set.passes {
+        photon.push(format!("{n} passes"));
+    }
+    if let Some(n) = set.photons {
+        photon.push(format!("{n} photons/pass"));
+    }
+    if let Some(n) = set.pass_spp {
+        photon.push(format!("{n} spp/pass"));
+    }
+    if let Some(fg) = set.final_gather {
+        photon.push(format!("final gather {}", if fg { "on" } else { "off" }));
+    }
+    if let Some(s) = set.single_scatter {
+        photon.push(format!("single scatter {}", s.name()));
+    }
+    if let Some(k) = set.k {
+        photon.push(format!("k {k}"));
+    }
+    if let Some(r) = set.r_max {
+        photon.push(format!("r_max {r}"));
+    }
     println!(
-        "render     {} spp, max depth {}",
-        scene.settings.spp, scene.settings.max_depth
+        "render     integrator {}; path: {} spp; max depth {}{}",
+        set.integrator.name(),
+        set.spp,
+        set.max_depth,
+        if photon.is_empty() {
+            String::new()
+        } else {
+            format!("; photon: {}", photon.join(", "))
+        }
     );
     Ok(())
 }

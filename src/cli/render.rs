@@ -8,7 +8,7 @@ use hashbeam::integrator::photon::{
 };
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{Progress, RenderOptions, render};
-use hashbeam::scene::Scene;
+use hashbeam::scene::{IntegratorName, Scene, SingleScatterName};
 use hashbeam::{Error, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -41,9 +41,10 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The integrator: `path` (unbiased volumetric path tracer) or `photon`
-    /// (progressive volumetric photon mapping; the options below marked "photon").
-    #[arg(long, default_value = "path", value_parser = parse_integrator)]
-    pub integrator: Method,
+    /// (progressive volumetric photon mapping; the options below marked "photon")
+    /// [default: the scene's `render.integrator`, else path].
+    #[arg(long, value_parser = parse_integrator)]
+    pub integrator: Option<Method>,
     /// Override the camera resolution, WIDTHxHEIGHT.
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
@@ -55,13 +56,15 @@ pub struct RenderArgs {
     #[arg(long)]
     pub max_depth: Option<u32>,
     /// photon: passes (photon tracing, map build, camera pass), an upper bound with
-    /// `--time` [default: 16].
+    /// `--time` [default: the scene's `render.passes`, else 16; unbounded with `--time`].
     #[arg(long)]
     pub passes: Option<u32>,
-    /// photon: photons emitted per pass [default: 200000].
+    /// photon: photons emitted per pass [default: the scene's `render.photons`, else
+    /// 200000].
     #[arg(long)]
     pub photons: Option<u64>,
-    /// photon: camera samples per pixel per pass [default: 1].
+    /// photon: camera samples per pixel per pass [default: the scene's
+    /// `render.pass_spp`, else 1].
     #[arg(long)]
     pub pass_spp: Option<u32>,
     /// photon: write the image so far every this many seconds (atomically).
@@ -85,22 +88,29 @@ pub struct RenderArgs {
     /// photon: progressive radius parameter alpha in (0, 1) [default: 0.6667].
     #[arg(long, allow_negative_numbers = true)]
     pub alpha: Option<f32>,
-    /// photon: neighbours for the density radius [default: 16].
+    /// photon: neighbours for the density radius [default: the scene's `render.k`,
+    /// else 16].
     #[arg(long)]
     pub k: Option<usize>,
-    /// photon: largest density radius (scene units) [default: 2% of the scene diagonal].
+    /// photon: largest density radius (scene units) [default: the scene's
+    /// `render.r_max`, else 2% of the scene diagonal].
     #[arg(long, allow_negative_numbers = true)]
     pub r_max: Option<f32>,
     /// photon: one fixed first-pass radius (scene units) instead of density radii.
     #[arg(long, conflicts_with_all = ["k", "r_max"], allow_negative_numbers = true)]
     pub radius: Option<f32>,
     /// photon: single scattering of direct light from photons, or by next-event
-    /// estimation along camera rays (nee) [default: photons].
+    /// estimation along camera rays (nee) [default: the scene's
+    /// `render.single_scatter`, else photons].
     #[arg(long)]
     pub single_scatter: Option<SingleScatter>,
-    /// photon: one final-gather ray at the first diffuse hit.
+    /// photon: one final-gather ray at the first diffuse hit [default: the scene's
+    /// `render.final_gather`, else off].
     #[arg(long)]
     pub final_gather: bool,
+    /// photon: no final gathering, whatever the scene's `render.final_gather` says.
+    #[arg(long, conflicts_with = "final_gather")]
+    pub no_final_gather: bool,
     /// photon: build the maps of a pass one after the other instead of concurrently
     /// (largest first).
     #[arg(long)]
@@ -197,7 +207,27 @@ pub fn run(args: RenderArgs) -> Result<()> {
             found: output.display().to_string(),
         });
     }
-    if args.integrator == Method::Path {
+    let t_load = Instant::now();
+    let mut scene = Scene::load(&args.scene)?;
+    let (method, from_scene) = match args.integrator {
+        Some(m) => (m, false),
+        None => (
+            match scene.settings.integrator {
+                IntegratorName::Path => Method::Path,
+                IntegratorName::Photon => Method::Photon,
+            },
+            true,
+        ),
+    };
+    let chosen_by = if from_scene {
+        format!(
+            "the scene's render.integrator `{}` (choose with --integrator)",
+            method
+        )
+    } else {
+        format!("--integrator {method}")
+    };
+    if method == Method::Path {
         let photon_only = [
             ("--passes", args.passes.is_some()),
             ("--photons", args.photons.is_some()),
@@ -213,20 +243,23 @@ pub fn run(args: RenderArgs) -> Result<()> {
             ("--radius", args.radius.is_some()),
             ("--single-scatter", args.single_scatter.is_some()),
             ("--final-gather", args.final_gather),
+            ("--no-final-gather", args.no_final_gather),
             ("--sequential-build", args.sequential_build),
         ];
         if let Some((name, _)) = photon_only.iter().find(|(_, on)| *on) {
             return Err(Error::Argument {
                 arg: (*name).into(),
                 expected: "this option only with --integrator photon".into(),
-                found: "--integrator path".into(),
+                found: chosen_by,
             });
         }
     } else if args.spp.is_some() {
         return Err(Error::Argument {
             arg: "--spp".into(),
-            expected: "--passes and --pass-spp with --integrator photon".into(),
-            found: "--spp".into(),
+            expected:
+                "--passes and --pass-spp with --integrator photon (--spp with --integrator path)"
+                    .into(),
+            found: chosen_by,
         });
     }
     if let Some(w) = args.write_every
@@ -238,8 +271,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
             found: w.to_string(),
         });
     }
-    let t_load = Instant::now();
-    let mut scene = Scene::load(&args.scene)?;
     if let Some((w, h)) = args.resolution {
         scene.camera = scene.camera.clone().with_resolution(w, h);
     }
@@ -272,7 +303,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             eprintln!("\ninterrupted: finishing the current pass, then writing the image");
         });
     }
-    if args.integrator == Method::Photon {
+    if method == Method::Photon {
         return run_photon(&args, &scene, &output, &cancel);
     }
     let spp = match (args.spp, args.time) {
@@ -326,7 +357,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let meta = ExrMetadata {
         command_line: command_line.join(" "),
         scene: args.scene.display().to_string(),
-        integrator: args.integrator.to_string(),
+        integrator: method.to_string(),
         spp: stats.spp,
         seed: args.seed,
         render_time_s: stats.elapsed.as_secs_f64(),
@@ -365,19 +396,32 @@ pub fn run(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// The photon options from the command line.
+/// The photon options: the command line's, else the scene's `render` block's, else the
+/// integrator's defaults.
 fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
     let mut o = PhotonOptions::new(scene);
+    let set = &scene.settings;
     if let Some(n) = args.passes {
         o.passes = n;
     } else if args.time.is_some() {
         o.passes = u32::MAX;
+    } else if let Some(n) = set.passes {
+        o.passes = n;
     }
-    if let Some(n) = args.photons {
+    if let Some(n) = args.photons.or(set.photons) {
         o.photons = n;
     }
-    if let Some(n) = args.pass_spp {
+    if let Some(n) = args.pass_spp.or(set.pass_spp) {
         o.pass_spp = n;
+    }
+    if let Some(s) = set.single_scatter {
+        o.single_scatter = match s {
+            SingleScatterName::Photons => SingleScatter::Photons,
+            SingleScatterName::Nee => SingleScatter::Nee,
+        };
+    }
+    if let Some(fg) = set.final_gather {
+        o.final_gather = fg;
     }
     o.time_limit = args.time.map(Duration::from_secs_f64);
     o.seed = args.seed;
@@ -393,8 +437,8 @@ fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
     }
     if let RadiusMode::Density { k, r_max } = o.radius {
         o.radius = RadiusMode::Density {
-            k: args.k.unwrap_or(k),
-            r_max: args.r_max.unwrap_or(r_max),
+            k: args.k.or(set.k.map(|k| k as usize)).unwrap_or(k),
+            r_max: args.r_max.or(set.r_max).unwrap_or(r_max),
         };
     }
     if let Some(r) = args.radius {
@@ -403,7 +447,11 @@ fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
     if let Some(s) = args.single_scatter {
         o.single_scatter = s;
     }
-    o.final_gather = args.final_gather;
+    if args.final_gather {
+        o.final_gather = true;
+    } else if args.no_final_gather {
+        o.final_gather = false;
+    }
     o.parallel_build = !args.sequential_build;
     o.max_depth = scene.settings.max_depth;
     o.profile = args.stats;

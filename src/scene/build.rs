@@ -937,6 +937,39 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
             None => DEFAULT_SPP,
         },
         max_depth: desc.render.max_depth.unwrap_or(DEFAULT_MAX_DEPTH),
+        integrator: desc.render.integrator.unwrap_or_default(),
+        passes: match desc.render.passes {
+            Some(0) => return Err(ctx.invalid("render.passes", "at least 1 pass", 0)),
+            p => p,
+        },
+        photons: match desc.render.photons {
+            Some(n) if n == 0 || n > u32::MAX as u64 => {
+                return Err(ctx.invalid("render.photons", "a photon count in 1..=4294967295", n));
+            }
+            p => p,
+        },
+        pass_spp: match desc.render.pass_spp {
+            Some(0) => {
+                return Err(ctx.invalid(
+                    "render.pass_spp",
+                    "at least 1 sample per pixel per pass",
+                    0,
+                ));
+            }
+            p => p,
+        },
+        final_gather: desc.render.final_gather,
+        single_scatter: desc.render.single_scatter,
+        k: match desc.render.k {
+            Some(0) => return Err(ctx.invalid("render.k", "at least 1 neighbour", 0)),
+            k => k,
+        },
+        r_max: match desc.render.r_max {
+            Some(r) if !(r.is_finite() && r > 0.0) => {
+                return Err(ctx.invalid("render.r_max", "a finite radius > 0", r));
+            }
+            r => r,
+        },
     };
     let has_null_surfaces = infos
         .iter()

@@ -95,10 +95,67 @@ pub struct PhaseDesc {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderDesc {
-    /// Samples per pixel.
+    /// The integrator (default: path).
+    pub integrator: Option<IntegratorName>,
+    /// Path tracer: samples per pixel.
     pub spp: Option<u32>,
     /// Largest number of scattering events on a path.
     pub max_depth: Option<u32>,
+    /// Photon mapping: passes.
+    pub passes: Option<u32>,
+    /// Photon mapping: photons emitted per pass.
+    pub photons: Option<u64>,
+    /// Photon mapping: camera samples per pixel per pass.
+    pub pass_spp: Option<u32>,
+    /// Photon mapping: one final-gather ray at the first diffuse hit.
+    pub final_gather: Option<bool>,
+    /// Photon mapping: how single scattering of direct light is counted.
+    pub single_scatter: Option<SingleScatterName>,
+    /// Photon mapping: neighbours for the density radius.
+    pub k: Option<u32>,
+    /// Photon mapping: largest density radius (scene units).
+    pub r_max: Option<f32>,
+}
+
+/// The integrators a scene can ask for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorName {
+    /// The unbiased volumetric path tracer.
+    #[default]
+    Path,
+    /// Progressive volumetric photon mapping.
+    Photon,
+}
+
+impl IntegratorName {
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorName::Path => "path",
+            IntegratorName::Photon => "photon",
+        }
+    }
+}
+
+/// How the photon integrator counts single scattering of direct light in media.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SingleScatterName {
+    /// Volume photons include first-scatter events.
+    Photons,
+    /// Next-event estimation along camera segments.
+    Nee,
+}
+
+impl SingleScatterName {
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            SingleScatterName::Photons => "photons",
+            SingleScatterName::Nee => "nee",
+        }
+    }
 }
 
 /// The camera.

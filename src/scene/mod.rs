@@ -23,6 +23,8 @@
 mod build;
 pub mod desc;
 
+pub use desc::{IntegratorName, SingleScatterName};
+
 pub use build::{
     DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION, VACUUM,
 };
@@ -37,12 +39,33 @@ use crate::medium::Medium;
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
-    /// Samples per pixel (default [`DEFAULT_SPP`]).
+    /// The integrator `hashbeam render` uses without `--integrator` (default path).
+    pub integrator: IntegratorName,
+    /// Path tracer: samples per pixel (default [`DEFAULT_SPP`]).
     pub spp: u32,
     /// Largest number of scattering events on a path (default [`DEFAULT_MAX_DEPTH`]).
     pub max_depth: u32,
+    /// Photon mapping: passes (`None`: the integrator's default).
+    pub passes: Option<u32>,
+    /// Photon mapping: photons emitted per pass, in `1..=u32::MAX` (`None`: the
+    /// integrator's default).
+    pub photons: Option<u64>,
+    /// Photon mapping: camera samples per pixel per pass (`None`: the integrator's
+    /// default).
+    pub pass_spp: Option<u32>,
+    /// Photon mapping: final gathering (`None`: the integrator's default).
+    pub final_gather: Option<bool>,
+    /// Photon mapping: single scattering of direct light (`None`: the integrator's
+    /// default).
+    pub single_scatter: Option<SingleScatterName>,
+    /// Photon mapping: neighbours for the density radius, `>= 1` (`None`: the
+    /// integrator's default).
+    pub k: Option<u32>,
+    /// Photon mapping: largest density radius in scene units, finite and `> 0`
+    /// (`None`: the integrator's default).
+    pub r_max: Option<f32>,
 }
 
 /// Per-shape scene data, parallel to [`Geometry::shapes`].
