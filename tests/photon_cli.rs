@@ -115,8 +115,27 @@ fn bad_photon_options_are_one_line_errors() {
             "--write-every",
         ),
         (vec!["--integrator", "photon", "--spp", "4"], "--spp"),
-        (vec!["--photons", "1000"], "--photons"),
-        (vec!["--stats"], "--stats"),
+        // cornell_fog.json asks for the photon integrator: --integrator path overrides it
+        (
+            vec!["--integrator", "path", "--photons", "1000"],
+            "--photons",
+        ),
+        (vec!["--integrator", "path", "--stats"], "--stats"),
+        (
+            vec!["--integrator", "path", "--no-final-gather"],
+            "--no-final-gather",
+        ),
+        // the scene's integrator is photon: --spp names where that choice came from
+        (vec!["--spp", "4"], "render.integrator"),
+        (
+            vec![
+                "--integrator",
+                "photon",
+                "--final-gather",
+                "--no-final-gather",
+            ],
+            "cannot be used with",
+        ),
         (
             vec!["--integrator", "photon", "--index", "octree"],
             "octree",
@@ -131,4 +150,50 @@ fn bad_photon_options_are_one_line_errors() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
+}
+
+/// The scene's `render` block chooses the integrator and its settings; the command line
+/// overrides them.
+#[test]
+fn scene_render_block_sets_the_integrator_and_the_command_line_overrides_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("s.json");
+    std::fs::write(
+        &scene,
+        r#"{"camera": {"position": [0, 1, 3.9], "look_at": [0, 1, 0], "resolution": [12, 8]},
+            "render": {"integrator": "photon", "passes": 3, "photons": 2000, "pass_spp": 2, "spp": 5},
+            "media": [{"name": "fog", "type": "homogeneous", "sigma_s": 0.3}],
+            "medium": "fog",
+            "shapes": [{"type": "quad", "corner": [-1, 0, -1], "edge_u": [0, 0, 2], "edge_v": [2, 0, 0],
+                        "material": {"type": "diffuse"}}],
+            "lights": [{"type": "point", "position": [0, 1.5, 0], "intensity": 2}]}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("s.exr");
+    let run = |extra: &[&str]| {
+        let mut all = vec![
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        all.extend(extra);
+        let o = hashbeam(&all);
+        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{extra:?}: {stderr}");
+        stderr
+    };
+    let e = run(&[]);
+    assert!(
+        e.contains("3 passes in") && e.contains("2000 photons/pass") && e.contains("6 spp"),
+        "{e}"
+    );
+    let e = run(&["--passes", "2", "--photons", "1000", "--pass-spp", "1"]);
+    assert!(
+        e.contains("2 passes in") && e.contains("1000 photons/pass") && e.contains("2 spp"),
+        "{e}"
+    );
+    // the path tracer takes the scene's spp
+    let e = run(&["--integrator", "path"]);
+    assert!(e.contains("5 spp in"), "{e}");
 }

@@ -422,6 +422,147 @@ fn zero_samples_per_pixel() {
     );
 }
 
+#[test]
+fn unknown_integrator_lists_the_known_ones() {
+    check(
+        &with(r#""render": {"integrator": "bdpt"}"#),
+        &[
+            "test.json:1:",
+            "render.integrator",
+            "unknown variant `bdpt`",
+            "`path`",
+            "`photon`",
+        ],
+    );
+}
+
+#[test]
+fn unknown_render_field() {
+    check(
+        &with(r#""render": {"passess": 4}"#),
+        &[
+            "test.json:1:",
+            "render.passess",
+            "unknown field `passess`",
+            "`passes`",
+        ],
+    );
+}
+
+#[test]
+fn zero_photon_passes_photons_and_pass_samples() {
+    check(
+        &with(r#""render": {"integrator": "photon", "passes": 0}"#),
+        &["render.passes", "at least 1 pass", "found 0"],
+    );
+    check(
+        &with(r#""render": {"photons": 0}"#),
+        &["render.photons", "1..=4294967295", "found 0"],
+    );
+    check(
+        &with(r#""render": {"photons": 4294967296}"#),
+        &["render.photons", "1..=4294967295", "found 4294967296"],
+    );
+    check(
+        &with(r#""render": {"pass_spp": 0}"#),
+        &["render.pass_spp", "at least 1", "found 0"],
+    );
+}
+
+#[test]
+fn negative_photon_count_is_a_type_error() {
+    check(
+        &with(r#""render": {"photons": -5}"#),
+        &[
+            "test.json:1:",
+            "render.photons",
+            "invalid value: integer `-5`",
+        ],
+    );
+}
+
+#[test]
+fn bad_density_radius_settings() {
+    check(
+        &with(r#""render": {"k": 0}"#),
+        &["render.k", "at least 1 neighbour", "found 0"],
+    );
+    check(
+        &with(r#""render": {"r_max": -0.5}"#),
+        &["render.r_max", "a finite radius > 0", "found -0.5"],
+    );
+    check(
+        &with(r#""render": {"r_max": 0}"#),
+        &["render.r_max", "a finite radius > 0", "found 0"],
+    );
+}
+
+#[test]
+fn unknown_single_scatter_and_wrong_final_gather_type() {
+    check(
+        &with(r#""render": {"single_scatter": "photon"}"#),
+        &[
+            "test.json:1:",
+            "render.single_scatter",
+            "unknown variant `photon`",
+            "`photons`",
+            "`nee`",
+        ],
+    );
+    check(
+        &with(r#""render": {"final_gather": 1}"#),
+        &[
+            "test.json:1:",
+            "render.final_gather",
+            "invalid type: integer `1`",
+            "a boolean",
+        ],
+    );
+}
+
+/// The render block's fields reach the scene's settings; absent ones stay unset (the
+/// integrator's defaults apply) and the integrator defaults to the path tracer.
+#[test]
+fn render_block_settings_are_read() {
+    use hashbeam::scene::{IntegratorName, SingleScatterName};
+    let s = Scene::from_json(
+        &with(
+            r#""render": {"integrator": "photon", "passes": 7, "photons": 12345, "pass_spp": 3,
+                "final_gather": true, "single_scatter": "nee", "k": 24, "r_max": 0.3,
+                "spp": 9, "max_depth": 5}"#,
+        ),
+        Path::new("test.json"),
+    )
+    .unwrap();
+    let r = s.settings;
+    assert_eq!(r.integrator, IntegratorName::Photon);
+    assert_eq!(
+        (r.passes, r.photons, r.pass_spp, r.final_gather),
+        (Some(7), Some(12345), Some(3), Some(true))
+    );
+    assert_eq!(r.single_scatter, Some(SingleScatterName::Nee));
+    assert_eq!(
+        (r.k, r.r_max, r.spp, r.max_depth),
+        (Some(24), Some(0.3), 9, 5)
+    );
+    let d = Scene::from_json(&with(r#""render": {}"#), Path::new("test.json"))
+        .unwrap()
+        .settings;
+    assert_eq!(d.integrator, IntegratorName::Path);
+    assert_eq!(
+        (
+            d.passes,
+            d.photons,
+            d.pass_spp,
+            d.final_gather,
+            d.single_scatter,
+            d.k,
+            d.r_max
+        ),
+        (None, None, None, None, None, None, None)
+    );
+}
+
 fn temp_scene(files: &[(&str, &[u8])]) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     for (name, data) in files {

@@ -1,16 +1,20 @@
 //! The shipped scenes (scenes/*.json, documented in scenes/README.md): each loads,
 //! renders a small image with finite, non-black pixels and no rejected samples, the
-//! same bit for bit on 1 and 2 threads; the light guide's mesh is closed and its
-//! grooves reflect totally (the physics the scene is built on).
+//! same bit for bit on 1 and 2 threads, with the path tracer and (the four that ask for
+//! it in their `render` block) with the photon integrator and the block's settings;
+//! the light guide's mesh is closed and its grooves reflect totally (the physics the
+//! scene is built on).
 
 mod common;
 
 use common::render_path;
 use hashbeam::geometry::Shape;
+use hashbeam::integrator::photon::{self, PhotonOptions, RadiusMode, SingleScatter};
 use hashbeam::material::Material;
-use hashbeam::scene::Scene;
+use hashbeam::scene::{IntegratorName, Scene, SingleScatterName};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 
 const SCENES: [&str; 5] = [
     "cornell.json",
@@ -61,6 +65,63 @@ fn shipped_scenes_render_small_and_thread_independent() {
             lit > ia.len() / 4,
             "{name}: only {lit} of {} pixels lit",
             ia.len()
+        );
+    }
+}
+
+/// The photon integrator on the scene's own settings (as `hashbeam render` applies
+/// them), with fewer photons and one pass so the test stays small.
+fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
+    let set = &s.settings;
+    let mut o = PhotonOptions::new(s);
+    o.photons = 20_000;
+    o.passes = 1;
+    o.pass_spp = set.pass_spp.unwrap_or(1);
+    o.threads = Some(threads);
+    if let Some(fg) = set.final_gather {
+        o.final_gather = fg;
+    }
+    if let Some(m) = set.single_scatter {
+        o.single_scatter = match m {
+            SingleScatterName::Photons => SingleScatter::Photons,
+            SingleScatterName::Nee => SingleScatter::Nee,
+        };
+    }
+    if let RadiusMode::Density { k, r_max } = o.radius {
+        o.radius = RadiusMode::Density {
+            k: set.k.map_or(k, |k| k as usize),
+            r_max: set.r_max.unwrap_or(r_max),
+        };
+    }
+    o.validate().unwrap();
+    let out = photon::render(s, &o, &mut |_| Ok(()), &AtomicBool::new(false)).unwrap();
+    assert_eq!(out.stats.rejected, 0);
+    out.film.image()
+}
+
+#[test]
+fn shipped_photon_scenes_render_small_and_thread_independent() {
+    for name in SCENES {
+        let mut s = Scene::load(&path(name)).unwrap_or_else(|e| panic!("{e}"));
+        if name == "cornell.json" {
+            assert_eq!(s.settings.integrator, IntegratorName::Path);
+            continue;
+        }
+        assert_eq!(s.settings.integrator, IntegratorName::Photon, "{name}");
+        s.camera = s.camera.clone().with_resolution(24, 16);
+        let (a, b) = (render_photon(&s, 1), render_photon(&s, 2));
+        assert!(
+            a.iter()
+                .zip(&b)
+                .all(|(x, y)| x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)),
+            "{name}: 1 and 2 threads differ"
+        );
+        assert!(a.iter().all(|p| p.is_finite()), "{name}");
+        let lit = a.iter().filter(|p| p.max_channel() > 0.0).count();
+        assert!(
+            lit > a.len() / 4,
+            "{name}: only {lit} of {} pixels lit",
+            a.len()
         );
     }
 }
