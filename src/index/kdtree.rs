@@ -37,14 +37,14 @@
 //! entries) and 32 bytes per node, with at most `2 * leaves - 1` nodes
 //! (about `2n / max_leaf * 32` bytes at the default leaf size).
 
+use super::blocks::{Blocks, W};
 use super::geom::{CrossingHit, Segment};
-use super::simd::{Segment8, covers8};
+use super::simd::Segment8;
 use super::split::{NONE, SplitTree};
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::Vec3;
 use rayon::prelude::*;
 use std::time::Instant;
-use wide::f32x8;
 
 /// One node: ball bounds and either two children or a leaf range.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,7 +52,7 @@ use wide::f32x8;
 pub(crate) struct Node {
     /// Lower corner of the ball bounds.
     pub min: [f32; 3],
-    /// Internal: first child. Leaf: first sphere (tree order).
+    /// Internal: first child. Leaf: first block of its spheres.
     pub a: u32,
     /// Upper corner of the ball bounds.
     pub max: [f32; 3],
@@ -62,9 +62,6 @@ pub(crate) struct Node {
 
 /// Traversal stack size: at most one pending sibling per stored level.
 const STACK: usize = 64;
-
-/// Lanes of the 8-wide tests.
-const W: usize = 8;
 
 /// Largest `f32` not above `x`.
 #[inline]
@@ -78,183 +75,6 @@ pub(crate) fn f32_down(x: f64) -> f32 {
 pub(crate) fn f32_up(x: f64) -> f32 {
     let v = x as f32;
     if (v as f64) < x { v.next_up() } else { v }
-}
-
-/// Leaf data columns in tree order, padded with [`W`]` - 1` dummy spheres that never hit.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct Columns {
-    pub cx: Vec<f32>,
-    pub cy: Vec<f32>,
-    pub cz: Vec<f32>,
-    pub radius_sq: Vec<f32>,
-    pub index: Vec<u32>,
-}
-
-impl Columns {
-    /// Columns of `spheres` in the order `order`.
-    pub fn gather(spheres: &[Sphere], order: &[u32]) -> Self {
-        let n = order.len() + W - 1;
-        let pick = |f: &(dyn Fn(&Sphere) -> f32 + Sync), pad: f32| {
-            let mut v: Vec<f32> = Vec::with_capacity(n);
-            order
-                .par_iter()
-                .map(|&i| f(&spheres[i as usize]))
-                .collect_into_vec(&mut v);
-            v.reserve_exact(W - 1);
-            v.extend(std::iter::repeat_n(pad, W - 1));
-            v
-        };
-        let mut index = Vec::with_capacity(n);
-        index.extend_from_slice(order);
-        index.extend(std::iter::repeat_n(u32::MAX, W - 1));
-        Self {
-            cx: pick(&|s| s.center.x, 0.0),
-            cy: pick(&|s| s.center.y, 0.0),
-            cz: pick(&|s| s.center.z, 0.0),
-            // a negative squared radius is never reached by a squared distance
-            radius_sq: pick(&|s| s.radius * s.radius, -1.0),
-            index,
-        }
-    }
-
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        vec_bytes(&self.cx)
-            + vec_bytes(&self.cy)
-            + vec_bytes(&self.cz)
-            + vec_bytes(&self.radius_sq)
-            + vec_bytes(&self.index)
-    }
-
-    /// Lanes `i..i + 8` of a column (the padding makes the read always in bounds).
-    #[inline(always)]
-    pub(crate) fn load(v: &[f32], i: usize) -> f32x8 {
-        let a: &[f32; W] = v[i..i + W].try_into().expect("padded column");
-        f32x8::from(*a)
-    }
-
-    /// Reports the spheres `start..start + count` that cover `p`.
-    #[inline(always)]
-    pub fn covering<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
-        &self,
-        start: usize,
-        count: usize,
-        p: Vec3,
-        counter: &mut C,
-        f: &mut F,
-    ) {
-        counter.test(count as u32);
-        if SIMD {
-            let mut i = start;
-            let end = start + count;
-            while i < end {
-                let valid = if end - i >= W {
-                    0xff
-                } else {
-                    (1u32 << (end - i)) - 1
-                };
-                let m = covers8(
-                    p,
-                    Self::load(&self.cx, i),
-                    Self::load(&self.cy, i),
-                    Self::load(&self.cz, i),
-                    Self::load(&self.radius_sq, i),
-                ) & valid;
-                let mut m = m;
-                while m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    counter.hit();
-                    f(self.index[i + k]);
-                }
-                i += W;
-            }
-        } else {
-            for i in start..start + count {
-                let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
-                if super::geom::covers(p, c, self.radius_sq[i]) {
-                    counter.hit();
-                    f(self.index[i]);
-                }
-            }
-        }
-    }
-
-    /// Calls `hit(i, t_proj, dist_sq)` for the spheres `i` in `start..start + count` that
-    /// meet `seg` (8 at a time, or one at a time: same hits in the same order).
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    pub fn crossing_hits<const SIMD: bool, C: QueryCounter>(
-        &self,
-        start: usize,
-        count: usize,
-        seg: &Segment,
-        seg8: &Segment8,
-        counter: &mut C,
-        mut hit: impl FnMut(usize, f32, f32, &mut C),
-    ) {
-        counter.test(count as u32);
-        if SIMD {
-            let mut i = start;
-            let end = start + count;
-            while i < end {
-                let valid = if end - i >= W {
-                    0xff
-                } else {
-                    (1u32 << (end - i)) - 1
-                };
-                let (m, tp, ds) = seg8.test(
-                    Self::load(&self.cx, i),
-                    Self::load(&self.cy, i),
-                    Self::load(&self.cz, i),
-                    Self::load(&self.radius_sq, i),
-                );
-                let mut m = m & valid;
-                while m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    hit(i + k, tp[k], ds[k], counter);
-                }
-                i += W;
-            }
-        } else {
-            for i in start..start + count {
-                let c = Vec3::new(self.cx[i], self.cy[i], self.cz[i]);
-                if let Some((t_proj, dist_sq)) = seg.test(c, self.radius_sq[i]) {
-                    hit(i, t_proj, dist_sq, counter);
-                }
-            }
-        }
-    }
-
-    /// Reports the spheres `start..start + count` that meet `seg`.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    pub fn crossing<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
-        &self,
-        start: usize,
-        count: usize,
-        seg: &Segment,
-        seg8: &Segment8,
-        counter: &mut C,
-        f: &mut F,
-    ) {
-        self.crossing_hits::<SIMD, C>(
-            start,
-            count,
-            seg,
-            seg8,
-            counter,
-            |i, t_proj, dist_sq, counter| {
-                counter.hit();
-                f(CrossingHit {
-                    index: self.index[i],
-                    t_proj,
-                    dist_sq,
-                });
-            },
-        );
-    }
 }
 
 /// Checks the options every tree uses.
@@ -295,7 +115,7 @@ pub(crate) fn slab_error(o: Vec3, lo: [f64; 3], ext: [f64; 3], scale_len: f64) -
 #[derive(Clone, Debug)]
 pub struct KdTree {
     nodes: Vec<Node>,
-    cols: Columns,
+    blocks: Blocks,
     /// Centre box (for the per-query rounding bound).
     lo: [f64; 3],
     ext: [f64; 3],
@@ -330,7 +150,6 @@ impl KdTree {
     /// The kd-tree over an already built split tree.
     pub(crate) fn from_split(spheres: &[Sphere], tree: &SplitTree) -> Self {
         let g = &tree.grid;
-        let cols = Columns::gather(spheres, &tree.order);
         let sn = &tree.nodes;
         let mut nodes = Vec::new();
         let n = spheres.len();
@@ -396,8 +215,24 @@ impl KdTree {
                 stack.push((nd.child as usize, c));
             }
         }
+        // leaf data: each leaf's spheres in whole blocks of 8, leaves in tree order (the
+        // leaf ranges tile `order`, so a leaf's last block ends where the next one starts)
+        let mut leaf_ids: Vec<usize> = (0..nodes.len()).filter(|&i| nodes[i].b > 0).collect();
+        leaf_ids.sort_unstable_by_key(|&i| nodes[i].a);
+        let mut starts: Vec<u32> = Vec::with_capacity(n / 4 + 2);
+        for i in leaf_ids {
+            let nd = &mut nodes[i];
+            let first = starts.len() as u32;
+            for j in (0..nd.b).step_by(W) {
+                starts.push(nd.a + j);
+            }
+            nd.a = first;
+        }
+        starts.push(n as u32);
+        let blocks = Blocks::gather(spheres, &tree.order, &starts);
+        drop(starts);
         let leaves = nodes.iter().filter(|x| x.b > 0).count();
-        let bytes = vec_bytes(&nodes) + cols.bytes();
+        let bytes = vec_bytes(&nodes) + blocks.bytes();
         let stats = IndexStats {
             spheres: n,
             bytes,
@@ -412,11 +247,15 @@ impl KdTree {
                     format!("{:.2}", n as f64 / leaves.max(1) as f64),
                 ),
                 ("node bytes", std::mem::size_of::<Node>().to_string()),
+                (
+                    "lane occupancy",
+                    format!("{:.2}", n as f64 / (blocks.blocks.len() * W).max(1) as f64),
+                ),
             ],
         };
         Self {
             nodes,
-            cols,
+            blocks,
             lo: g.lo,
             ext: g.ext,
             scale_len: g.scale_len,
@@ -578,9 +417,15 @@ impl KdTree {
         if !p.is_finite() {
             return;
         }
-        self.point_walk(p, counter, |start, count, counter| {
-            self.cols
-                .covering::<SIMD, C, F>(start, count, p, counter, &mut f)
+        self.point_walk(p, counter, |b0, count, counter| {
+            self.blocks.covering::<SIMD, C, F>(
+                b0,
+                count.div_ceil(W),
+                count as u32,
+                p,
+                counter,
+                &mut f,
+            )
         });
     }
 
@@ -602,9 +447,16 @@ impl KdTree {
             return;
         }
         let seg8 = Segment8::new(&seg);
-        let mut leaf = |start: usize, count: usize, counter: &mut C| {
-            self.cols
-                .crossing::<SIMD, C, F>(start, count, &seg, &seg8, counter, &mut f)
+        let mut leaf = |b0: usize, count: usize, counter: &mut C| {
+            self.blocks.crossing::<SIMD, C, F>(
+                b0,
+                count.div_ceil(W),
+                count as u32,
+                &seg,
+                &seg8,
+                counter,
+                &mut f,
+            )
         };
         if seg.is_point() {
             // the segment is the point `o`: the point walk is conservative for it

@@ -49,6 +49,7 @@
 //! assert_eq!(n, 2);
 //! ```
 
+pub(crate) mod blocks;
 pub mod brute;
 pub mod bvh;
 pub mod density;
@@ -245,6 +246,15 @@ impl Default for BuildOptions {
             grid_cell_scale: 1.0,
             density_radius: None,
         }
+    }
+}
+
+impl BuildOptions {
+    /// The options each structure runs best with (see the table below); every other
+    /// field is [`BuildOptions::default`]'s.
+    pub fn tuned(kind: IndexKind) -> BuildOptions {
+        let _ = kind;
+        BuildOptions::default()
     }
 }
 

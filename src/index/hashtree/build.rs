@@ -1,7 +1,8 @@
 //! Building the tree of hash tables (see the parent module's docs for the design).
 
-use super::{Bucket, EMPTY, HAS_SUB, HashTree, HashTreeParams, SUB, Table};
-use crate::index::kdtree::{Columns, Node, check_options, f32_down, f32_up};
+use super::{Bucket, EMPTY, Group, HAS_SUB, HashTree, HashTreeParams, RefBlock, SUB, SUBS, Table};
+use crate::index::blocks::{Blocks, W};
+use crate::index::kdtree::{Node, check_options, f32_down, f32_up};
 use crate::index::split::{Grid, NONE, SplitNode, SplitTree};
 use crate::index::{BuildOptions, IndexError, IndexStats, Sphere, vec_bytes};
 use rayon::prelude::*;
@@ -29,6 +30,8 @@ struct Ctx<'a> {
     /// Spheres in tree order.
     sph: &'a [Sphere],
     /// Quantised group bounds.
+    /// Group bounds.
+    groups: &'a [Node],
     group_q: &'a [[u64; 6]],
     params: HashTreeParams,
     max_leaf: usize,
@@ -150,7 +153,8 @@ pub(super) fn build(
         .par_iter()
         .map(|&i| spheres[i as usize])
         .collect();
-    let (group_order, groups) = make_groups(spheres, &tree);
+    let made = make_groups(spheres, &tree);
+    let groups = made.bounds;
     let group_q: Vec<[u64; 6]> = groups.par_iter().map(|nd| quant_bounds(g, nd)).collect();
     let depth_bound = if opts.table_depth == 0 {
         params.auto_table_depth.clamp(1, MAX_TABLE_LEVELS)
@@ -161,6 +165,7 @@ pub(super) fn build(
         grid: g,
         nodes: &tree.nodes,
         sph: &sph,
+        groups: &groups,
         group_q: &group_q,
         params: *params,
         max_leaf: leaf,
@@ -173,14 +178,11 @@ pub(super) fn build(
         grid: g.clone(),
         tables: Vec::new(),
         buckets: Vec::new(),
-        ref_start: Vec::new(),
-        ref_len: Vec::new(),
         refs: Vec::new(),
-        ref_flags: Vec::new(),
         groups: Vec::new(),
-        ref_bounds: Default::default(),
+        bounds: Vec::new(),
         group_q: Vec::new(),
-        cols: Columns::default(),
+        blocks: Blocks::default(),
         clip_lo: [0.0; 3],
         clip_hi: [0.0; 3],
         empty: n == 0,
@@ -188,63 +190,113 @@ pub(super) fn build(
         stats: IndexStats::default(),
     };
     if n > 0 {
-        let (lo, hi) = groups
-            .par_iter()
-            .map(|nd| (nd.min.map(|x| x as f64), nd.max.map(|x| x as f64)))
-            .reduce(
-                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-                |a, b| {
-                    (
-                        std::array::from_fn(|k| a.0[k].min(b.0[k])),
-                        std::array::from_fn(|k| a.1[k].max(b.1[k])),
-                    )
-                },
-            );
+        let (lo, hi) = union_bounds(&groups, None);
         ht.clip_lo = lo;
         ht.clip_hi = hi;
         let cands: Vec<Cand> = (0..groups.len() as u32).collect();
         let root = build_table(&ctx, 0, 0, cands);
-        let mut refs: Vec<(u32, u8)> = Vec::new();
-        flatten(root, &mut ht, &mut refs);
-        let m = refs.len();
-        ht.refs.reserve_exact(m + 8);
-        ht.ref_flags.reserve_exact(m + 8);
-        ht.refs.extend(refs.iter().map(|x| x.0));
-        ht.ref_flags.extend(refs.iter().map(|x| x.1));
-        drop(refs);
-        // padding: every neighbour bit set (never a run start)
-        ht.refs.extend(std::iter::repeat_n(0, 8));
-        ht.ref_flags.extend(std::iter::repeat_n(0x3f, 8));
-        ht.cols = Columns::gather(spheres, &group_order);
+        flatten(root, &mut ht, &groups);
+        ht.blocks = Blocks::gather(spheres, &made.order, &made.block_starts);
         ht.tables.shrink_to_fit();
         ht.buckets.shrink_to_fit();
+        ht.refs.shrink_to_fit();
     }
-    ht.ref_bounds = std::array::from_fn(|j| {
-        let mut v: Vec<f32> = Vec::with_capacity(ht.refs.len());
-        ht.refs
-            .par_iter()
-            .map(|&gi| {
-                let nd = &groups[gi as usize];
-                if j < 3 { nd.min[j] } else { nd.max[j - 3] }
-            })
-            .collect_into_vec(&mut v);
-        v
-    });
-    ht.ref_start = ht.refs.iter().map(|&gi| groups[gi as usize].a).collect();
-    ht.ref_len = ht.refs.iter().map(|&gi| groups[gi as usize].b).collect();
-    ht.groups = groups;
+    ht.groups = made.groups;
+    ht.bounds = groups;
     ht.group_q = group_q;
     ht.stats = stats(&ht, &tree, n, depth_bound);
     ht.stats.build_time = t0.elapsed();
     Ok(ht)
 }
 
-/// Splits every kd leaf into groups of similar radius: the spheres of a leaf sorted by
-/// radius, a new group starting where a radius exceeds twice the group's first radius
-/// plus the leaf's centre spread (so one large sphere does not inflate the bounds of its
-/// small neighbours). Returns the original indices in group order and the groups with
-/// their ball bounds (radius inflated and margin added, rounded outward to `f32`).
-fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
+/// Union of the bounds of `groups` (or of the listed ones), in `f64`.
+fn union_bounds(groups: &[Node], list: Option<&[u32]>) -> ([f64; 3], [f64; 3]) {
+    let one = |nd: &Node| (nd.min.map(|x| x as f64), nd.max.map(|x| x as f64));
+    let join = |a: ([f64; 3], [f64; 3]), b: ([f64; 3], [f64; 3])| {
+        (
+            std::array::from_fn(|k| a.0[k].min(b.0[k])),
+            std::array::from_fn(|k| a.1[k].max(b.1[k])),
+        )
+    };
+    let empty = || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    match list {
+        None => groups.par_iter().map(one).reduce(empty, join),
+        Some(l) if l.len() >= PAR_MIN => l
+            .par_iter()
+            .map(|&i| one(&groups[i as usize]))
+            .reduce(empty, join),
+        Some(l) => l
+            .iter()
+            .map(|&i| one(&groups[i as usize]))
+            .fold(empty(), join),
+    }
+}
+
+/// The groups and their sphere blocks.
+struct Made {
+    /// Input indices in block order (blocks are `order[block_starts[b]..block_starts[b + 1]]`).
+    order: Vec<u32>,
+    block_starts: Vec<u32>,
+    groups: Vec<Group>,
+    /// Union bounds of each group (`a` = first block, `b` = spheres).
+    bounds: Vec<Node>,
+}
+
+/// Splits `ids` (one radius class of a leaf, at `base` in the leaf's order) into blocks of
+/// at most 8 spatially close spheres: recursive splits along the longest axis of the
+/// centres, the first part a multiple of 8, so that every block but the last is full.
+/// Appends the blocks' `(start, len)`.
+fn split_blocks(spheres: &[Sphere], ids: &mut [u32], base: usize, out: &mut Vec<(usize, usize)>) {
+    if ids.len() <= W {
+        out.push((base, ids.len()));
+        return;
+    }
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for &i in ids.iter() {
+        let c = spheres[i as usize].center;
+        for a in 0..3 {
+            lo[a] = lo[a].min(c[a]);
+            hi[a] = hi[a].max(c[a]);
+        }
+    }
+    let mut axis = 0;
+    for a in 1..3 {
+        if hi[a] - lo[a] > hi[axis] - lo[axis] {
+            axis = a;
+        }
+    }
+    let k = W * ids.len().div_ceil(2 * W);
+    if hi[axis] > lo[axis] {
+        ids.select_nth_unstable_by(k, |&a, &b| {
+            spheres[a as usize].center[axis]
+                .total_cmp(&spheres[b as usize].center[axis])
+                .then(a.cmp(&b))
+        });
+    }
+    let (l, r) = ids.split_at_mut(k);
+    split_blocks(spheres, l, base, out);
+    split_blocks(spheres, r, base + k, out);
+}
+
+/// Box of a sub-group (`f64`, before rounding to `f32`).
+type SubBox = ([f64; 3], [f64; 3]);
+
+/// One leaf's spheres in block order, its blocks `(start, len)` and its groups (first
+/// block, sub-boxes, spheres), all relative to the leaf.
+type LeafGroups = (
+    Vec<u32>,
+    Vec<(usize, usize)>,
+    Vec<(usize, Vec<SubBox>, u32)>,
+);
+
+/// Splits every kd leaf into groups: its spheres sorted by radius form *radius classes*
+/// (a new class starts where a radius exceeds twice the class's first radius plus the
+/// leaf's centre spread, so one large sphere does not inflate the bounds of its small
+/// neighbours); each class is split into blocks of at most 8 spatially close spheres
+/// ([`split_blocks`]), and every [`SUBS`] consecutive blocks of a class form a group.
+/// Bounds are ball bounds (radius inflated and margin added, rounded outward to `f32`).
+fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> Made {
     let g = &tree.grid;
     let mut leaves: Vec<&SplitNode> = tree
         .nodes
@@ -252,7 +304,9 @@ fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
         .filter(|nd| nd.is_leaf() && nd.count > 0)
         .collect();
     leaves.sort_unstable_by_key(|nd| nd.start);
-    let per_leaf: Vec<(Vec<u32>, Vec<Node>)> = leaves
+    // per leaf: ids in block order, blocks (start, len) relative to the leaf, groups
+    // (first block relative to the leaf, blocks, sub-box bounds)
+    let per_leaf: Vec<LeafGroups> = leaves
         .par_iter()
         .map(|nd| {
             let mut ids: Vec<u32> =
@@ -273,7 +327,8 @@ fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
                 }
             }
             let spread = (0..3).map(|a| chi[a] - clo[a]).fold(0.0f32, f32::max);
-            let mut out = Vec::new();
+            let mut blocks = Vec::new();
+            let mut groups = Vec::new();
             let mut k = 0usize;
             while k < ids.len() {
                 let r0 = spheres[ids[k] as usize].radius;
@@ -281,34 +336,74 @@ fn make_groups(spheres: &[Sphere], tree: &SplitTree) -> (Vec<u32>, Vec<Node>) {
                 while e < ids.len() && spheres[ids[e] as usize].radius <= 2.0 * r0 + spread {
                     e += 1;
                 }
-                let mut lo = [f64::INFINITY; 3];
-                let mut hi = [f64::NEG_INFINITY; 3];
-                for &i in &ids[k..e] {
-                    let s = spheres[i as usize];
-                    let (bl, bh) = g.ball_box(s.center, s.radius);
-                    for a in 0..3 {
-                        lo[a] = lo[a].min(bl[a]);
-                        hi[a] = hi[a].max(bh[a]);
+                let first = blocks.len();
+                split_blocks(spheres, &mut ids[k..e], k, &mut blocks);
+                for c in (first..blocks.len()).step_by(SUBS) {
+                    let end = (c + SUBS).min(blocks.len());
+                    let mut subs = Vec::with_capacity(end - c);
+                    let mut count = 0u32;
+                    for &(bs, bl) in &blocks[c..end] {
+                        let mut lo = [f64::INFINITY; 3];
+                        let mut hi = [f64::NEG_INFINITY; 3];
+                        for &i in &ids[bs..bs + bl] {
+                            let s = spheres[i as usize];
+                            let (bl, bh) = g.ball_box(s.center, s.radius);
+                            for a in 0..3 {
+                                lo[a] = lo[a].min(bl[a]);
+                                hi[a] = hi[a].max(bh[a]);
+                            }
+                        }
+                        subs.push((lo, hi));
+                        count += bl as u32;
                     }
+                    groups.push((c, subs, count));
                 }
-                out.push(Node {
-                    min: lo.map(f32_down),
-                    a: (nd.start as usize + k) as u32,
-                    max: hi.map(f32_up),
-                    b: (e - k) as u32,
-                });
                 k = e;
             }
-            (ids, out)
+            (ids, blocks, groups)
         })
         .collect();
-    let mut order = Vec::with_capacity(spheres.len());
-    let mut groups = Vec::new();
-    for (ids, gs) in per_leaf {
-        order.extend_from_slice(&ids);
-        groups.extend_from_slice(&gs);
+    let mut made = Made {
+        order: Vec::with_capacity(spheres.len()),
+        block_starts: Vec::new(),
+        groups: Vec::new(),
+        bounds: Vec::new(),
+    };
+    for (ids, blocks, groups) in per_leaf {
+        let id0 = made.order.len();
+        let b0 = made.block_starts.len();
+        made.order.extend_from_slice(&ids);
+        made.block_starts
+            .extend(blocks.iter().map(|&(s, _)| (id0 + s) as u32));
+        for (c, subs, count) in groups {
+            let mut grp = Group {
+                lo: [[f32::INFINITY; SUBS]; 3],
+                hi: [[f32::NEG_INFINITY; SUBS]; 3],
+                block: (b0 + c) as u32,
+                nblocks: subs.len() as u32,
+                count,
+            };
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for (j, (sl, sh)) in subs.iter().enumerate() {
+                for a in 0..3 {
+                    grp.lo[a][j] = f32_down(sl[a]);
+                    grp.hi[a][j] = f32_up(sh[a]);
+                    lo[a] = lo[a].min(grp.lo[a][j]);
+                    hi[a] = hi[a].max(grp.hi[a][j]);
+                }
+            }
+            made.groups.push(grp);
+            made.bounds.push(Node {
+                min: lo,
+                a: grp.block,
+                max: hi,
+                b: count,
+            });
+        }
     }
-    (order, groups)
+    made.block_starts.push(made.order.len() as u32);
+    made
 }
 
 /// Finest quantised coordinates of a group's bounds (`[lo; 3]`, `[hi; 3]`).
@@ -475,6 +570,7 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
         big_cells = big_cells.max(1.0);
     }
     drop(counts);
+    let (clip_lo, clip_hi) = union_bounds(ctx.groups, Some(&cands));
     // references, hand-downs and big spheres of every candidate
     let process = |mut acc: Acc, &pos: &Cand| -> Acc {
         let (glo, ghi) = group_range(&ctx.group_q[pos as usize], frame.shift);
@@ -594,8 +690,7 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     let mut buckets = vec![
         Bucket {
             keys: [EMPTY; 8],
-            start: [0; 8],
-            count: [0; 8],
+            vals: [0; 8],
         };
         nb
     ];
@@ -605,7 +700,7 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
         loop {
             if let Some(slot) = buckets[b].keys.iter().position(|&k| k == EMPTY) {
                 buckets[b].keys[slot] = key;
-                buckets[b].start[slot] = e as u32;
+                buckets[b].vals[slot] = e as u32;
                 break;
             }
             b = (b + 1) & (nb - 1);
@@ -631,6 +726,8 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
             dims_m1: frame.dims_m1,
             key_shift: frame.key_shift,
             width,
+            clip_lo,
+            clip_hi,
             bucket_start: 0,
             bucket_bits: bits,
             big_start: 0,
@@ -646,43 +743,90 @@ fn build_table(ctx: &Ctx, root: usize, nesting: u32, cands: Vec<Cand>) -> TableB
     }
 }
 
+/// An unused reference lane (never tested: the lane masks exclude it).
+const EMPTY_REF: RefBlock = RefBlock {
+    flags: [0x3f; 8],
+    count: 0,
+    _pad: [0; 5],
+    group: [0; 8],
+    lo: [[f32::INFINITY; 8]; 3],
+    hi: [[f32::NEG_INFINITY; 8]; 3],
+};
+
+/// Appends the references `refs` (group, flags) as whole blocks; returns the first block.
+fn push_refs(out: &mut Vec<RefBlock>, refs: &[(u32, u8)], groups: &[Node]) -> u32 {
+    let first = out.len();
+    for chunk in refs.chunks(W) {
+        let mut rb = EMPTY_REF;
+        for (k, &(gi, f)) in chunk.iter().enumerate() {
+            let nd = &groups[gi as usize];
+            rb.flags[k] = f;
+            rb.group[k] = gi;
+            for a in 0..3 {
+                rb.lo[a][k] = nd.min[a];
+                rb.hi[a][k] = nd.max[a];
+            }
+        }
+        out.push(rb);
+    }
+    if let Some(rb) = out.get_mut(first) {
+        rb.count = refs.len() as u32;
+    }
+    first as u32
+}
+
 /// Appends a table and its sub-tables (pre-order ids); returns the table's id.
-fn flatten(tb: TableBuild, ht: &mut HashTree, pos_flags: &mut Vec<(u32, u8)>) -> u32 {
+fn flatten(tb: TableBuild, ht: &mut HashTree, groups: &[Node]) -> u32 {
     let id = ht.tables.len() as u32;
     ht.tables.push(tb.table);
     let child_ids: Vec<u32> = tb
         .subs
         .into_iter()
-        .map(|s| flatten(s, ht, pos_flags))
+        .map(|s| flatten(s, ht, groups))
         .collect();
-    let ref_off = pos_flags.len() as u32;
-    pos_flags.extend_from_slice(&tb.refs);
+    let big = ht.tables[id as usize].big_count as usize;
+    let big_start = push_refs(&mut ht.refs, &tb.refs[..big], groups);
+    let first: Vec<u32> = tb
+        .entries
+        .iter()
+        .map(|e| {
+            if e.sub == NONE {
+                let r = e.start as usize..(e.start + e.count) as usize;
+                push_refs(&mut ht.refs, &tb.refs[r], groups)
+            } else {
+                SUB | child_ids[e.sub as usize]
+            }
+        })
+        .collect();
     let bucket_off = ht.buckets.len() as u32;
     ht.buckets.extend(tb.buckets.iter().map(|b| {
         let mut b = *b;
         for k in 0..8 {
             if b.keys[k] != EMPTY {
-                let e = tb.entries[b.start[k] as usize];
-                if e.sub == NONE {
-                    b.start[k] = e.start + ref_off;
-                    b.count[k] = e.count;
-                } else {
-                    b.start[k] = child_ids[e.sub as usize];
-                    b.count[k] = SUB;
-                }
+                b.vals[k] = first[b.vals[k] as usize];
             }
         }
         b
     }));
     let t = &mut ht.tables[id as usize];
     t.bucket_start = bucket_off;
-    t.big_start = ref_off;
+    t.big_start = big_start;
     id
 }
 
 fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexStats {
-    let refs = ht.refs.len().saturating_sub(8);
+    let cell_refs: u64 = ht
+        .buckets
+        .iter()
+        .flat_map(|b| {
+            (0..8)
+                .filter(move |&k| b.keys[k] != EMPTY && b.vals[k] & SUB == 0)
+                .map(move |k| b.vals[k])
+        })
+        .map(|v| ht.refs[v as usize].count as u64)
+        .sum();
     let big: u64 = ht.tables.iter().map(|t| t.big_count as u64).sum();
+    let refs = cell_refs + big;
     let nesting = ht.tables.iter().map(|t| t.nesting).max().unwrap_or(0);
     let mut per_nesting = vec![(0usize, 0usize); nesting as usize + 1];
     for t in &ht.tables {
@@ -691,19 +835,17 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
     }
     let join = |v: Vec<String>| v.join("/");
     let root = ht.tables.first();
-    let ref_bytes = vec_bytes(&ht.refs)
-        + vec_bytes(&ht.ref_flags)
-        + vec_bytes(&ht.ref_start)
-        + vec_bytes(&ht.ref_len)
-        + ht.ref_bounds.iter().map(vec_bytes).sum::<usize>();
+    let ref_bytes = vec_bytes(&ht.refs);
     let bytes = ref_bytes
         + vec_bytes(&ht.groups)
+        + vec_bytes(&ht.bounds)
         + vec_bytes(&ht.group_q)
-        + ht.cols.bytes()
+        + ht.blocks.bytes()
         + vec_bytes(&ht.tables)
         + vec_bytes(&ht.buckets)
         + vec_bytes(&ht.grid.axis)
         + vec_bytes(&ht.grid.splits);
+    let blocks = ht.blocks.blocks.len();
     let details = vec![
         ("tables", ht.tables.len().to_string()),
         ("table nesting", (nesting + 1).to_string()),
@@ -737,6 +879,12 @@ fn stats(ht: &HashTree, tree: &SplitTree, n: usize, depth_bound: u32) -> IndexSt
             format!("{:.2}", refs as f64 / ht.groups.len().max(1) as f64),
         ),
         ("big references", big.to_string()),
+        ("reference blocks", ht.refs.len().to_string()),
+        ("sphere blocks", blocks.to_string()),
+        (
+            "lane occupancy",
+            format!("{:.2}", n as f64 / (blocks * W).max(1) as f64),
+        ),
         ("reference bytes", ref_bytes.to_string()),
         (
             "leaves per level",

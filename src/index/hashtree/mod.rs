@@ -118,8 +118,9 @@
 mod build;
 mod query;
 
+use super::blocks::Blocks;
 use super::geom::CrossingHit;
-use super::kdtree::{Columns, Node};
+use super::kdtree::Node;
 use super::split::Grid;
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex};
 use crate::math::Vec3;
@@ -131,18 +132,54 @@ pub(crate) const HAS_SUB: u8 = 1 << 6;
 /// Empty key slot.
 pub(crate) const EMPTY: u32 = u32::MAX;
 
-/// `Bucket::count` of a case-2 cell: `Bucket::start` is then its sub-table.
-pub(crate) const SUB: u32 = u32::MAX;
+/// Bit of [`Bucket::vals`] marking a case-2 cell: the other bits are its sub-table.
+pub(crate) const SUB: u32 = 1 << 31;
 
-/// A bucket: 8 keys and their cells, in one 96-byte block: a cell is its references
-/// `start .. start + count` (cases 1, 3, 4), or `count == SUB` and `start` is its
-/// sub-table (case 2).
+/// Largest number of blocks (sub-boxes) of a group.
+pub(crate) const SUBS: usize = 4;
+
+/// A bucket: 8 keys and their cells in one 64-byte line. `vals[k]` is the first
+/// [`RefBlock`] of the cell's references (cases 1, 3, 4), or [`SUB`]` | table` for a
+/// case-2 cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(C, align(32))]
+#[repr(C, align(64))]
 pub(crate) struct Bucket {
     pub keys: [u32; 8],
-    pub start: [u32; 8],
-    pub count: [u32; 8],
+    pub vals: [u32; 8],
+}
+
+/// Eight references of one cell (or big list) in lanes, 256 bytes (four cache lines):
+/// the first line holds the face bits and group ids (all that a cell entered through a
+/// face needs to find its run starts), the other three the copied group bounds.
+/// A cell's references fill whole blocks; `count` (in its first block) is their number.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct RefBlock {
+    /// Face bits and [`HAS_SUB`] per lane.
+    pub flags: [u8; 8],
+    /// References of the cell (valid in the cell's first block).
+    pub count: u32,
+    pub _pad: [u32; 5],
+    /// Group per lane.
+    pub group: [u32; 8],
+    /// The group's bounds per lane, per axis.
+    pub lo: [[f32; 8]; 3],
+    pub hi: [[f32; 8]; 3],
+}
+
+/// A group's blocks and their ball bounds (the *sub-boxes*, tested 4 at a time).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct Group {
+    /// Sub-box `j` is `[lo[a][j], hi[a][j]]` per axis (`j < nblocks`).
+    pub lo: [[f32; SUBS]; 3],
+    pub hi: [[f32; SUBS]; 3],
+    /// First block.
+    pub block: u32,
+    /// Blocks (`1..=SUBS`).
+    pub nblocks: u32,
+    /// Spheres (every block but the last is full).
+    pub count: u32,
 }
 
 /// One hash table: a sparse grid of one level's cells inside a kd cell.
@@ -158,11 +195,14 @@ pub(crate) struct Table {
     pub key_shift: [u32; 3],
     /// Cell edge per axis (world units).
     pub width: [f64; 3],
+    /// Bounds of every group the table lists (a pass is clipped to them).
+    pub clip_lo: [f64; 3],
+    pub clip_hi: [f64; 3],
     /// First bucket.
     pub bucket_start: u32,
     /// log2 of the bucket count.
     pub bucket_bits: u32,
-    /// Big list: references `big_start .. big_start + big_count`.
+    /// Big list: `big_count` references from reference block `big_start`.
     pub big_start: u32,
     pub big_count: u32,
     /// kd level of the cells.
@@ -179,25 +219,17 @@ pub struct HashTree {
     grid: Grid,
     tables: Vec<Table>,
     buckets: Vec<Bucket>,
-    /// References: the group's first sphere (padded with 8 entries).
-    ref_start: Vec<u32>,
-    /// References: the group's number of spheres (padded).
-    ref_len: Vec<u32>,
-    /// References: group id (padded).
-    refs: Vec<u32>,
-    /// References: the group's bounds, columns `min x, y, z, max x, y, z` (a copy per
-    /// reference so that 8 references are tested by contiguous loads; padded).
-    ref_bounds: [Vec<f32>; 6],
-    /// References: face bits (bit `2a` / `2a + 1`: the neighbour at `-a` / `+a` is a
-    /// cell of the same table that lists the group too; padded).
-    ref_flags: Vec<u8>,
-    /// Groups: a contiguous range of spheres (a kd leaf, or part of one, split by radius)
-    /// with its ball bounds.
-    groups: Vec<Node>,
+    /// References, cell by cell in whole blocks.
+    refs: Vec<RefBlock>,
+    /// Groups: their blocks and sub-boxes.
+    groups: Vec<Group>,
+    /// Bounds of each group (the union of its sub-boxes; `a` = first block, `b` =
+    /// spheres): the scalar path's bounds tests.
+    bounds: Vec<Node>,
     /// Finest quantised coordinates of each group's bounds: `[lo; 3]`, `[hi; 3]`.
     group_q: Vec<[u64; 6]>,
-    /// Sphere columns in group order.
-    cols: Columns,
+    /// Sphere data in blocks of 8, group by group.
+    blocks: Blocks,
     /// Bounds of every sphere's inflated box: segments are clipped to it.
     clip_lo: [f64; 3],
     clip_hi: [f64; 3],

@@ -1,14 +1,15 @@
 //! The two queries of the tree of hash tables (see the parent module's docs).
 
 use super::build::{group_range, hash};
-use super::{Bucket, EMPTY, HAS_SUB, HashTree, SUB, Table};
+use super::{Bucket, EMPTY, Group, HAS_SUB, HashTree, RefBlock, SUB, Table};
 use crate::index::QueryCounter;
+use crate::index::blocks::W;
 use crate::index::geom::{CrossingHit, Segment};
-use crate::index::kdtree::{Columns, KdTree, Slab, slab_error};
+use crate::index::kdtree::{KdTree, Node, Slab, slab_error};
 use crate::index::simd::Segment8;
 use crate::math::Vec3;
 use std::mem::MaybeUninit;
-use wide::{f32x8, u32x8};
+use wide::{f32x4, f32x8, u32x8};
 
 /// All lanes.
 const ALL: u32 = 0xff;
@@ -16,66 +17,93 @@ const ALL: u32 = 0xff;
 /// `need` selector meaning "every reference is a run start" (first cell of a pass).
 const NEED_ALL: u32 = 8;
 
-/// Lanes `i..i + 8` whose flag bit `bit` is clear (`bit = NEED_ALL`: all lanes).
+/// Lanes of `rb` whose flag bit `bit` is clear (`bit = NEED_ALL`: all lanes).
 #[inline(always)]
-fn need_mask(flags: &[u8], i: usize, bit: u32) -> u32 {
+fn need_mask(rb: &RefBlock, bit: u32) -> u32 {
     if bit == NEED_ALL {
         return ALL;
     }
-    let b: [u8; 8] = flags[i..i + 8].try_into().unwrap_or([0xff; 8]);
-    let x = (!u64::from_le_bytes(b) >> bit) & 0x0101_0101_0101_0101;
+    let x = (!u64::from_le_bytes(rb.flags) >> bit) & 0x0101_0101_0101_0101;
     // gathers the low bit of every byte into one byte
     (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32
 }
 
+/// The lanes `0..left` of a block (all 8 when `left >= 8`).
 #[inline(always)]
 fn valid_mask(left: usize) -> u32 {
     if left >= 8 { ALL } else { (1u32 << left) - 1 }
 }
 
-/// The bounds of references `i..i + 8` as lanes: `min x, y, z, max x, y, z`.
+/// Lanes of `rb` whose box holds `p` (`min <= p <= max` on every axis).
 #[inline(always)]
-fn bounds8(rb: &[Vec<f32>; 6], i: usize) -> [f32x8; 6] {
-    [
-        Columns::load(&rb[0], i),
-        Columns::load(&rb[1], i),
-        Columns::load(&rb[2], i),
-        Columns::load(&rb[3], i),
-        Columns::load(&rb[4], i),
-        Columns::load(&rb[5], i),
-    ]
+fn contains8(rb: &RefBlock, p: Vec3) -> u32 {
+    let mut m = f32x8::splat(0.0).simd_le(f32x8::splat(0.0));
+    for a in 0..3 {
+        let pa = f32x8::splat(p[a]);
+        m = m & f32x8::from(rb.lo[a]).simd_le(pa) & pa.simd_le(f32x8::from(rb.hi[a]));
+    }
+    m.to_bitmask()
 }
 
-/// Lanes whose box holds `p` (`min <= p <= max` on every axis).
+/// Sub-boxes of `g` that hold `p`.
 #[inline(always)]
-fn contains8(b: &[f32x8; 6], p: Vec3) -> u32 {
-    let px = f32x8::splat(p.x);
-    let py = f32x8::splat(p.y);
-    let pz = f32x8::splat(p.z);
-    (b[0].simd_le(px)
-        & px.simd_le(b[3])
-        & b[1].simd_le(py)
-        & py.simd_le(b[4])
-        & b[2].simd_le(pz)
-        & pz.simd_le(b[5]))
-    .to_bitmask()
+fn contains4(g: &Group, p: Vec3) -> u32 {
+    let mut m = f32x4::splat(0.0).simd_le(f32x4::splat(0.0));
+    for a in 0..3 {
+        let pa = f32x4::splat(p[a]);
+        m = m & f32x4::from(g.lo[a]).simd_le(pa) & pa.simd_le(f32x4::from(g.hi[a]));
+    }
+    m.to_bitmask() & ((1u32 << g.nblocks) - 1)
 }
 
-/// Lanes whose box the segment meets within `[t0, t1]` (slab test; see
-/// [`KdTree::slab`] for the rounding and NaN argument).
+/// Lanes of `rb` whose box the segment meets within `[t0, t1]` (slab test with the
+/// compare-and-select minima of [`KdTree::slab`], so both paths decide alike).
 #[inline(always)]
-fn slab8(b: &[f32x8; 6], s: &Slab, t0: f32, t1: f32) -> u32 {
+fn slab8(rb: &RefBlock, s: &Slab, t0: f32, t1: f32) -> u32 {
     let mut lo = f32x8::splat(t0);
     let mut hi = f32x8::splat(t1);
     for a in 0..3 {
         let o = f32x8::splat(s.o[a]);
         let inv = f32x8::splat(s.inv[a]);
-        let ta = (b[a] - o) * inv;
-        let tb = (b[3 + a] - o) * inv;
-        lo = lo.max(ta.min(tb));
-        hi = hi.min(ta.max(tb));
+        let ta = (f32x8::from(rb.lo[a]) - o) * inv;
+        let tb = (f32x8::from(rb.hi[a]) - o) * inv;
+        lo = lo.fast_max(ta.fast_min(tb));
+        hi = hi.fast_min(ta.fast_max(tb));
     }
     lo.simd_le(hi).to_bitmask()
+}
+
+/// Sub-boxes of `g` that the segment meets within `[t0, t1]` (as [`slab8`]).
+#[inline(always)]
+fn slab4(g: &Group, s: &Slab, t0: f32, t1: f32) -> u32 {
+    let mut lo = f32x4::splat(t0);
+    let mut hi = f32x4::splat(t1);
+    for a in 0..3 {
+        let o = f32x4::splat(s.o[a]);
+        let inv = f32x4::splat(s.inv[a]);
+        let ta = (f32x4::from(g.lo[a]) - o) * inv;
+        let tb = (f32x4::from(g.hi[a]) - o) * inv;
+        lo = lo.fast_max(ta.fast_min(tb));
+        hi = hi.fast_min(ta.fast_max(tb));
+    }
+    lo.simd_le(hi).to_bitmask() & ((1u32 << g.nblocks) - 1)
+}
+
+/// Sub-box `j` of `g` as a node (for the scalar path).
+#[inline(always)]
+fn sub_node(g: &Group, j: usize) -> Node {
+    Node {
+        min: [g.lo[0][j], g.lo[1][j], g.lo[2][j]],
+        a: 0,
+        max: [g.hi[0][j], g.hi[1][j], g.hi[2][j]],
+        b: 0,
+    }
+}
+
+/// Spheres in block `j` of `g` (every block but the last is full).
+#[inline(always)]
+fn block_len(g: &Group, j: usize) -> u32 {
+    (g.count - (j * W) as u32).min(W as u32)
 }
 
 /// Per-query terms of a segment.
@@ -169,15 +197,15 @@ impl Pend {
 }
 
 impl HashTree {
-    /// The cell `(start, count)` of `key` in table `t` (`count == SUB`: `start` is a
-    /// sub-table), comparing the 8 keys of a bucket at once (`SIMD`) or one by one.
+    /// The cell of `key` in table `t` (its first reference block, or [`SUB`]` | table`),
+    /// comparing the 8 keys of a bucket at once (`SIMD`) or one by one.
     #[inline(always)]
     fn probe<const SIMD: bool, C: QueryCounter>(
         &self,
         t: &Table,
         key: u32,
         counter: &mut C,
-    ) -> Option<(u32, u32)> {
+    ) -> Option<u32> {
         let mask = (1u32 << t.bucket_bits) - 1;
         let mut b = hash(key, t.bucket_bits);
         loop {
@@ -188,11 +216,10 @@ impl HashTree {
                     .simd_eq(u32x8::splat(key))
                     .to_bitmask();
                 if m != 0 {
-                    let k = m.trailing_zeros() as usize;
-                    return Some((bucket.start[k], bucket.count[k]));
+                    return Some(bucket.vals[m.trailing_zeros() as usize]);
                 }
             } else if let Some(k) = bucket.keys.iter().position(|&x| x == key) {
-                return Some((bucket.start[k], bucket.count[k]));
+                return Some(bucket.vals[k]);
             }
             if bucket.keys[7] == EMPTY {
                 return None;
@@ -232,8 +259,8 @@ impl HashTree {
         c[0] << t.key_shift[0] | c[1] << t.key_shift[1] | c[2] << t.key_shift[2]
     }
 
-    /// Walks the chain of tables holding `p`: `list(start, count)` for every big list and
-    /// the final cell's list (ranges of references).
+    /// Walks the chain of tables holding `p`: `list(first block, count)` for every big
+    /// list and the final cell's list (of references).
     #[inline(always)]
     fn point_walk<const SIMD: bool, C: QueryCounter>(
         &self,
@@ -254,14 +281,58 @@ impl HashTree {
                 list(t.big_start as usize, t.big_count as usize, counter);
             }
             let c = std::array::from_fn(|a| Self::local(t, a, q[a] >> t.shift[a]));
-            let Some((start, count)) = self.probe::<SIMD, C>(t, Self::key(t, c), counter) else {
+            let Some(v) = self.probe::<SIMD, C>(t, Self::key(t, c), counter) else {
                 return;
             };
-            if count != SUB {
-                list(start as usize, count as usize, counter);
+            if v & SUB == 0 {
+                list(v as usize, self.refs[v as usize].count as usize, counter);
                 return;
             }
-            ti = start as usize;
+            ti = (v & !SUB) as usize;
+        }
+    }
+
+    /// Calls `group(g)` for every group of references `b0 ..` (`count` of them) whose
+    /// bounds hold `p`, in reference order.
+    #[inline(always)]
+    fn point_list<const SIMD: bool, C: QueryCounter>(
+        &self,
+        b0: usize,
+        count: usize,
+        p: Vec3,
+        counter: &mut C,
+        mut group: impl FnMut(&Group, &mut C),
+    ) {
+        counter.visit(count as u32);
+        for j in 0..count.div_ceil(W) {
+            let rb = &self.refs[b0 + j];
+            if SIMD {
+                let mut m = contains8(rb, p) & valid_mask(count - j * W);
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    group(&self.groups[rb.group[k] as usize], counter);
+                }
+            } else {
+                for k in 0..(count - j * W).min(W) {
+                    let gi = rb.group[k] as usize;
+                    if KdTree::contains(&self.bounds[gi], p) {
+                        group(&self.groups[gi], counter);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sub-boxes of `g` that hold `p` (8-wide or scalar: the same).
+    #[inline(always)]
+    fn point_subs<const SIMD: bool>(g: &Group, p: Vec3) -> u32 {
+        if SIMD {
+            contains4(g, p)
+        } else {
+            (0..g.nblocks as usize)
+                .filter(|&j| KdTree::contains(&sub_node(g, j), p))
+                .fold(0, |m, j| m | 1 << j)
         }
     }
 
@@ -277,41 +348,23 @@ impl HashTree {
         if self.empty || !p.is_finite() {
             return;
         }
-        self.point_walk::<SIMD, C>(p, counter, |start, count, counter| {
-            counter.visit(count as u32);
-            if SIMD {
-                // group bounds 8 at a time
-                let mut i = start;
-                let end = start + count;
-                while i < end {
-                    let mut m = contains8(&bounds8(&self.ref_bounds, i), p) & valid_mask(end - i);
-                    while m != 0 {
-                        let k = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.cols.covering::<SIMD, C, F>(
-                            self.ref_start[i + k] as usize,
-                            self.ref_len[i + k] as usize,
-                            p,
-                            counter,
-                            &mut f,
-                        );
-                    }
-                    i += 8;
+        self.point_walk::<SIMD, C>(p, counter, |b0, count, counter| {
+            self.point_list::<SIMD, C>(b0, count, p, counter, |g, counter| {
+                let mut m = Self::point_subs::<SIMD>(g, p);
+                counter.visit(g.nblocks);
+                while m != 0 {
+                    let j = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    self.blocks.covering::<SIMD, C, F>(
+                        (g.block as usize) + j,
+                        1,
+                        block_len(g, j),
+                        p,
+                        counter,
+                        &mut f,
+                    );
                 }
-            } else {
-                for &gi in &self.refs[start..start + count] {
-                    let nd = &self.groups[gi as usize];
-                    if KdTree::contains(nd, p) {
-                        self.cols.covering::<SIMD, C, F>(
-                            nd.a as usize,
-                            nd.b as usize,
-                            p,
-                            counter,
-                            &mut f,
-                        );
-                    }
-                }
-            }
+            });
         });
     }
 
@@ -335,21 +388,24 @@ impl HashTree {
         let seg8 = Segment8::new(&seg);
         if seg.is_point() {
             // the point `o`: the point walk finds every ball that can hold it
-            self.point_walk::<SIMD, C>(seg.o, counter, |start, count, counter| {
-                counter.visit(count as u32);
-                for &gi in &self.refs[start..start + count] {
-                    let nd = &self.groups[gi as usize];
-                    if KdTree::contains(nd, seg.o) {
-                        self.cols.crossing::<SIMD, C, F>(
-                            nd.a as usize,
-                            nd.b as usize,
+            self.point_walk::<SIMD, C>(seg.o, counter, |b0, count, counter| {
+                self.point_list::<SIMD, C>(b0, count, seg.o, counter, |g, counter| {
+                    let mut m = Self::point_subs::<SIMD>(g, seg.o);
+                    counter.visit(g.nblocks);
+                    while m != 0 {
+                        let j = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.blocks.crossing::<SIMD, C, F>(
+                            (g.block as usize) + j,
+                            1,
+                            block_len(g, j),
                             &seg,
                             &seg8,
                             counter,
                             &mut f,
                         );
                     }
-                }
+                });
             });
             return;
         }
@@ -357,9 +413,10 @@ impl HashTree {
         if slab_error(origin, g.lo, g.ext, g.scale_len) > 0.5 * g.margin {
             // too far for the margin: test every sphere once
             counter.visit(1);
-            let n = self.cols.index.len() - 7;
-            self.cols
-                .crossing::<SIMD, C, F>(0, n, &seg, &seg8, counter, &mut f);
+            let nb = self.blocks.blocks.len();
+            let n = self.stats.spheres as u32;
+            self.blocks
+                .crossing::<SIMD, C, F>(0, nb, n, &seg, &seg8, counter, &mut f);
             return;
         }
         let d = [dir.x as f64, dir.y as f64, dir.z as f64];
@@ -509,7 +566,7 @@ impl HashTree {
                 return;
             }
             match self.probe::<SIMD, C>(t, Self::key(t, c), counter) {
-                Some((_, count)) if count != SUB => {}
+                Some(v) if v & SUB == 0 => {}
                 _ => return,
             }
             next[a] = Self::wall(p, q, a, c[a]);
@@ -523,9 +580,9 @@ impl HashTree {
         }
     }
 
-    /// Tests the spheres of group `gi` (found at its run start) and reports the hits the
-    /// run owns: `tc` in this cell, or beyond it but before the run's end (see the module
-    /// docs).
+    /// Tests the spheres of group `gi` (found at its run start): its sub-boxes, then the
+    /// blocks of those the segment meets; reports the hits the run owns: `tc` in this
+    /// cell, or beyond it but before the run's end (see the module docs).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_group<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
@@ -533,43 +590,32 @@ impl HashTree {
         q: &Query,
         p: &PassCtx,
         cell: &CellCtx,
-        r: usize,
+        gi: u32,
+        flags: u8,
         pend: &mut Pend,
         counter: &mut C,
         f: &mut F,
     ) {
-        let (gi, flags) = (self.refs[r], self.ref_flags[r]);
-        let start = self.ref_start[r] as usize;
-        let end = start + self.ref_len[r] as usize;
+        let g = &self.groups[gi as usize];
         let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
+        let mut subs = if SIMD {
+            slab4(g, &q.slab, t_min, t_max)
+        } else {
+            (0..g.nblocks as usize)
+                .filter(|&j| {
+                    let (a, b) = KdTree::slab::<false>(&sub_node(g, j), &q.slab, t_min, t_max);
+                    a <= b
+                })
+                .fold(0, |m, j| m | 1 << j)
+        };
+        counter.visit(g.nblocks);
         let mut run_end = f64::NAN;
-        counter.test(self.ref_len[r]);
-        let mut i = start;
-        while i < end {
-            let (mut m, tp, ds) = if SIMD {
-                let cols = &self.cols;
-                let (m, tp, ds) = q.seg8.test(
-                    Columns::load(&cols.cx, i),
-                    Columns::load(&cols.cy, i),
-                    Columns::load(&cols.cz, i),
-                    Columns::load(&cols.radius_sq, i),
-                );
-                (m & valid_mask(end - i), tp, ds)
-            } else {
-                let mut m = 0u32;
-                let mut tp = [0.0f32; 8];
-                let mut ds = [0.0f32; 8];
-                for k in 0..(end - i).min(8) {
-                    let j = i + k;
-                    let c = Vec3::new(self.cols.cx[j], self.cols.cy[j], self.cols.cz[j]);
-                    if let Some((t, d)) = q.seg.test(c, self.cols.radius_sq[j]) {
-                        m |= 1 << k;
-                        tp[k] = t;
-                        ds[k] = d;
-                    }
-                }
-                (m, tp, ds)
-            };
+        while subs != 0 {
+            let j = subs.trailing_zeros() as usize;
+            subs &= subs - 1;
+            let b = g.block as usize + j;
+            counter.test(block_len(g, j));
+            let (mut m, tp, ds) = self.blocks.test::<SIMD>(b, q.seg, &q.seg8);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -578,7 +624,7 @@ impl HashTree {
                     continue;
                 }
                 let hit = CrossingHit {
-                    index: self.cols.index[i + k],
+                    index: self.blocks.index[b * W + k],
                     t_proj: tp[k],
                     dist_sq: ds[k],
                 };
@@ -599,13 +645,12 @@ impl HashTree {
                     }
                 }
             }
-            i += 8;
         }
     }
 
-    /// Tests the groups of references `start..start + count` selected by `need`: the
-    /// segment against the group's bounds (8 groups at a time on the SIMD path), then
-    /// against its spheres.
+    /// Tests the groups of the references `count` from block `b0` selected by `need`:
+    /// the segment against the group's bounds (8 groups at a time on the SIMD path), then
+    /// against its sub-boxes and spheres.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cell<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
@@ -613,48 +658,49 @@ impl HashTree {
         q: &Query,
         p: &PassCtx,
         cell: &CellCtx,
-        start: usize,
+        b0: usize,
         count: usize,
         need: u32,
         pend: &mut Pend,
         counter: &mut C,
         f: &mut F,
     ) {
-        let end = start + count;
         let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
-        if SIMD {
-            // run starts whose bounds the segment meets, 8 references at a time
-            let mut i = start;
-            while i < end {
-                let need_m = need_mask(&self.ref_flags, i, need) & valid_mask(end - i);
-                if need_m != 0 {
-                    counter.visit(need_m.count_ones());
-                    let mut m =
-                        slab8(&bounds8(&self.ref_bounds, i), &q.slab, t_min, t_max) & need_m;
-                    while m != 0 {
-                        let k = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.test_group::<SIMD, C, F>(q, p, cell, i + k, pend, counter, f);
+        for j in 0..count.div_ceil(W) {
+            let rb = &self.refs[b0 + j];
+            let need_m = need_mask(rb, need) & valid_mask(count - j * W);
+            if need_m == 0 {
+                continue;
+            }
+            counter.visit(need_m.count_ones());
+            let mut m = if SIMD {
+                slab8(rb, &q.slab, t_min, t_max) & need_m
+            } else {
+                let mut m = 0;
+                for k in 0..W {
+                    if need_m >> k & 1 == 1 {
+                        let nd = &self.bounds[rb.group[k] as usize];
+                        let (a, b) = KdTree::slab::<false>(nd, &q.slab, t_min, t_max);
+                        if a <= b {
+                            m |= 1 << k;
+                        }
                     }
                 }
-                i += 8;
-            }
-        } else {
-            for i in start..end {
-                let flags = self.ref_flags[i];
-                if need != NEED_ALL && (flags >> need) & 1 == 1 {
-                    continue;
-                }
-                counter.visit(1);
-                let (a, b) = KdTree::slab::<false>(
-                    &self.groups[self.refs[i] as usize],
-                    &q.slab,
-                    t_min,
-                    t_max,
+                m
+            };
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                self.test_group::<SIMD, C, F>(
+                    q,
+                    p,
+                    cell,
+                    rb.group[k],
+                    rb.flags[k],
+                    pend,
+                    counter,
+                    f,
                 );
-                if a <= b {
-                    self.test_group::<SIMD, C, F>(q, p, cell, i, pend, counter, f);
-                }
             }
         }
     }
@@ -676,6 +722,27 @@ impl HashTree {
     ) {
         let g = &self.grid;
         let t = &self.tables[ti];
+        // clip to the bounds of the groups the table lists: no hit lies outside them (the
+        // root pass is clipped to the same box already)
+        let (mut t_enter, mut t_exit) = (t_enter, t_exit);
+        if ti != 0 {
+            for a in 0..3 {
+                if q.d[a] == 0.0 {
+                    if q.o[a] < t.clip_lo[a] || q.o[a] > t.clip_hi[a] {
+                        return;
+                    }
+                    continue;
+                }
+                let ta = (t.clip_lo[a] - q.o[a]) * q.inv[a];
+                let tb = (t.clip_hi[a] - q.o[a]) * q.inv[a];
+                t_enter = t_enter.max(ta.min(tb));
+                t_exit = t_exit.min(ta.max(tb));
+            }
+            let meets = t_enter <= t_exit;
+            if !meets {
+                return;
+            }
+        }
         let p = PassCtx {
             t,
             wall0: std::array::from_fn(|a| g.lo[a] + t.base[a] as f64 * t.width[a] - q.o[a]),
@@ -723,7 +790,7 @@ impl HashTree {
             let last = tn >= t_exit || tn.is_nan();
             let hi = if last { own_hi } else { tn };
             let e = self.probe::<SIMD, C>(t, Self::key(t, c), counter);
-            let leaf = matches!(e, Some((_, count)) if count != SUB);
+            let leaf = matches!(e, Some(v) if v & SUB == 0);
             if !last {
                 // the next cell's bucket, while this one is processed
                 let a = Self::axis_of(&next, tn);
@@ -749,15 +816,15 @@ impl HashTree {
                     pend.swap_remove(k);
                 }
             }
-            if let Some((start, count)) = e {
-                if count != SUB {
+            if let Some(v) = e {
+                if v & SUB == 0 {
                     let cell = CellCtx { c, next, lo, hi };
                     self.test_cell::<SIMD, C, F>(
                         q,
                         &p,
                         &cell,
-                        start as usize,
-                        count as usize,
+                        v as usize,
+                        self.refs[v as usize].count as usize,
                         need,
                         pend,
                         counter,
@@ -765,7 +832,7 @@ impl HashTree {
                     );
                 } else {
                     self.pass::<SIMD, C, F>(
-                        start as usize,
+                        (v & !SUB) as usize,
                         q,
                         t_cur,
                         tn.min(t_exit),

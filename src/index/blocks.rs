@@ -1,0 +1,241 @@
+//! Sphere data of the trees in blocks of 8 lanes: the leaf storage shared by
+//! [`super::KdTree`] and [`super::HashTree`].
+//!
+//! A [`Block`] holds the centres and squared radii of up to 8 spheres in lanes (128 bytes,
+//! aligned to a 64-byte cache line, so one block is exactly two lines); the input index
+//! of lane `k` of block `b` is `index[8 b + k]`, read only for a hit. A leaf (or a
+//! hashtree sub-group) is a run of whole blocks, so its spheres are tested 8 at a time
+//! with aligned loads ([`super::simd`]) and no lane mask; unused lanes hold a zero centre
+//! and a squared radius of `-1`, which no squared distance reaches, and index `u32::MAX`.
+//!
+//! Measured against the previous column layout (`cx, cy, cz, radius_sq, index` as five
+//! `Vec`s, leaves at any offset, so a leaf of 8 touched up to 10 cache lines): see the
+//! kd-tree's module docs.
+//!
+//! Memory: 160 bytes per block (128 of lanes, 32 of indices); a run of `n` spheres takes
+//! `ceil(n / 8)` blocks.
+
+use super::geom::Segment;
+use super::simd::{Segment8, covers8};
+use super::{QueryCounter, Sphere, vec_bytes};
+use crate::math::Vec3;
+use rayon::prelude::*;
+use wide::f32x8;
+
+/// Lanes per block.
+pub(crate) const W: usize = 8;
+
+/// Centres and squared radii of up to 8 spheres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct Block {
+    pub cx: [f32; W],
+    pub cy: [f32; W],
+    pub cz: [f32; W],
+    pub r2: [f32; W],
+}
+
+/// An unused block: never hit.
+const EMPTY: Block = Block {
+    cx: [0.0; W],
+    cy: [0.0; W],
+    cz: [0.0; W],
+    r2: [-1.0; W],
+};
+
+/// Blocks and the input index of every lane.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Blocks {
+    pub blocks: Vec<Block>,
+    /// `index[8 b + k]`: input index of lane `k` of block `b` (`u32::MAX`: unused).
+    pub index: Vec<u32>,
+}
+
+impl Blocks {
+    /// Block `b` of the result holds the spheres `ids[starts[b] .. starts[b + 1]]`
+    /// (at most 8 each) in its first lanes.
+    pub fn gather(spheres: &[Sphere], ids: &[u32], starts: &[u32]) -> Self {
+        let nb = starts.len().saturating_sub(1);
+        let mut blocks = Vec::with_capacity(nb);
+        (0..nb)
+            .into_par_iter()
+            .map(|b| {
+                let sel = &ids[starts[b] as usize..starts[b + 1] as usize];
+                debug_assert!(sel.len() <= W);
+                let mut blk = EMPTY;
+                for (k, &i) in sel.iter().enumerate() {
+                    let s = &spheres[i as usize];
+                    blk.cx[k] = s.center.x;
+                    blk.cy[k] = s.center.y;
+                    blk.cz[k] = s.center.z;
+                    blk.r2[k] = s.radius * s.radius;
+                }
+                blk
+            })
+            .collect_into_vec(&mut blocks);
+        let mut index = Vec::with_capacity(nb * W);
+        (0..nb * W)
+            .into_par_iter()
+            .map(|j| {
+                let (b, k) = (j / W, j % W);
+                let s = starts[b] as usize + k;
+                if s < starts[b + 1] as usize {
+                    ids[s]
+                } else {
+                    u32::MAX
+                }
+            })
+            .collect_into_vec(&mut index);
+        Self { blocks, index }
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        vec_bytes(&self.blocks) + vec_bytes(&self.index)
+    }
+
+    /// Lanes of block `b`.
+    #[inline(always)]
+    pub fn lanes(&self, b: usize) -> (f32x8, f32x8, f32x8, f32x8) {
+        let blk = &self.blocks[b];
+        (
+            f32x8::from(blk.cx),
+            f32x8::from(blk.cy),
+            f32x8::from(blk.cz),
+            f32x8::from(blk.r2),
+        )
+    }
+
+    /// Lanes of block `b` that cover `p` (8-wide test).
+    #[inline(always)]
+    pub fn covers(&self, b: usize, p: Vec3) -> u32 {
+        let (cx, cy, cz, r2) = self.lanes(b);
+        covers8(p, cx, cy, cz, r2)
+    }
+
+    /// Lanes of block `b` that cover `p`, one at a time (same result as
+    /// [`Blocks::covers`]).
+    #[inline(always)]
+    pub fn covers_scalar(&self, b: usize, p: Vec3) -> u32 {
+        let blk = &self.blocks[b];
+        let mut m = 0;
+        for k in 0..W {
+            let c = Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k]);
+            if super::geom::covers(p, c, blk.r2[k]) {
+                m |= 1 << k;
+            }
+        }
+        m
+    }
+
+    /// Reports the spheres of blocks `b0 .. b0 + nb` that cover `p`; `count` spheres are
+    /// counted as tested.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn covering<const SIMD: bool, C: QueryCounter, F: FnMut(u32)>(
+        &self,
+        b0: usize,
+        nb: usize,
+        count: u32,
+        p: Vec3,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        counter.test(count);
+        for b in b0..b0 + nb {
+            let mut m = if SIMD {
+                self.covers(b, p)
+            } else {
+                self.covers_scalar(b, p)
+            };
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                counter.hit();
+                f(self.index[b * W + k]);
+            }
+        }
+    }
+
+    /// The segment test of block `b`: hit mask, `t_proj` and `dist_sq` per lane (8-wide
+    /// or one lane at a time: same results).
+    #[inline(always)]
+    pub fn test<const SIMD: bool>(
+        &self,
+        b: usize,
+        seg: &Segment,
+        seg8: &Segment8,
+    ) -> (u32, [f32; W], [f32; W]) {
+        if SIMD {
+            let (cx, cy, cz, r2) = self.lanes(b);
+            seg8.test(cx, cy, cz, r2)
+        } else {
+            let blk = &self.blocks[b];
+            let mut m = 0u32;
+            let mut tp = [0.0f32; W];
+            let mut ds = [0.0f32; W];
+            for k in 0..W {
+                let c = Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k]);
+                if let Some((t, d)) = seg.test(c, blk.r2[k]) {
+                    m |= 1 << k;
+                    tp[k] = t;
+                    ds[k] = d;
+                }
+            }
+            (m, tp, ds)
+        }
+    }
+
+    /// Reports the spheres of blocks `b0 .. b0 + nb` that meet `seg`; `count` spheres are
+    /// counted as tested.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn crossing<const SIMD: bool, C: QueryCounter, F: FnMut(super::CrossingHit)>(
+        &self,
+        b0: usize,
+        nb: usize,
+        count: u32,
+        seg: &Segment,
+        seg8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        counter.test(count);
+        for b in b0..b0 + nb {
+            let (mut m, tp, ds) = self.test::<SIMD>(b, seg, seg8);
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                counter.hit();
+                f(super::CrossingHit {
+                    index: self.index[b * W + k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                });
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_is_two_lines_and_padding_never_hits() {
+        assert_eq!(std::mem::size_of::<Block>(), 128);
+        assert_eq!(std::mem::align_of::<Block>(), 64);
+        let s = vec![Sphere::new(Vec3::new(0.5, 0.0, 0.0), 1.0); 3];
+        let b = Blocks::gather(&s, &[2, 0, 1], &[0, 3]);
+        assert_eq!(
+            b.index,
+            vec![2, 0, 1, u32::MAX, u32::MAX, u32::MAX, u32::MAX, 0xffff_ffff]
+        );
+        // the origin is inside the three balls and at distance 0 of the padding centres
+        assert_eq!(b.covers(0, Vec3::ZERO), 0b111);
+        assert_eq!(b.covers_scalar(0, Vec3::ZERO), 0b111);
+        let seg = Segment::new(Vec3::ZERO, Vec3::X, -1.0, 1.0).unwrap();
+        let (m, _, _) = b.test::<true>(0, &seg, &Segment8::new(&seg));
+        assert_eq!(m, 0b111);
+    }
+}
