@@ -23,6 +23,8 @@ pub struct Cli {
 }
 
 /// The subcommands.
+// parsed once per process: the size of the largest variant does not matter
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Commands {
     /// Render a scene to an EXR image (and a PNG preview beside it).

@@ -1,0 +1,323 @@
+//! Photon maps: the photons of one pass grouped by where they are used, each group with
+//! per-photon radii and an index over its spheres.
+//!
+//! # Grouping
+//!
+//! A map holds the photons of one [`MapKey`]: the volume photons of one medium, or the
+//! caustic or global surface photons of one shape (PAPER.md section 5: "maps are grouped
+//! by scene object parts"). Inside a map photons are sorted by the Morton code of their
+//! position (ties by tracing order), so that the photons one query reports lie close
+//! in memory. A camera segment in medium `m` queries only the volume map
+//! of `m`, a diffuse hit on shape `s` only the maps of `s`; photons of one medium never
+//! blur into another across a boundary, nor photons of one shape onto a neighbour.
+//! Tracing order (photon index, then event order) breaks ties, so maps are
+//! deterministic.
+//!
+//! # Radii
+//!
+//! Radius of photon `p` in pass `i` (1-based): `r = s_i * rho_p`, with `rho_p` its
+//! density radius (the distance to its `k`-th nearest neighbour in its map, itself
+//! included, at most `r_max`; `r_max` for every photon of a map with fewer than `k`; or
+//! a fixed radius) and the progressive factor
+//! `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` (Knaus & Zwicker 2011; see
+//! [`progressive_scale_sq`]).
+//!
+//! # Memory
+//!
+//! Per photon: position, direction, power, radius squared (44 bytes), plus the normal
+//! for surface photons (12 bytes), plus the index (see its `IndexStats::bytes`).
+
+use super::{Kernel, RadiusMode};
+use crate::bench::streams::morton;
+use crate::error::{Error, Result};
+use crate::index::{
+    BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
+};
+use crate::math::{Aabb, Vec3};
+use crate::ply::{SphereSet, write_ply};
+use crate::spectrum::Rgb;
+use rayon::prelude::*;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// What a map holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum MapKind {
+    /// Photons at real scattering events in a medium.
+    Volume,
+    /// Photons at diffuse surfaces after only specular bounces since the light
+    /// (light paths `L S+ D`).
+    Caustic,
+    /// Other photons at diffuse surfaces (and, with final gathering, direct ones).
+    Global,
+}
+
+impl MapKind {
+    /// All kinds.
+    pub const ALL: [MapKind; 3] = [MapKind::Volume, MapKind::Caustic, MapKind::Global];
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapKind::Volume => "volume",
+            MapKind::Caustic => "caustic",
+            MapKind::Global => "global",
+        }
+    }
+}
+
+/// Which map a photon goes to: a kind and its owner (a medium index for volume maps, a
+/// shape index for surface maps).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MapKey {
+    /// Kind.
+    pub kind: MapKind,
+    /// Medium (volume) or shape (surface) index.
+    pub owner: u32,
+}
+
+/// A stored photon, as photon tracing produces it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Photon {
+    /// Position.
+    pub p: Vec3,
+    /// Unit direction of travel when it arrived.
+    pub dir: Vec3,
+    /// Power (W per channel); see the module docs of `photon` for what it includes.
+    pub power: Rgb,
+    /// Geometric normal of the surface (surface photons; zero for volume photons).
+    pub normal: Vec3,
+    /// The map it belongs to.
+    pub key: MapKey,
+}
+
+/// The progressive factor `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` of pass `i`
+/// (1-based; `s_1 = 1`): Knaus & Zwicker's `r_{i+1}^2 = r_i^2 (i + alpha) / (i + 1)`.
+/// It falls like `i^(alpha - 1)`.
+pub fn progressive_scale_sq(pass: u32, alpha: f32) -> f64 {
+    let a = alpha as f64;
+    (1..pass.max(1)).fold(1.0f64, |s, j| s * (j as f64 + a) / (j as f64 + 1.0))
+}
+
+/// One photon map: columns of photon data, radii and the index over their spheres.
+pub struct PhotonMap {
+    /// What it holds.
+    pub key: MapKey,
+    /// Positions.
+    pub position: Vec<Vec3>,
+    /// Directions of travel.
+    pub dir: Vec<Vec3>,
+    /// Powers.
+    pub power: Vec<Rgb>,
+    /// Surface normals (empty for volume maps).
+    pub normal: Vec<Vec3>,
+    /// Kernel radius squared per photon.
+    pub radius_sq: Vec<f32>,
+    /// The index over the spheres `(position, sqrt(radius_sq))`.
+    pub index: Index,
+    /// Time of the density radii and the index build.
+    pub build_time: Duration,
+    /// Time of the density radii alone.
+    pub radii_time: Duration,
+}
+
+/// Facts about a map, for `--stats`.
+#[derive(Clone, Debug)]
+pub struct MapStats {
+    /// Its key.
+    pub key: MapKey,
+    /// Its name (`volume:haze`, `caustic:floor`).
+    pub name: String,
+    /// Photons stored.
+    pub photons: usize,
+    /// Smallest radius.
+    pub r_min: f32,
+    /// Largest radius.
+    pub r_max: f32,
+    /// Mean radius.
+    pub r_mean: f32,
+    /// Bytes of the index.
+    pub index_bytes: usize,
+    /// Bytes of the photon columns.
+    pub photon_bytes: usize,
+    /// Density radii plus index build time.
+    pub build_time: Duration,
+    /// Density radii time.
+    pub radii_time: Duration,
+}
+
+impl PhotonMap {
+    /// Number of photons.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when it holds no photon.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Statistics, with `name` for the owner.
+    pub fn stats(&self, name: String) -> MapStats {
+        let (mut lo, mut hi, mut sum) = (f32::INFINITY, 0.0f32, 0.0f64);
+        for &r2 in &self.radius_sq {
+            let r = r2.sqrt();
+            lo = lo.min(r);
+            hi = hi.max(r);
+            sum += r as f64;
+        }
+        let n = self.len();
+        MapStats {
+            key: self.key,
+            name,
+            photons: n,
+            r_min: if n > 0 { lo } else { 0.0 },
+            r_max: hi,
+            r_mean: if n > 0 { (sum / n as f64) as f32 } else { 0.0 },
+            index_bytes: self.index.stats().bytes,
+            photon_bytes: n * (12 + 12 + 12 + 4) + self.normal.len() * 12,
+            build_time: self.build_time,
+            radii_time: self.radii_time,
+        }
+    }
+
+    /// Builds a map over `photons` (all of key `key`): radii from `radius` times the
+    /// progressive factor `scale_sq`, then the index `kind`.
+    ///
+    /// # Errors
+    /// [`Error::Index`] when the index rejects the data (non-finite photons: a bug).
+    pub fn build(
+        key: MapKey,
+        photons: &[Photon],
+        radius: RadiusMode,
+        scale_sq: f64,
+        kind: IndexKind,
+        opts: &BuildOptions,
+    ) -> Result<PhotonMap> {
+        let t0 = Instant::now();
+        // Morton order of the positions (ties by tracing order: deterministic), so that
+        // photons near in space are near in memory for the kernel sums
+        let bounds = photons.iter().fold(Aabb::EMPTY, |mut b, p| {
+            b.grow(p.p);
+            b
+        });
+        let mut order: Vec<(u64, u32)> = photons
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (morton(p.p, &bounds), i as u32))
+            .collect();
+        order.par_sort_unstable();
+        let photons: Vec<Photon> = order.iter().map(|&(_, i)| photons[i as usize]).collect();
+        let position: Vec<Vec3> = photons.iter().map(|p| p.p).collect();
+        let dir = photons.iter().map(|p| p.dir).collect();
+        let power = photons.iter().map(|p| p.power).collect();
+        let normal = if key.kind == MapKind::Volume {
+            Vec::new()
+        } else {
+            photons.iter().map(|p| p.normal).collect()
+        };
+        let radii = match radius {
+            RadiusMode::Fixed(r) => vec![r; position.len()],
+            // a map of fewer than k photons has no k-th neighbour: r_max for all
+            RadiusMode::Density { k, r_max } if position.len() < k => {
+                vec![r_max; position.len()]
+            }
+            RadiusMode::Density { k, r_max } => density_radii(
+                &position,
+                &DensityRadius {
+                    k,
+                    r_min: 0.0,
+                    r_max,
+                },
+            )
+            .map_err(Error::from)?,
+        };
+        let radii_time = t0.elapsed();
+        let scale = scale_sq.sqrt() as f32;
+        let spheres: Vec<Sphere> = position
+            .iter()
+            .zip(&radii)
+            .map(|(&c, &r)| Sphere::new(c, r * scale))
+            .collect();
+        let radius_sq = spheres.iter().map(|s| s.radius * s.radius).collect();
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
+        Ok(PhotonMap {
+            key,
+            position,
+            dir,
+            power,
+            normal,
+            radius_sq,
+            index,
+            build_time: t0.elapsed(),
+            radii_time,
+        })
+    }
+
+    /// Writes the map as PLY spheres (see [`write_ply_maps`]).
+    ///
+    /// # Errors
+    /// As [`write_ply_maps`].
+    pub fn write_ply(&self, path: &Path) -> Result<()> {
+        write_ply_maps(path, &[self])
+    }
+}
+
+/// Writes the photons of several maps into one PLY file with [`crate::ply::write_ply`]
+/// (binary little endian: centre `x y z`, `radius`, power `r g b`, direction of travel
+/// `dx dy dz`), the format `hashbeam bench --spheres` reads.
+///
+/// # Errors
+/// [`Error::Io`] naming `path`.
+pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap]) -> Result<()> {
+    let n: usize = maps.iter().map(|m| m.len()).sum();
+    let mut set = SphereSet {
+        spheres: Vec::with_capacity(n),
+        power: Some(Vec::with_capacity(n)),
+        direction: Some(Vec::with_capacity(n)),
+    };
+    for m in maps {
+        for i in 0..m.len() {
+            set.spheres
+                .push(Sphere::new(m.position[i], m.radius_sq[i].sqrt()));
+        }
+        if let (Some(p), Some(d)) = (&mut set.power, &mut set.direction) {
+            p.extend_from_slice(&m.power);
+            d.extend_from_slice(&m.dir);
+        }
+    }
+    write_ply(path, &set)
+}
+
+/// The kernel weight `K(u) / r^2` of a photon at squared distance `dist_sq` with radius
+/// squared `radius_sq`; 0 outside the disk or for a zero radius.
+#[inline(always)]
+pub fn kernel_weight(kernel: Kernel, dist_sq: f32, radius_sq: f32) -> f32 {
+    if radius_sq <= 0.0 || dist_sq > radius_sq {
+        return 0.0;
+    }
+    kernel.eval(dist_sq / radius_sq) / radius_sq
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn progressive_factor_follows_the_recurrence() {
+        let a = 2.0 / 3.0;
+        assert_eq!(progressive_scale_sq(1, a), 1.0);
+        for i in 1..50u32 {
+            let r = progressive_scale_sq(i + 1, a) / progressive_scale_sq(i, a);
+            let want = (i as f64 + a as f64) / (i as f64 + 1.0);
+            assert!((r - want).abs() < 1e-12);
+        }
+        // falls like i^(alpha - 1): s_i^2 i^(1 - alpha) tends to 1 / Gamma(1 + alpha)
+        let c = progressive_scale_sq(100_000, a) * 100_000f64.powf(1.0 - a as f64);
+        assert!((c - 1.0 / 0.902_745_292_950_934).abs() < 1e-3, "{c}");
+    }
+}
