@@ -181,8 +181,11 @@ pub struct BenchConfig {
     /// Seconds one timed pass may take: a contender slower than that is timed on an
     /// evenly spread subset of the stream (and marked so in the tables).
     pub pass_budget_s: f64,
-    /// Build options handed to every structure.
+    /// Build options: with `shared_options`, handed to every structure; otherwise only
+    /// their `density_radius` is used, on top of [`BuildOptions::tuned`] per structure.
     pub build: BuildOptions,
+    /// Build every structure with `build` instead of its own tuned options.
+    pub shared_options: bool,
 }
 
 impl Default for BenchConfig {
@@ -199,6 +202,31 @@ impl Default for BenchConfig {
             verify_queries: 1000,
             pass_budget_s: 2.0,
             build: BuildOptions::default(),
+            shared_options: false,
+        }
+    }
+}
+
+impl BenchConfig {
+    /// The build options contender `c` is built with: [`BuildOptions::tuned`] for its
+    /// kind (with `build`'s `density_radius`), or `build` itself with `shared_options`.
+    /// Kiddo takes none (it indexes points).
+    pub fn options_for(&self, c: Contender) -> BuildOptions {
+        match c {
+            _ if self.shared_options => self.build.clone(),
+            Contender::Index(k) => BuildOptions {
+                density_radius: self.build.density_radius,
+                ..BuildOptions::tuned(k)
+            },
+            Contender::Kiddo => self.build.clone(),
+        }
+    }
+
+    /// [`Self::options_for`] in one line, as the tables print it.
+    pub fn options_summary(&self, c: Contender) -> String {
+        match c {
+            Contender::Index(k) => self.options_for(c).summary(k),
+            Contender::Kiddo => "kiddo ImmutableKdTree defaults, over the centres".to_string(),
         }
     }
 }
@@ -372,6 +400,8 @@ pub struct StructureInfo {
     pub nodes: usize,
     /// Structure-specific facts.
     pub details: Vec<(String, String)>,
+    /// The build options used, in one line ([`BenchConfig::options_summary`]).
+    pub options: String,
 }
 
 /// One difference found by `verify`.
@@ -476,6 +506,11 @@ pub struct Settings {
     pub query_order: String,
     /// Seconds one timed pass may take before the contender is timed on a subset.
     pub pass_budget_s: f64,
+    /// True when every structure was built with the same options (`--shared-options`),
+    /// false when each used [`BuildOptions::tuned`].
+    pub shared_options: bool,
+    /// `(structure, options in one line)` for every contender.
+    pub options: Vec<(String, String)>,
 }
 
 /// Everything `hashbeam bench` measured.
@@ -878,7 +913,7 @@ pub fn verify_against(
     }
 }
 
-fn stats_info(c: Contender, b: &Built, builds_ms: Vec<f64>) -> StructureInfo {
+fn stats_info(c: Contender, b: &Built, builds_ms: Vec<f64>, options: String) -> StructureInfo {
     let med = Timing::from_passes(builds_ms.iter().map(|m| m / 1e3).collect(), 1, 0).median_s * 1e3;
     match b {
         Built::Index(ix) => {
@@ -896,6 +931,7 @@ fn stats_info(c: Contender, b: &Built, builds_ms: Vec<f64>) -> StructureInfo {
                     .iter()
                     .map(|(k, v)| (k.to_string(), v.clone()))
                     .collect(),
+                options,
             }
         }
         Built::Kiddo(k) => StructureInfo {
@@ -910,6 +946,7 @@ fn stats_info(c: Contender, b: &Built, builds_ms: Vec<f64>) -> StructureInfo {
                 "bytes".into(),
                 "lower bound: kiddo's leaf arena padding is not visible".into(),
             )],
+            options,
         },
     }
 }
@@ -946,7 +983,8 @@ pub fn run_bench(
     let mut verify = cfg.verify.then(VerifyReport::default);
     for &c in &cfg.contenders {
         progress(&format!("{c}: building ({} x)", cfg.build_repeat));
-        let (b, builds) = match build(c, spheres, &cfg.build, cfg.build_repeat, pools.largest()) {
+        let opts = cfg.options_for(c);
+        let (b, builds) = match build(c, spheres, &opts, cfg.build_repeat, pools.largest()) {
             Ok(x) => x,
             Err(e) if not_built(&e) && !cfg.explicit => {
                 notes.push(format!(
@@ -963,7 +1001,7 @@ pub fn run_bench(
             }
             Err(e) => return Err(e.into()),
         };
-        let info = stats_info(c, &b, builds);
+        let info = stats_info(c, &b, builds, cfg.options_summary(c));
         progress(&format!(
             "{c}: built in {:.1} ms, {:.1} MB",
             info.build_ms,
@@ -1012,6 +1050,12 @@ pub fn run_bench(
             seed: cfg.seed,
             query_order: "points in Morton order, segments in 16x16 tile order; shuffled: a keyed random permutation".into(),
             pass_budget_s: cfg.pass_budget_s,
+            shared_options: cfg.shared_options,
+            options: cfg
+                .contenders
+                .iter()
+                .map(|&c| (c.to_string(), cfg.options_summary(c)))
+                .collect(),
         },
         streams: streams.info.clone(),
         structures: infos,
@@ -1248,7 +1292,8 @@ pub fn run_scale(
         };
         for &c in &cfg.contenders {
             progress(&format!("N = {n}: {c}: building"));
-            let (b, builds) = match build(c, &spheres, &cfg.build, cfg.build_repeat, &build_pool) {
+            let opts = cfg.options_for(c);
+            let (b, builds) = match build(c, &spheres, &opts, cfg.build_repeat, &build_pool) {
                 Ok(x) => x,
                 Err(e) if not_built(&e) && !cfg.explicit => {
                     let note = format!("{c}: not built by this version of hashbeam (skipped)");
@@ -1266,7 +1311,7 @@ pub fn run_scale(
                 }
                 Err(e) => return Err(e.into()),
             };
-            let info = stats_info(c, &b, builds);
+            let info = stats_info(c, &b, builds, cfg.options_summary(c));
             let mut ns = [None; 4];
             let mut hits = [None; 4];
             for (qi, q) in QueryType::ALL.into_iter().enumerate() {
@@ -1333,6 +1378,12 @@ pub fn run_scale(
             query_order: "coherent only: points in Morton order, segments in 16x16 tile order"
                 .into(),
             pass_budget_s: cfg.pass_budget_s,
+            shared_options: cfg.shared_options,
+            options: cfg
+                .contenders
+                .iter()
+                .map(|&c| (c.to_string(), cfg.options_summary(c)))
+                .collect(),
         },
         rows,
         verify,
@@ -1343,12 +1394,47 @@ pub fn run_scale(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::index::DensityRadius;
 
     #[test]
     fn dates() {
         assert_eq!(civil_date(0), "1970-01-01");
         assert_eq!(civil_date(951_782_400), "2000-02-29");
         assert_eq!(civil_date(1_700_000_000), "2023-11-14");
+    }
+
+    #[test]
+    fn per_structure_options() {
+        let radius = DensityRadius {
+            k: 8,
+            r_min: 0.0,
+            r_max: 1.0,
+        };
+        let mut cfg = BenchConfig {
+            build: BuildOptions {
+                max_leaf: 3,
+                density_radius: Some(radius),
+                ..BuildOptions::default()
+            },
+            ..BenchConfig::default()
+        };
+        for k in IndexKind::ALL {
+            let o = cfg.options_for(Contender::Index(k));
+            assert_eq!(o.max_leaf, BuildOptions::tuned(k).max_leaf, "{k:?}");
+            assert_eq!(o.density_radius, Some(radius), "{k:?}");
+        }
+        assert_ne!(
+            cfg.options_for(Contender::Index(IndexKind::Bvh)).max_leaf,
+            BuildOptions::default().max_leaf
+        );
+        cfg.shared_options = true;
+        for k in IndexKind::ALL {
+            assert_eq!(cfg.options_for(Contender::Index(k)), cfg.build, "{k:?}");
+        }
+        assert!(
+            cfg.options_summary(Contender::Index(IndexKind::Kdtree))
+                .contains("leaf 3")
+        );
     }
 
     #[test]

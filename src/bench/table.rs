@@ -1,7 +1,7 @@
 //! Plain-text tables of a [`BenchReport`] / [`ScaleReport`] (what `hashbeam bench`
 //! prints; the JSON report holds the same figures and more).
 
-use super::runner::{BenchReport, QueryType, Ratio, Row, ScaleReport};
+use super::runner::{BenchReport, QueryType, Ratio, Row, ScaleReport, Settings};
 use std::fmt::Write;
 
 /// A table with a header row; columns right-aligned except the first.
@@ -106,6 +106,22 @@ fn title(q: QueryType, length: Option<f32>, mean: f32, queries: usize) -> String
     }
 }
 
+/// The build options of every structure, one line each.
+fn options_lines(out: &mut String, s: &Settings) {
+    let _ = writeln!(
+        out,
+        "build options: {}",
+        if s.shared_options {
+            "one set for every structure (--shared-options)"
+        } else {
+            "tuned per structure (BuildOptions::tuned)"
+        }
+    );
+    for (c, o) in &s.options {
+        let _ = writeln!(out, "  {c:<9} {o}");
+    }
+}
+
 /// The tables of a run, with a header naming the data, order, machine and date.
 pub fn render(report: &BenchReport) -> String {
     let mut out = String::new();
@@ -130,6 +146,7 @@ pub fn render(report: &BenchReport) -> String {
          builds: median of {} on {} thread(s)",
         report.data.photon_order, report.settings.query_order, s.repeat, s.build_repeat, s.threads
     );
+    options_lines(&mut out, s);
     let threads = s.threads;
     for t in &report.tables {
         out.push('\n');
@@ -281,6 +298,7 @@ pub fn render_scale(report: &ScaleReport) -> String {
         report.settings.repeat,
         report.settings.build_repeat
     );
+    options_lines(&mut out, &report.settings);
     let sizes = &report.sizes;
     let mut structures: Vec<_> = report.rows.iter().map(|r| r.structure).collect();
     structures.dedup();

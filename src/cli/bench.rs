@@ -80,6 +80,10 @@ pub struct BenchArgs {
     /// No progress line on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Build every structure with the same default options (leaf 8, ...) instead of each
+    /// structure's tuned options (`BuildOptions::tuned`).
+    #[arg(long)]
+    pub shared_options: bool,
 }
 
 /// Parses a count written as an integer or in scientific notation (`100000`, `1e5`,
@@ -208,6 +212,7 @@ fn config(args: &BenchArgs, spheres: usize, queries: usize, scale: bool) -> Resu
         verify: args.verify,
         verify_queries: if scale { 200 } else { 1000 },
         pass_budget_s: args.pass_budget,
+        shared_options: args.shared_options,
         ..BenchConfig::default()
     })
 }

@@ -2,7 +2,7 @@
 
 use clap::Args;
 use hashbeam::film::{ExrMetadata, Film, write_exr, write_png};
-use hashbeam::index::IndexKind;
+use hashbeam::index::{BuildOptions, IndexKind};
 use hashbeam::integrator::photon::{
     self, Kernel, MapKind, PassReport, PhotonOptions, PhotonStats, RadiusMode, SingleScatter,
 };
@@ -384,6 +384,7 @@ fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
     o.threads = args.threads;
     if let Some(k) = args.index {
         o.index = k;
+        o.build = BuildOptions::tuned(k);
     }
     if let Some(k) = args.kernel {
         o.kernel = k;

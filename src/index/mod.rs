@@ -250,11 +250,89 @@ impl Default for BuildOptions {
 }
 
 impl BuildOptions {
-    /// The options each structure runs best with (see the table below); every other
-    /// field is [`BuildOptions::default`]'s.
+    /// The options each structure runs best with; every other field is
+    /// [`BuildOptions::default`]'s. `hashbeam bench` builds every structure with these
+    /// (unless `--shared-options`), so that no contender is handicapped by a leaf size
+    /// tuned for another.
+    ///
+    /// | kind     | `max_leaf` | `grid_cell_scale` | other   |
+    /// |----------|-----------:|------------------:|---------|
+    /// | brute    | (unused)   | (unused)          | default |
+    /// | kdtree   | 64         | (unused)          | default |
+    /// | grid     | (unused)   | 1.0               | default |
+    /// | bvh      | 64         | (unused)          | default |
+    /// | hashtree | 32         | (unused)          | default |
+    ///
+    /// Chosen by a sweep with `examples/ht_cmp.rs` (`SPECS="kdtree,leaf=32;..."`, 1e6
+    /// spheres, 10 000 coherent queries per stream, 3 interleaved rounds, median ratio;
+    /// 2 shared cores, 2026-12-12): throughput over the reference row of the same run,
+    /// for point / short / quarter / whole segment streams.
+    ///
+    /// ```text
+    /// clustered, over kdtree leaf 32       uniform, over kdtree leaf 32
+    /// kdtree   16  0.74 0.87 0.84 0.84     0.88 0.91 1.70 0.85
+    /// kdtree   64  1.11 1.11 1.09 1.10     1.16 1.14 2.01 1.10
+    /// bvh      32  1.29 1.10 0.96 0.97     0.97 1.12 1.34 0.98
+    /// bvh      64  1.46 1.18 1.03 1.01     1.13 1.25 1.03 1.05
+    /// hashtree  8  0.79 0.76 0.56 0.55     0.63 0.45 0.85 0.69
+    /// hashtree 16  0.91 0.78 0.60 0.57     0.75 0.65 1.32 0.73
+    /// hashtree 32  0.98 0.81 0.63 0.59     0.84 1.00 1.02 0.76
+    /// clustered, over kdtree leaf 64       uniform, over kdtree leaf 64
+    /// kdtree  128  1.05 0.59 1.08 1.06     1.05 1.03 1.00 0.99
+    /// bvh      64  1.62 1.14 0.96 0.97     1.17 1.04 0.91 0.87
+    /// bvh     128  1.64 1.05 0.82 0.97     1.12 1.01 0.90 0.86
+    /// hashtree 32  1.01 0.55 0.53 0.55     0.87 0.74 0.72 0.63
+    /// hashtree 64  1.03 0.91 0.61 0.55     0.84 0.77 0.71 0.64
+    /// ```
+    ///
+    /// An earlier, noisier run (load 7) gave kdtree leaf 4 / 8 at 0.40 / 0.77 of leaf 32
+    /// on clustered points and bvh leaf 8 at 0.4 to 0.75 of leaf 32. Leaves of 64 and 128
+    /// are within the noise for the kd-tree and the BVH (64 kept: fewer tests per hit).
+    /// The grid's cell scale 0.5 / 1 / 2 gave 0.95 / 1.03 / 0.38 of kdtree leaf 8 on
+    /// clustered points and 0.47 / 0.71 / 0.70 on uniform quarter segments, so 1.0
+    /// stays. The hashtree's leaf size bounds its kd leaves; with its 4 sub-boxes per
+    /// group its tests per hit stay near 7 from leaf 8 to leaf 64, and 32 was best or
+    /// tied on 6 of the 8 streams.
     pub fn tuned(kind: IndexKind) -> BuildOptions {
-        let _ = kind;
-        BuildOptions::default()
+        let max_leaf = match kind {
+            IndexKind::Kdtree | IndexKind::Bvh => 64,
+            IndexKind::Hashtree => 32,
+            IndexKind::Brute | IndexKind::Grid => BuildOptions::default().max_leaf,
+        };
+        BuildOptions {
+            max_leaf,
+            ..BuildOptions::default()
+        }
+    }
+
+    /// The options `kind` uses, in one line (`leaf 64, depth 40`), for tables and logs.
+    pub fn summary(&self, kind: IndexKind) -> String {
+        let radius = match &self.density_radius {
+            Some(d) => format!(", density radius k {} in [{}, {}]", d.k, d.r_min, d.r_max),
+            None => String::new(),
+        };
+        let own = match kind {
+            IndexKind::Brute => "no options".to_string(),
+            IndexKind::Kdtree | IndexKind::Bvh => {
+                format!("leaf {}, depth {}", self.max_leaf, self.max_depth)
+            }
+            IndexKind::Grid => format!(
+                "cell {} x mean diameter, load {}",
+                self.grid_cell_scale, self.table_load
+            ),
+            IndexKind::Hashtree => format!(
+                "leaf {}, depth {}, load {}, table levels {}",
+                self.max_leaf,
+                self.max_depth,
+                self.table_load,
+                if self.table_depth == 0 {
+                    "auto".to_string()
+                } else {
+                    self.table_depth.to_string()
+                }
+            ),
+        };
+        own + &radius
     }
 }
 

@@ -229,7 +229,8 @@ pub struct PhotonOptions {
     pub threads: Option<usize>,
     /// The index structure of every map.
     pub index: IndexKind,
-    /// Index build options (`density_radius` is ignored: radii come from `radius`).
+    /// Index build options (`density_radius` is ignored: radii come from `radius`);
+    /// default [`BuildOptions::tuned`] for `index` (`hashbeam render --index` re-tunes).
     pub build: BuildOptions,
     /// Kernel of the estimates.
     pub kernel: Kernel,
@@ -267,7 +268,7 @@ impl PhotonOptions {
             seed: 0,
             threads: None,
             index: IndexKind::Hashtree,
-            build: BuildOptions::default(),
+            build: BuildOptions::tuned(IndexKind::Hashtree),
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             radius: RadiusMode::Density {
