@@ -290,9 +290,9 @@ impl BuildOptions {
     /// are within the noise for the kd-tree and the BVH (64 kept: fewer tests per hit).
     /// The grid's cell scale 0.5 / 1 / 2 gave 0.95 / 1.03 / 0.38 of kdtree leaf 8 on
     /// clustered points and 0.47 / 0.71 / 0.70 on uniform quarter segments, so 1.0
-    /// stays. The hashtree's leaf size bounds its kd leaves; with its 4 sub-boxes per
-    /// group its tests per hit stay near 7 from leaf 8 to leaf 64, and 32 was best or
-    /// tied on 6 of the 8 streams.
+    /// stays. The hashtree's groups (its kd leaves) hold up to `HashTreeParams::leaf_factor`
+    /// (4) times `max_leaf` spheres; with 4 sub-boxes per group its tests per hit stay near
+    /// 7 from leaf 8 to leaf 64, and 32 was best or tied on 6 of the 8 streams.
     pub fn tuned(kind: IndexKind) -> BuildOptions {
         let max_leaf = match kind {
             IndexKind::Kdtree | IndexKind::Bvh => 64,
