@@ -12,6 +12,9 @@
 //! needs a per-pass preparation (photon tracing, map builds), so it has its own
 //! progressive loop ([`photon::render`]) instead of a variant of [`Integrator`].
 
+pub mod direct;
+pub mod groups;
+pub mod lightpath;
 pub mod path;
 pub mod photon;
 

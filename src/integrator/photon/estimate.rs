@@ -34,17 +34,19 @@
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
 
 use super::map::{PhotonMap, kernel_weight};
-use super::trace::{intersect, medium_segment};
 use super::{PhotonMaps, PhotonOptions, SingleScatter};
-use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
+use crate::geometry::SurfaceHit;
 use crate::index::{CrossingHit, SphereIndex};
+pub use crate::integrator::direct::shadow_transmittance;
+use crate::integrator::direct::{Vertex, direct_light};
+use crate::integrator::lightpath::{intersect, medium_segment};
 use crate::integrator::path::MAX_NULL_CROSSINGS;
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Phase, Transmittance};
 use crate::profile::{Probe, Stage};
-use crate::sampling::{Rng, power_heuristic};
+use crate::sampling::Rng;
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
@@ -285,11 +287,8 @@ impl Estimator<'_> {
         sum
     }
 
-    /// Direct light at a scattering vertex: one light chosen by power and sampled,
-    /// with a shadow ray; for area lights also one BSDF (or phase) sampled direction
-    /// that finds an emitter through null surfaces; the two combined by the power
-    /// heuristic (as the path tracer does). `skip_positional` leaves point and spot
-    /// lights out (the single-scatter estimate counts them by equiangular sampling).
+    /// Direct light at a scattering vertex ([`direct_light`]).
+    #[inline]
     fn direct(
         &self,
         v: &Vertex,
@@ -298,94 +297,7 @@ impl Estimator<'_> {
         rng: &mut Rng,
         scratch: &mut Scratch,
     ) -> Rgb {
-        let scene = self.scene;
-        let shapes = scene.geometry.shapes();
-        let p = v.position();
-        let mut l = Rgb::BLACK;
-        // light sampling
-        let u_light = rng.uniform();
-        let u = rng.uniform2();
-        if let Some((li, pmf)) = scene.light_sampler.sample(u_light) {
-            let light = &scene.lights[li];
-            let positional = matches!(light, Light::Point { .. } | Light::Spot { .. });
-            if !(skip_positional && positional)
-                && let Some(ls) = light.sample_li(shapes, p, u)
-                && !ls.li.is_black()
-                && ls.pdf > 0.0
-            {
-                let (f, pdf_s) = v.eval(wo, ls.wi);
-                if !f.is_black() {
-                    let (origin, m) = v.toward(ls.p, ls.wi, scene);
-                    let tr = shadow_transmittance(scene, origin, ls.p, m, rng, &mut scratch.probe);
-                    if !tr.is_black() {
-                        let pdf_l = pmf * ls.pdf;
-                        let w = if ls.is_delta {
-                            1.0
-                        } else {
-                            power_heuristic(pdf_l, pdf_s)
-                        };
-                        l += f * ls.li * tr * (w / pdf_l);
-                    }
-                }
-            }
-        }
-        // BSDF / phase sampling towards area lights
-        if !scene.lights.iter().any(|x| matches!(x, Light::Area { .. })) {
-            return l;
-        }
-        let u_lobe = rng.uniform();
-        let u = rng.uniform2();
-        let Some((wi, weight, pdf_s)) = v.sample(wo, u_lobe, u) else {
-            return l;
-        };
-        let (ray, m) = v.spawn(wi, scene);
-        l + weight * self.emission_mis(ray, m, p, pdf_s, rng, scratch)
-    }
-
-    /// Emission reached from `p` along `ray` (through null surfaces, attenuated by the
-    /// media's transmittance), each emitter weighted by the power heuristic against
-    /// light sampling (`pdf_s`: the solid-angle pdf that sampled the direction).
-    fn emission_mis(
-        &self,
-        mut ray: Ray,
-        mut medium: Option<u32>,
-        p: Vec3,
-        pdf_s: f32,
-        rng: &mut Rng,
-        scratch: &mut Scratch,
-    ) -> Rgb {
-        let scene = self.scene;
-        let mut tr = Rgb::WHITE;
-        let mut l = Rgb::BLACK;
-        for _ in 0..MAX_NULL_CROSSINGS {
-            let hit = intersect(scene, &ray, &mut scratch.probe);
-            if let Some(m) = medium {
-                let end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
-                if end > 0.0 {
-                    tr *= scene.media[m as usize].transmittance(&ray, end, rng);
-                }
-                if tr.is_black() {
-                    return l;
-                }
-            }
-            let Some(hit) = hit else {
-                return l;
-            };
-            if let Some((li, light)) = scene.area_light(&hit) {
-                let le = light.radiance(hit.ng, -ray.d);
-                if !le.is_black() {
-                    let pdf_l = scene.light_sampler.pmf(li)
-                        * light.pdf_li(scene.geometry.shapes(), p, hit.p, hit.ng);
-                    l += tr * le * power_heuristic(pdf_s, pdf_l);
-                }
-            }
-            if !scene.material(&hit).is_null() {
-                return l;
-            }
-            medium = scene.medium_after(&hit, ray.d, medium);
-            ray = hit.spawn(ray.d);
-        }
-        l
+        direct_light(self.scene, v, wo, skip_positional, rng, &mut scratch.probe)
     }
 
     /// Single scattering of direct light along the medium segment `sub`, `[0, len]`, of
@@ -446,82 +358,6 @@ impl Estimator<'_> {
     }
 }
 
-/// A scattering vertex for direct lighting.
-enum Vertex<'a> {
-    /// A diffuse surface point; `medium` is the medium on the incoming side.
-    Surface {
-        hit: &'a SurfaceHit,
-        mat: &'a Material,
-        medium: Option<u32>,
-    },
-    /// A point in medium `medium`.
-    Medium { p: Vec3, phase: Phase, medium: u32 },
-}
-
-impl Vertex<'_> {
-    #[inline]
-    fn position(&self) -> Vec3 {
-        match self {
-            Vertex::Surface { hit, .. } => hit.p,
-            Vertex::Medium { p, .. } => *p,
-        }
-    }
-
-    /// The scattering function (times the cosine on surfaces) and its sampling pdf.
-    #[inline]
-    fn eval(&self, wo: Vec3, wi: Vec3) -> (Rgb, f32) {
-        match self {
-            Vertex::Surface { hit, mat, .. } => (
-                mat.eval(wo, wi, hit, TransportMode::Radiance) * wi.dot(hit.ns).abs(),
-                mat.pdf(wo, wi, hit),
-            ),
-            Vertex::Medium { phase, .. } => (Rgb::splat(phase.eval(wo, wi)), phase.pdf(wo, wi)),
-        }
-    }
-
-    /// A sampled direction, its weight (`f |cos| / pdf`) and pdf; `None` for delta
-    /// lobes or failures.
-    #[inline]
-    fn sample(&self, wo: Vec3, u_lobe: f32, u: crate::math::Vec2) -> Option<(Vec3, Rgb, f32)> {
-        match self {
-            Vertex::Surface { hit, mat, .. } => {
-                let bs = mat.sample(wo, hit, u_lobe, u, TransportMode::Radiance)?;
-                if bs.is_specular || bs.pdf <= 0.0 {
-                    return None;
-                }
-                Some((bs.wi, bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf), bs.pdf))
-            }
-            Vertex::Medium { phase, .. } => {
-                let ps = phase.sample(wo, u)?;
-                Some((ps.wi, Rgb::splat(ps.value / ps.pdf), ps.pdf))
-            }
-        }
-    }
-
-    /// The origin of a shadow ray towards `target` (direction `wi`) and its medium.
-    #[inline]
-    fn toward(&self, target: Vec3, wi: Vec3, scene: &Scene) -> (Vec3, Option<u32>) {
-        match self {
-            Vertex::Surface { hit, medium, .. } => (
-                offset_ray_origin(hit.p, hit.err, hit.ng, target - hit.p),
-                scene.medium_after(hit, wi, *medium),
-            ),
-            Vertex::Medium { p, medium, .. } => (*p, Some(*medium)),
-        }
-    }
-
-    /// A ray leaving in direction `wi` and its medium.
-    #[inline]
-    fn spawn(&self, wi: Vec3, scene: &Scene) -> (Ray, Option<u32>) {
-        match self {
-            Vertex::Surface { hit, medium, .. } => {
-                (hit.spawn(wi), scene.medium_after(hit, wi, *medium))
-            }
-            Vertex::Medium { p, medium, .. } => (Ray::new(*p, wi), Some(*medium)),
-        }
-    }
-}
-
 /// Equiangular sampling of `t` in `[0, len]` on `ray` (unit direction) towards the
 /// point `c`: pdf `h / ((theta_b - theta_a) (h^2 + (t - delta)^2))` with `delta` the
 /// projection of `c` and `h` its distance from the line; `None` when the line passes
@@ -547,62 +383,6 @@ pub fn equiangular(c: Vec3, ray: &Ray, len: f32, u: f32) -> Option<(f32, f32)> {
     let d = t - delta;
     let pdf = h / (span * (h * h + d * d));
     (pdf > 0.0 && pdf.is_finite()).then_some((t, pdf))
-}
-
-/// Transmittance from `origin` (offset off any surface) to `target` starting in
-/// `medium`: through null surfaces (changing medium), blocked by other surfaces,
-/// attenuated in media (exact in homogeneous media, ratio tracking in grids). The same
-/// estimator as the path tracer's, with its intersections timed.
-pub fn shadow_transmittance(
-    scene: &Scene,
-    origin: Vec3,
-    target: Vec3,
-    mut medium: Option<u32>,
-    rng: &mut Rng,
-    probe: &mut Probe,
-) -> Rgb {
-    let mut tr = Rgb::WHITE;
-    let mut o = origin;
-    for _ in 0..MAX_NULL_CROSSINGS {
-        let d = target - o;
-        let dist = d.length();
-        if dist == 0.0 || !dist.is_finite() {
-            return tr;
-        }
-        let dir = d / dist;
-        let ray = Ray::new(o, dir);
-        let t_end = dist * (1.0 - SHADOW_EPSILON);
-        let t = probe.start();
-        let hit = if scene.has_null_surfaces {
-            scene.intersect(&ray, t_end)
-        } else if scene.geometry.occluded(&ray, t_end) {
-            probe.stop(Stage::GeometryIntersection, t);
-            return Rgb::BLACK;
-        } else {
-            None
-        };
-        probe.stop(Stage::GeometryIntersection, t);
-        if let Some(m) = medium {
-            let seg = scene.medium_end(m, &ray, hit.map_or(t_end, |h| h.t));
-            if seg > 0.0 {
-                tr *= scene.media[m as usize].transmittance(&ray, seg, rng);
-            }
-            if tr.is_black() {
-                return tr;
-            }
-        }
-        match hit {
-            None => return tr,
-            Some(h) => {
-                if !scene.material(&h).is_null() {
-                    return Rgb::BLACK;
-                }
-                medium = scene.medium_after(&h, dir, medium);
-                o = offset_ray_origin(h.p, h.err, h.ng, dir);
-            }
-        }
-    }
-    Rgb::BLACK
 }
 
 #[cfg(test)]

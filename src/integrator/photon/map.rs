@@ -28,15 +28,14 @@
 //! for surface photons (12 bytes), plus the index (see its `IndexStats::bytes`).
 
 use super::{Kernel, RadiusMode};
-use crate::bench::streams::morton;
 use crate::error::{Error, Result};
 use crate::index::{
     BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
 };
-use crate::math::{Aabb, Vec3};
+use crate::integrator::groups::morton_order;
+use crate::math::Vec3;
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
-use rayon::prelude::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -197,17 +196,8 @@ impl PhotonMap {
         let t0 = Instant::now();
         // Morton order of the positions (ties by tracing order: deterministic), so that
         // photons near in space are near in memory for the kernel sums
-        let bounds = photons.iter().fold(Aabb::EMPTY, |mut b, p| {
-            b.grow(p.p);
-            b
-        });
-        let mut order: Vec<(u64, u32)> = photons
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (morton(p.p, &bounds), i as u32))
-            .collect();
-        order.par_sort_unstable();
-        let photons: Vec<Photon> = order.iter().map(|&(_, i)| photons[i as usize]).collect();
+        let order = morton_order(photons.iter().map(|p| p.p));
+        let photons: Vec<Photon> = order.iter().map(|&i| photons[i as usize]).collect();
         let position: Vec<Vec3> = photons.iter().map(|p| p.p).collect();
         let dir = photons.iter().map(|p| p.dir).collect();
         let power = photons.iter().map(|p| p.power).collect();

@@ -106,6 +106,7 @@ pub use trace::{TraceSettings, trace_pass};
 use crate::error::{Error, Result};
 use crate::film::{Film, Tile, accumulate};
 use crate::index::{BuildOptions, IndexKind};
+use crate::integrator::groups::{build_largest_first, group_by_slot};
 use crate::profile::{Probe, Profile, Stage};
 use crate::sampling::{Rng, stream};
 use crate::scene::Scene;
@@ -427,20 +428,7 @@ impl PhotonMaps {
         };
         let slots = n_media + 2 * n_shapes;
         // stable counting sort by slot: photons keep their order within a map
-        let mut count = vec![0usize; slots + 1];
-        for p in photons {
-            count[slot(p.key) + 1] += 1;
-        }
-        for i in 0..slots {
-            count[i + 1] += count[i];
-        }
-        let starts = count.clone();
-        let mut sorted = vec![photons.first().copied().unwrap_or(EMPTY); photons.len()];
-        for p in photons {
-            let s = slot(p.key);
-            sorted[count[s]] = *p;
-            count[s] += 1;
-        }
+        let (sorted, starts) = group_by_slot(photons, slots, |p| slot(p.key));
         let mut groups: Vec<(MapKey, &[Photon])> = (0..slots)
             .filter(|&s| starts[s + 1] > starts[s])
             .map(|s| {
@@ -452,20 +440,7 @@ impl PhotonMaps {
         let build = |(key, g): &(MapKey, &[Photon])| {
             PhotonMap::build(*key, g, opts.radius, scale_sq, opts.index, &opts.build)
         };
-        let maps: Vec<PhotonMap> = if opts.parallel_build {
-            // largest first, so that the last builds to start are the short ones
-            let mut order: Vec<usize> = (0..groups.len()).collect();
-            order.sort_by_key(|&i| (std::cmp::Reverse(groups[i].1.len()), i));
-            let built: Vec<(usize, Result<PhotonMap>)> =
-                order.par_iter().map(|&i| (i, build(&groups[i]))).collect();
-            let mut out: Vec<Option<PhotonMap>> = (0..groups.len()).map(|_| None).collect();
-            for (i, m) in built {
-                out[i] = Some(m?);
-            }
-            out.into_iter().flatten().collect()
-        } else {
-            groups.iter().map(build).collect::<Result<Vec<_>>>()?
-        };
+        let maps = build_largest_first(&groups, |g| g.1.len(), opts.parallel_build, build)?;
         groups.clear();
         let mut volume_of = vec![None; n_media];
         let mut caustic_of = vec![None; n_shapes];
@@ -488,18 +463,6 @@ impl PhotonMaps {
         })
     }
 }
-
-/// A placeholder photon for the sort buffer.
-const EMPTY: Photon = Photon {
-    p: crate::math::Vec3::ZERO,
-    dir: crate::math::Vec3::ZERO,
-    power: crate::spectrum::Rgb::BLACK,
-    normal: crate::math::Vec3::ZERO,
-    key: MapKey {
-        kind: MapKind::Volume,
-        owner: 0,
-    },
-};
 
 /// What one pass did (handed to the `on_pass` callback of [`render`]).
 pub struct PassReport<'a> {

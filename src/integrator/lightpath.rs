@@ -1,0 +1,284 @@
+//! Light-path tracing shared by the photon integrators: emission from the lights and
+//! propagation through surfaces and media with the sampling of the path tracer, with
+//! the events of the path handed to a [`LightVisitor`].
+//!
+//! `photon` stores photons at the events ([`super::photon::trace`]); `reverse` queries
+//! its camera points along the segments and at the diffuse hits
+//! ([`super::reverse::splat`]). Both walk the same paths: light path `i` of pass `k`
+//! draws its random numbers from `Rng::keyed(&[seed, stream::PHOTON, k, i])`, and a
+//! visitor that draws none (the photon store) leaves the path exactly as it was before
+//! this module was factored out of the photon tracer.
+//!
+//! # The walk
+//!
+//! A path starts at a light chosen in proportion to power (the scene's
+//! `LightSampler`), with power `Le cos / (pdf_pos pdf_dir) / (pmf N)` for `N` paths per
+//! pass, in the medium the light emits into (`Scene::light_media`). Then, with
+//! `TransportMode::Importance` at surfaces:
+//! * in a medium, the part of the ray up to the next surface (the global medium clipped
+//!   to `Scene::world_bounds`) is reported as a segment ([`LightVisitor::segment`], with
+//!   the power at its start), then `Medium::sample_interaction` decides: a real
+//!   scattering event is reported ([`LightVisitor::scatter`], power `beta * weight`: the
+//!   weight holds `sigma_s / pdf`), then the phase function is sampled; absorption ends
+//!   the path; reaching the surface multiplies `beta` by the escape weight;
+//! * null surfaces are passed (changing the medium), not counted as events;
+//! * at a diffuse surface that reflects (albedo not black) the hit is reported
+//!   ([`LightVisitor::surface`], power `beta` arriving), then the BSDF is sampled;
+//! * after every event, Russian roulette keeps the path with probability
+//!   `min(1, max_c(beta') / max_c(beta))` for the new weight `beta'` and divides by it,
+//!   so surviving paths keep their power (a grey albedo `a` gives survival `a`).
+//!
+//! `max_depth` bounds the number of events (reported ones included) per path: with 1
+//! only the first event is reported, with 0 none. Segments are reported only while
+//! fewer than `max_depth` events happened.
+//!
+//! Every callback gets the path's [`History`] before the event: `Direct` (no event
+//! since the light), `Caustic` (only specular events, at least one), `Other`.
+
+use crate::geometry::SurfaceHit;
+use crate::integrator::path::MAX_NULL_CROSSINGS;
+use crate::light::EmissionSample;
+use crate::material::{Material, TransportMode};
+use crate::math::{Ray, Vec3};
+use crate::medium::MediumEvent;
+use crate::profile::{Probe, Stage};
+use crate::sampling::{Rng, stream};
+use crate::scene::{LightMedium, Scene};
+use crate::spectrum::Rgb;
+
+/// What a light path did before an event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum History {
+    /// No event since the light.
+    Direct,
+    /// Only specular events, at least one.
+    Caustic,
+    /// Some diffuse or medium event.
+    Other,
+}
+
+/// The light paths of a pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LightPaths {
+    /// Paths emitted per pass (`N` in the emitted power).
+    pub count: u64,
+    /// Seed of the render.
+    pub seed: u64,
+    /// Largest number of events per path.
+    pub max_depth: u32,
+}
+
+/// Receives the events of a light path (every method defaults to doing nothing).
+pub trait LightVisitor {
+    /// The path crosses medium `m` along `sub` (unit direction) over `[0, len]` with
+    /// power `beta` at `t = 0`, before the free-flight sampling of the segment. A
+    /// visitor may draw random numbers from `rng` (the path then continues with other
+    /// numbers, still independent of everything before).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn segment(
+        &mut self,
+        _m: u32,
+        _sub: &Ray,
+        _len: f32,
+        _beta: Rgb,
+        _history: History,
+        _rng: &mut Rng,
+        _probe: &mut Probe,
+    ) {
+    }
+
+    /// A real scattering event in medium `m` at `p`, arriving along `dir`, with power
+    /// `power` (the free-flight weight, `sigma_s / pdf`, included).
+    #[inline(always)]
+    fn scatter(&mut self, _m: u32, _p: Vec3, _dir: Vec3, _power: Rgb, _history: History) {}
+
+    /// A diffuse, reflecting surface hit, arriving along `dir` with power `beta`.
+    #[inline(always)]
+    fn surface(
+        &mut self,
+        _hit: &SurfaceHit,
+        _dir: Vec3,
+        _beta: Rgb,
+        _history: History,
+        _probe: &mut Probe,
+    ) {
+    }
+}
+
+/// The part of medium `m` along `ray` (unit direction) before `t_hit`: `[t0, t1]`, the
+/// global medium clipped to the scene's box; `None` when empty.
+#[inline]
+pub(crate) fn medium_segment(scene: &Scene, m: u32, ray: &Ray, t_hit: f32) -> Option<(f32, f32)> {
+    if Some(m) == scene.global_medium {
+        let (t0, t1) = scene.world_bounds.clip(ray.o, ray.d.recip(), 0.0, t_hit)?;
+        (t1 > t0).then_some((t0, t1))
+    } else {
+        (t_hit > 0.0).then_some((0.0, t_hit))
+    }
+}
+
+/// Timed closest-hit query.
+#[inline(always)]
+pub(crate) fn intersect(scene: &Scene, ray: &Ray, probe: &mut Probe) -> Option<SurfaceHit> {
+    let t = probe.start();
+    let hit = scene.intersect(ray, f32::INFINITY);
+    probe.stop(Stage::GeometryIntersection, t);
+    hit
+}
+
+/// Russian roulette from weight `beta` to `next`: survive with probability
+/// `min(1, max_c(next) / max_c(beta))`, dividing by it.
+#[inline]
+fn roulette(beta: &mut Rgb, next: Rgb, rng: &mut Rng) -> bool {
+    let old = beta.max_channel();
+    let new = next.max_channel();
+    if new.is_nan() || new <= 0.0 || !next.is_finite() || old.is_nan() || old <= 0.0 {
+        return false;
+    }
+    let q = new / old;
+    if q < 1.0 {
+        if rng.uniform() >= q {
+            return false;
+        }
+        *beta = next / q;
+    } else {
+        *beta = next;
+    }
+    true
+}
+
+/// The medium a path from light `li` leaving along `e` travels in.
+fn start_medium(scene: &Scene, li: usize, e: &EmissionSample) -> Option<u32> {
+    match scene.light_media.get(li).copied() {
+        Some(LightMedium::Fixed(m)) => m,
+        Some(LightMedium::Sides(mi)) => {
+            if e.ray.d.dot(e.ng) < 0.0 {
+                mi.interior
+            } else {
+                mi.exterior
+            }
+        }
+        None => scene.global_medium,
+    }
+}
+
+/// Traces light path `i` of pass `pass` (1-based), reporting its events to `v`; the
+/// path's intersections are timed as geometry intersection in `probe`.
+pub fn trace_light_path<V: LightVisitor>(
+    scene: &Scene,
+    paths: &LightPaths,
+    pass: u32,
+    i: u64,
+    v: &mut V,
+    probe: &mut Probe,
+) {
+    let mut rng = Rng::keyed(&[paths.seed, stream::PHOTON, pass as u64, i]);
+    let Some((li, pmf)) = scene.light_sampler.sample(rng.uniform()) else {
+        return;
+    };
+    let light = &scene.lights[li];
+    let u_pos = rng.uniform2();
+    let u_dir = rng.uniform2();
+    let Some(e) = light.sample_emission(scene.geometry.shapes(), u_pos, u_dir) else {
+        return;
+    };
+    let mut beta = e.power / (pmf * paths.count as f32);
+    if beta.is_black() || !beta.is_finite() {
+        return;
+    }
+    let max_depth = paths.max_depth;
+    let mut ray = e.ray;
+    let mut medium = start_medium(scene, li, &e);
+    let mut history = History::Direct;
+    let mut depth = 0u32;
+    let mut nulls = 0u32;
+    loop {
+        let hit = intersect(scene, &ray, probe);
+        // the medium up to the surface
+        if let Some(m) = medium {
+            let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
+            if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+                let sub = Ray::new(ray.at(t0), ray.d);
+                v.segment(m, &sub, t1 - t0, beta, history, &mut rng, probe);
+                let med = &scene.media[m as usize];
+                match med.sample_interaction(&sub, t1 - t0, &mut rng) {
+                    MediumEvent::Scatter { p, weight, .. } => {
+                        if depth >= max_depth {
+                            return;
+                        }
+                        let power = beta * weight;
+                        v.scatter(m, p, ray.d, power, history);
+                        depth += 1;
+                        if depth >= max_depth {
+                            return;
+                        }
+                        let Some(ps) = med.phase().sample(-ray.d, rng.uniform2()) else {
+                            return;
+                        };
+                        if !roulette(&mut beta, power * (ps.value / ps.pdf), &mut rng) {
+                            return;
+                        }
+                        history = History::Other;
+                        ray = Ray::new(p, ps.wi);
+                        nulls = 0;
+                        continue;
+                    }
+                    MediumEvent::Absorb { .. } => return,
+                    MediumEvent::Escape { weight } => {
+                        beta *= weight;
+                        if beta.is_black() || !beta.is_finite() {
+                            return;
+                        }
+                    }
+                }
+            }
+        }
+        let Some(hit) = hit else {
+            return;
+        };
+        let mat = scene.material(&hit);
+        if mat.is_null() {
+            nulls += 1;
+            if nulls > MAX_NULL_CROSSINGS {
+                return;
+            }
+            medium = scene.medium_after(&hit, ray.d, medium);
+            ray = hit.spawn(ray.d);
+            continue;
+        }
+        nulls = 0;
+        if depth >= max_depth {
+            return;
+        }
+        // a black diffuse surface reflects nothing: nothing to report
+        let reflects = !matches!(mat, Material::Diffuse { albedo } if albedo.is_black());
+        if !mat.is_specular() && reflects {
+            v.surface(&hit, ray.d, beta, history, probe);
+        }
+        depth += 1;
+        if depth >= max_depth {
+            return;
+        }
+        let wo = -ray.d;
+        let Some(bs) = mat.sample(
+            wo,
+            &hit,
+            rng.uniform(),
+            rng.uniform2(),
+            TransportMode::Importance,
+        ) else {
+            return;
+        };
+        let next = beta * bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
+        if !roulette(&mut beta, next, &mut rng) {
+            return;
+        }
+        history = match (bs.is_specular, history) {
+            (true, History::Direct | History::Caustic) => History::Caustic,
+            _ => History::Other,
+        };
+        medium = scene.medium_after(&hit, bs.wi, medium);
+        ray = hit.spawn(bs.wi);
+    }
+}
