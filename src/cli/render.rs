@@ -6,6 +6,7 @@ use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{
     self, Kernel, MapKind, PassReport, PhotonOptions, PhotonStats, RadiusMode, SingleScatter,
 };
+use hashbeam::integrator::reverse::{self, ReverseOptions, ReverseStats};
 use hashbeam::integrator::{Integrator, IntegratorKind};
 use hashbeam::render::{Progress, RenderOptions, render};
 use hashbeam::scene::Scene;
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 /// Arguments of `hashbeam render`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n  hashbeam render scenes/cornell_fog.json --integrator reverse --passes 16 --pixel-radius 3 --stats\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
 )]
 pub struct RenderArgs {
     /// The scene file (JSON, see scenes/README.md).
@@ -40,8 +41,10 @@ pub struct RenderArgs {
     /// Seed of the random numbers.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The integrator: `path` (unbiased volumetric path tracer) or `photon`
-    /// (progressive volumetric photon mapping; the options below marked "photon").
+    /// The integrator: `path` (unbiased volumetric path tracer), `photon`
+    /// (progressive volumetric photon mapping; the options below marked "photon") or
+    /// `reverse` (progressive photon mapping with reverse camera photon maps; it takes
+    /// the options marked "photon" that make sense for it and "reverse").
     #[arg(long, default_value = "path", value_parser = parse_integrator)]
     pub integrator: Method,
     /// Override the camera resolution, WIDTHxHEIGHT.
@@ -105,6 +108,10 @@ pub struct RenderArgs {
     /// (largest first).
     #[arg(long)]
     pub sequential_build: bool,
+    /// reverse: first-pass radius of the camera points in pixel footprints at their
+    /// path length [default: 2].
+    #[arg(long, allow_negative_numbers = true)]
+    pub pixel_radius: Option<f32>,
 }
 
 /// The integrators of the command line.
@@ -114,6 +121,8 @@ pub enum Method {
     Path,
     /// Progressive photon mapping.
     Photon,
+    /// Progressive photon mapping with reverse (camera) photon maps.
+    Reverse,
 }
 
 impl std::fmt::Display for Method {
@@ -121,6 +130,7 @@ impl std::fmt::Display for Method {
         f.write_str(match self {
             Method::Path => "path",
             Method::Photon => "photon",
+            Method::Reverse => "reverse",
         })
     }
 }
@@ -129,7 +139,10 @@ fn parse_integrator(s: &str) -> std::result::Result<Method, String> {
     match s {
         "path" => Ok(Method::Path),
         "photon" => Ok(Method::Photon),
-        _ => Err(format!("expected one of path, photon, found `{s}`")),
+        "reverse" => Ok(Method::Reverse),
+        _ => Err(format!(
+            "expected one of path, photon, reverse, found `{s}`"
+        )),
     }
 }
 
@@ -214,19 +227,50 @@ pub fn run(args: RenderArgs) -> Result<()> {
             ("--single-scatter", args.single_scatter.is_some()),
             ("--final-gather", args.final_gather),
             ("--sequential-build", args.sequential_build),
+            ("--pixel-radius", args.pixel_radius.is_some()),
         ];
         if let Some((name, _)) = photon_only.iter().find(|(_, on)| *on) {
             return Err(Error::Argument {
                 arg: (*name).into(),
-                expected: "this option only with --integrator photon".into(),
+                expected: "this option only with --integrator photon or reverse".into(),
                 found: "--integrator path".into(),
             });
         }
     } else if args.spp.is_some() {
         return Err(Error::Argument {
             arg: "--spp".into(),
-            expected: "--passes and --pass-spp with --integrator photon".into(),
+            expected: format!(
+                "--passes and --pass-spp with --integrator {}",
+                args.integrator
+            ),
             found: "--spp".into(),
+        });
+    }
+    let photon_only = [
+        ("--dump-photons", args.dump_photons.is_some()),
+        ("--k", args.k.is_some()),
+        ("--r-max", args.r_max.is_some()),
+        ("--radius", args.radius.is_some()),
+        ("--single-scatter", args.single_scatter.is_some()),
+        ("--final-gather", args.final_gather),
+    ];
+    let reverse_only = [("--pixel-radius", args.pixel_radius.is_some())];
+    let misplaced = match args.integrator {
+        Method::Reverse => photon_only
+            .iter()
+            .find(|(_, on)| *on)
+            .map(|(n, _)| (*n, "photon")),
+        Method::Photon => reverse_only
+            .iter()
+            .find(|(_, on)| *on)
+            .map(|(n, _)| (*n, "reverse")),
+        Method::Path => None,
+    };
+    if let Some((name, only)) = misplaced {
+        return Err(Error::Argument {
+            arg: name.into(),
+            expected: format!("this option only with --integrator {only}"),
+            found: format!("--integrator {}", args.integrator),
         });
     }
     if let Some(w) = args.write_every
@@ -274,6 +318,9 @@ pub fn run(args: RenderArgs) -> Result<()> {
     }
     if args.integrator == Method::Photon {
         return run_photon(&args, &scene, &output, &cancel);
+    }
+    if args.integrator == Method::Reverse {
+        return run_reverse(&args, &scene, &output, &cancel);
     }
     let spp = match (args.spp, args.time) {
         (Some(n), _) => n,
@@ -591,4 +638,173 @@ fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {
             m.radii_time.as_secs_f64() * 1e3
         );
     }
+}
+
+/// The reverse options from the command line.
+fn reverse_options(args: &RenderArgs, scene: &Scene) -> ReverseOptions {
+    let mut o = ReverseOptions::new(scene);
+    if let Some(n) = args.passes {
+        o.passes = n;
+    } else if args.time.is_some() {
+        o.passes = u32::MAX;
+    }
+    if let Some(n) = args.photons {
+        o.light_paths = n;
+    }
+    if let Some(n) = args.pass_spp {
+        o.pass_spp = n;
+    }
+    o.time_limit = args.time.map(Duration::from_secs_f64);
+    o.seed = args.seed;
+    o.threads = args.threads;
+    if let Some(k) = args.index {
+        o.index = k;
+    }
+    if let Some(k) = args.kernel {
+        o.kernel = k;
+    }
+    if let Some(a) = args.alpha {
+        o.alpha = a;
+    }
+    if let Some(r) = args.pixel_radius {
+        o.pixel_radius = r;
+    }
+    o.parallel_build = !args.sequential_build;
+    o.max_depth = scene.settings.max_depth;
+    o.profile = args.stats;
+    o
+}
+
+fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBool) -> Result<()> {
+    let opts = reverse_options(args, scene);
+    opts.validate()?;
+    if opts.passes == 0 {
+        return Err(Error::Argument {
+            arg: "--passes".into(),
+            expected: "at least 1".into(),
+            found: "0".into(),
+        });
+    }
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let command_line: Vec<String> = std::env::args().collect();
+    let meta = |spp: u64, secs: f64| ExrMetadata {
+        command_line: command_line.join(" "),
+        scene: args.scene.display().to_string(),
+        integrator: "reverse".into(),
+        spp,
+        seed: args.seed,
+        render_time_s: secs,
+    };
+    let bar = match args.time {
+        Some(t) => ProgressBar::new((t * 1000.0) as u64),
+        None => ProgressBar::new(opts.passes as u64),
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let write_every = args.write_every.map(Duration::from_secs_f64);
+    let mut last_write = Duration::ZERO;
+    let timed = args.time.is_some();
+    let mut on_pass = |r: &reverse::PassReport| -> Result<()> {
+        if timed {
+            bar.set_position(r.elapsed.as_millis() as u64);
+        } else {
+            bar.set_position(r.pass as u64);
+        }
+        bar.set_message(format!(
+            "pass {}, {} camera points, {:.2} s/pass",
+            r.pass,
+            r.points,
+            r.elapsed.as_secs_f64() / r.pass as f64
+        ));
+        if let Some(every) = write_every
+            && r.elapsed - last_write >= every
+        {
+            write_exr(
+                output,
+                w,
+                h,
+                &r.film.image(),
+                &meta(r.film.samples(), r.elapsed.as_secs_f64()),
+            )?;
+            last_write = r.elapsed;
+        }
+        Ok(())
+    };
+    let result = reverse::render(scene, &opts, &mut on_pass, cancel)?;
+    bar.finish_and_clear();
+    let stats = &result.stats;
+    if stats.passes == 0 {
+        return Err(Error::Argument {
+            arg: if timed {
+                "--time".into()
+            } else {
+                "--passes".into()
+            },
+            expected: "time for at least one pass".into(),
+            found: "the render was stopped before the first pass ended".into(),
+        });
+    }
+    write_outputs(
+        &result.film,
+        output,
+        args.exposure,
+        &meta(stats.spp, stats.elapsed.as_secs_f64()),
+    )?;
+    eprintln!(
+        "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
+        stats.passes,
+        stats.elapsed.as_secs_f64(),
+        stats.elapsed.as_secs_f64() / stats.passes as f64,
+        opts.light_paths,
+        stats.spp,
+        if stats.cancelled { ", interrupted" } else { "" },
+        output.display(),
+        output.with_extension("png").display()
+    );
+    if stats.rejected > 0 {
+        eprintln!(
+            "warning: {} samples or deposits with a non-finite value were dropped",
+            stats.rejected
+        );
+    }
+    if args.stats {
+        print_reverse_stats(&opts, stats);
+    }
+    Ok(())
+}
+
+fn print_reverse_stats(opts: &ReverseOptions, s: &ReverseStats) {
+    println!(
+        "reverse photon mapping: {} passes, {:.3} s, {:.3} s/pass; index {}; {} light paths per pass",
+        s.passes,
+        s.elapsed.as_secs_f64(),
+        s.elapsed.as_secs_f64() / s.passes.max(1) as f64,
+        opts.index,
+        opts.light_paths
+    );
+    println!();
+    print!("{}", s.profile.table());
+    println!();
+    println!(
+        "{:<8} {:>14} {:>14} {:>12} {:>12}",
+        "points", "stored/pass", "stored total", "radius min", "radius max"
+    );
+    for (k, name) in ["volume", "surface"].iter().enumerate() {
+        println!(
+            "{:<8} {:>14} {:>14} {:>12.5} {:>12.5}",
+            name,
+            s.points[k] / s.passes.max(1) as u64,
+            s.points[k],
+            s.radius_range[k].0,
+            s.radius_range[k].1
+        );
+    }
+    println!(
+        "deposits: {} per pass; index memory: {:.2} MiB (largest pass, all maps); map builds {:.3} s wall in all",
+        s.deposits / s.passes.max(1) as u64,
+        s.index_bytes as f64 / (1024.0 * 1024.0),
+        s.build_wall.as_secs_f64()
+    );
 }

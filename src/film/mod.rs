@@ -127,6 +127,16 @@ impl Film {
         }
     }
 
+    /// Adds per-pixel sums (row-major, one per pixel) to the film's sums.
+    pub fn add_sums(&mut self, sums: &[[f64; 3]]) {
+        debug_assert_eq!(sums.len(), self.sum.len());
+        for (d, s) in self.sum.iter_mut().zip(sums) {
+            for c in 0..3 {
+                d[c] += s[c];
+            }
+        }
+    }
+
     /// Mean radiance of pixel `(x, y)` (black before any sample).
     pub fn pixel(&self, x: u32, y: u32) -> Rgb {
         let s = self.sum[(y * self.width + x) as usize];

@@ -5,18 +5,20 @@
 //! |---|---|---|
 //! | `path` | unbiased (volumetric) path tracer: next-event estimation, MIS with area lights, Russian roulette | `max_depth`, `rr_depth` |
 //! | `photon` | progressive volumetric photon mapping ([`photon`]): beam radiance estimate in media, caustic and global surface maps, any index structure | see [`photon::PhotonOptions`] |
+//! | `reverse` | progressive photon mapping with reverse (camera) photon maps ([`reverse`]): camera points with spheres, light paths query them (`crossing` along medium segments, `covering` at diffuse hits) | see [`reverse::ReverseOptions`] |
 //!
 //! An integrator's [`Integrator::li`] draws every random number it needs from the
 //! `Rng` it is handed, which the renderer keys by `(seed, pixel, sample)`; it holds no
 //! other state, so images do not depend on the thread count. The photon integrator
 //! needs a per-pass preparation (photon tracing, map builds), so it has its own
-//! progressive loop ([`photon::render`]) instead of a variant of [`Integrator`].
+//! progressive loop ([`photon::render`], [`reverse::render`]) instead of a variant of [`Integrator`].
 
 pub mod direct;
 pub mod groups;
 pub mod lightpath;
 pub mod path;
 pub mod photon;
+pub mod reverse;
 
 pub use path::PathTracer;
 

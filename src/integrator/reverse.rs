@@ -1,0 +1,889 @@
+//! Progressive photon mapping with *reverse* (camera) photon maps (PAPER.md section 1,
+//! the variant Lumicept uses): camera points are stored with integration spheres, light
+//! paths find the points whose spheres they hit and deposit their energy there.
+//!
+//! # One pass
+//!
+//! Pass `i = 1, 2, ...` (see [`render`]):
+//! 1. **Camera points**: [`ReverseOptions::pass_spp`] camera paths per pixel, sample `s`
+//!    of pixel `p` keyed by `(seed, stream::CAMERA, p, s)` with `s` counted over all
+//!    passes. A camera path passes null surfaces, follows specular surfaces (BSDF
+//!    sampling) and ends at its first non-specular event, where it stores one point:
+//!    * **in a medium**: along every camera segment in a medium (up to the next surface)
+//!      one free-flight distance sample (`Medium::sample_interaction`, the sampling of
+//!      the light paths and of the path tracer): a real scattering event stores a
+//!      *volume point* at the event with weight `beta * sigma_s T / pdf` (the event's
+//!      weight) and ends the path; escaping multiplies `beta` by the escape weight and
+//!      the path goes on to the surface; absorption ends it;
+//!    * **on a diffuse surface**: direct light by next-event estimation
+//!      ([`super::direct`], as `photon` does: one light chosen by power with a shadow
+//!      ray, MIS with one BSDF-sampled ray for area lights) is added to the pixel at
+//!      once, and a *surface point* with weight `beta` is stored;
+//!    * emitters met through specular chains add their emission at once.
+//!
+//!    Every point gets the radius
+//!    `r = pixel_radius * l * theta_px * s_i` with `l` the length of the camera path
+//!    from the eye to the point (through specular bounces), `theta_px =
+//!    2 tan(fov_y / 2) / height` the angular size of a pixel, `pixel_radius` the
+//!    scene-level factor ([`ReverseOptions::pixel_radius`], in pixel footprints) and
+//!    `s_i^2` the progressive factor of `photon` ([`progressive_scale_sq`], Knaus &
+//!    Zwicker with `r^2` for both the 2D surface kernel and the 2D beam kernel).
+//! 2. **Maps**: points grouped by medium (volume maps) and by shape (surface maps), each
+//!    in Morton order with one index of [`ReverseOptions::index`], built concurrently,
+//!    largest first ([`super::groups`]).
+//! 3. **Light paths** ([`super::lightpath`]: the emission and propagation of `photon`,
+//!    path `j` keyed by `(seed, stream::PHOTON, i, j)`):
+//!    * along every light segment in medium `m` (power `Phi` at its start) a `crossing`
+//!      query over `m`'s volume points: a point whose sphere the segment meets, with the
+//!      projection `t` of its centre inside the segment, receives
+//!      `W * K(d^2 / r^2) / r^2 * phase(wo, -d) * T(t) * Phi` (the beam-vs-point
+//!      estimate: the kernel normalised in 2D over the sphere's cross-section, `d` the
+//!      distance from the centre to the segment's line, `T` the transmittance along the
+//!      light segment from its start to `t`, one `Medium::transmittance_track` walk per
+//!      segment that meets points). All segments count, those straight from the light
+//!      too (single scattering of direct light, as `photon`'s default
+//!      `SingleScatter::Photons`);
+//!    * at every diffuse, reflecting surface hit (power `Phi` arriving along `w`) except
+//!      the first event of a path (direct light: counted by NEE at the camera point) a
+//!      `covering` query over the shape's surface points: a point with a normal within
+//!      `NORMAL_COS` of the hit's receives `W * K(|x - x_c|^2 / r^2) / r^2 *
+//!      f(wo, -w) * Phi`.
+//! 4. **Splatting**: light paths run in chunks of [`CHUNK`] on the rayon pool, a few
+//!    chunks per thread at a time (a *wave*); every chunk lists its deposits
+//!    `(point, value)`, and after each wave the lists are added to per-point `f64`
+//!    accumulators in chunk order on the calling thread. Then every point's sum goes to
+//!    its pixel. No float is added concurrently, so the image is the same for any
+//!    thread count.
+//!
+//! Light transport paths are counted once each: `E S* L` (emission) and `E S* D L`
+//! (direct) on the camera side, every other path ending at a diffuse camera point or a
+//! camera point in a medium by the light-path deposits. The image is the mean of the
+//! passes (every pass has the same weight, as in `photon`).
+//!
+//! # Cost and memory
+//!
+//! Per pass: the camera paths (one BVH query per segment, a shadow ray or two per
+//! surface point); maps: a Morton sort and one index build per map over all camera
+//! points (about `pixels * pass_spp` points); light paths: one `crossing` query per
+//! medium segment and one `covering` query per diffuse hit. Memory: about 160 bytes per
+//! camera point (its record, the map columns with the surface hit, the accumulator)
+//! plus the index, and 16 bytes per deposit of the wave in flight.
+//!
+//! # Options
+//!
+//! | option | meaning | default |
+//! |---|---|---|
+//! | `light_paths` | light paths per pass | 200 000 |
+//! | `passes` | passes (an upper bound with `time_limit`) | 16 |
+//! | `pass_spp` | camera paths per pixel per pass | 1 |
+//! | `index` | the index of every camera-point map | `hashtree` |
+//! | `kernel` | `constant` or `biweight` | `biweight` |
+//! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
+//! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
+//! | `max_depth` | events per light path and surface events per camera path | scene `render.max_depth` |
+
+use crate::error::{Error, Result};
+use crate::film::{Film, accumulate};
+use crate::geometry::SurfaceHit;
+use crate::index::{BuildOptions, CrossingHit, Index, IndexKind, Sphere, SphereIndex};
+use crate::integrator::direct::{Vertex, direct_light};
+use crate::integrator::groups::{build_largest_first, group_by_slot, morton_order};
+use crate::integrator::lightpath::{
+    History, LightPaths, LightVisitor, intersect, medium_segment, trace_light_path,
+};
+use crate::integrator::path::MAX_NULL_CROSSINGS;
+use crate::integrator::photon::estimate::NORMAL_COS;
+use crate::integrator::photon::map::kernel_weight;
+use crate::integrator::photon::{Kernel, TILE_SIZE, progressive_scale_sq};
+use crate::material::{Material, TransportMode};
+use crate::math::{Ray, Vec3};
+use crate::medium::{MediumEvent, Transmittance};
+use crate::profile::{Probe, Profile, Stage};
+use crate::sampling::{Rng, stream};
+use crate::scene::Scene;
+use crate::spectrum::Rgb;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Light paths per parallel work item.
+pub const CHUNK: u64 = 1024;
+
+/// Options of the reverse photon-mapping renderer (see the module docs for the table).
+#[derive(Clone, Debug)]
+pub struct ReverseOptions {
+    /// Light paths per pass.
+    pub light_paths: u64,
+    /// Passes (an upper bound when `time_limit` is set).
+    pub passes: u32,
+    /// Stop starting passes after this long.
+    pub time_limit: Option<Duration>,
+    /// Camera paths per pixel per pass.
+    pub pass_spp: u32,
+    /// Seed of all random numbers.
+    pub seed: u64,
+    /// Worker threads (`None`: one per core).
+    pub threads: Option<usize>,
+    /// The index structure of every camera-point map.
+    pub index: IndexKind,
+    /// Index build options (`density_radius` is ignored).
+    pub build: BuildOptions,
+    /// Kernel of the estimates.
+    pub kernel: Kernel,
+    /// Progressive radius parameter in (0, 1).
+    pub alpha: f32,
+    /// First-pass radius in pixel footprints (the scene-level factor of the radius
+    /// rule), `> 0`.
+    pub pixel_radius: f32,
+    /// Events per light path; surface events per camera path.
+    pub max_depth: u32,
+    /// Build the maps of a pass concurrently, largest first.
+    pub parallel_build: bool,
+    /// Measure the stage profile.
+    pub profile: bool,
+}
+
+impl ReverseOptions {
+    /// Defaults for `scene` (see the module docs).
+    pub fn new(scene: &Scene) -> Self {
+        Self {
+            light_paths: 200_000,
+            passes: 16,
+            time_limit: None,
+            pass_spp: 1,
+            seed: 0,
+            threads: None,
+            index: IndexKind::Hashtree,
+            build: BuildOptions::default(),
+            kernel: Kernel::Biweight,
+            alpha: 2.0 / 3.0,
+            pixel_radius: 2.0,
+            max_depth: scene.settings.max_depth,
+            parallel_build: true,
+            profile: false,
+        }
+    }
+
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`Error::Argument`] naming the option (as on the command line).
+    pub fn validate(&self) -> Result<()> {
+        let bad = |arg: &str, expected: &str, found: String| {
+            Err(Error::Argument {
+                arg: arg.into(),
+                expected: expected.into(),
+                found,
+            })
+        };
+        if self.light_paths == 0 || self.light_paths > u32::MAX as u64 {
+            return bad(
+                "--photons",
+                "a light-path count in 1..=4294967295",
+                self.light_paths.to_string(),
+            );
+        }
+        if self.pass_spp == 0 {
+            return bad("--pass-spp", "at least 1", "0".into());
+        }
+        if !(self.alpha > 0.0 && self.alpha < 1.0) {
+            return bad("--alpha", "a number in (0, 1)", self.alpha.to_string());
+        }
+        if !(self.pixel_radius.is_finite() && self.pixel_radius > 0.0) {
+            return bad(
+                "--pixel-radius",
+                "a finite number of pixel footprints > 0",
+                self.pixel_radius.to_string(),
+            );
+        }
+        if let Some(t) = self.time_limit
+            && t.is_zero()
+        {
+            return bad("--time", "a positive number of seconds", "0".into());
+        }
+        Ok(())
+    }
+}
+
+/// Which points a map holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointKey {
+    /// Volume points of medium `m`.
+    Volume(u32),
+    /// Surface points on shape `s`.
+    Surface(u32),
+}
+
+/// A camera point while the pass's points are collected.
+#[derive(Clone, Copy, Debug)]
+struct CameraPoint {
+    p: Vec3,
+    wo: Vec3,
+    weight: Rgb,
+    radius: f32,
+    pixel: u32,
+    slot: u32,
+    hit: Option<SurfaceHit>,
+}
+
+/// One map of camera points: columns in Morton order and the index over their spheres.
+pub struct PointMap {
+    /// What it holds.
+    pub key: PointKey,
+    /// Positions.
+    pub position: Vec<Vec3>,
+    /// Unit directions towards the camera (along the camera path).
+    pub wo: Vec<Vec3>,
+    /// Camera weights (throughput, with `sigma_s T / pdf` for volume points).
+    pub weight: Vec<Rgb>,
+    /// Squared radii.
+    pub radius_sq: Vec<f32>,
+    /// Pixel of each point (row-major).
+    pub pixel: Vec<u32>,
+    /// The surface hits (surface maps only).
+    pub hit: Vec<SurfaceHit>,
+    /// The index over the spheres.
+    pub index: Index,
+    /// Id of the first point in the pass's accumulators.
+    pub offset: u32,
+}
+
+impl PointMap {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    fn build(
+        key: PointKey,
+        pts: &[CameraPoint],
+        kind: IndexKind,
+        opts: &BuildOptions,
+    ) -> Result<Self> {
+        let order = morton_order(pts.iter().map(|p| p.p));
+        let pts: Vec<CameraPoint> = order.iter().map(|&i| pts[i as usize]).collect();
+        let spheres: Vec<Sphere> = pts.iter().map(|p| Sphere::new(p.p, p.radius)).collect();
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
+        Ok(PointMap {
+            key,
+            position: pts.iter().map(|p| p.p).collect(),
+            wo: pts.iter().map(|p| p.wo).collect(),
+            weight: pts.iter().map(|p| p.weight).collect(),
+            radius_sq: pts.iter().map(|p| p.radius * p.radius).collect(),
+            pixel: pts.iter().map(|p| p.pixel).collect(),
+            hit: pts.iter().filter_map(|p| p.hit).collect(),
+            index,
+            offset: 0,
+        })
+    }
+}
+
+/// The camera-point maps of one pass, with lookup by medium and shape.
+pub struct PointMaps {
+    /// All maps.
+    pub maps: Vec<PointMap>,
+    volume_of: Vec<Option<u32>>,
+    surface_of: Vec<Option<u32>>,
+    /// Points in all maps.
+    pub total: usize,
+    /// Wall time of building all maps.
+    pub build_wall: Duration,
+}
+
+impl PointMaps {
+    /// The volume map of medium `m`.
+    #[inline]
+    pub fn volume(&self, m: u32) -> Option<&PointMap> {
+        let i = (*self.volume_of.get(m as usize)?)?;
+        Some(&self.maps[i as usize])
+    }
+
+    /// The surface map of shape `s`.
+    #[inline]
+    pub fn surface(&self, s: u32) -> Option<&PointMap> {
+        let i = (*self.surface_of.get(s as usize)?)?;
+        Some(&self.maps[i as usize])
+    }
+
+    fn build(scene: &Scene, pts: &[CameraPoint], opts: &ReverseOptions) -> Result<Self> {
+        let t0 = Instant::now();
+        let n_media = scene.media.len();
+        let n_shapes = scene.shapes.len();
+        let slots = n_media + n_shapes;
+        let (sorted, starts) = group_by_slot(pts, slots, |p| p.slot as usize);
+        let groups: Vec<(PointKey, &[CameraPoint])> = (0..slots)
+            .filter(|&s| starts[s + 1] > starts[s])
+            .map(|s| {
+                let key = if s < n_media {
+                    PointKey::Volume(s as u32)
+                } else {
+                    PointKey::Surface((s - n_media) as u32)
+                };
+                (key, &sorted[starts[s]..starts[s + 1]])
+            })
+            .collect();
+        let build = |(key, g): &(PointKey, &[CameraPoint])| {
+            PointMap::build(*key, g, opts.index, &opts.build)
+        };
+        let mut maps = build_largest_first(&groups, |g| g.1.len(), opts.parallel_build, build)?;
+        let mut volume_of = vec![None; n_media];
+        let mut surface_of = vec![None; n_shapes];
+        let mut total = 0usize;
+        for (i, m) in maps.iter_mut().enumerate() {
+            m.offset = total as u32;
+            total += m.len();
+            match m.key {
+                PointKey::Volume(o) => volume_of[o as usize] = Some(i as u32),
+                PointKey::Surface(o) => surface_of[o as usize] = Some(i as u32),
+            }
+        }
+        Ok(PointMaps {
+            maps,
+            volume_of,
+            surface_of,
+            total,
+            build_wall: t0.elapsed(),
+        })
+    }
+}
+
+/// The radius rule's pixel angle `2 tan(fov_y / 2) / height` (radians).
+pub fn pixel_angle(scene: &Scene) -> f32 {
+    let cam = &scene.camera;
+    2.0 * (cam.fov_y.to_radians() * 0.5).tan() / cam.height.max(1) as f32
+}
+
+/// Traces camera sample `s` of pixel `(x, y)`: returns the radiance added to the pixel at
+/// once (emission through specular chains, direct light at the surface point) and
+/// appends its camera point (if any) to `out`.
+#[allow(clippy::too_many_arguments)]
+fn camera_path(
+    scene: &Scene,
+    opts: &ReverseOptions,
+    radius_scale: f32,
+    x: u32,
+    y: u32,
+    s: u64,
+    out: &mut Vec<CameraPoint>,
+    probe: &mut Probe,
+) -> Rgb {
+    let cam = &scene.camera;
+    let pixel = y * cam.width + x;
+    let mut rng = Rng::keyed(&[opts.seed, stream::CAMERA, pixel as u64, s]);
+    let u = rng.uniform2();
+    let mut ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
+    let mut l = Rgb::BLACK;
+    let mut beta = Rgb::WHITE;
+    let mut medium = cam.medium;
+    let mut length = 0.0f32;
+    let mut depth = 0u32;
+    let mut nulls = 0u32;
+    let n_media = scene.media.len() as u32;
+    loop {
+        let hit = intersect(scene, &ray, probe);
+        // one free-flight sample along the medium segment
+        if let Some(m) = medium {
+            let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
+            if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+                let sub = Ray::new(ray.at(t0), ray.d);
+                match scene.media[m as usize].sample_interaction(&sub, t1 - t0, &mut rng) {
+                    MediumEvent::Scatter { t, p, weight } => {
+                        let w = beta * weight;
+                        if !w.is_black() && w.is_finite() {
+                            out.push(CameraPoint {
+                                p,
+                                wo: -ray.d,
+                                weight: w,
+                                radius: radius_scale * (length + t0 + t),
+                                pixel,
+                                slot: m,
+                                hit: None,
+                            });
+                        }
+                        return l;
+                    }
+                    MediumEvent::Absorb { .. } => return l,
+                    MediumEvent::Escape { weight } => {
+                        beta *= weight;
+                        if beta.is_black() || !beta.is_finite() {
+                            return l;
+                        }
+                    }
+                }
+            }
+        }
+        let Some(hit) = hit else {
+            return l;
+        };
+        length += hit.t;
+        let wo = -ray.d;
+        if let Some((_, light)) = scene.area_light(&hit) {
+            l += beta * light.radiance(hit.ng, wo);
+        }
+        let mat = scene.material(&hit);
+        if mat.is_null() {
+            nulls += 1;
+            if nulls > MAX_NULL_CROSSINGS {
+                return l;
+            }
+            medium = scene.medium_after(&hit, ray.d, medium);
+            ray = hit.spawn(ray.d);
+            continue;
+        }
+        nulls = 0;
+        if depth >= opts.max_depth {
+            return l;
+        }
+        depth += 1;
+        if !mat.is_specular() {
+            let v = Vertex::Surface {
+                hit: &hit,
+                mat,
+                medium,
+            };
+            l += beta * direct_light(scene, &v, wo, false, &mut rng, probe);
+            let reflects = !matches!(mat, Material::Diffuse { albedo } if albedo.is_black());
+            if reflects {
+                out.push(CameraPoint {
+                    p: hit.p,
+                    wo,
+                    weight: beta,
+                    radius: radius_scale * length,
+                    pixel,
+                    slot: n_media + hit.shape,
+                    hit: Some(hit),
+                });
+            }
+            return l;
+        }
+        let Some(bs) = mat.sample(
+            wo,
+            &hit,
+            rng.uniform(),
+            rng.uniform2(),
+            TransportMode::Radiance,
+        ) else {
+            return l;
+        };
+        beta *= bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
+        if beta.is_black() || !beta.is_finite() {
+            return l;
+        }
+        medium = scene.medium_after(&hit, bs.wi, medium);
+        ray = hit.spawn(bs.wi);
+    }
+}
+
+/// What the camera paths of one tile produced.
+struct CameraTile {
+    /// Radiance added to the pixels at once (row-major in the tile).
+    sums: Vec<[f64; 3]>,
+    /// The camera points, in pixel and sample order.
+    points: Vec<CameraPoint>,
+    /// Samples dropped for a non-finite value.
+    bad: u64,
+    probe: Probe,
+}
+
+/// A light path's deposit into a camera point.
+#[derive(Clone, Copy, Debug)]
+struct Splat {
+    point: u32,
+    value: Rgb,
+}
+
+/// The light-path visitor that queries the camera points and lists the deposits.
+struct Gather<'a> {
+    scene: &'a Scene,
+    maps: &'a PointMaps,
+    kernel: Kernel,
+    splats: Vec<Splat>,
+    hits: Vec<CrossingHit>,
+    covered: Vec<u32>,
+    track: Transmittance,
+}
+
+impl LightVisitor for Gather<'_> {
+    fn segment(
+        &mut self,
+        m: u32,
+        sub: &Ray,
+        len: f32,
+        beta: Rgb,
+        _history: History,
+        rng: &mut Rng,
+        probe: &mut Probe,
+    ) {
+        let Some(map) = self.maps.volume(m) else {
+            return;
+        };
+        let hits = &mut self.hits;
+        hits.clear();
+        let t = probe.start();
+        map.index.crossing(sub.o, sub.d, 0.0, len, |h| hits.push(h));
+        probe.stop(Stage::PhotonSearch, t);
+        if hits.is_empty() {
+            return;
+        }
+        let t = probe.start();
+        let med = &self.scene.media[m as usize];
+        med.transmittance_track(sub, len, rng, &mut self.track);
+        let phase = med.phase();
+        let wi = -sub.d;
+        for h in hits.iter() {
+            // projections behind the segment's start or beyond its end do not count
+            if !(h.t_proj >= 0.0 && h.t_proj <= len) {
+                continue;
+            }
+            let i = h.index as usize;
+            let w = kernel_weight(self.kernel, h.dist_sq, map.radius_sq[i]);
+            if w == 0.0 {
+                continue;
+            }
+            let value =
+                map.weight[i] * beta * self.track.eval(h.t_proj) * (w * phase.eval(map.wo[i], wi));
+            self.splats.push(Splat {
+                point: map.offset + h.index,
+                value,
+            });
+        }
+        probe.stop(Stage::RadianceComputation, t);
+    }
+
+    fn surface(
+        &mut self,
+        hit: &SurfaceHit,
+        dir: Vec3,
+        beta: Rgb,
+        history: History,
+        probe: &mut Probe,
+    ) {
+        // direct light is counted by next-event estimation at the camera point
+        if history == History::Direct {
+            return;
+        }
+        let Some(map) = self.maps.surface(hit.shape) else {
+            return;
+        };
+        let covered = &mut self.covered;
+        covered.clear();
+        let t = probe.start();
+        map.index.covering(hit.p, |i| covered.push(i));
+        probe.stop(Stage::PhotonSearch, t);
+        if covered.is_empty() {
+            return;
+        }
+        let t = probe.start();
+        for &i in covered.iter() {
+            let ch = &map.hit[i as usize];
+            if ch.ng.dot(hit.ng) < NORMAL_COS {
+                continue;
+            }
+            let j = i as usize;
+            let w = kernel_weight(
+                self.kernel,
+                (hit.p - map.position[j]).length_squared(),
+                map.radius_sq[j],
+            );
+            if w == 0.0 {
+                continue;
+            }
+            let f = self
+                .scene
+                .material(ch)
+                .eval(map.wo[j], -dir, ch, TransportMode::Radiance);
+            if f.is_black() {
+                continue;
+            }
+            self.splats.push(Splat {
+                point: map.offset + i,
+                value: map.weight[j] * f * beta * w,
+            });
+        }
+        probe.stop(Stage::RadianceComputation, t);
+    }
+}
+
+/// What one pass did (handed to the `on_pass` callback of [`render`]).
+pub struct PassReport<'a> {
+    /// The pass just finished (1-based).
+    pub pass: u32,
+    /// Time since the render started.
+    pub elapsed: Duration,
+    /// The film after this pass.
+    pub film: &'a Film,
+    /// Camera points stored this pass.
+    pub points: usize,
+}
+
+/// What a reverse render did.
+#[derive(Clone, Debug, Default)]
+pub struct ReverseStats {
+    /// Passes completed.
+    pub passes: u32,
+    /// Camera samples per pixel in the film.
+    pub spp: u64,
+    /// Wall-clock time.
+    pub elapsed: Duration,
+    /// Deposits (and camera samples) dropped for a non-finite value.
+    pub rejected: u64,
+    /// True when `cancel` stopped the render early.
+    pub cancelled: bool,
+    /// Light paths over all passes.
+    pub light_paths: u64,
+    /// Camera points over all passes: volume, surface.
+    pub points: [u64; 2],
+    /// Smallest and largest radius over all passes: volume, surface.
+    pub radius_range: [(f32, f32); 2],
+    /// Deposits over all passes.
+    pub deposits: u64,
+    /// Largest index memory of a pass (bytes, all maps).
+    pub index_bytes: usize,
+    /// Total wall time of the map builds.
+    pub build_wall: Duration,
+    /// The stage profile (when `profile` was on).
+    pub profile: Profile,
+}
+
+/// The result of [`render`].
+pub struct ReverseRender {
+    /// The image.
+    pub film: Film,
+    /// What happened.
+    pub stats: ReverseStats,
+}
+
+/// Renders `scene` progressively with reverse photon maps: passes until `opts.passes`
+/// or `opts.time_limit` or `cancel`; `on_pass` runs on the calling thread after every
+/// pass and may stop the render by returning an error.
+///
+/// # Errors
+/// Invalid options ([`ReverseOptions::validate`]), a thread pool that cannot be
+/// created, index errors, or the error of `on_pass`.
+pub fn render(
+    scene: &Scene,
+    opts: &ReverseOptions,
+    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
+    cancel: &AtomicBool,
+) -> Result<ReverseRender> {
+    opts.validate()?;
+    match opts.threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::Argument {
+                    arg: "--threads".into(),
+                    expected: "a thread count the system can start".into(),
+                    found: format!("{n} ({e})"),
+                })?;
+            pool.install(|| render_in_pool(scene, opts, on_pass, cancel))
+        }
+        None => render_in_pool(scene, opts, on_pass, cancel),
+    }
+}
+
+fn render_in_pool(
+    scene: &Scene,
+    opts: &ReverseOptions,
+    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
+    cancel: &AtomicBool,
+) -> Result<ReverseRender> {
+    let cam = &scene.camera;
+    let mut film = Film::new(cam.width, cam.height);
+    let tiles = film.tiles(TILE_SIZE);
+    let threads = rayon::current_num_threads();
+    let start = Instant::now();
+    let paths = LightPaths {
+        count: opts.light_paths,
+        seed: opts.seed,
+        max_depth: opts.max_depth,
+    };
+    let theta = pixel_angle(scene);
+    let mut stats = ReverseStats {
+        radius_range: [(f32::INFINITY, 0.0); 2],
+        ..ReverseStats::default()
+    };
+    let mut probe = Probe::new(opts.profile);
+    let n_pixels = cam.width as usize * cam.height as usize;
+    for pass in 1..=opts.passes {
+        if cancel.load(Ordering::Relaxed) {
+            stats.cancelled = true;
+            break;
+        }
+        if let Some(limit) = opts.time_limit
+            && start.elapsed() >= limit
+        {
+            break;
+        }
+        let radius_scale =
+            opts.pixel_radius * theta * progressive_scale_sq(pass, opts.alpha).sqrt() as f32;
+        // camera points
+        let first = (pass - 1) as u64 * opts.pass_spp as u64;
+        let parts: Vec<CameraTile> = tiles
+            .par_iter()
+            .map(|tile| {
+                let mut probe = Probe::new(opts.profile);
+                let t0 = probe.start();
+                let snap = probe.snapshot();
+                let mut sums = vec![[0.0; 3]; tile.pixel_count()];
+                let mut pts = Vec::with_capacity(tile.pixel_count() * opts.pass_spp as usize);
+                let mut bad = 0;
+                let mut i = 0;
+                for y in tile.y0..tile.y1 {
+                    for x in tile.x0..tile.x1 {
+                        for s in first..first + opts.pass_spp as u64 {
+                            let before = pts.len();
+                            let l = camera_path(
+                                scene,
+                                opts,
+                                radius_scale,
+                                x,
+                                y,
+                                s,
+                                &mut pts,
+                                &mut probe,
+                            );
+                            if l.is_finite() {
+                                accumulate(&mut sums[i], l);
+                            } else {
+                                bad += 1;
+                                pts.truncate(before);
+                            }
+                        }
+                        i += 1;
+                    }
+                }
+                probe.exclusive(Stage::RadianceComputation, t0, snap);
+                CameraTile {
+                    sums,
+                    points: pts,
+                    bad,
+                    probe,
+                }
+            })
+            .collect();
+        let mut pass_sum = vec![[0.0f64; 3]; n_pixels];
+        let mut points = Vec::new();
+        for (tile, part) in tiles.iter().zip(parts) {
+            let CameraTile {
+                sums,
+                points: pts,
+                bad,
+                probe: p,
+            } = part;
+            let w = (tile.x1 - tile.x0) as usize;
+            for (k, s) in sums.iter().enumerate() {
+                let (x, y) = (tile.x0 as usize + k % w, tile.y0 as usize + k / w);
+                let d = &mut pass_sum[y * cam.width as usize + x];
+                for c in 0..3 {
+                    d[c] += s[c];
+                }
+            }
+            points.extend_from_slice(&pts);
+            stats.rejected += bad;
+            probe.merge(&p);
+        }
+        for p in &points {
+            let k = usize::from(p.hit.is_some());
+            stats.points[k] += 1;
+            stats.radius_range[k].0 = stats.radius_range[k].0.min(p.radius);
+            stats.radius_range[k].1 = stats.radius_range[k].1.max(p.radius);
+        }
+        // maps
+        let maps = PointMaps::build(scene, &points, opts)?;
+        drop(points);
+        probe.add(Stage::IndexBuild, maps.build_wall * threads as u32);
+        stats.build_wall += maps.build_wall;
+        let bytes: usize = maps.maps.iter().map(|m| m.index.stats().bytes).sum();
+        stats.index_bytes = stats.index_bytes.max(bytes);
+        // light paths, in waves of chunks; deposits added in chunk order
+        let mut acc = vec![[0.0f64; 3]; maps.total];
+        if maps.total > 0 {
+            let chunks = opts.light_paths.div_ceil(CHUNK);
+            let wave = 4 * threads as u64;
+            let mut c0 = 0;
+            while c0 < chunks {
+                let c1 = (c0 + wave).min(chunks);
+                let parts: Vec<(Vec<Splat>, Probe)> = (c0..c1)
+                    .into_par_iter()
+                    .map(|c| {
+                        let mut probe = Probe::new(opts.profile);
+                        let t0 = probe.start();
+                        let snap = probe.snapshot();
+                        let mut g = Gather {
+                            scene,
+                            maps: &maps,
+                            kernel: opts.kernel,
+                            splats: Vec::new(),
+                            hits: Vec::new(),
+                            covered: Vec::new(),
+                            track: Transmittance::new(),
+                        };
+                        for i in c * CHUNK..((c + 1) * CHUNK).min(opts.light_paths) {
+                            trace_light_path(scene, &paths, pass, i, &mut g, &mut probe);
+                        }
+                        probe.exclusive(Stage::PhotonTracing, t0, snap);
+                        (g.splats, probe)
+                    })
+                    .collect();
+                let t = probe.start();
+                for (splats, p) in &parts {
+                    for s in splats {
+                        if s.value.is_finite() {
+                            accumulate(&mut acc[s.point as usize], s.value);
+                        } else {
+                            stats.rejected += 1;
+                        }
+                    }
+                    stats.deposits += splats.len() as u64;
+                    probe.merge(p);
+                }
+                probe.stop(Stage::RadianceComputation, t);
+                c0 = c1;
+            }
+        }
+        stats.light_paths += opts.light_paths;
+        // resolve: every point's sum to its pixel
+        for m in &maps.maps {
+            for (k, &px) in m.pixel.iter().enumerate() {
+                let a = acc[m.offset as usize + k];
+                let d = &mut pass_sum[px as usize];
+                for c in 0..3 {
+                    d[c] += a[c];
+                }
+            }
+        }
+        film.add_sums(&pass_sum);
+        film.add_samples(opts.pass_spp as u64);
+        stats.passes = pass;
+        on_pass(&PassReport {
+            pass,
+            elapsed: start.elapsed(),
+            film: &film,
+            points: maps.total,
+        })?;
+    }
+    stats.spp = film.samples();
+    stats.elapsed = start.elapsed();
+    stats.profile = Profile {
+        probe,
+        wall: stats.elapsed,
+        threads,
+    };
+    for r in &mut stats.radius_range {
+        if r.0 > r.1 {
+            *r = (0.0, 0.0);
+        }
+    }
+    Ok(ReverseRender { film, stats })
+}

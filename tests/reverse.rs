@@ -1,0 +1,207 @@
+//! The reverse photon-mapping integrator (issue 7): it agrees with the unbiased path
+//! tracer on `scenes/cornell_fog.json` (fog, diffuse walls, a glass ball making surface
+//! and volume caustics), its image does not depend on the thread count, and the index
+//! switch changes only the summation order.
+//!
+//! Statistics (as `tests/photon_vs_path.rs`): each estimator gives `K` independent
+//! batches (path tracer: renders with seeds `s0 + k`; reverse: its passes, each an
+//! independent set of camera points and light paths); the batch means of `8 x 8` pixel
+//! regions give standard errors `se_pt`, `se_rev`, and a region passes when
+//! `|m_rev - m_pt| <= z sqrt(se_pt^2 + se_rev^2) + b |m_pt|` with `z = 5`. The bias
+//! allowance `b` bounds the kernel bias: camera points with disks of radius `r` that
+//! reach over a face's edge lose the part of the disk off the face (the normal test
+//! keeps light hits of the adjacent face out), and light is blurred across region
+//! borders. With `r <= 1` pixel footprint (pass 1; `r` shrinks with the passes) a
+//! region's pixels within `r` of one of its borders are at most `4 r / B = 1/2` of an
+//! `B = 8` pixel region, the mean loss in that band is at most a quarter of the disk
+//! (a point at distance `u` from an edge loses less than `1/2 - u / (2r)` of its disk,
+//! averaging `1/4` over the band), and an edge cuts a region at most once each way:
+//! `b = 2 x (r / B) x 1/4 = 0.0625`, rounded to `b = 0.06`. The measured largest
+//! relative deviation is printed.
+
+mod photon_common;
+
+use hashbeam::film::Film;
+use hashbeam::index::IndexKind;
+use hashbeam::integrator::reverse::{self, ReverseOptions};
+use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::render::{RenderOptions, render};
+use hashbeam::scene::Scene;
+use photon_common::mean_se;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// Region (block) means of an image, `b x b` pixel blocks, per channel.
+fn regions(img: &[[f64; 3]], w: u32, h: u32, b: u32) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    for by in 0..h / b {
+        for bx in 0..w / b {
+            let mut m = [0.0; 3];
+            for y in by * b..(by + 1) * b {
+                for x in bx * b..(bx + 1) * b {
+                    let p = img[(y * w + x) as usize];
+                    for c in 0..3 {
+                        m[c] += p[c] / (b * b) as f64;
+                    }
+                }
+            }
+            out.push(m);
+        }
+    }
+    out
+}
+
+fn film_f64(f: &Film) -> Vec<[f64; 3]> {
+    f.image()
+        .iter()
+        .map(|p| [p.r as f64, p.g as f64, p.b as f64])
+        .collect()
+}
+
+/// `scenes/cornell_fog.json` at `res x res` pixels.
+fn cornell_fog(res: u32) -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
+    let mut s = Scene::load(&path).unwrap();
+    s.camera = s.camera.clone().with_resolution(res, res);
+    s
+}
+
+/// Path-tracer batches: region means of `k` renders of `spp` samples.
+fn path_batches(s: &Scene, k: u32, spp: u32, block: u32) -> Vec<Vec<[f64; 3]>> {
+    (0..k)
+        .map(|i| {
+            let opts = RenderOptions {
+                spp,
+                time_limit: None,
+                seed: 1000 + i as u64,
+                threads: None,
+                integrator: Integrator::new(IntegratorKind::Path, s),
+            };
+            let (film, st) = render(s, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
+            assert_eq!(st.rejected, 0);
+            regions(&film_f64(&film), s.camera.width, s.camera.height, block)
+        })
+        .collect()
+}
+
+/// Reverse batches: region means of every pass's own image.
+fn reverse_batches(s: &Scene, opts: &ReverseOptions, block: u32) -> Vec<Vec<[f64; 3]>> {
+    let (w, h) = (s.camera.width, s.camera.height);
+    let mut prev: Option<Vec<[f64; 3]>> = None;
+    let mut out = Vec::new();
+    let mut on_pass = |r: &reverse::PassReport| {
+        let cum = film_f64(r.film);
+        let k = r.pass as f64;
+        let this: Vec<[f64; 3]> = match &prev {
+            None => cum.clone(),
+            Some(p) => cum
+                .iter()
+                .zip(p)
+                .map(|(c, q)| std::array::from_fn(|i| k * c[i] - (k - 1.0) * q[i]))
+                .collect(),
+        };
+        out.push(regions(&this, w, h, block));
+        prev = Some(cum);
+        Ok(())
+    };
+    let res = reverse::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
+    assert_eq!(res.stats.rejected, 0);
+    assert!(res.stats.points[0] > 0 && res.stats.points[1] > 0);
+    out
+}
+
+/// Compares region means; returns the largest `|diff| / se`.
+fn compare(name: &str, pt: &[Vec<[f64; 3]>], rv: &[Vec<[f64; 3]>], z: f64, b: f64) -> f64 {
+    let n = pt[0].len();
+    let mut worst = 0.0f64;
+    let mut worst_rel = 0.0f64;
+    let mut rel_sum = 0.0;
+    let mut failures = 0;
+    let (mut se_pt_sum, mut se_rv_sum) = (0.0, 0.0);
+    for r in 0..n {
+        for c in 0..3 {
+            let a: Vec<f64> = pt.iter().map(|v| v[r][c]).collect();
+            let p: Vec<f64> = rv.iter().map(|v| v[r][c]).collect();
+            let (ma, sa) = mean_se(&a);
+            let (mp, sp) = mean_se(&p);
+            let se = (sa * sa + sp * sp).sqrt();
+            se_pt_sum += sa / ma.abs().max(1e-12);
+            se_rv_sum += sp / ma.abs().max(1e-12);
+            let d = (mp - ma).abs();
+            worst = worst.max(d / se.max(1e-30));
+            worst_rel = worst_rel.max(d / ma.abs().max(1e-12));
+            rel_sum += (mp - ma) / ma.abs().max(1e-12);
+            if d > z * se + b * ma.abs() {
+                eprintln!(
+                    "{name}: region {r} channel {c}: reverse {mp:.5} (se {sp:.1e}), path {ma:.5} (se {sa:.1e}) FAIL"
+                );
+                failures += 1;
+            }
+        }
+    }
+    eprintln!(
+        "{name}: {n} regions x 3 channels, largest |diff| / se = {worst:.2}, largest relative diff {:.2} %, mean relative diff {:+.3} %, mean relative se: path {:.2} %, reverse {:.2} %",
+        100.0 * worst_rel,
+        100.0 * rel_sum / (3 * n) as f64,
+        100.0 * se_pt_sum / (3 * n) as f64,
+        100.0 * se_rv_sum / (3 * n) as f64
+    );
+    assert_eq!(failures, 0, "{name}: regions outside the bound");
+    worst
+}
+
+#[test]
+fn cornell_fog_reverse_matches_path() {
+    let s = cornell_fog(32);
+    let t = Instant::now();
+    let pt = path_batches(&s, 16, 64, 8);
+    let t_pt = t.elapsed();
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 50_000;
+    opts.passes = 16;
+    opts.pass_spp = 4;
+    opts.pixel_radius = 1.0;
+    opts.seed = 5;
+    let t = Instant::now();
+    let rv = reverse_batches(&s, &opts, 8);
+    let t_rv = t.elapsed();
+    eprintln!("cornell fog: path {t_pt:.2?}, reverse {t_rv:.2?}");
+    compare("cornell fog reverse", &pt, &rv, 5.0, 0.06);
+}
+
+fn small_render(threads: usize, index: IndexKind) -> Vec<[f64; 3]> {
+    let s = cornell_fog(24);
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 6_000;
+    opts.passes = 2;
+    opts.pass_spp = 2;
+    opts.seed = 3;
+    opts.threads = Some(threads);
+    opts.index = index;
+    let r = reverse::render(&s, &opts, &mut |_| Ok(()), &AtomicBool::new(false)).unwrap();
+    assert!(r.stats.deposits > 0);
+    film_f64(&r.film)
+}
+
+#[test]
+fn one_and_three_threads_give_the_same_image() {
+    let a = small_render(1, IndexKind::Hashtree);
+    let b = small_render(3, IndexKind::Hashtree);
+    assert!(a.iter().any(|p| p[0] > 0.0));
+    assert_eq!(a, b, "the image depends on the thread count");
+}
+
+#[test]
+fn kdtree_and_hashtree_give_the_same_image() {
+    let a = small_render(2, IndexKind::Kdtree);
+    let b = small_render(2, IndexKind::Hashtree);
+    let num: f64 = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (0..3).map(|c| (p[c] - q[c]).abs()).sum::<f64>())
+        .sum();
+    let den: f64 = a.iter().map(|p| p.iter().sum::<f64>()).sum();
+    let rel = num / den;
+    eprintln!("kdtree vs hashtree: relative L1 difference {rel:.2e}");
+    assert!(rel <= 1e-4, "relative difference {rel}");
+}
