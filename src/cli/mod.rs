@@ -3,6 +3,7 @@
 //! module, one variant of [`Commands`] and one arm in [`run`].
 
 pub mod bench;
+pub mod compare;
 pub mod info;
 pub mod render;
 
@@ -14,7 +15,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n\nScene files are documented in scenes/README.md."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n\nScene files are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.
@@ -33,6 +34,9 @@ pub enum Commands {
     Info(info::InfoArgs),
     /// Benchmark every photon-sphere structure on the same spheres and query streams.
     Bench(bench::BenchArgs),
+    /// Render a scene with each index for the same time and compare the passes done
+    /// (the paper's Tables 2-4) and the stage profiles (Table 1).
+    Compare(compare::CompareArgs),
 }
 
 /// Runs a parsed command line; `Ok` holds the exit code (`bench --verify` returns 1 on a
@@ -42,5 +46,6 @@ pub fn run(cli: Cli) -> hashbeam::Result<i32> {
         Commands::Render(a) => render::run(a).map(|()| 0),
         Commands::Info(a) => info::run(a).map(|()| 0),
         Commands::Bench(a) => bench::run(a),
+        Commands::Compare(a) => compare::run(a).map(|()| 0),
     }
 }

@@ -1,0 +1,325 @@
+//! `hashbeam compare`: the paper's experiment (PAPER.md section 5, Tables 2-4): render
+//! one scene with each index structure for the same wall time, on the same seed and
+//! thread count, and count the passes each completes; then the stage profile of every
+//! run in the layout of Table 1.
+//!
+//! ```text
+//! hashbeam compare SCENE --time S [--index kdtree,hashtree] [--integrator photon|reverse]
+//!                  [--photons N] [--pass-spp N] [--passes N] [--threads N] [--seed S]
+//!                  [--resolution WxH] [--json FILE]
+//! ```
+//!
+//! The runs are sequential, in the order of `--index`; the gain of a row is its passes
+//! divided by the first row's (the paper's figure), and also the first row's seconds
+//! per pass divided by its own (finer when few passes fit in the time). No image is
+//! written. Errors (unknown index, unreadable scene, bad numbers) are returned to the
+//! caller, which prints them and exits with 1.
+
+use clap::Args;
+use hashbeam::index::IndexKind;
+use hashbeam::integrator::photon::{self, PhotonOptions};
+use hashbeam::integrator::reverse::{self, ReverseOptions};
+use hashbeam::profile::{Profile, Stage};
+use hashbeam::scene::Scene;
+use hashbeam::{Error, Result};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+/// Arguments of `hashbeam compare`.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  hashbeam compare scenes/cornell_fog.json --time 20\n  hashbeam compare scenes/room.json --time 30 --index kdtree,hashtree --integrator reverse\n  hashbeam compare scenes/light_guide.json --time 20 --index kdtree,grid,bvh,hashtree --json lg.json\n  hashbeam compare scenes/cornell_fog.json --passes 4 --resolution 64x64\n\nThe gain is passes / passes of the first index (the paper's Tables 2-4); `gain s/pass` compares seconds per pass."
+)]
+pub struct CompareArgs {
+    /// The scene file (JSON, see scenes/README.md).
+    pub scene: PathBuf,
+    /// Seconds each index renders for (the paper: 30 minutes).
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        required_unless_present = "passes"
+    )]
+    pub time: Option<f64>,
+    /// Passes each index renders instead of (or, with --time, at most) a time.
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// Index structures, comma-separated: brute, kdtree, grid, bvh, hashtree, all.
+    #[arg(long, default_value = "kdtree,hashtree")]
+    pub index: String,
+    /// The integrator: photon (forward photon maps) or reverse (camera photon maps).
+    #[arg(long, default_value = "photon")]
+    pub integrator: String,
+    /// Photons (light paths) per pass [default: the integrator's, 200000].
+    #[arg(long)]
+    pub photons: Option<u64>,
+    /// Camera samples per pixel per pass [default: 1].
+    #[arg(long)]
+    pub pass_spp: Option<u32>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed of the random numbers.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override the camera resolution, WIDTHxHEIGHT.
+    #[arg(long, value_parser = parse_resolution)]
+    pub resolution: Option<(u32, u32)>,
+    /// Also write the figures as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT such as 640x480, found `{s}`");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    let max = hashbeam::scene::MAX_RESOLUTION;
+    if w == 0 || h == 0 || w > max || h > max {
+        return Err(format!(
+            "expected width and height in 1..={max}, found `{s}`"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// The integrators `compare` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Which {
+    Photon,
+    Reverse,
+}
+
+/// One index's run.
+#[derive(Debug, Serialize)]
+struct Row {
+    index: String,
+    seconds: f64,
+    passes: u32,
+    seconds_per_pass: f64,
+    gain_passes: f64,
+    gain_seconds_per_pass: f64,
+    /// Thread-seconds per stage, in the order of `stages`.
+    stage_seconds: Vec<f64>,
+    other_seconds: f64,
+    threads: usize,
+}
+
+/// The JSON document.
+#[derive(Debug, Serialize)]
+struct Report {
+    scene: String,
+    integrator: String,
+    resolution: [u32; 2],
+    photons_per_pass: u64,
+    seed: u64,
+    time_s: Option<f64>,
+    stages: Vec<&'static str>,
+    rows: Vec<Row>,
+}
+
+/// Runs `hashbeam compare`.
+pub fn run(args: CompareArgs) -> Result<()> {
+    let bad = |arg: &str, expected: &str, found: String| Error::Argument {
+        arg: arg.into(),
+        expected: expected.into(),
+        found,
+    };
+    if let Some(t) = args.time
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(bad("--time", "a positive number of seconds", t.to_string()));
+    }
+    if args.passes == Some(0) {
+        return Err(bad("--passes", "at least 1", "0".into()));
+    }
+    if args.threads == Some(0) {
+        return Err(bad("--threads", "at least 1", "0".into()));
+    }
+    let which = match args.integrator.as_str() {
+        "photon" => Which::Photon,
+        "reverse" => Which::Reverse,
+        other => {
+            return Err(bad(
+                "--integrator",
+                "photon or reverse",
+                format!("`{other}`"),
+            ));
+        }
+    };
+    let kinds = IndexKind::parse_list(&args.index).map_err(|e| {
+        bad(
+            "--index",
+            "a comma-separated list of brute, kdtree, grid, bvh, hashtree (or all)",
+            format!("`{}` ({e})", args.index),
+        )
+    })?;
+    if kinds.is_empty() {
+        return Err(bad("--index", "at least one index", "an empty list".into()));
+    }
+    let mut scene = Scene::load(&args.scene)?;
+    if let Some((w, h)) = args.resolution {
+        scene.camera = scene.camera.clone().with_resolution(w, h);
+    }
+    let time_limit = args.time.map(Duration::from_secs_f64);
+    let passes = args.passes.unwrap_or(u32::MAX);
+    let cancel = AtomicBool::new(false);
+    let mut rows: Vec<Row> = Vec::new();
+    let mut profiles: Vec<Profile> = Vec::new();
+    let mut photons = 0;
+    for &kind in &kinds {
+        eprintln!(
+            "{}: {} with {kind}...",
+            args.scene.display(),
+            args.integrator
+        );
+        let (seconds, n, profile) = match which {
+            Which::Photon => {
+                let mut o = PhotonOptions::new(&scene);
+                o.passes = passes;
+                o.time_limit = time_limit;
+                if let Some(n) = args.photons {
+                    o.photons = n;
+                }
+                if let Some(n) = args.pass_spp {
+                    o.pass_spp = n;
+                }
+                o.seed = args.seed;
+                o.threads = args.threads;
+                o.index = kind;
+                o.profile = true;
+                photons = o.photons;
+                let r = photon::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                let s = r.stats;
+                (s.elapsed, s.passes, s.profile)
+            }
+            Which::Reverse => {
+                let mut o = ReverseOptions::new(&scene);
+                o.passes = passes;
+                o.time_limit = time_limit;
+                if let Some(n) = args.photons {
+                    o.light_paths = n;
+                }
+                if let Some(n) = args.pass_spp {
+                    o.pass_spp = n;
+                }
+                o.seed = args.seed;
+                o.threads = args.threads;
+                o.index = kind;
+                o.profile = true;
+                photons = o.light_paths;
+                let r = reverse::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                let s = r.stats;
+                (s.elapsed, s.passes, s.profile)
+            }
+        };
+        let secs = seconds.as_secs_f64();
+        let spp = secs / n.max(1) as f64;
+        let (p0, s0) = rows
+            .first()
+            .map_or((n, spp), |r| (r.passes, r.seconds_per_pass));
+        rows.push(Row {
+            index: kind.name().into(),
+            seconds: secs,
+            passes: n,
+            seconds_per_pass: spp,
+            gain_passes: n as f64 / p0.max(1) as f64,
+            gain_seconds_per_pass: s0 / spp.max(1e-12),
+            stage_seconds: Stage::ALL
+                .iter()
+                .map(|&st| profile.probe.time(st).as_secs_f64())
+                .collect(),
+            other_seconds: profile.other().as_secs_f64(),
+            threads: profile.threads,
+        });
+        profiles.push(profile);
+    }
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    println!(
+        "{}: {w}x{h}, integrator {}, {photons} photons/pass, seed {}, {} threads, {}",
+        args.scene.display(),
+        args.integrator,
+        args.seed,
+        rows[0].threads,
+        match (args.time, args.passes) {
+            (Some(t), _) => format!("{t} s per index"),
+            (None, Some(p)) => format!("{p} passes per index"),
+            (None, None) => String::new(),
+        }
+    );
+    println!();
+    println!(
+        "{:<10} {:>9} {:>8} {:>10} {:>7} {:>12}",
+        "index", "time s", "passes", "s/pass", "gain", "gain s/pass"
+    );
+    for r in &rows {
+        println!(
+            "{:<10} {:>9.2} {:>8} {:>10.3} {:>7.2} {:>12.2}",
+            r.index,
+            r.seconds,
+            r.passes,
+            r.seconds_per_pass,
+            r.gain_passes,
+            r.gain_seconds_per_pass
+        );
+    }
+    println!();
+    println!("stage profile (share of the five stages; thread-seconds per pass):");
+    print!("{:<24}", "stage");
+    for r in &rows {
+        print!(" {:>20}", r.index);
+    }
+    println!();
+    for (k, st) in Stage::ALL.iter().enumerate() {
+        print!("{:<24}", st.name());
+        for r in &rows {
+            let total: f64 = r.stage_seconds.iter().sum();
+            let share = if total > 0.0 {
+                100.0 * r.stage_seconds[k] / total
+            } else {
+                0.0
+            };
+            print!(
+                " {:>9.1}% {:>8.3} s",
+                share,
+                r.stage_seconds[k] / r.passes.max(1) as f64
+            );
+        }
+        println!();
+    }
+    print!("{:<24}", "other (serial, idle)");
+    for r in &rows {
+        print!(
+            " {:>10} {:>7.3} s",
+            "",
+            r.other_seconds / r.passes.max(1) as f64
+        );
+    }
+    println!();
+    if let Some(path) = &args.json {
+        let report = Report {
+            scene: args.scene.display().to_string(),
+            integrator: args.integrator.clone(),
+            resolution: [w, h],
+            photons_per_pass: photons,
+            seed: args.seed,
+            time_s: args.time,
+            stages: Stage::ALL.iter().map(|s| s.name()).collect(),
+            rows,
+        };
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Argument {
+            arg: "--json".into(),
+            expected: "figures that serialise".into(),
+            found: e.to_string(),
+        })?;
+        std::fs::write(path, text + "\n").map_err(|e| Error::Io {
+            path: path.clone(),
+            source: e,
+        })?;
+        eprintln!("wrote {}", path.display());
+    }
+    drop(profiles);
+    Ok(())
+}
