@@ -6,7 +6,7 @@
 //! ```text
 //! hashbeam compare SCENE --time S [--index kdtree,hashtree] [--integrator photon|reverse]
 //!                  [--photons N] [--pass-spp N] [--passes N] [--threads N] [--seed S]
-//!                  [--resolution WxH] [--json FILE]
+//!                  [--resolution WxH] [--rounds R] [--json FILE]
 //! ```
 //!
 //! The runs are sequential, in the order of `--index`; the gain of a row is its passes
@@ -30,7 +30,7 @@ use std::time::Duration;
 /// Arguments of `hashbeam compare`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam compare scenes/cornell_fog.json --time 20\n  hashbeam compare scenes/room.json --time 30 --index kdtree,hashtree --integrator reverse\n  hashbeam compare scenes/light_guide.json --time 20 --index kdtree,grid,bvh,hashtree --json lg.json\n  hashbeam compare scenes/cornell_fog.json --passes 4 --resolution 64x64\n\nThe gain is passes / passes of the first index (the paper's Tables 2-4); `gain s/pass` compares seconds per pass."
+    after_help = "Examples:\n  hashbeam compare scenes/cornell_fog.json --time 20\n  hashbeam compare scenes/room.json --time 30 --index kdtree,hashtree --integrator reverse\n  hashbeam compare scenes/light_guide.json --time 20 --index kdtree,grid,bvh,hashtree --json lg.json\n  hashbeam compare scenes/cornell_fog.json --passes 4 --resolution 64x64\n  hashbeam compare scenes/cornell_fog.json --time 10 --rounds 3\n\nThe gain is passes / passes of the first index (the paper's Tables 2-4); `gain s/pass` compares seconds per pass."
 )]
 pub struct CompareArgs {
     /// The scene file (JSON, see scenes/README.md).
@@ -66,6 +66,11 @@ pub struct CompareArgs {
     /// Override the camera resolution, WIDTHxHEIGHT.
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
+    /// Run the list of indices this many times, one after the other (kdtree, hashtree,
+    /// kdtree, hashtree, ...), and add up each index's passes and times: on a shared
+    /// machine, load that changes during the runs then hits every index alike.
+    #[arg(long, default_value_t = 1)]
+    pub rounds: u32,
     /// Also write the figures as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -116,6 +121,7 @@ struct Report {
     photons_per_pass: u64,
     seed: u64,
     time_s: Option<f64>,
+    rounds: u32,
     stages: Vec<&'static str>,
     rows: Vec<Row>,
 }
@@ -134,6 +140,9 @@ pub fn run(args: CompareArgs) -> Result<()> {
     }
     if args.passes == Some(0) {
         return Err(bad("--passes", "at least 1", "0".into()));
+    }
+    if args.rounds == 0 {
+        return Err(bad("--rounds", "at least 1", "0".into()));
     }
     if args.threads == Some(0) {
         return Err(bad("--threads", "at least 1", "0".into()));
@@ -166,56 +175,68 @@ pub fn run(args: CompareArgs) -> Result<()> {
     let time_limit = args.time.map(Duration::from_secs_f64);
     let passes = args.passes.unwrap_or(u32::MAX);
     let cancel = AtomicBool::new(false);
-    let mut rows: Vec<Row> = Vec::new();
-    let mut profiles: Vec<Profile> = Vec::new();
+    let mut runs: Vec<(u32, Profile)> = kinds.iter().map(|_| (0, Profile::default())).collect();
     let mut photons = 0;
-    for &kind in &kinds {
-        eprintln!(
-            "{}: {} with {kind}...",
-            args.scene.display(),
-            args.integrator
-        );
-        let (seconds, n, profile) = match which {
-            Which::Photon => {
-                let mut o = PhotonOptions::new(&scene);
-                o.passes = passes;
-                o.time_limit = time_limit;
-                if let Some(n) = args.photons {
-                    o.photons = n;
+    for round in 0..args.rounds {
+        for (slot, &kind) in kinds.iter().enumerate() {
+            eprintln!(
+                "{}: {} with {kind} (round {} of {})...",
+                args.scene.display(),
+                args.integrator,
+                round + 1,
+                args.rounds
+            );
+            let (seconds, n, profile) = match which {
+                Which::Photon => {
+                    let mut o = PhotonOptions::new(&scene);
+                    o.passes = passes;
+                    o.time_limit = time_limit;
+                    if let Some(n) = args.photons {
+                        o.photons = n;
+                    }
+                    if let Some(n) = args.pass_spp {
+                        o.pass_spp = n;
+                    }
+                    o.seed = args.seed;
+                    o.threads = args.threads;
+                    o.index = kind;
+                    o.profile = true;
+                    photons = o.photons;
+                    let r = photon::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                    let s = r.stats;
+                    (s.elapsed, s.passes, s.profile)
                 }
-                if let Some(n) = args.pass_spp {
-                    o.pass_spp = n;
+                Which::Reverse => {
+                    let mut o = ReverseOptions::new(&scene);
+                    o.passes = passes;
+                    o.time_limit = time_limit;
+                    if let Some(n) = args.photons {
+                        o.light_paths = n;
+                    }
+                    if let Some(n) = args.pass_spp {
+                        o.pass_spp = n;
+                    }
+                    o.seed = args.seed;
+                    o.threads = args.threads;
+                    o.index = kind;
+                    o.profile = true;
+                    photons = o.light_paths;
+                    let r = reverse::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                    let s = r.stats;
+                    (s.elapsed, s.passes, s.profile)
                 }
-                o.seed = args.seed;
-                o.threads = args.threads;
-                o.index = kind;
-                o.profile = true;
-                photons = o.photons;
-                let r = photon::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
-                let s = r.stats;
-                (s.elapsed, s.passes, s.profile)
-            }
-            Which::Reverse => {
-                let mut o = ReverseOptions::new(&scene);
-                o.passes = passes;
-                o.time_limit = time_limit;
-                if let Some(n) = args.photons {
-                    o.light_paths = n;
-                }
-                if let Some(n) = args.pass_spp {
-                    o.pass_spp = n;
-                }
-                o.seed = args.seed;
-                o.threads = args.threads;
-                o.index = kind;
-                o.profile = true;
-                photons = o.light_paths;
-                let r = reverse::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
-                let s = r.stats;
-                (s.elapsed, s.passes, s.profile)
-            }
-        };
-        let secs = seconds.as_secs_f64();
+            };
+            let run = &mut runs[slot];
+            run.0 += n;
+            run.1.probe.merge(&profile.probe);
+            run.1.wall += seconds;
+            run.1.threads = profile.threads;
+        }
+    }
+    let mut rows: Vec<Row> = Vec::new();
+    for (&kind, (n, profile)) in kinds.iter().zip(&runs) {
+        let n = *n;
+        let secs = profile.wall.as_secs_f64();
         let spp = secs / n.max(1) as f64;
         let (p0, s0) = rows
             .first()
@@ -234,7 +255,6 @@ pub fn run(args: CompareArgs) -> Result<()> {
             other_seconds: profile.other().as_secs_f64(),
             threads: profile.threads,
         });
-        profiles.push(profile);
     }
     let (w, h) = (scene.camera.width, scene.camera.height);
     println!(
@@ -244,11 +264,17 @@ pub fn run(args: CompareArgs) -> Result<()> {
         args.seed,
         rows[0].threads,
         match (args.time, args.passes) {
-            (Some(t), _) => format!("{t} s per index"),
-            (None, Some(p)) => format!("{p} passes per index"),
+            (Some(t), _) => format!("{t} s per index and round"),
+            (None, Some(p)) => format!("{p} passes per index and round"),
             (None, None) => String::new(),
         }
     );
+    if args.rounds > 1 {
+        println!(
+            "{} rounds; time and passes are sums over the rounds",
+            args.rounds
+        );
+    }
     println!();
     println!(
         "{:<10} {:>9} {:>8} {:>10} {:>7} {:>12}",
@@ -306,6 +332,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
             photons_per_pass: photons,
             seed: args.seed,
             time_s: args.time,
+            rounds: args.rounds,
             stages: Stage::ALL.iter().map(|s| s.name()).collect(),
             rows,
         };
@@ -320,6 +347,5 @@ pub fn run(args: CompareArgs) -> Result<()> {
         })?;
         eprintln!("wrote {}", path.display());
     }
-    drop(profiles);
     Ok(())
 }

@@ -48,10 +48,10 @@
 //!      `covering` query over the shape's surface points: a point with a normal within
 //!      `NORMAL_COS` of the hit's receives `W * K(|x - x_c|^2 / r^2) / r^2 *
 //!      f(wo, -w) * Phi`.
-//! 4. **Splatting**: light paths run in chunks of [`CHUNK`] on the rayon pool, a few
-//!    chunks per thread at a time (a *wave*); every chunk lists its deposits
-//!    `(point, value)`, and after each wave the lists are added to per-point `f64`
-//!    accumulators in chunk order on the calling thread. Then every point's sum goes to
+//! 4. **Splatting**: light paths run in chunks of [`CHUNK`] on the rayon pool, a *wave*
+//!    of [`WAVE`] chunks (at least four per thread) at a time; every chunk lists its
+//!    deposits `(point, value)`, and after each wave the lists are added to per-point
+//!    `f64` accumulators in chunk order on the calling thread. Then every point's sum goes to
 //!    its pixel. No float is added concurrently, so the image is the same for any
 //!    thread count.
 //!
@@ -108,6 +108,12 @@ use std::time::{Duration, Instant};
 
 /// Light paths per parallel work item.
 pub const CHUNK: u64 = 1024;
+
+/// Chunks of light paths traced between two rounds of adding deposits (at least four
+/// per thread). Larger waves wait less at the wave's end (the slowest chunk) and hold
+/// more deposits (16 bytes each; cornell_fog at 384x384: about 10 per light path, so
+/// about 10 MiB per wave). The image does not depend on it.
+pub const WAVE: u64 = 64;
 
 /// Options of the reverse photon-mapping renderer (see the module docs for the table).
 #[derive(Clone, Debug)]
@@ -810,7 +816,7 @@ fn render_in_pool(
         let mut acc = vec![[0.0f64; 3]; maps.total];
         if maps.total > 0 {
             let chunks = opts.light_paths.div_ceil(CHUNK);
-            let wave = 4 * threads as u64;
+            let wave = WAVE.max(4 * threads as u64);
             let mut c0 = 0;
             while c0 < chunks {
                 let c1 = (c0 + wave).min(chunks);
