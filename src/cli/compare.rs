@@ -109,6 +109,8 @@ struct Row {
     /// Thread-seconds per stage, in the order of `stages`.
     stage_seconds: Vec<f64>,
     other_seconds: f64,
+    /// Index queries timed (one per `covering` or `crossing` call).
+    search_queries: u64,
     threads: usize,
 }
 
@@ -253,6 +255,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
                 .map(|&st| profile.probe.time(st).as_secs_f64())
                 .collect(),
             other_seconds: profile.other().as_secs_f64(),
+            search_queries: profile.probe.calls(Stage::PhotonSearch),
             threads: profile.threads,
         });
     }
@@ -322,6 +325,17 @@ pub fn run(args: CompareArgs) -> Result<()> {
             "",
             r.other_seconds / r.passes.max(1) as f64
         );
+    }
+    println!();
+    print!("{:<24}", "search queries / pass");
+    for r in &rows {
+        print!(" {:>20}", r.search_queries / r.passes.max(1) as u64);
+    }
+    println!();
+    print!("{:<24}", "search ns / query");
+    for r in &rows {
+        let ns = 1e9 * r.stage_seconds[0] / r.search_queries.max(1) as f64;
+        print!(" {:>20.0}", ns);
     }
     println!();
     if let Some(path) = &args.json {
