@@ -128,3 +128,73 @@ fn compare_errors_are_clear() {
     fails_with(&["compare", &scene, "--time", "-2"], &["--time", "-2"]);
     fails_with(&["compare", &scene], &["--time"]);
 }
+
+#[test]
+fn render_reverse_writes_the_image_and_the_stage_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.exr");
+    let o = hashbeam(&[
+        "render",
+        &scene_file(),
+        "--integrator",
+        "reverse",
+        "--passes",
+        "2",
+        "--photons",
+        "3000",
+        "--resolution",
+        "16x16",
+        "--pixel-radius",
+        "3",
+        "--stats",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("2 passes in"), "{stderr}");
+    assert!(out.exists() && out.with_extension("png").exists());
+    for row in [
+        "photon search",
+        "photon tracing",
+        "index build",
+        "volume",
+        "surface",
+    ] {
+        assert!(stdout.contains(row), "no {row} in\n{stdout}");
+    }
+    // options of the other integrators are refused, naming the option
+    fails_with(
+        &[
+            "render",
+            &scene_file(),
+            "--integrator",
+            "reverse",
+            "--final-gather",
+        ],
+        &["--final-gather", "--integrator photon"],
+    );
+    fails_with(
+        &[
+            "render",
+            &scene_file(),
+            "--integrator",
+            "photon",
+            "--pixel-radius",
+            "2",
+        ],
+        &["--pixel-radius", "--integrator reverse"],
+    );
+    fails_with(
+        &[
+            "render",
+            &scene_file(),
+            "--integrator",
+            "reverse",
+            "--pixel-radius",
+            "0",
+        ],
+        &["--pixel-radius", "0"],
+    );
+}
