@@ -16,15 +16,19 @@
 //! `B = 8` pixel region, the mean loss in that band is at most a quarter of the disk
 //! (a point at distance `u` from an edge loses less than `1/2 - u / (2r)` of its disk,
 //! averaging `1/4` over the band), and an edge cuts a region at most once each way:
-//! `b = 2 x (r / B) x 1/4 = 0.0625`, rounded to `b = 0.06`. The measured largest
-//! relative deviation is printed.
+//! `b = 2 x (r / B) x 1/4 = 0.0625`, rounded to `b = 0.06`. (With the camera in the
+//! fog, points nearer than `ReverseOptions::near` get larger spheres; they hold a few
+//! per cent of the in-scattered light, over fog that varies slowly.) The measured
+//! largest relative deviation is printed.
 
 mod photon_common;
 
+use hashbeam::camera::Camera;
 use hashbeam::film::Film;
 use hashbeam::index::IndexKind;
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::math::Vec3;
 use hashbeam::render::{RenderOptions, render};
 use hashbeam::scene::Scene;
 use photon_common::mean_se;
@@ -167,6 +171,34 @@ fn cornell_fog_reverse_matches_path() {
     let t_rv = t.elapsed();
     eprintln!("cornell fog: path {t_pt:.2?}, reverse {t_rv:.2?}");
     compare("cornell fog reverse", &pt, &rv, 5.0, 0.06);
+}
+
+/// The camera inside the fog (the box's interior), so that volume points reach down to
+/// the eye (the radius floor `near` applies there): the same comparison.
+#[test]
+fn camera_in_fog_reverse_matches_path() {
+    let mut s = cornell_fog(32);
+    let fog = s.medium_names.iter().position(|n| n == "fog").unwrap() as u32;
+    let mut cam = Camera::look_at(
+        Vec3::new(0.0, 1.0, 0.9),
+        Vec3::new(0.0, 0.9, 0.0),
+        Vec3::Y,
+        60.0,
+        32,
+        32,
+    )
+    .unwrap();
+    cam.medium = Some(fog);
+    s.camera = cam;
+    let pt = path_batches(&s, 16, 64, 8);
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 50_000;
+    opts.passes = 16;
+    opts.pass_spp = 4;
+    opts.pixel_radius = 1.0;
+    opts.seed = 7;
+    let rv = reverse_batches(&s, &opts, 8);
+    compare("camera in fog reverse", &pt, &rv, 5.0, 0.06);
 }
 
 fn small_render(threads: usize, index: IndexKind) -> Vec<[f64; 3]> {

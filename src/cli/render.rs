@@ -802,7 +802,9 @@ fn print_reverse_stats(opts: &ReverseOptions, s: &ReverseStats) {
         );
     }
     println!(
-        "deposits: {} per pass; index memory: {:.2} MiB (largest pass, all maps); map builds {:.3} s wall in all",
+        "queries per pass: {} crossing, {} covering; deposits: {} per pass; index memory: {:.2} MiB (largest pass, all maps); map builds {:.3} s wall in all",
+        s.queries[0] / s.passes.max(1) as u64,
+        s.queries[1] / s.passes.max(1) as u64,
         s.deposits / s.passes.max(1) as u64,
         s.index_bytes as f64 / (1024.0 * 1024.0),
         s.build_wall.as_secs_f64()

@@ -22,8 +22,10 @@
 //!    * emitters met through specular chains add their emission at once.
 //!
 //!    Every point gets the radius
-//!    `r = pixel_radius * l * theta_px * s_i` with `l` the length of the camera path
-//!    from the eye to the point (through specular bounces), `theta_px =
+//!    `r = pixel_radius * max(l, near) * theta_px * s_i` with `l` the length of the
+//!    camera path from the eye to the point (through specular bounces), `near` a floor
+//!    ([`ReverseOptions::near`], 5 % of the scene diagonal) that keeps the variance of
+//!    points next to the eye finite, `theta_px =
 //!    2 tan(fov_y / 2) / height` the angular size of a pixel, `pixel_radius` the
 //!    scene-level factor ([`ReverseOptions::pixel_radius`], in pixel footprints) and
 //!    `s_i^2` the progressive factor of `photon` ([`progressive_scale_sq`], Knaus &
@@ -80,6 +82,7 @@
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
 //! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
+//! | `near` | shortest path length of the radius rule (scene units) | 5 % of the diagonal of `Scene::world_bounds` |
 //! | `max_depth` | events per light path and surface events per camera path | scene `render.max_depth` |
 
 use crate::error::{Error, Result};
@@ -141,6 +144,11 @@ pub struct ReverseOptions {
     /// First-pass radius in pixel footprints (the scene-level factor of the radius
     /// rule), `> 0`.
     pub pixel_radius: f32,
+    /// Shortest path length the radius rule uses (scene units): a point nearer the eye
+    /// gets the radius of one at this distance. Without it, volume points next to a
+    /// camera inside a medium get vanishing spheres: a point's estimate has variance
+    /// `~ 1 / r^2 ~ 1 / l^2`, and `int 1 / l^2 dl` diverges at the eye (fireflies).
+    pub near: f32,
     /// Events per light path; surface events per camera path.
     pub max_depth: u32,
     /// Build the maps of a pass concurrently, largest first.
@@ -164,6 +172,14 @@ impl ReverseOptions {
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             pixel_radius: 2.0,
+            near: {
+                let diag = scene.world_bounds.extent().length();
+                if diag.is_finite() && diag > 0.0 {
+                    0.05 * diag
+                } else {
+                    0.0
+                }
+            },
             max_depth: scene.settings.max_depth,
             parallel_build: true,
             profile: false,
@@ -201,6 +217,9 @@ impl ReverseOptions {
                 "a finite number of pixel footprints > 0",
                 self.pixel_radius.to_string(),
             );
+        }
+        if !(self.near.is_finite() && self.near >= 0.0) {
+            return bad("near", "a finite distance >= 0", self.near.to_string());
         }
         if let Some(t) = self.time_limit
             && t.is_zero()
@@ -409,7 +428,7 @@ fn camera_path(
                                 p,
                                 wo: -ray.d,
                                 weight: w,
-                                radius: radius_scale * (length + t0 + t),
+                                radius: radius_scale * (length + t0 + t).max(opts.near),
                                 pixel,
                                 slot: m,
                                 hit: None,
@@ -463,7 +482,7 @@ fn camera_path(
                     p: hit.p,
                     wo,
                     weight: beta,
-                    radius: radius_scale * length,
+                    radius: radius_scale * length.max(opts.near),
                     pixel,
                     slot: n_media + hit.shape,
                     hit: Some(hit),
@@ -516,6 +535,8 @@ struct Gather<'a> {
     hits: Vec<CrossingHit>,
     covered: Vec<u32>,
     track: Transmittance,
+    /// Queries made: crossing, covering.
+    queries: [u64; 2],
 }
 
 impl LightVisitor for Gather<'_> {
@@ -537,6 +558,7 @@ impl LightVisitor for Gather<'_> {
         let t = probe.start();
         map.index.crossing(sub.o, sub.d, 0.0, len, |h| hits.push(h));
         probe.stop(Stage::PhotonSearch, t);
+        self.queries[0] += 1;
         if hits.is_empty() {
             return;
         }
@@ -585,6 +607,7 @@ impl LightVisitor for Gather<'_> {
         let t = probe.start();
         map.index.covering(hit.p, |i| covered.push(i));
         probe.stop(Stage::PhotonSearch, t);
+        self.queries[1] += 1;
         if covered.is_empty() {
             return;
         }
@@ -652,6 +675,9 @@ pub struct ReverseStats {
     pub radius_range: [(f32, f32); 2],
     /// Deposits over all passes.
     pub deposits: u64,
+    /// Index queries of the light paths over all passes: `crossing` (medium
+    /// segments), `covering` (diffuse hits).
+    pub queries: [u64; 2],
     /// Largest index memory of a pass (bytes, all maps).
     pub index_bytes: usize,
     /// Total wall time of the map builds.
@@ -820,7 +846,7 @@ fn render_in_pool(
             let mut c0 = 0;
             while c0 < chunks {
                 let c1 = (c0 + wave).min(chunks);
-                let parts: Vec<(Vec<Splat>, Probe)> = (c0..c1)
+                let parts: Vec<(Vec<Splat>, [u64; 2], Probe)> = (c0..c1)
                     .into_par_iter()
                     .map(|c| {
                         let mut probe = Probe::new(opts.profile);
@@ -834,16 +860,19 @@ fn render_in_pool(
                             hits: Vec::new(),
                             covered: Vec::new(),
                             track: Transmittance::new(),
+                            queries: [0; 2],
                         };
                         for i in c * CHUNK..((c + 1) * CHUNK).min(opts.light_paths) {
                             trace_light_path(scene, &paths, pass, i, &mut g, &mut probe);
                         }
                         probe.exclusive(Stage::PhotonTracing, t0, snap);
-                        (g.splats, probe)
+                        (g.splats, g.queries, probe)
                     })
                     .collect();
                 let t = probe.start();
-                for (splats, p) in &parts {
+                for (splats, q, p) in &parts {
+                    stats.queries[0] += q[0];
+                    stats.queries[1] += q[1];
                     for s in splats {
                         if s.value.is_finite() {
                             accumulate(&mut acc[s.point as usize], s.value);
