@@ -67,9 +67,12 @@
 //! Per pass: the camera paths (one BVH query per segment, a shadow ray or two per
 //! surface point); maps: a Morton sort and one index build per map over all camera
 //! points (about `pixels * pass_spp` points); light paths: one `crossing` query per
-//! medium segment and one `covering` query per diffuse hit. Memory: about 160 bytes per
-//! camera point (its record, the map columns with the surface hit, the accumulator)
-//! plus the index, and 16 bytes per deposit of the wave in flight.
+//! medium segment and one `covering` query per diffuse hit (`--stats` prints both
+//! counts). Memory per camera point: its record while the pass's points are grouped
+//! (`size_of::<CameraPoint>()`, about 140 bytes, held twice during the grouping), then
+//! the map columns (44 bytes, plus the 72-byte surface hit for surface points) and a
+//! 24-byte accumulator, plus the index (`IndexStats::bytes`); 16 bytes per deposit of
+//! the wave in flight. Only one pass's points and maps are alive at a time.
 //!
 //! # Options
 //!
