@@ -4,7 +4,7 @@
 //!
 //! `photon` stores photons at the events ([`super::photon::trace`]); `reverse` queries
 //! its camera points along the segments and at the diffuse hits
-//! ([`super::reverse::splat`]). Both walk the same paths: light path `i` of pass `k`
+//! ([`super::reverse`]). Both walk the same paths: light path `i` of pass `k`
 //! draws its random numbers from `Rng::keyed(&[seed, stream::PHOTON, k, i])`, and a
 //! visitor that draws none (the photon store) leaves the path exactly as it was before
 //! this module was factored out of the photon tracer.
