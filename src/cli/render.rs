@@ -211,28 +211,37 @@ pub fn run(args: RenderArgs) -> Result<()> {
         });
     }
     if args.integrator == Method::Path {
+        // (option, set, the integrators that take it)
         let photon_only = [
-            ("--passes", args.passes.is_some()),
-            ("--photons", args.photons.is_some()),
-            ("--pass-spp", args.pass_spp.is_some()),
-            ("--write-every", args.write_every.is_some()),
-            ("--index", args.index.is_some()),
-            ("--stats", args.stats),
-            ("--dump-photons", args.dump_photons.is_some()),
-            ("--kernel", args.kernel.is_some()),
-            ("--alpha", args.alpha.is_some()),
-            ("--k", args.k.is_some()),
-            ("--r-max", args.r_max.is_some()),
-            ("--radius", args.radius.is_some()),
-            ("--single-scatter", args.single_scatter.is_some()),
-            ("--final-gather", args.final_gather),
-            ("--sequential-build", args.sequential_build),
-            ("--pixel-radius", args.pixel_radius.is_some()),
+            ("--passes", args.passes.is_some(), "photon or reverse"),
+            ("--photons", args.photons.is_some(), "photon or reverse"),
+            ("--pass-spp", args.pass_spp.is_some(), "photon or reverse"),
+            (
+                "--write-every",
+                args.write_every.is_some(),
+                "photon or reverse",
+            ),
+            ("--index", args.index.is_some(), "photon or reverse"),
+            ("--stats", args.stats, "photon or reverse"),
+            ("--dump-photons", args.dump_photons.is_some(), "photon"),
+            ("--kernel", args.kernel.is_some(), "photon or reverse"),
+            ("--alpha", args.alpha.is_some(), "photon or reverse"),
+            ("--k", args.k.is_some(), "photon"),
+            ("--r-max", args.r_max.is_some(), "photon"),
+            ("--radius", args.radius.is_some(), "photon"),
+            ("--single-scatter", args.single_scatter.is_some(), "photon"),
+            ("--final-gather", args.final_gather, "photon"),
+            (
+                "--sequential-build",
+                args.sequential_build,
+                "photon or reverse",
+            ),
+            ("--pixel-radius", args.pixel_radius.is_some(), "reverse"),
         ];
-        if let Some((name, _)) = photon_only.iter().find(|(_, on)| *on) {
+        if let Some((name, _, only)) = photon_only.iter().find(|(_, on, _)| *on) {
             return Err(Error::Argument {
                 arg: (*name).into(),
-                expected: "this option only with --integrator photon or reverse".into(),
+                expected: format!("this option only with --integrator {only}"),
                 found: "--integrator path".into(),
             });
         }
