@@ -432,6 +432,7 @@ fn unknown_integrator_lists_the_known_ones() {
             "unknown variant `bdpt`",
             "`path`",
             "`photon`",
+            "`reverse`",
         ],
     );
 }
@@ -545,6 +546,12 @@ fn render_block_settings_are_read() {
         (r.k, r.r_max, r.spp, r.max_depth),
         (Some(24), Some(0.3), 9, 5)
     );
+    let rev = Scene::from_json(
+        &with(r#""render": {"integrator": "reverse"}"#),
+        Path::new("test.json"),
+    )
+    .unwrap();
+    assert_eq!(rev.settings.integrator, IntegratorName::Reverse);
     let d = Scene::from_json(&with(r#""render": {}"#), Path::new("test.json"))
         .unwrap()
         .settings;

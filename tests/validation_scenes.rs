@@ -73,26 +73,38 @@ fn shipped_scenes_render_small_and_thread_independent() {
 /// them), with fewer photons and one pass so the test stays small.
 fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
     let set = &s.settings;
-    let mut o = PhotonOptions::new(s);
-    o.photons = 20_000;
-    o.passes = 1;
-    o.pass_spp = set.pass_spp.unwrap_or(1);
-    o.threads = Some(threads);
+    let mut o = PhotonOptions::from_scene(s);
+    // the scene's block reaches the options
+    if let Some(n) = set.photons {
+        assert_eq!(o.photons, n);
+    }
+    if let Some(n) = set.passes {
+        assert_eq!(o.passes, n);
+    }
+    assert_eq!(o.pass_spp, set.pass_spp.unwrap_or(1));
     if let Some(fg) = set.final_gather {
-        o.final_gather = fg;
+        assert_eq!(o.final_gather, fg);
     }
     if let Some(m) = set.single_scatter {
-        o.single_scatter = match m {
+        let want = match m {
             SingleScatterName::Photons => SingleScatter::Photons,
             SingleScatterName::Nee => SingleScatter::Nee,
         };
+        assert_eq!(o.single_scatter, want);
     }
     if let RadiusMode::Density { k, r_max } = o.radius {
-        o.radius = RadiusMode::Density {
-            k: set.k.map_or(k, |k| k as usize),
-            r_max: set.r_max.unwrap_or(r_max),
-        };
+        if let Some(want) = set.k {
+            assert_eq!(k, want as usize);
+        }
+        if let Some(want) = set.r_max {
+            assert_eq!(r_max, want);
+        }
+    } else {
+        panic!("density radii expected");
     }
+    o.photons = 20_000;
+    o.passes = 1;
+    o.threads = Some(threads);
     o.validate().unwrap();
     let out = photon::render(s, &o, &mut |_| Ok(()), &AtomicBool::new(false)).unwrap();
     assert_eq!(out.stats.rejected, 0);

@@ -126,6 +126,8 @@ pub enum IntegratorName {
     Path,
     /// Progressive volumetric photon mapping.
     Photon,
+    /// Progressive photon mapping with reverse (camera) photon maps.
+    Reverse,
 }
 
 impl IntegratorName {
@@ -134,6 +136,7 @@ impl IntegratorName {
         match self {
             IntegratorName::Path => "path",
             IntegratorName::Photon => "photon",
+            IntegratorName::Reverse => "reverse",
         }
     }
 }
