@@ -63,7 +63,12 @@
 //! * **`covering(p)`** walks the chain of tables holding `p` (one probe each; usually one
 //!   or two), tests the big lists on the way and the final cell's list: the bounds of 8
 //!   references at once, then the spheres of each group whose bounds hold `p`, 8 at a
-//!   time. Each covering sphere's group is on exactly one of these lists.
+//!   time. Each covering sphere's group is on exactly one of these lists. The groups
+//!   that pass are collected in batches of 16; a batch's sub-boxes and then the sphere
+//!   blocks they select are prefetched before they are tested, so the misses of the
+//!   chain reference -> group -> block overlap across groups (measured with
+//!   `examples/ht_cmp.rs` on 1M spheres: the hashtree/kd-tree time ratio of point
+//!   queries improved by 15-20% on every dataset).
 //! * **`crossing(o, d, t_min, t_max)`** clips the segment to the bounds of all groups and
 //!   runs a 3-D DDA (Amanatides-Woo, in `f64`) over the cells of the root table; in a
 //!   case-2 cell it runs the sub-table's DDA over the part of the segment inside the cell
@@ -81,7 +86,9 @@
 //!   range in this table holds no case-2 cell, when `tc` is before the run's end (the
 //!   first wall of the range ahead, computed by the same function as the DDA's walls);
 //!   else it waits in a fixed buffer of pending hits until the DDA reaches `tc`'s cell
-//!   along cells that list the group (a full buffer walks ahead instead). Big lists are
+//!   along cells that list the group (a full buffer walks ahead instead). The groups a
+//!   cell selects are tested in batches of 16 with the same prefetching as the point
+//!   query (short segments: about 10% better ratio, long ones unchanged). Big lists are
 //!   tested when a pass enters the table and report `tc` in the pass's interval. Every
 //!   hit is reported exactly once: `tc` lies in exactly one cell, that cell lists the
 //!   group (below), and exactly one run covers it. No per-query memory beyond a fixed

@@ -1,7 +1,7 @@
 //! The two queries of the tree of hash tables (see the parent module's docs).
 
 use super::build::{group_range, hash};
-use super::{Bucket, EMPTY, Group, HAS_SUB, HashTree, RefBlock, SUB, Table};
+use super::{Bucket, EMPTY, Group, HAS_SUB, HashTree, RefBlock, SUB, SUBS, Table};
 use crate::index::QueryCounter;
 use crate::index::blocks::W;
 use crate::index::geom::{CrossingHit, Segment};
@@ -13,6 +13,29 @@ use wide::{f32x4, f32x8, u32x8};
 
 /// All lanes.
 const ALL: u32 = 0xff;
+
+/// Groups a point query collects before it fetches their sub-boxes.
+const POINT_BATCH: usize = 16;
+
+/// Groups a segment query collects in a cell before it fetches their sub-boxes.
+const SEG_BATCH: usize = 16;
+
+/// Hints the cache to fetch the `lines` 64-byte lines from `r` (a prefetch never faults).
+#[inline(always)]
+fn prefetch_lines<T>(r: &T, lines: usize) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
+    for l in 0..lines {
+        // SAFETY: a prefetch never faults and has no architectural effect; the address is
+        // only computed (wrapping), never dereferenced.
+        unsafe {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            let ptr = (r as *const T as *const i8).wrapping_add(64 * l);
+            _mm_prefetch::<_MM_HINT_T0>(ptr);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse")))]
+    let _ = (r, lines);
+}
 
 /// `need` selector meaning "every reference is a run start" (first cell of a pass).
 const NEED_ALL: u32 = 8;
@@ -301,7 +324,7 @@ impl HashTree {
         count: usize,
         p: Vec3,
         counter: &mut C,
-        mut group: impl FnMut(&Group, &mut C),
+        mut group: impl FnMut(u32, &mut C),
     ) {
         counter.visit(count as u32);
         for j in 0..count.div_ceil(W) {
@@ -311,13 +334,13 @@ impl HashTree {
                 while m != 0 {
                     let k = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    group(&self.groups[rb.group[k] as usize], counter);
+                    group(rb.group[k], counter);
                 }
             } else {
                 for k in 0..(count - j * W).min(W) {
                     let gi = rb.group[k] as usize;
                     if KdTree::contains(&self.bounds[gi], p) {
-                        group(&self.groups[gi], counter);
+                        group(gi as u32, counter);
                     }
                 }
             }
@@ -348,24 +371,66 @@ impl HashTree {
         if self.empty || !p.is_finite() {
             return;
         }
+        self.point_blocks::<SIMD, C>(p, counter, |b, len, counter| {
+            self.blocks
+                .covering::<SIMD, C, F>(b, 1, len, p, counter, &mut f);
+        });
+    }
+
+    /// Calls `blk(block, spheres, counter)` for every sphere block of the groups listed for
+    /// `p` whose sub-box holds `p`, in reference order. Groups are collected in batches of
+    /// [`POINT_BATCH`] and their sub-boxes and blocks prefetched a batch at a time, so the
+    /// cache misses of a batch overlap instead of forming one dependent chain per group.
+    #[inline(always)]
+    fn point_blocks<const SIMD: bool, C: QueryCounter>(
+        &self,
+        p: Vec3,
+        counter: &mut C,
+        mut blk: impl FnMut(usize, u32, &mut C),
+    ) {
         self.point_walk::<SIMD, C>(p, counter, |b0, count, counter| {
-            self.point_list::<SIMD, C>(b0, count, p, counter, |g, counter| {
-                let mut m = Self::point_subs::<SIMD>(g, p);
-                counter.visit(g.nblocks);
-                while m != 0 {
-                    let j = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    self.blocks.covering::<SIMD, C, F>(
-                        (g.block as usize) + j,
-                        1,
-                        block_len(g, j),
-                        p,
-                        counter,
-                        &mut f,
-                    );
+            let mut gs = [0u32; POINT_BATCH];
+            let mut ng = 0usize;
+            self.point_list::<SIMD, C>(b0, count, p, counter, |gi, counter| {
+                prefetch_lines(&self.groups[gi as usize], 2);
+                gs[ng] = gi;
+                ng += 1;
+                if ng == POINT_BATCH {
+                    self.point_batch::<SIMD, C>(&gs, p, counter, &mut blk);
+                    ng = 0;
                 }
             });
+            self.point_batch::<SIMD, C>(&gs[..ng], p, counter, &mut blk);
         });
+    }
+
+    /// The sub-box tests of a batch of groups, then `blk` for the blocks they select.
+    #[inline(always)]
+    fn point_batch<const SIMD: bool, C: QueryCounter>(
+        &self,
+        gs: &[u32],
+        p: Vec3,
+        counter: &mut C,
+        blk: &mut impl FnMut(usize, u32, &mut C),
+    ) {
+        let mut bs = [(0u32, 0u32); POINT_BATCH * SUBS];
+        let mut nb = 0usize;
+        for &gi in gs {
+            let g = &self.groups[gi as usize];
+            let mut m = Self::point_subs::<SIMD>(g, p);
+            counter.visit(g.nblocks);
+            while m != 0 {
+                let j = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let b = g.block as usize + j;
+                prefetch_lines(&self.blocks.blocks[b], 2);
+                bs[nb] = (b as u32, block_len(g, j));
+                nb += 1;
+            }
+        }
+        for &(b, len) in &bs[..nb] {
+            blk(b as usize, len, counter);
+        }
     }
 
     /// [`crate::index::SphereIndex::crossing_counted`] on the 8-wide (`SIMD = true`) or
@@ -388,24 +453,9 @@ impl HashTree {
         let seg8 = Segment8::new(&seg);
         if seg.is_point() {
             // the point `o`: the point walk finds every ball that can hold it
-            self.point_walk::<SIMD, C>(seg.o, counter, |b0, count, counter| {
-                self.point_list::<SIMD, C>(b0, count, seg.o, counter, |g, counter| {
-                    let mut m = Self::point_subs::<SIMD>(g, seg.o);
-                    counter.visit(g.nblocks);
-                    while m != 0 {
-                        let j = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.blocks.crossing::<SIMD, C, F>(
-                            (g.block as usize) + j,
-                            1,
-                            block_len(g, j),
-                            &seg,
-                            &seg8,
-                            counter,
-                            &mut f,
-                        );
-                    }
-                });
+            self.point_blocks::<SIMD, C>(seg.o, counter, |b, len, counter| {
+                self.blocks
+                    .crossing::<SIMD, C, F>(b, 1, len, &seg, &seg8, counter, &mut f);
             });
             return;
         }
@@ -580,41 +630,54 @@ impl HashTree {
         }
     }
 
-    /// Tests the spheres of group `gi` (found at its run start): its sub-boxes, then the
-    /// blocks of those the segment meets; reports the hits the run owns: `tc` in this
-    /// cell, or beyond it but before the run's end (see the module docs).
+    /// Tests a batch of groups `(group, flags)` found at their run starts: their
+    /// sub-boxes, then the blocks of those the segment meets; reports the hits the runs
+    /// own: `tc` in this cell, or beyond it but before the run's end (see the module
+    /// docs). The sub-boxes and then the blocks of the whole batch are prefetched before
+    /// they are tested, so their cache misses overlap; hits come in group order.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn test_group<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+    fn test_groups<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
         &self,
         q: &Query,
         p: &PassCtx,
         cell: &CellCtx,
-        gi: u32,
-        flags: u8,
+        gs: &[(u32, u8)],
         pend: &mut Pend,
         counter: &mut C,
         f: &mut F,
     ) {
-        let g = &self.groups[gi as usize];
         let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
-        let mut subs = if SIMD {
-            slab4(g, &q.slab, t_min, t_max)
-        } else {
-            (0..g.nblocks as usize)
-                .filter(|&j| {
-                    let (a, b) = KdTree::slab::<false>(&sub_node(g, j), &q.slab, t_min, t_max);
-                    a <= b
-                })
-                .fold(0, |m, j| m | 1 << j)
-        };
-        counter.visit(g.nblocks);
-        let mut run_end = f64::NAN;
-        while subs != 0 {
-            let j = subs.trailing_zeros() as usize;
-            subs &= subs - 1;
-            let b = g.block as usize + j;
-            counter.test(block_len(g, j));
+        // (block, spheres, batch entry)
+        let mut bs = [(0u32, 0u8, 0u8); SEG_BATCH * SUBS];
+        let mut nb = 0usize;
+        for (i, &(gi, _)) in gs.iter().enumerate() {
+            let g = &self.groups[gi as usize];
+            let mut subs = if SIMD {
+                slab4(g, &q.slab, t_min, t_max)
+            } else {
+                (0..g.nblocks as usize)
+                    .filter(|&j| {
+                        let (a, b) = KdTree::slab::<false>(&sub_node(g, j), &q.slab, t_min, t_max);
+                        a <= b
+                    })
+                    .fold(0, |m, j| m | 1 << j)
+            };
+            counter.visit(g.nblocks);
+            while subs != 0 {
+                let j = subs.trailing_zeros() as usize;
+                subs &= subs - 1;
+                let b = g.block as usize + j;
+                prefetch_lines(&self.blocks.blocks[b], 2);
+                bs[nb] = (b as u32, block_len(g, j) as u8, i as u8);
+                nb += 1;
+            }
+        }
+        let mut run_end = [f64::NAN; SEG_BATCH];
+        for &(b, len, i) in &bs[..nb] {
+            let (b, i) = (b as usize, i as usize);
+            let (gi, flags) = gs[i];
+            counter.test(len as u32);
             let (mut m, tp, ds) = self.blocks.test::<SIMD>(b, q.seg, &q.seg8);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
@@ -633,10 +696,10 @@ impl HashTree {
                     f(hit);
                 } else if cell.hi < p.own_hi {
                     if flags & HAS_SUB == 0 {
-                        if run_end.is_nan() {
-                            run_end = self.run_end(q, p, gi);
+                        if run_end[i].is_nan() {
+                            run_end[i] = self.run_end(q, p, gi);
                         }
-                        if tc < run_end {
+                        if tc < run_end[i] {
                             counter.hit();
                             f(hit);
                         }
@@ -650,7 +713,7 @@ impl HashTree {
 
     /// Tests the groups of the references `count` from block `b0` selected by `need`:
     /// the segment against the group's bounds (8 groups at a time on the SIMD path), then
-    /// against its sub-boxes and spheres.
+    /// (in batches of [`SEG_BATCH`]) against their sub-boxes and spheres.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn test_cell<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
@@ -666,6 +729,8 @@ impl HashTree {
         f: &mut F,
     ) {
         let (t_min, t_max) = (q.seg.t_min, q.seg.t_max);
+        let mut gs = [(0u32, 0u8); SEG_BATCH];
+        let mut ng = 0usize;
         for j in 0..count.div_ceil(W) {
             let rb = &self.refs[b0 + j];
             let need_m = need_mask(rb, need) & valid_mask(count - j * W);
@@ -691,17 +756,18 @@ impl HashTree {
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
-                self.test_group::<SIMD, C, F>(
-                    q,
-                    p,
-                    cell,
-                    rb.group[k],
-                    rb.flags[k],
-                    pend,
-                    counter,
-                    f,
-                );
+                let gi = rb.group[k];
+                prefetch_lines(&self.groups[gi as usize], 2);
+                gs[ng] = (gi, rb.flags[k]);
+                ng += 1;
+                if ng == SEG_BATCH {
+                    self.test_groups::<SIMD, C, F>(q, p, cell, &gs, pend, counter, f);
+                    ng = 0;
+                }
             }
+        }
+        if ng > 0 {
+            self.test_groups::<SIMD, C, F>(q, p, cell, &gs[..ng], pend, counter, f);
         }
     }
 
