@@ -13,6 +13,7 @@
 //! `BuildOptions::tuned(kind)`, the default; 0 = `BuildOptions::default()`) and the
 //! hashtree's big, auto, fixed, absorb, budget, factor, pending, sub. `ONLY=k` runs the
 //! `k`-th row alone (for profilers: one build, one counted pass, `ROUNDS` timed passes).
+//! `ORDER=shuffled` uses the streams' shuffled order (the bench's `shuf` columns).
 use hashbeam::bench::streams::{QueryStreams, SegmentLength, SegmentQuery};
 use hashbeam::datasets::Dataset;
 use hashbeam::index::{
@@ -215,12 +216,17 @@ fn main() {
         }
         idx.push(ix);
     }
+    let shuffled = std::env::var("ORDER").is_ok_and(|o| o == "shuffled");
+    fn pick(s: &hashbeam::bench::streams::Stream<SegmentQuery>, shuffled: bool) -> &[SegmentQuery] {
+        if shuffled { &s.shuffled } else { &s.coherent }
+    }
     for name in &sets {
         let set = match name.as_str() {
+            "point" if shuffled => Set::Points(&st.points.shuffled),
             "point" => Set::Points(&st.points.coherent),
-            "short" => Set::Segs(&st.segments(SegmentLength::Short).coherent),
-            "quarter" => Set::Segs(&st.segments(SegmentLength::Quarter).coherent),
-            "whole" => Set::Segs(&st.segments(SegmentLength::Whole).coherent),
+            "short" => Set::Segs(pick(st.segments(SegmentLength::Short), shuffled)),
+            "quarter" => Set::Segs(pick(st.segments(SegmentLength::Quarter), shuffled)),
+            "whole" => Set::Segs(pick(st.segments(SegmentLength::Whole), shuffled)),
             _ => panic!("set {name}"),
         };
         let mut sums = Vec::new();
