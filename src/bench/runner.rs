@@ -6,7 +6,8 @@
 //! pool of the largest thread count), then per query type one warm-up pass, `repeat`
 //! timed passes over the coherent stream and `repeat` over the shuffled one on one
 //! thread, `repeat` passes on `threads` threads when that is more than one (the queries
-//! split into `threads` contiguous chunks, one rayon pool per thread count), and one
+//! handed out in chunks of [`PAR_CHUNK`] consecutive queries by rayon's work stealing,
+//! as a renderer hands out tiles; one rayon pool per thread count), and one
 //! untimed counting pass (`*_counted` with [`QueryCounts`]) so that counting never slows
 //! a timed pass. Each query's callback folds the reported index (and `t_proj`,
 //! `dist_sq`) into a checksum so that no work is optimised away. Structures are built and
@@ -583,14 +584,27 @@ pub fn build(
     Ok((last, times))
 }
 
-/// One pass over `queries` on `threads` contiguous chunks in `pool`: seconds, hits.
+/// Queries per work item of a multi-threaded pass: one 16 x 16 tile of a camera
+/// stream. Splitting a tile-ordered stream into `threads` contiguous halves instead
+/// leaves the threads with unequal work (one half of the image holds more of the data),
+/// which measured the split, not the structure (1.2x to 1.5x on 2 threads for every
+/// structure alike on clustered segment streams).
+pub const PAR_CHUNK: usize = 256;
+
+/// One pass over `queries` in `pool`: seconds, hits. One thread runs the queries in
+/// order; more threads take chunks of [`PAR_CHUNK`] consecutive queries by work
+/// stealing.
 fn pass<Q: Sync>(
     pool: &rayon::ThreadPool,
     queries: &[Q],
     threads: usize,
     one: &(impl Fn(&Q) -> (u64, u64) + Sync),
 ) -> (f64, u64) {
-    let chunk = queries.len().div_ceil(threads.max(1)).max(1);
+    let chunk = if threads <= 1 {
+        queries.len().max(1)
+    } else {
+        PAR_CHUNK
+    };
     let t0 = Instant::now();
     let (hits, check) = pool.install(|| {
         queries

@@ -203,7 +203,7 @@ pub fn render(report: &BenchReport) -> String {
     if threads > 1 {
         let _ = write!(
             out,
-            "; {threads}thr = coherent order on {threads} threads in one process (contiguous chunks), scaling = over one thread"
+            "; {threads}thr = coherent order on {threads} threads in one process (chunks of 256 queries, work stealing), scaling = over one thread"
         );
     }
     out.push('\n');
