@@ -16,59 +16,11 @@
 
 mod photon_common;
 
-use hashbeam::film::Film;
 use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
-use hashbeam::integrator::{Integrator, IntegratorKind};
-use hashbeam::render::{RenderOptions, render};
 use hashbeam::scene::Scene;
-use photon_common::{mean_se, scene};
+use photon_common::{compare, film_f64, path_batches, regions, scene};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
-
-/// Region (block) means of an image, `b x b` pixel blocks, per channel.
-fn regions(img: &[[f64; 3]], w: u32, h: u32, b: u32) -> Vec<[f64; 3]> {
-    let mut out = Vec::new();
-    for by in 0..h / b {
-        for bx in 0..w / b {
-            let mut m = [0.0; 3];
-            for y in by * b..(by + 1) * b {
-                for x in bx * b..(bx + 1) * b {
-                    let p = img[(y * w + x) as usize];
-                    for c in 0..3 {
-                        m[c] += p[c] / (b * b) as f64;
-                    }
-                }
-            }
-            out.push(m);
-        }
-    }
-    out
-}
-
-fn film_f64(f: &Film) -> Vec<[f64; 3]> {
-    f.image()
-        .iter()
-        .map(|p| [p.r as f64, p.g as f64, p.b as f64])
-        .collect()
-}
-
-/// Path-tracer batches: region means of `k` renders of `spp` samples.
-fn path_batches(s: &Scene, k: u32, spp: u32, block: u32) -> Vec<Vec<[f64; 3]>> {
-    (0..k)
-        .map(|i| {
-            let opts = RenderOptions {
-                spp,
-                time_limit: None,
-                seed: 1000 + i as u64,
-                threads: None,
-                integrator: Integrator::new(IntegratorKind::Path, s),
-            };
-            let (film, st) = render(s, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
-            assert_eq!(st.rejected, 0);
-            regions(&film_f64(&film), s.camera.width, s.camera.height, block)
-        })
-        .collect()
-}
 
 /// Photon batches: region means of every pass's own image.
 fn photon_batches(s: &Scene, opts: &PhotonOptions, block: u32) -> Vec<Vec<[f64; 3]>> {
@@ -93,43 +45,6 @@ fn photon_batches(s: &Scene, opts: &PhotonOptions, block: u32) -> Vec<Vec<[f64; 
     let res = photon::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
     assert_eq!(res.stats.rejected, 0);
     out
-}
-
-/// Compares region means; returns the largest `|diff| / sqrt(se^2 + se^2)`.
-fn compare(name: &str, pt: &[Vec<[f64; 3]>], ph: &[Vec<[f64; 3]>], z: f64, b: f64) -> f64 {
-    let n = pt[0].len();
-    let mut worst = 0.0f64;
-    let mut rel_sum = 0.0;
-    let mut failures = 0;
-    let (mut se_pt_sum, mut se_ph_sum) = (0.0, 0.0);
-    for r in 0..n {
-        for c in 0..3 {
-            let a: Vec<f64> = pt.iter().map(|v| v[r][c]).collect();
-            let p: Vec<f64> = ph.iter().map(|v| v[r][c]).collect();
-            let (ma, sa) = mean_se(&a);
-            let (mp, sp) = mean_se(&p);
-            let se = (sa * sa + sp * sp).sqrt();
-            se_pt_sum += sa / ma.abs().max(1e-12);
-            se_ph_sum += sp / ma.abs().max(1e-12);
-            let d = (mp - ma).abs();
-            worst = worst.max(d / se.max(1e-30));
-            rel_sum += (mp - ma) / ma.abs().max(1e-12);
-            if d > z * se + b * ma.abs() {
-                eprintln!(
-                    "{name}: region {r} channel {c}: photon {mp:.5} (se {sp:.1e}), path {ma:.5} (se {sa:.1e}) FAIL"
-                );
-                failures += 1;
-            }
-        }
-    }
-    eprintln!(
-        "{name}: {n} regions x 3 channels, largest |diff| / se = {worst:.2}, mean relative diff {:+.3} %, mean relative se: path {:.2} %, photon {:.2} %",
-        100.0 * rel_sum / (3 * n) as f64,
-        100.0 * se_pt_sum / (3 * n) as f64,
-        100.0 * se_ph_sum / (3 * n) as f64
-    );
-    assert_eq!(failures, 0, "{name}: regions outside the bound");
-    worst
 }
 
 /// `scenes/cornell_fog.json` (fog in a null box, a glass ball with vacuum inside making
@@ -184,7 +99,7 @@ fn cornell_fog_photon_matches_path() {
     let ph = photon_batches(&s, &opts, 8);
     let t_ph = t.elapsed();
     eprintln!("cornell fog: path {t_pt:.2?}, photon {t_ph:.2?}");
-    compare("cornell fog", &pt, &ph, 5.0, 0.01);
+    compare("cornell fog", "photon", &pt, &ph, 5.0, 0.01);
 }
 
 /// The same with final gathering (one BSDF-sampled gather ray at the first diffuse hit,
@@ -202,7 +117,14 @@ fn cornell_fog_final_gather_and_nee_match_path() {
     opts.single_scatter = SingleScatter::Nee;
     opts.seed = 6;
     let ph = photon_batches(&s, &opts, 8);
-    compare("cornell fog, final gather, nee", &pt, &ph, 5.0, 0.01);
+    compare(
+        "cornell fog, final gather, nee",
+        "photon",
+        &pt,
+        &ph,
+        5.0,
+        0.01,
+    );
 }
 
 #[test]
@@ -219,5 +141,5 @@ fn vdb_smoke_photon_matches_path() {
     let ph = photon_batches(&s, &opts, 8);
     let t_ph = t.elapsed();
     eprintln!("vdb smoke: path {t_pt:.2?}, photon {t_ph:.2?}");
-    compare("vdb smoke", &pt, &ph, 5.0, 0.01);
+    compare("vdb smoke", "photon", &pt, &ph, 5.0, 0.01);
 }

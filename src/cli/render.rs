@@ -521,73 +521,14 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
             found: "0".into(),
         });
     }
-    let (w, h) = (scene.camera.width, scene.camera.height);
-    let command_line: Vec<String> = std::env::args().collect();
-    let meta = |spp: u64, secs: f64| ExrMetadata {
-        command_line: command_line.join(" "),
-        scene: args.scene.display().to_string(),
-        integrator: "photon".into(),
-        spp,
-        seed: args.seed,
-        render_time_s: secs,
-    };
-    let bar = match args.time {
-        Some(t) => ProgressBar::new((t * 1000.0) as u64),
-        None => ProgressBar::new(opts.passes as u64),
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let write_every = args.write_every.map(Duration::from_secs_f64);
-    let mut last_write = Duration::ZERO;
-    let timed = args.time.is_some();
+    let mut progress = Progressive::new(args, output, "photon", opts.passes);
     let mut on_pass = |r: &PassReport| -> Result<()> {
-        if timed {
-            bar.set_position(r.elapsed.as_millis() as u64);
-        } else {
-            bar.set_position(r.pass as u64);
-        }
-        bar.set_message(format!(
-            "pass {}, {} photons stored, {:.2} s/pass",
-            r.pass,
-            r.stored,
-            r.elapsed.as_secs_f64() / r.pass as f64
-        ));
-        if let Some(every) = write_every
-            && r.elapsed - last_write >= every
-        {
-            write_exr(
-                output,
-                w,
-                h,
-                &r.film.image(),
-                &meta(r.film.samples(), r.elapsed.as_secs_f64()),
-            )?;
-            last_write = r.elapsed;
-        }
-        Ok(())
+        let msg = format!("{} photons stored", r.stored);
+        progress.pass(r.pass, r.elapsed, r.film, &msg)
     };
     let result = photon::render(scene, &opts, &mut on_pass, cancel)?;
-    bar.finish_and_clear();
     let stats = &result.stats;
-    if stats.passes == 0 {
-        return Err(Error::Argument {
-            arg: if timed {
-                "--time".into()
-            } else {
-                "--passes".into()
-            },
-            expected: "time for at least one pass".into(),
-            found: "the render was stopped before the first pass ended".into(),
-        });
-    }
-    write_outputs(
-        &result.film,
-        output,
-        args.exposure,
-        &meta(stats.spp, stats.elapsed.as_secs_f64()),
-    )?;
+    progress.finish(&result.film, stats.passes, stats.spp, stats.elapsed)?;
     eprintln!(
         "{} passes in {:.2} s ({:.3} s/pass, {} photons/pass, {} spp){}; wrote {} and {}",
         stats.passes,
@@ -621,6 +562,101 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
         print_stats(&opts, stats);
     }
     Ok(())
+}
+
+/// The progress bar, partial writes (`--write-every`) and final write of the
+/// progressive integrators (`photon`, `reverse`).
+struct Progressive<'a> {
+    bar: ProgressBar,
+    output: &'a Path,
+    exposure: f32,
+    timed: bool,
+    write_every: Option<Duration>,
+    last_write: Duration,
+    command_line: String,
+    scene: String,
+    integrator: &'static str,
+    seed: u64,
+}
+
+impl<'a> Progressive<'a> {
+    fn new(args: &RenderArgs, output: &'a Path, integrator: &'static str, passes: u32) -> Self {
+        let bar = match args.time {
+            Some(t) => ProgressBar::new((t * 1000.0) as u64),
+            None => ProgressBar::new(passes as u64),
+        };
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self {
+            bar,
+            output,
+            exposure: args.exposure,
+            timed: args.time.is_some(),
+            write_every: args.write_every.map(Duration::from_secs_f64),
+            last_write: Duration::ZERO,
+            command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            scene: args.scene.display().to_string(),
+            integrator,
+            seed: args.seed,
+        }
+    }
+
+    fn meta(&self, spp: u64, elapsed: Duration) -> ExrMetadata {
+        ExrMetadata {
+            command_line: self.command_line.clone(),
+            scene: self.scene.clone(),
+            integrator: self.integrator.into(),
+            spp,
+            seed: self.seed,
+            render_time_s: elapsed.as_secs_f64(),
+        }
+    }
+
+    /// After each pass: the bar, and the partial image when `--write-every` is due.
+    fn pass(&mut self, pass: u32, elapsed: Duration, film: &Film, what: &str) -> Result<()> {
+        if self.timed {
+            self.bar.set_position(elapsed.as_millis() as u64);
+        } else {
+            self.bar.set_position(pass as u64);
+        }
+        self.bar.set_message(format!(
+            "pass {pass}, {what}, {:.2} s/pass",
+            elapsed.as_secs_f64() / pass.max(1) as f64
+        ));
+        if let Some(every) = self.write_every
+            && elapsed - self.last_write >= every
+        {
+            let meta = self.meta(film.samples(), elapsed);
+            write_exr(
+                self.output,
+                film.width(),
+                film.height(),
+                &film.image(),
+                &meta,
+            )?;
+            self.last_write = elapsed;
+        }
+        Ok(())
+    }
+
+    /// The final EXR and PNG; an error when not one pass completed.
+    fn finish(&self, film: &Film, passes: u32, spp: u64, elapsed: Duration) -> Result<()> {
+        self.bar.finish_and_clear();
+        if passes == 0 {
+            return Err(Error::Argument {
+                arg: if self.timed {
+                    "--time".into()
+                } else {
+                    "--passes".into()
+                },
+                expected: "time for at least one pass".into(),
+                found: "the render was stopped before the first pass ended".into(),
+            });
+        }
+        write_outputs(film, self.output, self.exposure, &self.meta(spp, elapsed))
+    }
 }
 
 fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
@@ -731,73 +767,14 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicB
             found: "0".into(),
         });
     }
-    let (w, h) = (scene.camera.width, scene.camera.height);
-    let command_line: Vec<String> = std::env::args().collect();
-    let meta = |spp: u64, secs: f64| ExrMetadata {
-        command_line: command_line.join(" "),
-        scene: args.scene.display().to_string(),
-        integrator: "reverse".into(),
-        spp,
-        seed: args.seed,
-        render_time_s: secs,
-    };
-    let bar = match args.time {
-        Some(t) => ProgressBar::new((t * 1000.0) as u64),
-        None => ProgressBar::new(opts.passes as u64),
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let write_every = args.write_every.map(Duration::from_secs_f64);
-    let mut last_write = Duration::ZERO;
-    let timed = args.time.is_some();
+    let mut progress = Progressive::new(args, output, "reverse", opts.passes);
     let mut on_pass = |r: &reverse::PassReport| -> Result<()> {
-        if timed {
-            bar.set_position(r.elapsed.as_millis() as u64);
-        } else {
-            bar.set_position(r.pass as u64);
-        }
-        bar.set_message(format!(
-            "pass {}, {} camera points, {:.2} s/pass",
-            r.pass,
-            r.points,
-            r.elapsed.as_secs_f64() / r.pass as f64
-        ));
-        if let Some(every) = write_every
-            && r.elapsed - last_write >= every
-        {
-            write_exr(
-                output,
-                w,
-                h,
-                &r.film.image(),
-                &meta(r.film.samples(), r.elapsed.as_secs_f64()),
-            )?;
-            last_write = r.elapsed;
-        }
-        Ok(())
+        let msg = format!("{} camera points", r.points);
+        progress.pass(r.pass, r.elapsed, r.film, &msg)
     };
     let result = reverse::render(scene, &opts, &mut on_pass, cancel)?;
-    bar.finish_and_clear();
     let stats = &result.stats;
-    if stats.passes == 0 {
-        return Err(Error::Argument {
-            arg: if timed {
-                "--time".into()
-            } else {
-                "--passes".into()
-            },
-            expected: "time for at least one pass".into(),
-            found: "the render was stopped before the first pass ended".into(),
-        });
-    }
-    write_outputs(
-        &result.film,
-        output,
-        args.exposure,
-        &meta(stats.spp, stats.elapsed.as_secs_f64()),
-    )?;
+    progress.finish(&result.film, stats.passes, stats.spp, stats.elapsed)?;
     eprintln!(
         "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
         stats.passes,

@@ -2,9 +2,13 @@
 //! statistics, quadrature.
 #![allow(dead_code)]
 
+use hashbeam::film::Film;
 use hashbeam::integrator::photon::{Estimator, PhotonMaps, PhotonOptions, Scratch, trace_pass};
+use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::render::{RenderOptions, render};
 use hashbeam::scene::Scene;
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
 
 /// A scene from JSON text; relative paths resolve against the repository root.
 pub fn scene(json: &str) -> Scene {
@@ -70,4 +74,100 @@ pub fn gauss_legendre(a: f64, b: f64, panels: usize, f: impl Fn(f64) -> f64) -> 
         }
     }
     s * 0.5 * h
+}
+
+/// Region (block) means of an image, `b x b` pixel blocks, per channel.
+pub fn regions(img: &[[f64; 3]], w: u32, h: u32, b: u32) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    for by in 0..h / b {
+        for bx in 0..w / b {
+            let mut m = [0.0; 3];
+            for y in by * b..(by + 1) * b {
+                for x in bx * b..(bx + 1) * b {
+                    let p = img[(y * w + x) as usize];
+                    for c in 0..3 {
+                        m[c] += p[c] / (b * b) as f64;
+                    }
+                }
+            }
+            out.push(m);
+        }
+    }
+    out
+}
+
+pub fn film_f64(f: &Film) -> Vec<[f64; 3]> {
+    f.image()
+        .iter()
+        .map(|p| [p.r as f64, p.g as f64, p.b as f64])
+        .collect()
+}
+
+/// Path-tracer batches: region means of `k` renders of `spp` samples.
+pub fn path_batches(s: &Scene, k: u32, spp: u32, block: u32) -> Vec<Vec<[f64; 3]>> {
+    (0..k)
+        .map(|i| {
+            let opts = RenderOptions {
+                spp,
+                time_limit: None,
+                seed: 1000 + i as u64,
+                threads: None,
+                integrator: Integrator::new(IntegratorKind::Path, s),
+            };
+            let (film, st) = render(s, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
+            assert_eq!(st.rejected, 0);
+            regions(&film_f64(&film), s.camera.width, s.camera.height, block)
+        })
+        .collect()
+}
+
+/// Compares region means; returns the largest `|diff| / se`.
+/// Checks region means of an estimator's batches `est` against the path tracer's `pt`:
+/// every region and channel within `z` combined standard errors plus `b` times the
+/// path mean (the estimator's kernel-bias allowance); prints the summary, returns the
+/// largest deviation in standard errors. `label` names the estimator in the messages.
+pub fn compare(
+    name: &str,
+    label: &str,
+    pt: &[Vec<[f64; 3]>],
+    rv: &[Vec<[f64; 3]>],
+    z: f64,
+    b: f64,
+) -> f64 {
+    let n = pt[0].len();
+    let mut worst = 0.0f64;
+    let mut worst_rel = 0.0f64;
+    let mut rel_sum = 0.0;
+    let mut failures = 0;
+    let (mut se_pt_sum, mut se_rv_sum) = (0.0, 0.0);
+    for r in 0..n {
+        for c in 0..3 {
+            let a: Vec<f64> = pt.iter().map(|v| v[r][c]).collect();
+            let p: Vec<f64> = rv.iter().map(|v| v[r][c]).collect();
+            let (ma, sa) = mean_se(&a);
+            let (mp, sp) = mean_se(&p);
+            let se = (sa * sa + sp * sp).sqrt();
+            se_pt_sum += sa / ma.abs().max(1e-12);
+            se_rv_sum += sp / ma.abs().max(1e-12);
+            let d = (mp - ma).abs();
+            worst = worst.max(d / se.max(1e-30));
+            worst_rel = worst_rel.max(d / ma.abs().max(1e-12));
+            rel_sum += (mp - ma) / ma.abs().max(1e-12);
+            if d > z * se + b * ma.abs() {
+                eprintln!(
+                    "{name}: region {r} channel {c}: {label} {mp:.5} (se {sp:.1e}), path {ma:.5} (se {sa:.1e}) FAIL"
+                );
+                failures += 1;
+            }
+        }
+    }
+    eprintln!(
+        "{name}: {n} regions x 3 channels, largest |diff| / se = {worst:.2}, largest relative diff {:.2} %, mean relative diff {:+.3} %, mean relative se: path {:.2} %, {label} {:.2} %",
+        100.0 * worst_rel,
+        100.0 * rel_sum / (3 * n) as f64,
+        100.0 * se_pt_sum / (3 * n) as f64,
+        100.0 * se_rv_sum / (3 * n) as f64
+    );
+    assert_eq!(failures, 0, "{name}: regions outside the bound");
+    worst
 }
