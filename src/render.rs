@@ -70,6 +70,32 @@ pub struct RenderStats {
     pub cancelled: bool,
 }
 
+/// Runs `f` in a rayon pool of `threads` threads (`None`: the global pool, one thread
+/// per core), as every integrator does.
+///
+/// # Errors
+/// [`Error::Argument`] naming `--threads` when the pool cannot be created, or the error
+/// of `f`.
+pub fn with_threads<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce() -> Result<T> + Send,
+) -> Result<T> {
+    match threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::Argument {
+                    arg: "--threads".into(),
+                    expected: "a thread count the system can start".into(),
+                    found: format!("{n} ({e})"),
+                })?;
+            pool.install(f)
+        }
+        None => f(),
+    }
+}
+
 /// Renders `scene`; `progress` is called from worker threads after every tile.
 ///
 /// # Errors
@@ -80,20 +106,9 @@ pub fn render(
     progress: &(dyn Fn(Progress) + Sync),
     cancel: &AtomicBool,
 ) -> Result<(Film, RenderStats)> {
-    match opts.threads {
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| Error::Argument {
-                    arg: "--threads".into(),
-                    expected: "a thread count the system can start".into(),
-                    found: format!("{n} ({e})"),
-                })?;
-            Ok(pool.install(|| render_in_pool(scene, opts, progress, cancel)))
-        }
-        None => Ok(render_in_pool(scene, opts, progress, cancel)),
-    }
+    with_threads(opts.threads, || {
+        Ok(render_in_pool(scene, opts, progress, cancel))
+    })
 }
 
 fn render_in_pool(

@@ -729,20 +729,9 @@ pub fn render(
     cancel: &AtomicBool,
 ) -> Result<ReverseRender> {
     opts.validate()?;
-    match opts.threads {
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| Error::Argument {
-                    arg: "--threads".into(),
-                    expected: "a thread count the system can start".into(),
-                    found: format!("{n} ({e})"),
-                })?;
-            pool.install(|| render_in_pool(scene, opts, on_pass, cancel))
-        }
-        None => render_in_pool(scene, opts, on_pass, cancel),
-    }
+    crate::render::with_threads(opts.threads, || {
+        render_in_pool(scene, opts, on_pass, cancel)
+    })
 }
 
 fn render_in_pool(
