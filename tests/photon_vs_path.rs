@@ -18,42 +18,20 @@ mod photon_common;
 
 use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
 use hashbeam::scene::Scene;
-use photon_common::{compare, film_f64, path_batches, regions, scene};
+use photon_common::{PassRegions, compare, cornell_fog, path_batches, scene};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Photon batches: region means of every pass's own image.
 fn photon_batches(s: &Scene, opts: &PhotonOptions, block: u32) -> Vec<Vec<[f64; 3]>> {
-    let (w, h) = (s.camera.width, s.camera.height);
-    let mut prev: Option<Vec<[f64; 3]>> = None;
-    let mut out = Vec::new();
+    let mut passes = PassRegions::new(s.camera.width, s.camera.height, block);
     let mut on_pass = |r: &photon::PassReport| {
-        let cum = film_f64(r.film);
-        let k = r.pass as f64;
-        let this: Vec<[f64; 3]> = match &prev {
-            None => cum.clone(),
-            Some(p) => cum
-                .iter()
-                .zip(p)
-                .map(|(c, q)| std::array::from_fn(|i| k * c[i] - (k - 1.0) * q[i]))
-                .collect(),
-        };
-        out.push(regions(&this, w, h, block));
-        prev = Some(cum);
+        passes.push(r.film, r.pass);
         Ok(())
     };
     let res = photon::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
     assert_eq!(res.stats.rejected, 0);
-    out
-}
-
-/// `scenes/cornell_fog.json` (fog in a null box, a glass ball with vacuum inside making
-/// a volumetric and a surface caustic) at `res` pixels.
-fn cornell_fog(res: u32) -> Scene {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
-    let mut s = Scene::load(&path).unwrap();
-    s.camera = s.camera.clone().with_resolution(res, res);
-    s
+    passes.out
 }
 
 /// A small VDB scene: the smoke cloud of `scenes/smoke.json` in its null box over a

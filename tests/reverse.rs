@@ -28,42 +28,21 @@ use hashbeam::index::IndexKind;
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::math::Vec3;
 use hashbeam::scene::Scene;
-use photon_common::{compare, film_f64, path_batches, regions};
+use photon_common::{PassRegions, compare, cornell_fog, film_f64, path_batches};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-/// `scenes/cornell_fog.json` at `res x res` pixels.
-fn cornell_fog(res: u32) -> Scene {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
-    let mut s = Scene::load(&path).unwrap();
-    s.camera = s.camera.clone().with_resolution(res, res);
-    s
-}
-
 /// Reverse batches: region means of every pass's own image.
 fn reverse_batches(s: &Scene, opts: &ReverseOptions, block: u32) -> Vec<Vec<[f64; 3]>> {
-    let (w, h) = (s.camera.width, s.camera.height);
-    let mut prev: Option<Vec<[f64; 3]>> = None;
-    let mut out = Vec::new();
+    let mut passes = PassRegions::new(s.camera.width, s.camera.height, block);
     let mut on_pass = |r: &reverse::PassReport| {
-        let cum = film_f64(r.film);
-        let k = r.pass as f64;
-        let this: Vec<[f64; 3]> = match &prev {
-            None => cum.clone(),
-            Some(p) => cum
-                .iter()
-                .zip(p)
-                .map(|(c, q)| std::array::from_fn(|i| k * c[i] - (k - 1.0) * q[i]))
-                .collect(),
-        };
-        out.push(regions(&this, w, h, block));
-        prev = Some(cum);
+        passes.push(r.film, r.pass);
         Ok(())
     };
     let res = reverse::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
     assert_eq!(res.stats.rejected, 0);
     assert!(res.stats.points[0] > 0 && res.stats.points[1] > 0);
-    out
+    passes.out
 }
 
 #[test]

@@ -28,7 +28,7 @@
 //! | `max_depth` | largest number of scattering events on a path (0: emitters seen directly only) | 64 (scene `render.max_depth`) |
 //! | `rr_depth` | scattering events before Russian roulette starts | 3 |
 
-use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
+use crate::geometry::{SurfaceHit, offset_ray_origin};
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Phase};
@@ -279,48 +279,17 @@ pub fn transmittance(
     scene: &Scene,
     origin: Vec3,
     target: Vec3,
-    mut medium: Option<u32>,
+    medium: Option<u32>,
     rng: &mut Rng,
 ) -> Rgb {
-    let mut tr = Rgb::WHITE;
-    let mut o = origin;
-    for _ in 0..MAX_NULL_CROSSINGS {
-        let d = target - o;
-        let dist = d.length();
-        if dist == 0.0 || !dist.is_finite() {
-            return tr;
-        }
-        let dir = d / dist;
-        let ray = Ray::new(o, dir);
-        let t_end = dist * (1.0 - SHADOW_EPSILON);
-        let hit = if scene.has_null_surfaces {
-            scene.intersect(&ray, t_end)
-        } else if scene.geometry.occluded(&ray, t_end) {
-            return Rgb::BLACK;
-        } else {
-            None
-        };
-        if let Some(m) = medium {
-            let seg = scene.medium_end(m, &ray, hit.map_or(t_end, |h| h.t));
-            if seg > 0.0 {
-                tr *= scene.media[m as usize].transmittance(&ray, seg, rng);
-            }
-            if tr.is_black() {
-                return tr;
-            }
-        }
-        match hit {
-            None => return tr,
-            Some(h) => {
-                if !scene.material(&h).is_null() {
-                    return Rgb::BLACK;
-                }
-                medium = scene.medium_after(&h, dir, medium);
-                o = offset_ray_origin(h.p, h.err, h.ng, dir);
-            }
-        }
-    }
-    Rgb::BLACK
+    crate::integrator::direct::shadow_transmittance(
+        scene,
+        origin,
+        target,
+        medium,
+        rng,
+        &mut crate::profile::Probe::new(false),
+    )
 }
 
 #[cfg(test)]

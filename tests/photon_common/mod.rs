@@ -171,3 +171,51 @@ pub fn compare(
     assert_eq!(failures, 0, "{name}: regions outside the bound");
     worst
 }
+
+/// `scenes/cornell_fog.json` at `res x res` pixels.
+pub fn cornell_fog(res: u32) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
+    let mut s = Scene::load(&path).unwrap();
+    s.camera = s.camera.clone().with_resolution(res, res);
+    s
+}
+
+/// Region means of each pass's own image, recovered from the running average the
+/// progressive integrators report after every pass.
+pub struct PassRegions {
+    w: u32,
+    h: u32,
+    block: u32,
+    prev: Option<Vec<[f64; 3]>>,
+    /// One entry per pass.
+    pub out: Vec<Vec<[f64; 3]>>,
+}
+
+impl PassRegions {
+    /// For a `w x h` film and `block x block` regions.
+    pub fn new(w: u32, h: u32, block: u32) -> Self {
+        Self {
+            w,
+            h,
+            block,
+            prev: None,
+            out: Vec::new(),
+        }
+    }
+
+    /// After pass `pass` (1-based) whose running average is `film`.
+    pub fn push(&mut self, film: &Film, pass: u32) {
+        let cum = film_f64(film);
+        let k = pass as f64;
+        let this: Vec<[f64; 3]> = match &self.prev {
+            None => cum.clone(),
+            Some(p) => cum
+                .iter()
+                .zip(p)
+                .map(|(c, q)| std::array::from_fn(|i| k * c[i] - (k - 1.0) * q[i]))
+                .collect(),
+        };
+        self.out.push(regions(&this, self.w, self.h, self.block));
+        self.prev = Some(cum);
+    }
+}
