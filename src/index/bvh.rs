@@ -62,7 +62,7 @@
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
 //! overlap the query (one sphere holding everything costs one extra leaf per query).
 
-use super::geom::{CrossingHit, Segment};
+use super::geom::{CrossingHit, Segment, clip64};
 use super::simd::{Segment8, covers8};
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::{Aabb, Vec3};
@@ -795,32 +795,6 @@ impl Bvh {
             }
         }
     }
-}
-
-/// Parameter interval of `o + s d` inside `[lo, hi]` intersected with `[s0, s1]`, in `f64`
-/// (a zero component is parallel: inside the slab or empty).
-fn clip64(
-    o: [f64; 3],
-    d: [f64; 3],
-    lo: [f64; 3],
-    hi: [f64; 3],
-    s0: f64,
-    s1: f64,
-) -> Option<(f64, f64)> {
-    let (mut a, mut b) = (s0, s1);
-    for k in 0..3 {
-        if d[k] == 0.0 {
-            if o[k] < lo[k] || o[k] > hi[k] {
-                return None;
-            }
-            continue;
-        }
-        let ta = (lo[k] - o[k]) / d[k];
-        let tb = (hi[k] - o[k]) / d[k];
-        a = a.max(ta.min(tb));
-        b = b.min(ta.max(tb));
-    }
-    (a <= b).then_some((a, b))
 }
 
 impl SphereIndex for Bvh {

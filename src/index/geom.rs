@@ -106,3 +106,29 @@ impl Segment {
         self.o + self.d * t
     }
 }
+
+/// Parameter interval of `o + t d` inside `[lo, hi]` intersected with `[t0, t1]`, in `f64`
+/// (a zero component is parallel: inside the slab or empty).
+pub(crate) fn clip64(
+    o: [f64; 3],
+    d: [f64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    t0: f64,
+    t1: f64,
+) -> Option<(f64, f64)> {
+    let (mut a, mut b) = (t0, t1);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let ta = (lo[k] - o[k]) / d[k];
+        let tb = (hi[k] - o[k]) / d[k];
+        a = a.max(ta.min(tb));
+        b = b.min(ta.max(tb));
+    }
+    (a <= b).then_some((a, b))
+}

@@ -65,7 +65,7 @@
 //! plus the spheres referenced there. The uniform grid cannot adapt: dense clusters put
 //! many spheres in one cell, sparse regions leave many empty cells on a segment's path.
 
-use super::geom::{CrossingHit, Segment};
+use super::geom::{CrossingHit, Segment, clip64};
 use super::simd::{Segment8, covers8};
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::Vec3;
@@ -661,32 +661,6 @@ fn report<F: FnMut(CrossingHit)>(b: &Block, k: usize, e: &Lanes, f: &mut F) {
         t_proj: e.0[k],
         dist_sq: e.1[k],
     });
-}
-
-/// Parameter interval of `o + t d` inside `[lo, hi]` intersected with `[t0, t1]`, in `f64`
-/// (a zero component is parallel: inside the slab or empty).
-fn clip64(
-    o: [f64; 3],
-    d: [f64; 3],
-    lo: [f64; 3],
-    hi: [f64; 3],
-    t0: f64,
-    t1: f64,
-) -> Option<(f64, f64)> {
-    let (mut a, mut b) = (t0, t1);
-    for k in 0..3 {
-        if d[k] == 0.0 {
-            if o[k] < lo[k] || o[k] > hi[k] {
-                return None;
-            }
-            continue;
-        }
-        let ta = (lo[k] - o[k]) / d[k];
-        let tb = (hi[k] - o[k]) / d[k];
-        a = a.max(ta.min(tb));
-        b = b.min(ta.max(tb));
-    }
-    (a <= b).then_some((a, b))
 }
 
 /// One DDA step: a cell and the parameter interval `[te, tx)` the segment spends in it
