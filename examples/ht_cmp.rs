@@ -11,7 +11,7 @@
 //! `SPECS` (default `kdtree;hashtree`): `;`-separated `kind[,key=value...]` with keys
 //! leaf, depth, load, cell (grid cell scale), tuned (1 = start from
 //! `BuildOptions::tuned(kind)`, the default; 0 = `BuildOptions::default()`) and the
-//! hashtree's big, auto, fixed, absorb, budget, factor, pending, sub. `ONLY=k` runs the
+//! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share). `ONLY=k` runs the
 //! `k`-th row alone (for profilers: one build, one counted pass, `ROUNDS` timed passes).
 //! `ORDER=shuffled` uses the streams' shuffled order (the bench's `shuf` columns).
 use hashbeam::bench::streams::{QueryStreams, SegmentLength, SegmentQuery};
@@ -56,13 +56,11 @@ fn parse_spec(s: &str) -> Spec {
             _ => {
                 let pp = params.get_or_insert_with(p);
                 match k.as_str() {
-                    "big" => pp.big_cells = v.parse().unwrap(),
-                    "auto" => pp.auto_table_depth = v.parse().unwrap(),
-                    "fixed" => pp.fixed_levels = v.parse().unwrap(),
-                    "absorb" => pp.absorb = v.parse().unwrap(),
-                    "budget" => pp.budget = v.parse().unwrap(),
-                    "factor" => pp.leaf_factor = v.parse().unwrap(),
-                    "pending" => pp.pending = v.parse().unwrap(),
+                    "ratio" => pp.level_ratio = v.parse().unwrap(),
+                    "factor" => pp.cell_factor = v.parse().unwrap(),
+                    "classes" => pp.radius_classes = v != "0",
+                    "spread" => pp.block_spread = v.parse().unwrap(),
+                    "share" => pp.min_level_share = v.parse().unwrap(),
                     _ => panic!("unknown key {k}"),
                 }
             }

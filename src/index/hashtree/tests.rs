@@ -1,7 +1,7 @@
-//! Unit tests of the tree of hash tables: the SIMD and scalar paths agree on whole
-//! structures, every internal mechanism (sub-tables, big lists, absorbed sub-trees,
-//! pending hits and their overflow walk, the far-origin scan) is exact against the
-//! brute-force oracle, and degenerate input stays bounded.
+//! Unit tests of the multi-level hash tables: the SIMD and scalar paths agree on whole
+//! structures, every parameter (level ratio, cell factor, radius classes, a crowded hash
+//! table) and the far-origin scan are exact against the brute-force oracle, and
+//! degenerate input stays bounded.
 
 use super::*;
 use crate::datasets::Dataset;
@@ -83,88 +83,53 @@ fn simd_and_scalar_agree_and_are_exact_on_datasets() {
 }
 
 #[test]
-fn every_mechanism_is_exact() {
+fn every_parameter_is_exact() {
     let s = Dataset::Clustered.generate(30_000, 5);
     let variants: Vec<(&str, BuildOptions, HashTreeParams)> = vec![
-        // deep nesting: two levels per table, no absorption
+        // many close levels
         (
-            "nested",
-            BuildOptions {
-                table_depth: 2,
-                max_leaf: 4,
-                ..Default::default()
-            },
-            HashTreeParams {
-                absorb: 0,
-                ..Default::default()
-            },
-        ),
-        // big lists everywhere
-        (
-            "big",
+            "ratio-1.1",
             BuildOptions::default(),
             HashTreeParams {
-                big_cells: 2,
+                level_ratio: 1.1,
                 ..Default::default()
             },
         ),
-        // a tight reference budget
+        // few far levels (blocks far below their cell size)
         (
-            "budget",
+            "ratio-8",
             BuildOptions::default(),
             HashTreeParams {
-                budget: 2,
+                level_ratio: 8.0,
                 ..Default::default()
             },
         ),
-        // no pending buffer: every deferred hit walks ahead
+        // coarse cells, crowded buckets
         (
-            "walk",
+            "factor-5",
             BuildOptions {
-                table_depth: 3,
+                table_load: 1.25,
                 ..Default::default()
             },
             HashTreeParams {
-                pending: 0,
-                absorb: 0,
+                cell_factor: 5.0,
                 ..Default::default()
             },
         ),
+        // no radius classes: blocks mix radii
         (
-            "pending-1",
-            BuildOptions {
-                table_depth: 3,
-                ..Default::default()
-            },
+            "no-classes",
+            BuildOptions::default(),
             HashTreeParams {
-                pending: 1,
-                absorb: 0,
-                ..Default::default()
-            },
-        ),
-        // fixed table levels, crowded buckets
-        (
-            "fixed",
-            BuildOptions {
-                table_load: 0.1,
-                ..Default::default()
-            },
-            HashTreeParams {
-                fixed_levels: 5,
+                radius_classes: false,
                 ..Default::default()
             },
         ),
     ];
     for (name, o, p) in variants {
         let ht = HashTree::build_with(&s, &o, &p).unwrap();
-        if name == "nested" {
-            assert!(
-                ht.tables.len() > 10 && ht.tables.iter().any(|t| t.nesting >= 3),
-                "{name}"
-            );
-        }
-        if name == "big" {
-            assert!(ht.tables.iter().any(|t| t.big_count > 0), "{name}");
+        if name == "ratio-1.1" {
+            assert!(ht.levels.len() > 5, "{name}: {} levels", ht.levels.len());
         }
         check(&ht, &s, 700, 2, name);
     }
@@ -212,8 +177,7 @@ fn degenerate_input_is_bounded() {
     // a million equal centres: one leaf, one cell, O(n) memory
     let s = vec![Sphere::new(Vec3::new(0.3, -2.0, 7.0), 0.01); 1_000_000];
     let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
-    assert_eq!(ht.tables.len(), 1);
-    assert!(ht.stats().depth == 0);
+    assert_eq!(ht.levels.len(), 1);
     assert!(
         ht.stats().bytes < 64 * s.len(),
         "{} bytes",
@@ -240,7 +204,7 @@ fn degenerate_input_is_bounded() {
             ..Default::default()
         };
         let ht = HashTree::build(&s, &o).unwrap();
-        assert!(ht.stats().depth <= crate::index::split::MAX_LEVELS);
+        assert!(ht.levels.len() <= 63);
         assert!(
             ht.stats().bytes < 4096 * s.len(),
             "{name}: {} bytes",
@@ -306,10 +270,6 @@ fn options_are_checked() {
     let s = Dataset::Uniform.generate(100, 1);
     let bad = [
         BuildOptions {
-            max_leaf: 0,
-            ..Default::default()
-        },
-        BuildOptions {
             table_load: f32::NAN,
             ..Default::default()
         },
@@ -318,18 +278,29 @@ fn options_are_checked() {
             ..Default::default()
         },
         BuildOptions {
-            table_depth: 32,
+            table_load: 1.0,
             ..Default::default()
         },
     ];
     for o in bad {
         assert!(HashTree::build(&s, &o).is_err(), "{o:?}");
     }
-    let p = HashTreeParams {
-        big_cells: 0,
-        ..Default::default()
-    };
-    assert!(HashTree::build_with(&s, &BuildOptions::default(), &p).is_err());
+    for p in [
+        HashTreeParams {
+            level_ratio: 1.0,
+            ..Default::default()
+        },
+        HashTreeParams {
+            level_ratio: f64::NAN,
+            ..Default::default()
+        },
+        HashTreeParams {
+            cell_factor: 0.5,
+            ..Default::default()
+        },
+    ] {
+        assert!(HashTree::build_with(&s, &BuildOptions::default(), &p).is_err());
+    }
 }
 
 #[test]
@@ -350,7 +321,7 @@ fn same_structure_for_any_thread_count() {
                 for &(o, d, a, b) in &segs {
                     ht.crossing(o, d, a, b, |h| out.push(h.index));
                 }
-                (ht.tables, ht.buckets, ht.refs, ht.stats.bytes, out)
+                (ht.slots, ht.chunks, ht.levels, ht.stats.bytes, out)
             })
     };
     assert_eq!(run(1), run(2));
