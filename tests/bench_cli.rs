@@ -1,5 +1,6 @@
 //! `hashbeam bench` end to end through the binary: a verified run with JSON output, a
-//! run on a PLY file, the scale mode, and clear errors for bad arguments.
+//! run on a PLY file, interleaved rounds with their spread, the scale mode, the help's
+//! examples, and clear errors for bad arguments.
 
 use hashbeam::datasets::Dataset;
 use hashbeam::ply::{SphereSet, write_ply};
@@ -114,6 +115,79 @@ fn run_on_a_ply_file() {
 }
 
 #[test]
+fn interleaved_rounds_report_their_spread() {
+    let json = tmp("rounds.json");
+    let o = hashbeam(&[
+        "bench",
+        "--dataset",
+        "beam",
+        "--size",
+        "5000",
+        "--queries",
+        "500",
+        "--index",
+        "kdtree,hashtree,kiddo",
+        "--rounds",
+        "2",
+        "--threads",
+        "2",
+        "--quiet",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(0), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(out.contains("2 interleaved rounds"), "{out}");
+    for col in ["spread", "shuf spread", "2thr spread", "scaling"] {
+        assert!(out.contains(col), "no `{col}` column:\n{out}");
+    }
+    // every row has its spreads: three in the point table, two (no kiddo) in each of
+    // the three segment tables
+    let spreads = out.lines().filter(|l| l.contains('±')).count();
+    assert_eq!(spreads, 3 + 3 * 2, "{out}");
+    if std::path::Path::new("/proc/loadavg").exists() {
+        assert!(out.contains("load average"), "{out}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["settings"]["rounds"].as_u64(), Some(2));
+    for t in v["tables"].as_array().unwrap() {
+        for r in t["rows"].as_array().unwrap() {
+            for timing in [&r["coherent"], &r["shuffled"], &r["scaling"]["timing"]] {
+                assert_eq!(timing["passes_s"].as_array().unwrap().len(), 2, "{r}");
+                let (lo, mid, hi) = (
+                    timing["min_mqueries_per_s"].as_f64().unwrap(),
+                    timing["mqueries_per_s"].as_f64().unwrap(),
+                    timing["max_mqueries_per_s"].as_f64().unwrap(),
+                );
+                assert!(lo > 0.0 && lo <= mid && mid <= hi, "{r}");
+                assert!(timing["spread_pct"].as_f64().unwrap() >= 0.0, "{r}");
+            }
+            let kd = r["vs_kdtree"]["coherent"].as_f64().unwrap();
+            assert!(kd > 0.0 && kd.is_finite(), "{r}");
+        }
+    }
+}
+
+#[test]
+fn help_has_examples() {
+    let o = hashbeam(&["bench", "--help"]);
+    let (out, _) = text(&o);
+    assert_eq!(o.status.code(), Some(0));
+    for w in [
+        "Examples:",
+        "hashbeam bench --dataset clustered",
+        "--spheres room-volume.ply",
+        "--scale",
+        "scripts/photon_maps.sh",
+        "--rounds",
+        "[alias: --repeat]",
+    ] {
+        assert!(out.contains(w), "`{w}` not in:\n{out}");
+    }
+}
+
+#[test]
 fn scale_mode() {
     let o = hashbeam(&[
         "bench",
@@ -147,7 +221,7 @@ fn scale_mode() {
 
 #[test]
 fn bad_arguments_are_clear() {
-    let cases: [(&[&str], &[&str]); 8] = [
+    let cases: [(&[&str], &[&str]); 10] = [
         (
             &["bench", "--index", "kdtree,octree"],
             &["octree", "brute, kdtree, grid, bvh, hashtree, kiddo"],
@@ -158,8 +232,17 @@ fn bad_arguments_are_clear() {
         ),
         (&["bench", "--size", "1.5"], &["--size", "whole number"]),
         (
-            &["bench", "--size", "100", "--repeat", "3"],
-            &["--repeat", "at least 5"],
+            &["bench", "--size", "100", "--rounds", "0"],
+            &["--rounds", "at least 2"],
+        ),
+        (
+            &["bench", "--size", "100", "--rounds", "1"],
+            &["--rounds", "at least 2"],
+        ),
+        // `--repeat` is the old name of `--rounds`
+        (
+            &["bench", "--size", "100", "--repeat", "1"],
+            &["--rounds", "at least 2"],
         ),
         (
             &["bench", "--size", "100", "--threads", "0"],

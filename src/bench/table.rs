@@ -1,7 +1,9 @@
 //! Plain-text tables of a [`BenchReport`] / [`ScaleReport`] (what `hashbeam bench`
 //! prints; the JSON report holds the same figures and more).
 
-use super::runner::{BenchReport, QueryType, Ratio, Row, ScaleReport, Settings};
+use super::contenders::QueryType;
+use super::report::{BenchReport, Machine, Ratio, Row, Settings, Timing};
+use super::scale::ScaleReport;
 use std::fmt::Write;
 
 /// A table with a header row; columns right-aligned except the first.
@@ -79,10 +81,40 @@ fn opt(x: Option<f64>) -> String {
 }
 
 fn ratio(r: Option<Ratio>, coherent: bool) -> String {
-    r.map_or_else(
+    let x = r.and_then(|r| {
+        if coherent {
+            Some(r.coherent)
+        } else {
+            r.shuffled
+        }
+    });
+    x.map_or_else(|| "-".into(), |x| format!("{}x", sig3(x)))
+}
+
+/// The spread cell of a timing: `±x%` (half the range of the rounds' throughput over
+/// the median).
+fn spread(t: Option<&Timing>) -> String {
+    t.map_or_else(
         || "-".into(),
-        |r| format!("{}x", sig3(if coherent { r.coherent } else { r.shuffled })),
+        |t| {
+            if t.spread_pct < 9.95 {
+                format!("±{:.1}%", t.spread_pct)
+            } else {
+                format!("±{:.0}%", t.spread_pct)
+            }
+        },
     )
+}
+
+/// `; load 1.02, 0.98, 0.87 -> 1.10, ...` (the 1, 5, 15 minute load averages at the
+/// start and the end of the run), or nothing where unknown.
+fn load(m: &Machine) -> String {
+    let f = |l: &[f64; 3]| format!("{:.2}, {:.2}, {:.2}", l[0], l[1], l[2]);
+    match (&m.load_start, &m.load_end) {
+        (Some(a), Some(b)) => format!("; load average {} at start, {} at end", f(a), f(b)),
+        (Some(a), None) => format!("; load average {} at start", f(a)),
+        (None, _) => String::new(),
+    }
 }
 
 fn title(q: QueryType, length: Option<f32>, mean: f32, queries: usize) -> String {
@@ -129,7 +161,7 @@ pub fn render(report: &BenchReport) -> String {
     let s = &report.settings;
     let _ = writeln!(
         out,
-        "hashbeam {} bench: {} ({} spheres, mean radius {}, extent {}); {}, {} cores, {}; {}",
+        "hashbeam {} bench: {} ({} spheres, mean radius {}, extent {}); {}, {} cores, {}; {}{}",
         report.version,
         report.data.source,
         report.data.spheres,
@@ -138,13 +170,16 @@ pub fn render(report: &BenchReport) -> String {
         m.cpu,
         m.cores,
         m.os,
-        m.date
+        m.date,
+        load(m)
     );
     let _ = writeln!(
         out,
-        "photons: {} order; queries: {}; timings: median of {} passes after a warm-up; \
-         builds: median of {} on {} thread(s)",
-        report.data.photon_order, report.settings.query_order, s.repeat, s.build_repeat, s.threads
+        "photons: {} order; queries: {}; timings: {} interleaved rounds (every structure one \
+         pass of each stream per round, the order rotated per round, after a warm-up pass): \
+         median and spread of the rounds, ratios = median of the per-round ratios; builds: \
+         median of {} on {} thread(s)",
+        report.data.photon_order, report.settings.query_order, s.rounds, s.build_repeat, s.threads
     );
     options_lines(&mut out, s);
     let threads = s.threads;
@@ -164,16 +199,20 @@ pub fn render(report: &BenchReport) -> String {
             "visits/q",
             "tests/hit",
             "Mq/s",
+            "spread",
             "ns/hit",
             "x kdtree",
             "x best",
             "shuf Mq/s",
+            "shuf spread",
             "shuf x kdtree",
             "shuf x best",
         ];
         let thr = format!("{threads}thr Mq/s");
+        let thr_spread = format!("{threads}thr spread");
         if threads > 1 {
             header.push(&thr);
+            header.push(&thr_spread);
             header.push("scaling");
         }
         let mut g = Grid::new(&header);
@@ -196,14 +235,15 @@ pub fn render(report: &BenchReport) -> String {
          hits/q = spheres reported per query; visits/q = nodes, cells or table probes visited per \
          query (counting pass); tests/hit = spheres tested per sphere reported \
          (counting pass; kiddo: candidates within the largest radius); Mq/s = million queries per \
-         second, one thread, coherent order; ns/hit = time per reported sphere; x kdtree, x best = \
-         throughput over kdtree's and over the fastest other row's; shuf = the same queries \
-         shuffled (one thread)",
+         second, one thread, coherent order, median of the rounds; spread = half the range of the \
+         rounds' throughput over the median; ns/hit = time per reported sphere; x kdtree, x best = \
+         throughput over kdtree's and over the fastest other row's, median of the per-round \
+         ratios; shuf = the same queries shuffled (one thread)",
     );
     if threads > 1 {
         let _ = write!(
             out,
-            "; {threads}thr = coherent order on {threads} threads in one process (chunks of 256 queries, work stealing), scaling = over one thread"
+            "; {threads}thr = coherent order on {threads} threads in one process (chunks of 256 queries, work stealing), scaling = over one thread (median of the per-round ratios)"
         );
     }
     out.push('\n');
@@ -249,24 +289,20 @@ fn row_cells(r: &Row, scaling: bool, queries: usize) -> Vec<String> {
         sig3(r.counts.visited as f64 / r.timed_queries.max(1) as f64),
         opt(r.tests_per_hit),
         sig3(r.coherent.mqueries_per_s),
+        spread(Some(&r.coherent)),
         opt(r.coherent.ns_per_hit),
         ratio(r.vs_kdtree, true),
         ratio(r.vs_best_other, true),
-        sig3(r.shuffled.mqueries_per_s),
+        opt(r.shuffled.as_ref().map(|t| t.mqueries_per_s)),
+        spread(r.shuffled.as_ref()),
         ratio(r.vs_kdtree, false),
         ratio(r.vs_best_other, false),
     ];
     if scaling {
-        match &r.scaling {
-            Some(s) => {
-                v.push(sig3(s.timing.mqueries_per_s));
-                v.push(format!("{}x", sig3(s.speedup)));
-            }
-            None => {
-                v.push("-".into());
-                v.push("-".into());
-            }
-        }
+        let s = r.scaling.as_ref();
+        v.push(opt(s.map(|s| s.timing.mqueries_per_s)));
+        v.push(spread(s.map(|s| &s.timing)));
+        v.push(s.map_or_else(|| "-".into(), |s| format!("{}x", sig3(s.speedup))));
     }
     v
 }
@@ -286,16 +322,23 @@ pub fn render_scale(report: &ScaleReport) -> String {
     let m = &report.machine;
     let _ = writeln!(
         out,
-        "hashbeam {} bench --scale: dataset {}; {}, {} cores, {}; {}",
-        report.version, report.dataset, m.cpu, m.cores, m.os, m.date
+        "hashbeam {} bench --scale: dataset {}; {}, {} cores, {}; {}{}",
+        report.version,
+        report.dataset,
+        m.cpu,
+        m.cores,
+        m.os,
+        m.date,
+        load(m)
     );
     let _ = writeln!(out, "{}", report.fixed_means);
     let _ = writeln!(
         out,
-        "{} queries per stream, {}; one thread; median of {} passes; builds: median of {}",
+        "{} queries per stream, {}; one thread; each structure alone, median of {} passes \
+         after a warm-up; builds: median of {}",
         report.settings.queries,
         report.settings.query_order,
-        report.settings.repeat,
+        report.settings.rounds,
         report.settings.build_repeat
     );
     options_lines(&mut out, &report.settings);

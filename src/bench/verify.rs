@@ -1,11 +1,16 @@
-//! The comparison behind `hashbeam bench --verify`: a structure's answer against the
-//! brute-force oracle's.
+//! `hashbeam bench --verify`: the brute-force oracle's answers to an evenly spread
+//! subset of every stream ([`OracleAnswers`]), every contender's answers compared with
+//! them ([`verify_against`]) and the comparison of one answer with another.
 //!
 //! Index sets must be equal (each sphere reported once); for segment hits `t_proj` and
 //! `dist_sq` must agree within 1e-5 relative (the structures compute them with the same
 //! canonical test, so in practice they agree bit for bit).
 
-use crate::index::CrossingHit;
+use super::contenders::{Built, Contender, QueryType};
+use super::streams::{QueryStreams, SegmentLength};
+use crate::index::{CrossingHit, Index, SphereIndex};
+use rayon::prelude::*;
+use serde::Serialize;
 
 /// Relative tolerance of `t_proj` and `dist_sq`.
 pub const REL_TOL: f32 = 1e-5;
@@ -128,9 +133,135 @@ pub fn compare_crossing(expected: &[CrossingHit], found: &[CrossingHit]) -> Resu
     Ok(())
 }
 
+/// One difference found by `verify`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Mismatch {
+    /// Contender.
+    pub structure: Contender,
+    /// Query type.
+    pub query: QueryType,
+    /// Position of the query in the coherent stream.
+    pub query_index: usize,
+    /// What differs.
+    pub detail: String,
+}
+
+/// Result of `verify`.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct VerifyReport {
+    /// `(contender, query type, queries checked)`.
+    pub checked: Vec<(Contender, QueryType, usize)>,
+    /// Total mismatching queries.
+    pub mismatches: usize,
+    /// The first mismatches (at most 10 per contender and query type).
+    pub examples: Vec<Mismatch>,
+}
+
+impl VerifyReport {
+    /// True when nothing differed.
+    pub fn passed(&self) -> bool {
+        self.mismatches == 0
+    }
+}
+
+/// Evenly spread positions of about `n` of `len` queries.
+pub fn subset(len: usize, n: usize) -> impl Iterator<Item = usize> {
+    let step = len.div_ceil(n.max(1)).max(1);
+    (0..len).step_by(step)
+}
+
+/// The brute-force answers to an evenly spread subset of every stream, computed once
+/// (in parallel) and compared with every contender's.
+pub struct OracleAnswers {
+    /// `(position in the coherent point stream, sorted indices)`.
+    points: Vec<(usize, Vec<u32>)>,
+    /// Per segment length: `(position, hits sorted by index)`.
+    segments: [Vec<(usize, Vec<CrossingHit>)>; 3],
+}
+
+impl OracleAnswers {
+    /// Answers of `oracle` on up to `n` queries per stream.
+    pub fn compute(oracle: &Index, streams: &QueryStreams, n: usize) -> OracleAnswers {
+        let pts = &streams.points.coherent;
+        let idx: Vec<usize> = subset(pts.len(), n).collect();
+        let points = idx
+            .par_iter()
+            .map(|&i| (i, oracle.covering_vec(pts[i])))
+            .collect();
+        let segments = SegmentLength::ALL.map(|len| {
+            let segs = &streams.segments(len).coherent;
+            let idx: Vec<usize> = subset(segs.len(), n).collect();
+            idx.par_iter()
+                .map(|&i| {
+                    let s = segs[i];
+                    (i, oracle.crossing_vec(s.origin, s.dir, s.t_min, s.t_max))
+                })
+                .collect()
+        });
+        OracleAnswers { points, segments }
+    }
+}
+
+/// Checks `b` against the oracle's answers on every query type it answers; adds to
+/// `report`.
+pub fn verify_against(
+    c: Contender,
+    b: &Built,
+    oracle: &OracleAnswers,
+    streams: &QueryStreams,
+    report: &mut VerifyReport,
+) {
+    for q in QueryType::ALL {
+        let mut bad = 0;
+        let mut note = |report: &mut VerifyReport, i: usize, detail: String| {
+            bad += 1;
+            report.mismatches += 1;
+            if bad <= 10 {
+                report.examples.push(Mismatch {
+                    structure: c,
+                    query: q,
+                    query_index: i,
+                    detail,
+                });
+            }
+        };
+        let checked = match q {
+            QueryType::Point => {
+                let pts = &streams.points.coherent;
+                for (i, want) in &oracle.points {
+                    let got = match b {
+                        Built::Index(ix) => ix.covering_vec(pts[*i]),
+                        Built::Kiddo(k) => k.covering_vec(pts[*i]),
+                    };
+                    if let Err(d) = compare_covering(want, &got) {
+                        note(report, *i, d);
+                    }
+                }
+                oracle.points.len()
+            }
+            QueryType::Segment(len) => {
+                // kiddo answers points only
+                let Built::Index(ix) = b else { continue };
+                let segs = &streams.segments(len).coherent;
+                let answers = &oracle.segments[len as usize];
+                for (i, want) in answers {
+                    let s = segs[*i];
+                    let got = ix.crossing_vec(s.origin, s.dir, s.t_min, s.t_max);
+                    if let Err(d) = compare_crossing(want, &got) {
+                        note(report, *i, d);
+                    }
+                }
+                answers.len()
+            }
+        };
+        report.checked.push((c, q, checked));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::index::{BuildOptions, IndexKind, Sphere};
 
     fn hit(index: u32, t_proj: f32, dist_sq: f32) -> CrossingHit {
         CrossingHit {
@@ -184,5 +315,43 @@ mod tests {
                 .unwrap_err()
                 .contains("more than once")
         );
+    }
+
+    #[test]
+    fn verify_passes_on_brute_and_catches_a_wrong_structure() {
+        use crate::bench::kiddo::KiddoPoints;
+        use crate::datasets::Dataset;
+        let spheres = Dataset::Uniform.generate(3000, 1);
+        let streams = QueryStreams::generate(&spheres, 400, 1);
+        let opts = BuildOptions::default();
+        let oracle = Index::build(IndexKind::Brute, &spheres, &opts).unwrap();
+        let oracle = OracleAnswers::compute(&oracle, &streams, 100);
+        let brute = Contender::Index(IndexKind::Brute);
+        let mut r = VerifyReport::default();
+        let same = Built::Index(Index::build(IndexKind::Brute, &spheres, &opts).unwrap());
+        verify_against(brute, &same, &oracle, &streams, &mut r);
+        let kiddo = Built::Kiddo(KiddoPoints::build(&spheres).unwrap());
+        verify_against(Contender::Kiddo, &kiddo, &oracle, &streams, &mut r);
+        assert!(r.passed(), "{:?}", r.examples);
+        // brute: 4 query types of 100 queries; kiddo: points only
+        let total: usize = r.checked.iter().map(|c| c.2).sum();
+        assert_eq!(total, 5 * 100);
+
+        // an index over slightly smaller radii is a structure that misses spheres
+        let shrunk: Vec<Sphere> = spheres
+            .iter()
+            .map(|s| Sphere::new(s.center, s.radius * 0.97))
+            .collect();
+        let wrong = Built::Index(Index::build(IndexKind::Brute, &shrunk, &opts).unwrap());
+        let mut r = VerifyReport::default();
+        verify_against(brute, &wrong, &oracle, &streams, &mut r);
+        assert!(!r.passed());
+        assert!(r.mismatches > 50, "only {} mismatches", r.mismatches);
+        assert!(r.examples.iter().all(|m| m.detail.contains("missing")));
+        assert!(r.examples.len() <= 40);
+        // every query type is caught
+        for q in QueryType::ALL {
+            assert!(r.examples.iter().any(|m| m.query == q), "{q} not caught");
+        }
     }
 }

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! hashbeam bench [--dataset NAME --size N | --spheres FILE.ply] [--index LIST]
-//!                [--threads N] [--queries N] [--repeat R] [--json FILE] [--verify]
+//!                [--threads N] [--queries N] [--rounds R] [--json FILE] [--verify]
 //!                [--seed S] [--photon-order input|morton] [--write-spheres FILE.ply]
 //! hashbeam bench --scale [--dataset NAME] [--sizes 1e5,1e6,1e7] [--fixed density|extent]
 //! ```
@@ -11,8 +11,9 @@
 //! Exit code 0 on success, 1 when `--verify` found a mismatch; errors (bad arguments,
 //! unreadable files) are returned to the caller, which prints them and exits with 1.
 
-use hashbeam::bench::runner::{self, BenchConfig, Contender, DataInfo, Fixed};
-use hashbeam::bench::{streams, table};
+use hashbeam::bench::{
+    BenchConfig, Contender, DataInfo, Fixed, run_bench, run_scale, streams, table,
+};
 use hashbeam::datasets::Dataset;
 use hashbeam::index::{IndexKind, Sphere};
 use hashbeam::ply;
@@ -20,6 +21,27 @@ use hashbeam::{Error, Result};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Duration;
+
+/// The examples under `hashbeam bench --help`.
+pub const AFTER_HELP: &str = "\
+Examples:
+  # one dataset (uniform, clustered, beam, plane, filament), every structure, verified
+  hashbeam bench --dataset clustered --size 1e6 --verify
+  # a photon map dumped by `hashbeam render --integrator photon --dump-photons room.ply`
+  hashbeam bench --spheres room-volume.ply --threads 2 --verify
+  # two structures, more interleaved rounds, every figure as JSON
+  hashbeam bench --dataset beam --index kdtree,hashtree --rounds 9 --json beam.json
+  # cost against N (fixed extent: radii shrink with N; fixed density: the extent grows)
+  hashbeam bench --scale --dataset uniform --sizes 1e5,1e6,1e7 --fixed extent
+  # the shipped scenes' photon maps (dumps them, then benchmarks each)
+  scripts/photon_maps.sh
+
+Timings are interleaved: in each of --rounds rounds every structure runs one pass of
+each stream (coherent, shuffled, and with --threads N the coherent one on N threads),
+in an order rotated per round. Each throughput is the median of the rounds with its
+spread (half the range over the median); `x kdtree` and `x best` are medians of the
+per-round ratios, so a load that comes and goes moves both sides of a ratio alike.
+The header gives the load average at the start and end of the run.";
 
 /// Arguments of `hashbeam bench`.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -43,9 +65,11 @@ pub struct BenchArgs {
     /// Queries per stream.
     #[arg(long, value_name = "N", default_value = "1e5")]
     pub queries: String,
-    /// Timed passes per measurement (the median is reported; at least 5).
-    #[arg(long, value_name = "R", default_value_t = 5)]
-    pub repeat: usize,
+    /// Interleaved rounds: in each, every structure times one pass of each stream, the
+    /// order rotated per round; the median and the spread of the rounds are reported, the
+    /// ratios are medians of per-round ratios (at least 2).
+    #[arg(long, visible_alias = "repeat", value_name = "R", default_value_t = 5)]
+    pub rounds: usize,
     /// Write every figure as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -190,23 +214,19 @@ impl Progress {
 }
 
 fn config(args: &BenchArgs, spheres: usize, queries: usize, scale: bool) -> Result<BenchConfig> {
-    let (contenders, explicit) = match &args.index {
-        Some(list) => (Contender::parse_list(list)?, true),
-        None if scale => (
-            Contender::all()
-                .into_iter()
-                .filter(|c| *c != Contender::Index(IndexKind::Brute))
-                .collect(),
-            false,
-        ),
-        None => (Contender::default_list(spheres, queries), false),
+    let contenders = match &args.index {
+        Some(list) => Contender::parse_list(list)?,
+        None if scale => Contender::all()
+            .into_iter()
+            .filter(|c| *c != Contender::Index(IndexKind::Brute))
+            .collect(),
+        None => Contender::default_list(spheres, queries),
     };
     Ok(BenchConfig {
         contenders,
-        explicit,
         threads: args.threads,
         queries,
-        repeat: args.repeat,
+        rounds: args.rounds,
         build_repeat: 3,
         seed: args.seed,
         verify: args.verify,
@@ -236,7 +256,7 @@ pub fn run(args: BenchArgs) -> Result<i32> {
     let order = parse_order(&args.photon_order)?;
     let dataset = args.dataset.as_deref().map(parse_dataset).transpose()?;
     if args.scale {
-        return run_scale(&args, dataset.unwrap_or(Dataset::Uniform), queries, order);
+        return scale_mode(&args, dataset.unwrap_or(Dataset::Uniform), queries, order);
     }
     if args.sizes.is_some() || args.fixed.is_some() {
         return Err(Error::Argument {
@@ -303,7 +323,7 @@ pub fn run(args: BenchArgs) -> Result<i32> {
         ply::write_ply(path, &ply::SphereSet::from_spheres(spheres.clone()))?;
     }
     let cfg = config(&args, spheres.len(), queries, false)?;
-    let report = runner::run_bench(&spheres, data, &cfg, &mut |m| progress.say(m));
+    let report = run_bench(&spheres, data, &cfg, &mut |m| progress.say(m));
     progress.finish();
     let report = report?;
     print!("{}", table::render(&report));
@@ -316,7 +336,7 @@ pub fn run(args: BenchArgs) -> Result<i32> {
     })
 }
 
-fn run_scale(
+fn scale_mode(
     args: &BenchArgs,
     dataset: Dataset,
     queries: usize,
@@ -368,7 +388,7 @@ fn run_scale(
     let mut progress = Progress::new(args.quiet);
     let seed = args.seed;
     let generate = move |n: usize| ordered(dataset.generate(n, seed), order);
-    let report = runner::run_scale(dataset.name(), &generate, &sizes, fixed, &cfg, &mut |m| {
+    let report = run_scale(dataset.name(), &generate, &sizes, fixed, &cfg, &mut |m| {
         progress.say(m)
     });
     progress.finish();

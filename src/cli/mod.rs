@@ -33,6 +33,7 @@ pub enum Commands {
     /// Print what a scene holds: shapes, triangles, lights, media (VDB grid sizes), bounds.
     Info(info::InfoArgs),
     /// Benchmark every photon-sphere structure on the same spheres and query streams.
+    #[command(after_help = bench::AFTER_HELP)]
     Bench(bench::BenchArgs),
     /// Render a scene with each index for the same time and compare the passes done
     /// (the paper's Tables 2-4) and the stage profiles (Table 1).
