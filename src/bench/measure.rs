@@ -297,6 +297,13 @@ enum Mode {
     Threads,
 }
 
+/// The queries one contender is timed on: the streams, or evenly spread subsets of them
+/// when a whole pass would exceed the pass budget.
+struct Timed<'a, Q: Clone> {
+    coherent: Cow<'a, [Q]>,
+    shuffled: Cow<'a, [Q]>,
+}
+
 /// Times every contender of `built` on one query type in interleaved rounds (see the
 /// module docs); one [`Measured`] per contender, in `built` order.
 #[allow(clippy::too_many_arguments)]
@@ -311,7 +318,7 @@ pub fn interleaved<Q: Sync + Clone>(
     progress: &mut dyn FnMut(&str),
 ) -> Vec<Measured> {
     // per contender: the coherent and shuffled queries it is timed on
-    let sets: Vec<(Cow<[Q]>, Cow<[Q]>)> = built
+    let sets: Vec<Timed<Q>> = built
         .iter()
         .map(|b| {
             let stride = sample_stride(&pools.one, b, coherent, one, plan.budget_s);
@@ -319,9 +326,15 @@ pub fn interleaved<Q: Sync + Clone>(
                 // evenly spread over the coherent order; a random sample of the shuffled one
                 let c: Vec<Q> = coherent.iter().step_by(stride).cloned().collect();
                 let s = shuffled[..c.len().min(shuffled.len())].to_vec();
-                (Cow::Owned(c), Cow::Owned(s))
+                Timed {
+                    coherent: Cow::Owned(c),
+                    shuffled: Cow::Owned(s),
+                }
             } else {
-                (Cow::Borrowed(coherent), Cow::Borrowed(shuffled))
+                Timed {
+                    coherent: Cow::Borrowed(coherent),
+                    shuffled: Cow::Borrowed(shuffled),
+                }
             }
         })
         .collect();
@@ -335,8 +348,8 @@ pub fn interleaved<Q: Sync + Clone>(
     }
     let queries = |mode: Mode, k: usize| -> &[Q] {
         match mode {
-            Mode::Shuffled => &sets[k].1,
-            Mode::Coherent | Mode::Threads => &sets[k].0,
+            Mode::Shuffled => &sets[k].shuffled,
+            Mode::Coherent | Mode::Threads => &sets[k].coherent,
         }
     };
     let run = |mi: usize, k: usize| {
@@ -369,7 +382,7 @@ pub fn interleaved<Q: Sync + Clone>(
             coherent: timing(0, k),
             shuffled: shuffled_mode.map(|mi| timing(mi, k)),
             threads: threads_mode.map(|mi| (modes[mi].2, timing(mi, k))),
-            counts: Counts::from(count(built[k], &sets[k].0)),
+            counts: Counts::from(count(built[k], &sets[k].coherent)),
         })
         .collect()
 }
