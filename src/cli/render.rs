@@ -82,7 +82,8 @@ pub struct RenderArgs {
     #[arg(long)]
     pub stats: bool,
     /// photon: write the last pass's photon maps as PLY spheres: FILE.ply becomes
-    /// FILE-volume.ply, FILE-caustic.ply and FILE-global.ply (maps of one kind together).
+    /// FILE-volume.ply, FILE-caustic.ply and FILE-global.ply (maps of one kind together,
+    /// the largest first).
     #[arg(long)]
     pub dump_photons: Option<PathBuf>,
     /// photon: density-estimation kernel, constant or biweight [default: biweight].
@@ -548,14 +549,24 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
     }
     if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
         for kind in MapKind::ALL {
-            let of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
-            if of_kind.is_empty() {
+            let mut of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
+            // largest map first: its photons are the file's first ones (one map alone is
+            // what a renderer's index holds; scripts/photon_maps.sh cuts it out)
+            of_kind.sort_by_key(|m| std::cmp::Reverse(m.len()));
+            let Some(largest) = of_kind.first() else {
                 continue;
-            }
+            };
             let path = dump_path(base, kind);
             let n: usize = of_kind.iter().map(|m| m.len()).sum();
             photon::map::write_ply_maps(&path, &of_kind)?;
-            eprintln!("wrote {} ({n} photons)", path.display());
+            eprintln!(
+                "wrote {} ({n} photons in {} map{}; the first {} are the largest map, {})",
+                path.display(),
+                of_kind.len(),
+                if of_kind.len() == 1 { "" } else { "s" },
+                largest.len(),
+                maps.name(scene, largest.key)
+            );
         }
     }
     if args.stats {
