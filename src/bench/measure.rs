@@ -23,7 +23,7 @@ use super::contenders::{
     stats_info,
 };
 use super::report::{BenchReport, Counts, Machine, Measured, Settings, Timing, assemble_table};
-use super::streams::QueryStreams;
+use super::streams::{QueryStreams, Stream};
 use super::verify::{OracleAnswers, VerifyReport, subset, verify_against};
 use crate::error::{Error, Result};
 use crate::index::{BuildOptions, Index, IndexKind, QueryCounts, Sphere};
@@ -306,17 +306,16 @@ struct Timed<'a, Q: Clone> {
 
 /// Times every contender of `built` on one query type in interleaved rounds (see the
 /// module docs); one [`Measured`] per contender, in `built` order.
-#[allow(clippy::too_many_arguments)]
 pub fn interleaved<Q: Sync + Clone>(
     pools: &Pools,
     built: &[&Built],
-    coherent: &[Q],
-    shuffled: &[Q],
+    stream: &Stream<Q>,
     plan: &Plan,
     one: &(impl Fn(&Built, &Q) -> (u64, u64) + Sync),
     count: &impl Fn(&Built, &[Q]) -> QueryCounts,
     progress: &mut dyn FnMut(&str),
 ) -> Vec<Measured> {
+    let (coherent, shuffled) = (&stream.coherent[..], &stream.shuffled[..]);
     // per contender: the coherent and shuffled queries it is timed on
     let sets: Vec<Timed<Q>> = built
         .iter()
@@ -404,26 +403,21 @@ pub fn measure_query(
         .unzip();
     let mut say = |m: &str| progress(&format!("{q} queries: {m}"));
     let measured = match q {
-        QueryType::Point => {
-            let st = &streams.points;
-            interleaved(
-                pools,
-                &members,
-                &st.coherent,
-                &st.shuffled,
-                plan,
-                &point_query,
-                &count_points,
-                &mut say,
-            )
-        }
+        QueryType::Point => interleaved(
+            pools,
+            &members,
+            &streams.points,
+            plan,
+            &point_query,
+            &count_points,
+            &mut say,
+        ),
         QueryType::Segment(len) => {
             let st = streams.segments(len);
             interleaved(
                 pools,
                 &members,
-                &st.coherent,
-                &st.shuffled,
+                st,
                 plan,
                 &segment_query,
                 &count_segments,
