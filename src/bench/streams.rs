@@ -27,6 +27,9 @@
 //! Cost: O(queries log queries) time and 16 (point) or 32 (segment) bytes per query.
 
 use crate::index::Sphere;
+/// Morton code of a point in a box (the index layer's [`crate::index::morton`]).
+pub use crate::index::morton::morton;
+use crate::index::morton::morton_order;
 use crate::math::{Aabb, Vec3};
 use crate::sampling::{Rng, stream};
 use serde::Serialize;
@@ -214,36 +217,12 @@ impl QueryStreams {
     }
 }
 
-/// Morton code (21 bits per axis) of `p` in `b`.
-pub fn morton(p: Vec3, b: &Aabb) -> u64 {
-    let ext = b.extent();
-    let mut code = 0u64;
-    let q = |a: usize| -> u64 {
-        let t = if ext[a] > 0.0 {
-            ((p[a] - b.min[a]) / ext[a]).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        ((t * 2_097_151.0) as u64).min(2_097_151)
-    };
-    let (x, y, z) = (q(0), q(1), q(2));
-    for bit in (0..21).rev() {
-        code = (code << 3) | (((x >> bit) & 1) << 2) | (((y >> bit) & 1) << 1) | ((z >> bit) & 1);
-    }
-    code
-}
-
-/// The spheres sorted by the Morton code of their centres (stable: ties keep input
-/// order).
+/// The spheres sorted by the Morton code of their centres (ties keep input order).
 pub fn morton_sorted(spheres: &[Sphere]) -> Vec<Sphere> {
-    let b = spheres.iter().fold(Aabb::EMPTY, |mut b, s| {
-        b.grow(s.center);
-        b
-    });
-    let mut keyed: Vec<(u64, Sphere)> =
-        spheres.iter().map(|s| (morton(s.center, &b), *s)).collect();
-    keyed.sort_by_key(|k| k.0);
-    keyed.into_iter().map(|k| k.1).collect()
+    morton_order(spheres.iter().map(|s| s.center))
+        .into_iter()
+        .map(|i| spheres[i as usize])
+        .collect()
 }
 
 fn gen_points(
@@ -471,15 +450,5 @@ mod tests {
         // the first tile of a 40-pixel image is its 16 x 16 corner
         let first: Vec<(u32, u32)> = (0..256).map(|k| Camera::tile_pixel(k, 40)).collect();
         assert!(first.iter().all(|&(x, y)| x < 16 && y < 16));
-    }
-
-    #[test]
-    fn morton_orders_by_octant() {
-        let b = Aabb::from_corners(Vec3::ZERO, Vec3::ONE);
-        let lo = morton(Vec3::splat(0.1), &b);
-        let hi = morton(Vec3::splat(0.9), &b);
-        assert!(lo < hi);
-        assert_eq!(morton(Vec3::ONE, &b), (1u64 << 63) - 1);
-        assert_eq!(morton(Vec3::ZERO, &b), 0);
     }
 }

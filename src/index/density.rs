@@ -24,6 +24,7 @@
 //! The query results are the only per-centre allocation (this is a build step, not a hot
 //! query).
 
+use super::morton::interleave;
 use super::{DensityRadius, IndexError};
 use crate::math::Vec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -136,22 +137,12 @@ fn spatial_order(points: &[[f32; 3]]) -> Vec<u32> {
         let e = hi[a] - lo[a];
         if e > 0.0 { 1023.0 / e } else { 0.0 }
     });
-    let spread = |x: u64| {
-        let mut x = x & 0x3ff;
-        x = (x | x << 16) & 0x0300_00ff;
-        x = (x | x << 8) & 0x0300_f00f;
-        x = (x | x << 4) & 0x030c_30c3;
-        (x | x << 2) & 0x0924_9249
-    };
     let mut keyed: Vec<(u32, u32)> = points
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
             let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u64).min(1023);
-            (
-                (spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2) as u32,
-                i as u32,
-            )
+            (interleave([q(0), q(1), q(2)]) as u32, i as u32)
         })
         .collect();
     keyed.par_sort_unstable();

@@ -57,6 +57,7 @@ pub mod geom;
 pub mod grid;
 pub mod hashtree;
 pub mod kdtree;
+pub mod morton;
 pub mod simd;
 pub mod split;
 

@@ -5,9 +5,9 @@
 //!
 //! All three are deterministic: the result does not depend on the thread count.
 
-use crate::bench::streams::morton;
 use crate::error::Result;
-use crate::math::{Aabb, Vec3};
+/// The Morton order of a map's points (the index layer's [`crate::index::morton`]).
+pub use crate::index::morton::morton_order;
 use rayon::prelude::*;
 
 /// A stable counting sort of `items` into `slots` groups by `slot(item)`: returns the
@@ -36,22 +36,6 @@ pub fn group_by_slot<T: Copy>(
         count[s] += 1;
     }
     (sorted, starts)
-}
-
-/// The permutation that sorts `positions` by the Morton code of the point in their
-/// bounding box, ties by input order: points near in space become near in memory.
-/// `O(n log n)`, parallel.
-pub fn morton_order(positions: impl Iterator<Item = Vec3> + Clone) -> Vec<u32> {
-    let bounds = positions.clone().fold(Aabb::EMPTY, |mut b, p| {
-        b.grow(p);
-        b
-    });
-    let mut order: Vec<(u64, u32)> = positions
-        .enumerate()
-        .map(|(i, p)| (morton(p, &bounds), i as u32))
-        .collect();
-    order.par_sort_unstable();
-    order.into_iter().map(|(_, i)| i).collect()
 }
 
 /// Builds one value per group with `build`: concurrently, the largest groups (by
@@ -101,12 +85,5 @@ mod tests {
             let out = build_largest_first(&groups, |&g| g, parallel, |&g| Ok(g * 2)).unwrap();
             assert_eq!(out, vec![6, 20, 2, 14]);
         }
-    }
-
-    #[test]
-    fn morton_order_is_a_permutation_with_ties_by_index() {
-        let pts = [Vec3::ONE, Vec3::ZERO, Vec3::ONE, Vec3::splat(0.5)];
-        let o = morton_order(pts.iter().copied());
-        assert_eq!(o, vec![1, 3, 0, 2]);
     }
 }
