@@ -94,6 +94,13 @@ impl Blocks {
         vec_bytes(&self.blocks) + vec_bytes(&self.index)
     }
 
+    /// Centre of lane `k` of block `b`.
+    #[inline(always)]
+    pub fn center(&self, b: usize, k: usize) -> Vec3 {
+        let blk = &self.blocks[b];
+        Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k])
+    }
+
     /// Lanes of block `b`.
     #[inline(always)]
     pub fn lanes(&self, b: usize) -> (f32x8, f32x8, f32x8, f32x8) {

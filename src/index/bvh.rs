@@ -62,14 +62,15 @@
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
 //! overlap the query (one sphere holding everything costs one extra leaf per query).
 
+use super::blocks::{Blocks, W};
 use super::geom::{CrossingHit, Segment, clip64};
-use super::simd::{Segment8, covers8};
+use super::simd::Segment8;
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::{Aabb, Vec3};
 use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
-use wide::{f32x4, f32x8};
+use wide::f32x4;
 
 /// SAH bins per axis.
 const BINS: usize = 16;
@@ -219,7 +220,8 @@ pub struct Bvh {
     nodes: Vec<Node4>,
     root: Option<(u32, u32)>,
     root_box: Aabb,
-    blocks: Vec<Block>,
+    /// The leaves' spheres in whole blocks, leaves in tree order.
+    blocks: Blocks,
     r_max: f32,
     stats: IndexStats,
 }
@@ -538,63 +540,21 @@ impl Ctx {
     }
 }
 
-/// Eight leaf spheres in lanes: centres, squared radii, input indices (160 bytes). Each
-/// leaf fills whole blocks; unused lanes hold a NaN centre, which no test accepts.
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-struct Block {
-    cx: [f32; 8],
-    cy: [f32; 8],
-    cz: [f32; 8],
-    radius_sq: [f32; 8],
-    idx: [u32; 8],
-}
-
-const EMPTY_BLOCK: Block = Block {
-    cx: [f32::NAN; 8],
-    cy: [f32::NAN; 8],
-    cz: [f32::NAN; 8],
-    radius_sq: [0.0; 8],
-    idx: [u32::MAX; 8],
-};
-
 /// Replaces each leaf's first sphere by its first block and packs the leaves' spheres
-/// (in tree order in `prims`) into blocks, in parallel over groups of leaves.
-fn pack_leaves(nodes: &mut [Node], prims: &[Prim], spheres: &[Sphere]) -> Vec<Block> {
-    let mut leaves: Vec<(usize, usize, usize)> = Vec::new(); // (first prim, count, first block)
-    let mut acc = 0usize;
+/// (in tree order in `prims`) into whole blocks.
+fn pack_leaves(nodes: &mut [Node], prims: &[Prim], spheres: &[Sphere]) -> Blocks {
+    let mut ids = Vec::with_capacity(prims.len());
+    // block `b` holds the spheres `ids[starts[b] .. starts[b + 1]]`
+    let mut starts = Vec::with_capacity(prims.len() / W + 2);
     for nd in nodes.iter_mut().filter(|nd| nd.b & LEAF != 0) {
-        let count = (nd.b & !LEAF) as usize;
-        leaves.push((nd.a as usize, count, acc));
-        nd.a = acc as u32;
-        acc += count.div_ceil(8);
+        let (first, count) = (nd.a as usize, (nd.b & !LEAF) as usize);
+        nd.a = starts.len() as u32;
+        let r0 = ids.len() as u32;
+        starts.extend((r0..r0 + count as u32).step_by(W));
+        ids.extend(prims[first..first + count].iter().map(|p| p.idx));
     }
-    let mut blocks = vec![EMPTY_BLOCK; acc];
-    const G: usize = 2048;
-    let mut jobs = Vec::with_capacity(leaves.len().div_ceil(G));
-    let mut rest: &mut [Block] = &mut blocks;
-    for group in leaves.chunks(G) {
-        let end = group.last().map_or(0, |l| l.2 + l.1.div_ceil(8));
-        let (head, tail) = rest.split_at_mut(end - group[0].2);
-        jobs.push((group, head));
-        rest = tail;
-    }
-    jobs.into_par_iter().for_each(|(group, out)| {
-        let base = group[0].2;
-        for &(first, count, b0) in group {
-            for j in 0..count {
-                let p = &prims[first + j];
-                let s = &spheres[p.idx as usize];
-                let (b, k) = (&mut out[b0 - base + j / 8], j % 8);
-                b.cx[k] = s.center.x;
-                b.cy[k] = s.center.y;
-                b.cz[k] = s.center.z;
-                b.radius_sq[k] = s.radius * s.radius;
-                b.idx[k] = p.idx;
-            }
-        }
-    });
-    blocks
+    starts.push(ids.len() as u32);
+    Blocks::gather(spheres, &ids, &starts)
 }
 
 impl Bvh {
@@ -659,7 +619,7 @@ impl Bvh {
         };
         bvh.stats = IndexStats {
             spheres: n,
-            bytes: vec_bytes(&bvh.nodes) + vec_bytes(&bvh.blocks),
+            bytes: vec_bytes(&bvh.nodes) + bvh.blocks.bytes(),
             build_time: t0.elapsed(),
             depth,
             nodes: bvh.nodes.len(),
@@ -688,62 +648,27 @@ impl Bvh {
         f: &mut F,
     ) {
         counter.visit(1);
-        counter.test(count);
-        let first = first as usize;
-        let Some(run) = self.blocks.get(first..first + (count as usize).div_ceil(8)) else {
-            return;
-        };
-        for b in run {
-            let mut m = covers8(
-                p,
-                f32x8::new(b.cx),
-                f32x8::new(b.cy),
-                f32x8::new(b.cz),
-                f32x8::new(b.radius_sq),
-            );
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                counter.hit();
-                f(b.idx[k]);
-            }
-        }
+        let nb = (count as usize).div_ceil(W);
+        self.blocks
+            .covering::<true, C, F>(first as usize, nb, count, p, counter, f);
     }
 
     /// Tests the leaf (`first` block, `count` spheres) against the segment.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn leaf_crossing<C: QueryCounter, F: FnMut(CrossingHit)>(
         &self,
         first: u32,
         count: u32,
+        seg: &Segment,
         s8: &Segment8,
         counter: &mut C,
         f: &mut F,
     ) {
         counter.visit(1);
-        counter.test(count);
-        let first = first as usize;
-        let Some(run) = self.blocks.get(first..first + (count as usize).div_ceil(8)) else {
-            return;
-        };
-        for b in run {
-            let (mut m, tp, ds) = s8.test(
-                f32x8::new(b.cx),
-                f32x8::new(b.cy),
-                f32x8::new(b.cz),
-                f32x8::new(b.radius_sq),
-            );
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                counter.hit();
-                f(CrossingHit {
-                    index: b.idx[k],
-                    t_proj: tp[k],
-                    dist_sq: ds[k],
-                });
-            }
-        }
+        let nb = (count as usize).div_ceil(W);
+        self.blocks
+            .crossing::<true, C, F>(first as usize, nb, count, seg, s8, counter, f);
     }
 
     /// Calls `leaf(first, count, counter)` for every leaf whose box contains `p`.
@@ -825,7 +750,7 @@ impl SphereIndex for Bvh {
         let s8 = Segment8::new(&seg);
         if seg.is_point() {
             self.point_leaves(seg.o, counter, |first, count, c| {
-                self.leaf_crossing(first, count, &s8, c, &mut f)
+                self.leaf_crossing(first, count, &seg, &s8, c, &mut f)
             });
             return;
         }
@@ -866,7 +791,7 @@ impl SphereIndex for Bvh {
         };
         counter.visit(1);
         if root.1 & LEAF != 0 {
-            self.leaf_crossing(root.0, root.1 & !LEAF, &s8, counter, &mut f);
+            self.leaf_crossing(root.0, root.1 & !LEAF, &seg, &s8, counter, &mut f);
             return;
         }
         let s0 = (s0 - (s0.abs() + 1e-30) * (1.0 / 4194304.0)) as f32;
@@ -927,7 +852,7 @@ impl SphereIndex for Bvh {
             }
             for &c in &order[..n] {
                 if nd.meta[c] & LEAF != 0 {
-                    self.leaf_crossing(nd.child[c], nd.meta[c] & !LEAF, &s8, counter, &mut f);
+                    self.leaf_crossing(nd.child[c], nd.meta[c] & !LEAF, &seg, &s8, counter, &mut f);
                 }
             }
             match next {
@@ -1088,7 +1013,7 @@ mod tests {
                             w
                         })
                         .collect();
-                    (nodes, b.blocks.iter().map(|b| b.idx).collect::<Vec<_>>())
+                    (nodes, b.blocks.index.clone())
                 })
         };
         assert!(run(1) == run(2));

@@ -65,14 +65,15 @@
 //! plus the spheres referenced there. The uniform grid cannot adapt: dense clusters put
 //! many spheres in one cell, sparse regions leave many empty cells on a segment's path.
 
+use super::blocks::{Blocks, W};
 use super::geom::{CrossingHit, Segment, clip64};
-use super::simd::{Segment8, covers8};
+use super::morton::interleave;
+use super::simd::Segment8;
 use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
 use crate::math::Vec3;
 use crate::sampling::mix64;
 use rayon::prelude::*;
 use std::time::Instant;
-use wide::f32x8;
 
 /// At most this many spheres are kept out of the grid.
 const BIG_CAP: usize = 64;
@@ -101,21 +102,10 @@ fn home(key: u64, n: usize) -> usize {
     ((mix64(key) as u128 * n as u128) >> 64) as usize
 }
 
-/// Spreads the low 21 bits of `x` to every third bit.
+/// Morton key of a cell (coordinates in `0..2^21`).
 #[inline(always)]
-fn part1by2(x: u64) -> u64 {
-    let mut x = x & 0x1f_ffff;
-    x = (x | x << 32) & 0x001f_0000_0000_ffff;
-    x = (x | x << 16) & 0x001f_0000_ff00_00ff;
-    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
-    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
-    x = (x | x << 2) & 0x1249_2492_4924_9249;
-    x
-}
-
-#[inline(always)]
-fn morton(c: [i64; 3]) -> u64 {
-    part1by2(c[0] as u64) | part1by2(c[1] as u64) << 1 | part1by2(c[2] as u64) << 2
+fn cell_key(c: [i64; 3]) -> u64 {
+    interleave(c.map(|v| v as u64))
 }
 
 /// The lattice: origin, cell size, resolution and the widening pad.
@@ -152,33 +142,6 @@ impl Lattice {
     }
 }
 
-/// Eight references in lanes: centres, radii and input indices (160 bytes). A cell's
-/// references fill whole blocks; unused lanes hold a NaN centre, which no test accepts.
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-struct Block {
-    cx: [f32; 8],
-    cy: [f32; 8],
-    cz: [f32; 8],
-    r: [f32; 8],
-    idx: [u32; 8],
-}
-
-const EMPTY_BLOCK: Block = Block {
-    cx: [f32::NAN; 8],
-    cy: [f32::NAN; 8],
-    cz: [f32::NAN; 8],
-    r: [0.0; 8],
-    idx: [u32::MAX; 8],
-};
-
-impl Block {
-    #[inline(always)]
-    fn center(&self, k: usize) -> Vec3 {
-        Vec3::new(self.cx[k], self.cy[k], self.cz[k])
-    }
-}
-
 /// Uniform grid in a hash table; see the module docs.
 pub struct HashGrid {
     lat: Lattice,
@@ -188,60 +151,37 @@ pub struct HashGrid {
     r_max: f32,
     slots: Vec<Slot>,
     cells: usize,
-    blocks: Vec<Block>,
-    big: Vec<Block>,
+    /// The references of every cell, in whole blocks, cells in Morton order.
+    blocks: Blocks,
+    /// The huge spheres, in whole blocks.
+    big: Blocks,
     big_len: usize,
+    /// Radius of every input sphere (the far-origin dedup recomputes a sphere's cells).
+    radius: Vec<f32>,
     stats: IndexStats,
-}
-
-/// Writes spheres `sel` into consecutive lanes of `out`.
-fn fill_blocks(spheres: &[Sphere], sel: &[u32], out: &mut [Block]) {
-    for (j, &i) in sel.iter().enumerate() {
-        let s = &spheres[i as usize];
-        let (b, k) = (&mut out[j / 8], j % 8);
-        b.cx[k] = s.center.x;
-        b.cy[k] = s.center.y;
-        b.cz[k] = s.center.z;
-        b.r[k] = s.radius;
-        b.idx[k] = i;
-    }
 }
 
 /// Packs the references of every cell (`cells[c] = (key, first reference)`, the sphere of
 /// each reference in `refs`) into whole blocks; returns the blocks and each cell's first
 /// block.
-fn pack_cells(spheres: &[Sphere], refs: &[u32], cells: &[(u64, u32)]) -> (Vec<Block>, Vec<u32>) {
-    let len =
-        |c: usize| cells.get(c + 1).map_or(refs.len(), |e| e.1 as usize) - cells[c].1 as usize;
-    let mut first = Vec::with_capacity(cells.len() + 1);
-    let mut acc = 0usize;
-    for c in 0..cells.len() {
-        first.push(acc as u32);
-        acc += len(c).div_ceil(8);
+fn pack_cells(spheres: &[Sphere], refs: &[u32], cells: &[(u64, u32)]) -> (Blocks, Vec<u32>) {
+    let mut first = Vec::with_capacity(cells.len());
+    // block `b` holds the references `starts[b] .. starts[b + 1]`
+    let mut starts = Vec::with_capacity(refs.len() / W + cells.len() + 1);
+    for (c, &(_, r0)) in cells.iter().enumerate() {
+        let r1 = cells.get(c + 1).map_or(refs.len() as u32, |e| e.1);
+        first.push(starts.len() as u32);
+        starts.extend((r0..r1).step_by(W));
     }
-    first.push(acc as u32);
-    let mut blocks = vec![EMPTY_BLOCK; acc];
-    // groups of cells with their disjoint block ranges, filled in parallel
-    const G: usize = 1024;
-    let mut jobs = Vec::with_capacity(cells.len().div_ceil(G));
-    let mut rest: &mut [Block] = &mut blocks;
-    for g in (0..cells.len()).step_by(G) {
-        let end = (g + G).min(cells.len());
-        let (head, tail) = rest.split_at_mut((first[end] - first[g]) as usize);
-        jobs.push((g..end, head));
-        rest = tail;
-    }
-    jobs.into_par_iter().for_each(|(range, out)| {
-        let base = first[range.start] as usize;
-        for c in range {
-            let r0 = cells[c].1 as usize;
-            let b0 = first[c] as usize - base;
-            let nb = len(c).div_ceil(8);
-            fill_blocks(spheres, &refs[r0..r0 + len(c)], &mut out[b0..b0 + nb]);
-        }
-    });
-    first.pop();
-    (blocks, first)
+    starts.push(refs.len() as u32);
+    (Blocks::gather(spheres, refs, &starts), first)
+}
+
+/// Packs spheres `ids` into whole blocks.
+fn pack_list(spheres: &[Sphere], ids: &[u32]) -> Blocks {
+    let mut starts: Vec<u32> = (0..ids.len() as u32).step_by(W).collect();
+    starts.push(ids.len() as u32);
+    Blocks::gather(spheres, ids, &starts)
 }
 
 /// Outcome of one round of the cell-size choice.
@@ -416,7 +356,7 @@ fn sorted_cells_as<P: Pair>(
                 for z in lo[2]..=hi[2] {
                     for y in lo[1]..=hi[1] {
                         for x in lo[0]..=hi[0] {
-                            out[k] = P::make(morton([x, y, z]), i, bits);
+                            out[k] = P::make(cell_key([x, y, z]), i, bits);
                             k += 1;
                         }
                     }
@@ -539,8 +479,6 @@ impl HashGrid {
         drop(cell_list);
         drop(first);
         drop(refs);
-        let mut big_blocks = vec![EMPTY_BLOCK; big.len().div_ceil(8)];
-        fill_blocks(spheres, &big, &mut big_blocks);
         let mut g = HashGrid {
             lat,
             dom_lo: raw_lo.map(|v| v - lat.pad),
@@ -549,11 +487,12 @@ impl HashGrid {
             slots,
             cells,
             blocks,
-            big: big_blocks,
+            big: pack_list(spheres, &big),
             big_len: big.len(),
+            radius: spheres.iter().map(|s| s.radius).collect(),
             stats: IndexStats::default(),
         };
-        let bytes = vec_bytes(&g.slots) + vec_bytes(&g.blocks) + vec_bytes(&g.big);
+        let bytes = vec_bytes(&g.slots) + g.blocks.bytes() + g.big.bytes() + vec_bytes(&g.radius);
         let res = g.lat.res;
         g.stats = IndexStats {
             spheres: n,
@@ -574,7 +513,7 @@ impl HashGrid {
                     "refs_per_sphere",
                     format!("{:.2}", n_refs as f64 / n.max(1) as f64),
                 ),
-                ("blocks", g.blocks.len().to_string()),
+                ("blocks", g.blocks.blocks.len().to_string()),
                 ("huge_spheres", g.big_len.to_string()),
                 ("slots", n_slots.to_string()),
                 ("pad", format!("{:.3e}", g.lat.pad)),
@@ -587,7 +526,7 @@ impl HashGrid {
     /// References `(start, len)` of a cell, if stored.
     #[inline(always)]
     fn lookup(&self, cell: [i64; 3]) -> Option<(usize, usize)> {
-        let key = morton(cell);
+        let key = cell_key(cell);
         let n = self.slots.len();
         let mut j = home(key, n);
         loop {
@@ -616,51 +555,40 @@ impl HashGrid {
         Some(c)
     }
 
-    /// Tests the `len` references in the blocks from `start` with `test8`, calling
-    /// `hit(block, lane, lane results)` for each passing one.
+    /// Calls `hit(hit, block, lane)` for each of the `len` references in the blocks from
+    /// `start` that passes the canonical segment test (8-wide); the caller applies the
+    /// dedup rule and counts.
     #[inline(always)]
-    fn scan<T>(
-        blocks: &[Block],
+    fn scan_segment(
+        &self,
         start: usize,
         len: usize,
-        test8: impl Fn(&Block) -> (u32, T),
-        mut hit: impl FnMut(&Block, usize, &T),
+        seg: &Segment,
+        s8: &Segment8,
+        mut hit: impl FnMut(CrossingHit, usize, usize),
     ) {
-        let Some(run) = blocks.get(start..start + len.div_ceil(8)) else {
-            return;
-        };
-        for b in run {
-            let (mut m, e) = test8(b);
+        for b in start..start + len.div_ceil(W) {
+            let (mut m, tp, ds) = self.blocks.test::<true>(b, seg, s8);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
-                hit(b, k, &e);
+                let h = CrossingHit {
+                    index: self.blocks.index[b * W + k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                };
+                hit(h, b, k);
             }
         }
     }
-}
 
-/// Per-lane `t_proj` and `dist_sq` of an 8-wide segment test.
-type Lanes = ([f32; 8], [f32; 8]);
-
-/// The 8-wide canonical segment test of a block.
-#[inline(always)]
-fn seg_test(s8: &Segment8) -> impl Fn(&Block) -> (u32, Lanes) + '_ {
-    move |b| {
-        let r = f32x8::new(b.r);
-        let (m, tp, ds) = s8.test(f32x8::new(b.cx), f32x8::new(b.cy), f32x8::new(b.cz), r * r);
-        (m, (tp, ds))
+    /// Lowest cell of the widened box of the sphere in lane `k` of block `b` (the same
+    /// [`Lattice::span`] as the build).
+    #[inline(always)]
+    fn lowest_cell(&self, b: usize, k: usize, index: u32) -> [i64; 3] {
+        let r = self.radius[index as usize];
+        self.lat.span(self.blocks.center(b, k), r).0
     }
-}
-
-/// Calls `f` with the hit in lane `k` of block `b`.
-#[inline(always)]
-fn report<F: FnMut(CrossingHit)>(b: &Block, k: usize, e: &Lanes, f: &mut F) {
-    f(CrossingHit {
-        index: b.idx[k],
-        t_proj: e.0[k],
-        dist_sq: e.1[k],
-    });
 }
 
 /// One DDA step: a cell and the parameter interval `[te, tx)` the segment spends in it
@@ -792,24 +720,12 @@ impl SphereIndex for HashGrid {
         if !p.is_finite() {
             return;
         }
-        let cover = |b: &Block| {
-            let r = f32x8::new(b.r);
-            let m = covers8(
-                p,
-                f32x8::new(b.cx),
-                f32x8::new(b.cy),
-                f32x8::new(b.cz),
-                r * r,
-            );
-            (m, ())
-        };
         if self.big_len > 0 {
             counter.visit(1);
-            counter.test(self.big_len as u32);
-            Self::scan(&self.big, 0, self.big_len, cover, |b, k, _| {
-                counter.hit();
-                f(b.idx[k])
-            });
+            let nb = self.big_len.div_ceil(W);
+            let n = self.big_len as u32;
+            self.big
+                .covering::<true, C, F>(0, nb, n, p, counter, &mut f);
         }
         if self.cells == 0 {
             return;
@@ -819,11 +735,9 @@ impl SphereIndex for HashGrid {
         };
         counter.visit(1);
         if let Some((start, len)) = self.lookup(cell) {
-            counter.test(len as u32);
-            Self::scan(&self.blocks, start, len, cover, |b, k, _| {
-                counter.hit();
-                f(b.idx[k])
-            });
+            let nb = len.div_ceil(W);
+            self.blocks
+                .covering::<true, C, F>(start, nb, len as u32, p, counter, &mut f);
         }
     }
 
@@ -842,11 +756,10 @@ impl SphereIndex for HashGrid {
         let s8 = Segment8::new(&seg);
         if self.big_len > 0 {
             counter.visit(1);
-            counter.test(self.big_len as u32);
-            Self::scan(&self.big, 0, self.big_len, seg_test(&s8), |b, k, e| {
-                counter.hit();
-                report(b, k, e, &mut f)
-            });
+            let nb = self.big_len.div_ceil(W);
+            let n = self.big_len as u32;
+            self.big
+                .crossing::<true, C, F>(0, nb, n, &seg, &s8, counter, &mut f);
         }
         if self.cells > 0 {
             self.grid_crossing(&seg, &s8, counter, &mut f);
@@ -866,18 +779,15 @@ impl HashGrid {
         counter: &mut C,
         f: &mut F,
     ) {
-        let test = seg_test(s8);
         if seg.is_point() {
             let Some(cell) = self.cell_of(seg.o) else {
                 return;
             };
             counter.visit(1);
             if let Some((start, len)) = self.lookup(cell) {
-                counter.test(len as u32);
-                Self::scan(&self.blocks, start, len, test, |b, k, e| {
-                    counter.hit();
-                    report(b, k, e, f)
-                });
+                let nb = len.div_ceil(W);
+                self.blocks
+                    .crossing::<true, C, F>(start, nb, len as u32, seg, s8, counter, f);
             }
             return;
         }
@@ -908,10 +818,10 @@ impl HashGrid {
                 counter.visit(1);
                 if let Some((start, len)) = cur_slot {
                     counter.test(len as u32);
-                    Self::scan(&self.blocks, start, len, &test, |b, k, e| {
-                        if st.owns(tc_of(e.0[k])) {
+                    self.scan_segment(start, len, seg, s8, |h, _, _| {
+                        if st.owns(tc_of(h.t_proj)) {
                             counter.hit();
-                            report(b, k, e, f);
+                            f(h);
                         }
                     });
                 }
@@ -926,18 +836,13 @@ impl HashGrid {
             for s in self.slots.iter().filter(|s| s.key != EMPTY) {
                 counter.visit(1);
                 counter.test(s.len);
-                Self::scan(
-                    &self.blocks,
-                    s.start as usize,
-                    s.len as usize,
-                    &test,
-                    |b, k, e| {
-                        if morton(lat.span(b.center(k), b.r[k]).0) == s.key {
-                            counter.hit();
-                            report(b, k, e, f);
-                        }
-                    },
-                );
+                let (start, len) = (s.start as usize, s.len as usize);
+                self.scan_segment(start, len, seg, s8, |h, b, k| {
+                    if cell_key(self.lowest_cell(b, k, h.index)) == s.key {
+                        counter.hit();
+                        f(h);
+                    }
+                });
             }
             return;
         }
@@ -961,16 +866,16 @@ impl HashGrid {
                             continue;
                         };
                         counter.test(len as u32);
-                        Self::scan(&self.blocks, start, len, &test, |b, k, e| {
-                            if !st.owns(tc_of(e.0[k])) {
+                        self.scan_segment(start, len, seg, s8, |h, b, k| {
+                            if !st.owns(tc_of(h.t_proj)) {
                                 return;
                             }
                             // report from the first cell of this box the sphere overlaps
-                            let lo = lat.span(b.center(k), b.r[k]).0;
+                            let lo = self.lowest_cell(b, k, h.index);
                             let own: [i64; 3] = std::array::from_fn(|a| lo[a].max(blo[a]));
                             if own == [x, y, z] {
                                 counter.hit();
-                                report(b, k, e, f);
+                                f(h);
                             }
                         });
                     }
@@ -993,16 +898,6 @@ mod tests {
 
     fn ids(v: Vec<CrossingHit>) -> Vec<u32> {
         v.into_iter().map(|h| h.index).collect()
-    }
-
-    #[test]
-    fn morton_is_an_interleave() {
-        assert_eq!(morton([1, 0, 0]), 1);
-        assert_eq!(morton([0, 1, 0]), 2);
-        assert_eq!(morton([0, 0, 1]), 4);
-        assert_eq!(morton([3, 3, 3]), 63);
-        let m = (1i64 << 21) - 1;
-        assert_eq!(morton([m, m, m]), (1u64 << 63) - 1);
     }
 
     /// Origins near, far (widened DDA) and very far (full scan), directions tiny and huge:
@@ -1100,8 +995,7 @@ mod tests {
                     let g = HashGrid::build(&s, &BuildOptions::default()).unwrap();
                     let slots: Vec<(u64, u32, u32)> =
                         g.slots.iter().map(|s| (s.key, s.start, s.len)).collect();
-                    let idx: Vec<[u32; 8]> = g.blocks.iter().map(|b| b.idx).collect();
-                    (slots, idx, g.lat.h.to_bits())
+                    (slots, g.blocks.index.clone(), g.lat.h.to_bits())
                 })
         };
         assert!(run(1) == run(2));
