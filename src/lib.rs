@@ -9,7 +9,7 @@
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
 //! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
-//! | 2 | [`index`] (photon-sphere structures; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
+//! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene), [`bench`](mod@bench) (query benchmarks over every photon-sphere structure) |
 //! | 4 | [`integrator`] (the path tracer, progressive photon mapping), [`render`] (the parallel render loop), [`profile`] (stage profile) |
 //!

@@ -1,12 +1,14 @@
-//! Sphere data of the trees in blocks of 8 lanes: the leaf storage shared by
-//! [`super::KdTree`] and [`super::HashTree`].
+//! Sphere data in blocks of 8 lanes: the one layout of every structure's sphere runs
+//! ([`super::KdTree`] and [`super::Bvh`] leaves, [`super::HashTree`] groups,
+//! [`super::HashGrid`] cells and its list of huge spheres).
 //!
 //! A [`Block`] holds the centres and squared radii of up to 8 spheres in lanes (128 bytes,
 //! aligned to a 64-byte cache line, so one block is exactly two lines); the input index
 //! of lane `k` of block `b` is `index[8 b + k]`, read only for a hit. A leaf (or a
-//! hashtree sub-group) is a run of whole blocks, so its spheres are tested 8 at a time
-//! with aligned loads ([`super::simd`]) and no lane mask; unused lanes hold a zero centre
-//! and a squared radius of `-1`, which no squared distance reaches, and index `u32::MAX`.
+//! hashtree sub-group, or a grid cell) is a run of whole blocks, so its spheres are
+//! tested 8 at a time with aligned loads ([`super::simd`]) and no lane mask; unused lanes
+//! hold a zero centre and a squared radius of `-1`, which no squared distance reaches,
+//! and index `u32::MAX`.
 //!
 //! Measured against the previous column layout (`cx, cy, cz, radius_sq, index` as five
 //! `Vec`s, leaves at any offset, so a leaf of 8 touched up to 10 cache lines): see the

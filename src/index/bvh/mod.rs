@@ -30,8 +30,10 @@
 //!   lanes, tested 4 at a time with `wide::f32x4`, and per child either a node index or a
 //!   leaf's first block and sphere count; the root's box and reference sit in the
 //!   structure. Nodes are depth-first in one `Vec`. Each leaf's spheres fill whole blocks
-//!   of 8 (centres, squared radii and input indices in lanes, 160 bytes) in tree order, so
-//!   a leaf is one contiguous run tested 8 at a time ([`super::simd::covers8`],
+//!   of the layout every structure shares ([`super::blocks`]: centres and squared radii
+//!   in 8 lanes, 128 bytes on two cache lines, padding lanes with a squared radius of
+//!   `-1`, input indices in a separate column) in tree order, so a leaf is one contiguous
+//!   run tested 8 at a time ([`super::simd::covers8`],
 //!   [`super::simd::Segment8`], bit-identical to the scalar tests). On 1e6 clustered
 //!   spheres the 4-wide tree answers both queries about 1.5 to 2 times faster than the
 //!   binary one with child boxes in the parent (measured with `examples/index_baselines`).
@@ -54,10 +56,11 @@
 //! Build O(n log n) (each level bins and partitions its spheres once), plus a temporary
 //! 20 bytes per sphere (centre, box half-size and index, permuted in place) and 32 per
 //! build node. The structure holds at most `leaves - 1` 4-wide nodes (about half of
-//! that on clustered data, where many nodes end with two leaves) of 128 bytes and one 160-byte block per leaf of up to 8 spheres:
-//! about 39 bytes per sphere at the default `max_leaf = 8` (mean leaf about 5.7 on
-//! clustered data). The binary depth is at
-//! most `min(max_depth, 60)`, so the 4-wide tree is no deeper and the traversal stack
+//! that on clustered data, where many nodes end with two leaves) of 128 bytes and, per
+//! leaf, `ceil(count / 8)` blocks of 160 bytes (128 of lanes, 32 of the index column):
+//! on 1e6 clustered spheres 39 bytes per sphere at the default `max_leaf = 8` (mean leaf
+//! about 5.7) and 23 at the tuned `max_leaf = 64`. The binary depth is at most
+//! `min(max_depth, 60)`, so the 4-wide tree is no deeper and the traversal stack
 //! (3 entries per level) has a fixed size. Queries cost
 //! O(log n + k) nodes on well-separated data and degrade towards O(n) when many boxes
 //! overlap the query (one sphere holding everything costs one extra leaf per query).

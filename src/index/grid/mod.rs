@@ -29,10 +29,13 @@
 //!   (`u = 2^-24`, `M` the largest per-axis distance from the query origin to the grid's
 //!   box); the query computes `E = 2^-20 (M + 2 r_max)`, a bound with a margin of about 5.
 //! * **Storage**: cells sorted by Morton code (neighbouring cells are near in memory) in
-//!   a compressed-sparse-row layout: each cell's references fill whole blocks of 8
-//!   (centres, radii and input indices in lanes, 160 bytes), so a cell is one contiguous
-//!   run tested 8 spheres at a time ([`super::simd`], bit-identical to the scalar tests)
-//!   without indirection. The table is open-addressed with linear probing, 16-byte slots
+//!   a compressed-sparse-row layout: each cell's references fill whole blocks of the
+//!   layout every structure shares ([`super::blocks`]: centres and squared radii in 8
+//!   lanes, 128 bytes on two cache lines, padding lanes with a squared radius of `-1`,
+//!   input indices in a separate column), so a cell is one contiguous run tested 8
+//!   spheres at a time ([`super::simd`], bit-identical to the scalar tests) without
+//!   indirection. The far-origin dedup recomputes a sphere's cell span from its radius,
+//!   which it reads from a per-sphere radius column (`sqrt(r^2)` need not give `r` back). The table is open-addressed with linear probing, 16-byte slots
 //!   (Morton key, first block, count), `max(table_load, 1.25) * cells` slots (at least
 //!   one free), hashed with SplitMix64 and mapped onto the table by multiply-shift. The DDA probes the next cell before testing the current one,
 //!   so the probe's cache miss overlaps the tests.
@@ -57,9 +60,10 @@
 //! # Complexity and memory
 //!
 //! Build O(n + R log R) for `R` references (sorting the `(cell, sphere)` pairs; a
-//! temporary 8 or 16 bytes per reference). Memory: 20 bytes per reference plus the
-//! padding of each cell to whole blocks (at most 140 bytes per cell), 16 bytes per table
-//! slot, 160 per 8 huge spheres. `R` is about `n (1 + d / h)^3` for diameters `d`
+//! temporary 8 or 16 bytes per reference). Memory: 20 bytes per reference (16 of lanes,
+//! 4 of index) plus the padding of each cell to whole blocks (at most 140 bytes per cell),
+//! 16 bytes per table slot, 160 per 8 huge spheres and 4 per sphere for the radius
+//! column: 343 bytes per sphere on 1e6 clustered spheres. `R` is about `n (1 + d / h)^3` for diameters `d`
 //! (8 n when `d = h`), bounded as above. `covering` costs one probe plus the spheres of
 //! one cell; `crossing` one probe per cell crossed (at most the sum of the resolutions)
 //! plus the spheres referenced there. The uniform grid cannot adapt: dense clusters put
