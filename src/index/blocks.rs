@@ -96,45 +96,24 @@ impl Blocks {
         vec_bytes(&self.blocks) + vec_bytes(&self.index)
     }
 
-    /// Centre of lane `k` of block `b`.
+    /// The segment test of block `b`: hit mask, `t_proj` and `dist_sq` per lane (8-wide
+    /// or one lane at a time: same results).
     #[inline(always)]
-    pub fn center(&self, b: usize, k: usize) -> Vec3 {
-        let blk = &self.blocks[b];
-        Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k])
+    pub fn test<const SIMD: bool>(
+        &self,
+        b: usize,
+        seg: &Segment,
+        seg8: &Segment8,
+    ) -> (u32, [f32; W], [f32; W]) {
+        self.blocks[b].test::<SIMD>(seg, seg8)
     }
 
-    /// Lanes of block `b`.
+    /// Blocks `b0 .. b0 + nb` with the input indices of their lanes (one bounds check
+    /// for the run, none per block).
     #[inline(always)]
-    pub fn lanes(&self, b: usize) -> (f32x8, f32x8, f32x8, f32x8) {
-        let blk = &self.blocks[b];
-        (
-            f32x8::from(blk.cx),
-            f32x8::from(blk.cy),
-            f32x8::from(blk.cz),
-            f32x8::from(blk.r2),
-        )
-    }
-
-    /// Lanes of block `b` that cover `p` (8-wide test).
-    #[inline(always)]
-    pub fn covers(&self, b: usize, p: Vec3) -> u32 {
-        let (cx, cy, cz, r2) = self.lanes(b);
-        covers8(p, cx, cy, cz, r2)
-    }
-
-    /// Lanes of block `b` that cover `p`, one at a time (same result as
-    /// [`Blocks::covers`]).
-    #[inline(always)]
-    pub fn covers_scalar(&self, b: usize, p: Vec3) -> u32 {
-        let blk = &self.blocks[b];
-        let mut m = 0;
-        for k in 0..W {
-            let c = Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k]);
-            if super::geom::covers(p, c, blk.r2[k]) {
-                m |= 1 << k;
-            }
-        }
-        m
+    fn run(&self, b0: usize, nb: usize) -> impl Iterator<Item = (&Block, &[u32; W])> {
+        let (index, _) = self.index[b0 * W..(b0 + nb) * W].as_chunks::<W>();
+        self.blocks[b0..b0 + nb].iter().zip(index)
     }
 
     /// Reports the spheres of blocks `b0 .. b0 + nb` that cover `p`; `count` spheres are
@@ -151,47 +130,42 @@ impl Blocks {
         f: &mut F,
     ) {
         counter.test(count);
-        for b in b0..b0 + nb {
-            let mut m = if SIMD {
-                self.covers(b, p)
-            } else {
-                self.covers_scalar(b, p)
-            };
+        for (blk, ids) in self.run(b0, nb) {
+            let mut m = blk.covers::<SIMD>(p);
             while m != 0 {
                 let k = m.trailing_zeros() as usize;
                 m &= m - 1;
                 counter.hit();
-                f(self.index[b * W + k]);
+                // `k < W` (an 8-bit mask): the `&` only spares the bounds check
+                f(ids[k & (W - 1)]);
             }
         }
     }
 
-    /// The segment test of block `b`: hit mask, `t_proj` and `dist_sq` per lane (8-wide
-    /// or one lane at a time: same results).
+    /// Calls `hit(hit, block, lane)` for every lane of blocks `b0 .. b0 + nb` that meets
+    /// `seg` (the canonical test, 8-wide or one lane at a time); counts nothing.
     #[inline(always)]
-    pub fn test<const SIMD: bool>(
+    pub fn scan_segment<const SIMD: bool>(
         &self,
-        b: usize,
+        b0: usize,
+        nb: usize,
         seg: &Segment,
         seg8: &Segment8,
-    ) -> (u32, [f32; W], [f32; W]) {
-        if SIMD {
-            let (cx, cy, cz, r2) = self.lanes(b);
-            seg8.test(cx, cy, cz, r2)
-        } else {
-            let blk = &self.blocks[b];
-            let mut m = 0u32;
-            let mut tp = [0.0f32; W];
-            let mut ds = [0.0f32; W];
-            for k in 0..W {
-                let c = Vec3::new(blk.cx[k], blk.cy[k], blk.cz[k]);
-                if let Some((t, d)) = seg.test(c, blk.r2[k]) {
-                    m |= 1 << k;
-                    tp[k] = t;
-                    ds[k] = d;
-                }
+        mut hit: impl FnMut(super::CrossingHit, &Block, usize),
+    ) {
+        for (blk, ids) in self.run(b0, nb) {
+            let (mut m, tp, ds) = blk.test::<SIMD>(seg, seg8);
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let k = k & (W - 1);
+                let h = super::CrossingHit {
+                    index: ids[k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                };
+                hit(h, blk, k);
             }
-            (m, tp, ds)
         }
     }
 
@@ -210,19 +184,70 @@ impl Blocks {
         f: &mut F,
     ) {
         counter.test(count);
-        for b in b0..b0 + nb {
-            let (mut m, tp, ds) = self.test::<SIMD>(b, seg, seg8);
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                counter.hit();
-                f(super::CrossingHit {
-                    index: self.index[b * W + k],
-                    t_proj: tp[k],
-                    dist_sq: ds[k],
-                });
+        self.scan_segment::<SIMD>(b0, nb, seg, seg8, |h, _, _| {
+            counter.hit();
+            f(h)
+        });
+    }
+}
+
+impl Block {
+    /// Centre of lane `k`.
+    #[inline(always)]
+    pub fn center(&self, k: usize) -> Vec3 {
+        Vec3::new(self.cx[k], self.cy[k], self.cz[k])
+    }
+
+    /// The four lane vectors.
+    #[inline(always)]
+    pub fn lanes(&self) -> (f32x8, f32x8, f32x8, f32x8) {
+        (
+            f32x8::from(self.cx),
+            f32x8::from(self.cy),
+            f32x8::from(self.cz),
+            f32x8::from(self.r2),
+        )
+    }
+
+    /// Lanes that cover `p` (8-wide, or one lane at a time: same result).
+    #[inline(always)]
+    pub fn covers<const SIMD: bool>(&self, p: Vec3) -> u32 {
+        if SIMD {
+            let (cx, cy, cz, r2) = self.lanes();
+            return covers8(p, cx, cy, cz, r2);
+        }
+        let mut m = 0;
+        for k in 0..W {
+            if super::geom::covers(p, self.center(k), self.r2[k]) {
+                m |= 1 << k;
             }
         }
+        m
+    }
+
+    /// The segment test: hit mask, `t_proj` and `dist_sq` per lane (8-wide or one lane at
+    /// a time: same results).
+    #[inline(always)]
+    pub fn test<const SIMD: bool>(
+        &self,
+        seg: &Segment,
+        seg8: &Segment8,
+    ) -> (u32, [f32; W], [f32; W]) {
+        if SIMD {
+            let (cx, cy, cz, r2) = self.lanes();
+            return seg8.test(cx, cy, cz, r2);
+        }
+        let mut m = 0u32;
+        let mut tp = [0.0f32; W];
+        let mut ds = [0.0f32; W];
+        for k in 0..W {
+            if let Some((t, d)) = seg.test(self.center(k), self.r2[k]) {
+                m |= 1 << k;
+                tp[k] = t;
+                ds[k] = d;
+            }
+        }
+        (m, tp, ds)
     }
 }
 
@@ -241,8 +266,8 @@ mod tests {
             vec![2, 0, 1, u32::MAX, u32::MAX, u32::MAX, u32::MAX, 0xffff_ffff]
         );
         // the origin is inside the three balls and at distance 0 of the padding centres
-        assert_eq!(b.covers(0, Vec3::ZERO), 0b111);
-        assert_eq!(b.covers_scalar(0, Vec3::ZERO), 0b111);
+        assert_eq!(b.blocks[0].covers::<true>(Vec3::ZERO), 0b111);
+        assert_eq!(b.blocks[0].covers::<false>(Vec3::ZERO), 0b111);
         let seg = Segment::new(Vec3::ZERO, Vec3::X, -1.0, 1.0).unwrap();
         let (m, _, _) = b.test::<true>(0, &seg, &Segment8::new(&seg));
         assert_eq!(m, 0b111);

@@ -4,7 +4,7 @@
 
 use super::{E_FACTOR, EMPTY, HashGrid, Lattice, cell_key, home};
 use crate::index::QueryCounter;
-use crate::index::blocks::W;
+use crate::index::blocks::{Block, W};
 use crate::index::geom::{CrossingHit, Segment, clip64};
 use crate::index::simd::Segment8;
 use crate::math::Vec3;
@@ -42,39 +42,27 @@ impl HashGrid {
         Some(c)
     }
 
-    /// Calls `hit(hit, block, lane)` for each of the `len` references in the blocks from
-    /// `start` that passes the canonical segment test (8-wide); the caller applies the
-    /// dedup rule and counts.
+    /// Lowest cell of the widened box of sphere `index`, in lane `k` of `blk` (the same
+    /// [`Lattice::span`] as the build).
     #[inline(always)]
-    fn scan_segment(
+    fn lowest_cell(&self, blk: &Block, k: usize, index: u32) -> [i64; 3] {
+        let r = self.radius[index as usize];
+        self.lat.span(blk.center(k), r).0
+    }
+
+    /// [`Blocks::scan_segment`](crate::index::blocks::Blocks::scan_segment) over the `len`
+    /// references of a cell from block `start` (8-wide).
+    #[inline(always)]
+    fn scan_cell(
         &self,
         start: usize,
         len: usize,
         seg: &Segment,
         s8: &Segment8,
-        mut hit: impl FnMut(CrossingHit, usize, usize),
+        hit: impl FnMut(CrossingHit, &Block, usize),
     ) {
-        for b in start..start + len.div_ceil(W) {
-            let (mut m, tp, ds) = self.blocks.test::<true>(b, seg, s8);
-            while m != 0 {
-                let k = m.trailing_zeros() as usize;
-                m &= m - 1;
-                let h = CrossingHit {
-                    index: self.blocks.index[b * W + k],
-                    t_proj: tp[k],
-                    dist_sq: ds[k],
-                };
-                hit(h, b, k);
-            }
-        }
-    }
-
-    /// Lowest cell of the widened box of the sphere in lane `k` of block `b` (the same
-    /// [`Lattice::span`] as the build).
-    #[inline(always)]
-    fn lowest_cell(&self, b: usize, k: usize, index: u32) -> [i64; 3] {
-        let r = self.radius[index as usize];
-        self.lat.span(self.blocks.center(b, k), r).0
+        self.blocks
+            .scan_segment::<true>(start, len.div_ceil(W), seg, s8, hit);
     }
 }
 
@@ -252,7 +240,7 @@ impl HashGrid {
                 counter.visit(1);
                 if let Some((start, len)) = cur_slot {
                     counter.test(len as u32);
-                    self.scan_segment(start, len, seg, s8, |h, _, _| {
+                    self.scan_cell(start, len, seg, s8, |h, _, _| {
                         if st.owns(tc_of(h.t_proj)) {
                             counter.hit();
                             f(h);
@@ -271,8 +259,8 @@ impl HashGrid {
                 counter.visit(1);
                 counter.test(s.len);
                 let (start, len) = (s.start as usize, s.len as usize);
-                self.scan_segment(start, len, seg, s8, |h, b, k| {
-                    if cell_key(self.lowest_cell(b, k, h.index)) == s.key {
+                self.scan_cell(start, len, seg, s8, |h, blk, k| {
+                    if cell_key(self.lowest_cell(blk, k, h.index)) == s.key {
                         counter.hit();
                         f(h);
                     }
@@ -300,12 +288,12 @@ impl HashGrid {
                             continue;
                         };
                         counter.test(len as u32);
-                        self.scan_segment(start, len, seg, s8, |h, b, k| {
+                        self.scan_cell(start, len, seg, s8, |h, blk, k| {
                             if !st.owns(tc_of(h.t_proj)) {
                                 return;
                             }
                             // report from the first cell of this box the sphere overlaps
-                            let lo = self.lowest_cell(b, k, h.index);
+                            let lo = self.lowest_cell(blk, k, h.index);
                             let own: [i64; 3] = std::array::from_fn(|a| lo[a].max(blo[a]));
                             if own == [x, y, z] {
                                 counter.hit();
