@@ -98,6 +98,7 @@ impl Blocks {
 
     /// The segment test of block `b`: hit mask, `t_proj` and `dist_sq` per lane (8-wide
     /// or one lane at a time: same results).
+    #[cfg(test)]
     #[inline(always)]
     pub fn test<const SIMD: bool>(
         &self,

@@ -152,12 +152,14 @@ impl Grid {
     }
 
     /// Right shift turning a finest coordinate of axis `a` into one of level `level`.
+    #[cfg(test)]
     #[inline(always)]
     pub fn shift(&self, a: usize, level: u32) -> u32 {
         self.bits[a] - self.splits[level as usize][a]
     }
 
     /// Cell edge of level `level` along axis `a` (world units).
+    #[cfg(test)]
     #[inline]
     pub fn width(&self, a: usize, level: u32) -> f64 {
         self.ext[a] / (1u64 << self.splits[level as usize][a]) as f64

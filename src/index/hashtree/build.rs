@@ -4,9 +4,9 @@ use super::{
     CH, COARSE_BITS, COARSE_KEY, Chunk, EMPTY_KEY, HashTree, HashTreeParams, Level, Q_LIMIT,
     SUB_BITS, Slot,
 };
-use crate::bench::streams::morton;
 use crate::index::blocks::{Blocks, W};
 use crate::index::kdtree::{f32_down, f32_up};
+use crate::index::morton::{interleave, morton};
 use crate::index::split::Grid;
 use crate::index::{BuildOptions, IndexError, IndexStats, Sphere, validate, vec_bytes};
 use crate::math::{Aabb, Vec3};
@@ -229,18 +229,6 @@ fn merge_levels(level_of: &mut [u32], share: f64) {
     }
 }
 
-/// Interleaves the low 19 bits of three coordinates (x highest).
-fn cell_morton(c: [u64; 3]) -> u64 {
-    let mut code = 0u64;
-    for bit in (0..19).rev() {
-        code = (code << 3)
-            | (((c[0] >> bit) & 1) << 2)
-            | (((c[1] >> bit) & 1) << 1)
-            | ((c[2] >> bit) & 1);
-    }
-    code
-}
-
 /// Step 4: the references of one block (at most 8).
 fn block_refs(ladder: &Ladder, bb: &[f32; 6], level: u32, block: u32, out: &mut Vec<Ref>) {
     let (ql, qh) = ladder.cells(bb, level);
@@ -266,7 +254,7 @@ fn block_refs(ladder: &Ladder, bb: &[f32; 6], level: u32, block: u32, out: &mut 
                     }
                 }
                 out.push(Ref {
-                    order: ((level as u64) << 57) | cell_morton(c),
+                    order: ((level as u64) << 57) | interleave(c),
                     key: key(level, c),
                     level,
                     cell: c,

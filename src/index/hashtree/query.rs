@@ -56,8 +56,8 @@ fn valid_mask(left: usize) -> u32 {
 fn point_mask<const SIMD: bool>(ch: &Chunk, s: [u8; 3]) -> u32 {
     if SIMD {
         let mut ok = u8x16::splat(0).simd_eq(u8x16::splat(0));
-        for a in 0..3 {
-            let p = u8x16::splat(s[a]);
+        for (a, &sa) in s.iter().enumerate() {
+            let p = u8x16::splat(sa);
             let lo = u8x16::from(ch.lo[a]);
             let hi = u8x16::from(ch.hi[a]);
             ok = ok & lo.max(p).simd_eq(p) & hi.min(p).simd_eq(p);
@@ -233,11 +233,9 @@ impl HashTree {
         mut test: impl FnMut(usize, &mut C),
     ) {
         let pd = [p.x as f64, p.y as f64, p.z as f64];
-        for a in 0..3 {
-            // outside the box of all bounds: no ball holds `p` (also rejects NaN)
-            if !(self.clip_lo[a] <= pd[a] && pd[a] <= self.clip_hi[a]) {
-                return;
-            }
+        // outside the box of all bounds: no ball holds `p` (also rejects NaN)
+        if !(0..3).all(|a| self.clip_lo[a] <= pd[a] && pd[a] <= self.clip_hi[a]) {
+            return;
         }
         let dn = self.dir_n as usize;
         let dc: [usize; 3] = std::array::from_fn(|a| {
@@ -423,7 +421,7 @@ impl HashTree {
                     a = 2;
                 }
                 let tn = nw[a];
-                if !(tn <= t1) {
+                if tn.is_nan() || tn > t1 {
                     break;
                 }
                 let mut nc = c;
@@ -505,7 +503,7 @@ impl HashTree {
                 a = 2;
             }
             let tn = next[a];
-            if !(tn <= t1) {
+            if tn.is_nan() || tn > t1 {
                 break;
             }
             if dq[a] > 0.0 {
