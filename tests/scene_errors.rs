@@ -882,3 +882,65 @@ fn media_load_and_nest() {
     let g = s.shapes[1].media.unwrap();
     assert_eq!((g.interior, g.exterior), (None, Some(0)));
 }
+
+/// `volumes/smoke.vdb` with `edit` applied to the bytes of its `density_half` grid's
+/// `is_saved_as_half_float` metadata entry (key, type, size, value).
+fn smoke_with_half_flag(edit: impl Fn(&mut [u8])) -> Vec<u8> {
+    let mut smoke =
+        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/smoke.vdb")).unwrap();
+    let key = b"is_saved_as_half_float";
+    let at = smoke
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("smoke.vdb has the half-float flag");
+    // key, then `\x04\0\0\0bool`, then the size `\x01\0\0\0`, then the value byte
+    assert_eq!(
+        &smoke[at + key.len()..at + key.len() + 8],
+        b"\x04\0\0\0bool"
+    );
+    assert_eq!(smoke[at + key.len() + 12], 1);
+    edit(&mut smoke[at..at + key.len() + 13]);
+    smoke
+}
+
+#[test]
+fn vdb_half_float_flag_disagreeing_with_the_grid_type() {
+    // once a SIGSEGV inside Blosc: vdb-rs sized its buffers from the flag, not the type
+    let key_len = b"is_saved_as_half_float".len();
+    let flipped = smoke_with_half_flag(|e| e[key_len + 12] = 0);
+    let renamed = smoke_with_half_flag(|e| e[key_len - 1] = b'X');
+    for (name, bytes) in [("flipped.vdb", &flipped), ("renamed.vdb", &renamed)] {
+        let msg = vdb_error(
+            &format!(
+                r#"{{"name": "s", "type": "grid", "file": "{name}", "grid": "density_half", "sigma_s": 1}}"#
+            ),
+            &[(name, bytes)],
+        );
+        assert!(msg.contains("media[0].file") && msg.contains(name), "{msg}");
+        assert!(
+            msg.contains("`density_half`")
+                && msg.contains("is_saved_as_half_float")
+                && msg.contains("is missing or false")
+                && msg.contains("half floats"),
+            "{msg}"
+        );
+        // the full-precision grid of the same file still reads
+        let json = media(&format!(
+            r#"{{"name": "s", "type": "grid", "file": "{name}", "grid": "density", "sigma_s": 1}}"#
+        ));
+        let (_d, scene) = temp_scene(&[(name, bytes)]);
+        Scene::from_json(&json, &scene).unwrap_or_else(|e| panic!("{e}"));
+    }
+    // and the other way round: a full-float grid that claims half floats
+    let mut smoke =
+        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/smoke.vdb")).unwrap();
+    let ty = b"Tree_float_5_4_3_HalfFloat";
+    let at = smoke.windows(ty.len()).position(|w| w == ty).unwrap();
+    // rename the type's suffix so that it no longer says half (same length)
+    smoke[at + 17..at + ty.len()].copy_from_slice(b"xxxxxxxxx");
+    let msg = vdb_error(
+        r#"{"name": "s", "type": "grid", "file": "t.vdb", "grid": "density_half", "sigma_s": 1}"#,
+        &[("t.vdb", &smoke)],
+    );
+    assert!(msg.contains("t.vdb"), "{msg}");
+}

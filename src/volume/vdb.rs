@@ -24,6 +24,9 @@
 //!    panic on (file versions it `todo!`s, maps it `panic!`s on, multi-buffer trees,
 //!    instanced grids), and no corrupt length reaches an allocation (an allocation
 //!    failure aborts the process; it is not a panic).
+//!    It also requires the grid metadata `is_saved_as_half_float`, from which `vdb-rs`
+//!    sizes its decompression buffers, to agree with the grid type from which the
+//!    block sizes were checked (a disagreement made Blosc write out of bounds).
 //! 2. **Half-float grids** (`saveFloatAsHalf`, type suffix `_HalfFloat`): OpenVDB writes
 //!    *no* data block for a zero-count half buffer (every internal node without active
 //!    tiles), while `vdb-rs` 0.6 always reads a block length there and misparses. The
@@ -55,6 +58,8 @@ const MIN_VERSION: u32 = 222;
 const MAX_VERSION: u32 = 224;
 /// `OPENVDB_MAGIC`, stored as a little-endian 64-bit integer.
 const MAGIC: u64 = 0x5644_4220;
+/// The grid metadata key from which `vdb-rs` decides the width of stored values.
+const HALF_FLOAT_KEY: &str = "is_saved_as_half_float";
 
 /// One grid as the file lists it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -170,6 +175,31 @@ pub(crate) fn read_grid(path: &Path, grid_name: &str) -> Result<VdbGrid> {
                 "grid `{grid_name}` is an instance of grid `{}`; instanced grids are not \
                  supported: read the parent grid instead",
                 desc.instance_parent
+            ),
+        ));
+    }
+    // vdb-rs sizes its value buffers from the metadata flag, while the data's layout
+    // (and the pre-pass below) follows the grid type: a disagreement would make it
+    // decompress half-float blocks into buffers sized for floats (or the reverse), out
+    // of bounds inside Blosc, so it is refused here
+    let type_half = desc.grid_type.ends_with("_HalfFloat");
+    if desc.meta_half != type_half {
+        return Err(Error::format(
+            path,
+            format!(
+                "grid `{grid_name}`: its type {} says the values are stored as {}, but its \
+                 metadata `{HALF_FLOAT_KEY}` {}; expected the two to agree (corrupt file?)",
+                desc.grid_type,
+                if type_half {
+                    "half floats"
+                } else {
+                    "full floats"
+                },
+                if desc.meta_half {
+                    "is true"
+                } else {
+                    "is missing or false"
+                }
             ),
         ));
     }
@@ -435,6 +465,9 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> T) -> Result<T> {
 struct Descriptor {
     name: String,
     grid_type: String,
+    /// Whether the grid's metadata says its values are stored as half floats (what
+    /// `vdb-rs` believes; see [`Bytes::skip_metadata`]).
+    meta_half: bool,
     instance_parent: String,
     grid_pos: u64,
     block_pos: u64,
@@ -523,8 +556,13 @@ impl<'a> Bytes<'a> {
     /// Skips a metadata table (count, then name, type name, byte size and bytes each),
     /// checking the sizes of the types `vdb-rs` reads with a fixed size (it ignores the
     /// stored size for them, so a wrong one would make it lose its place).
-    fn skip_metadata(&mut self, what: &str) -> Result<()> {
+    ///
+    /// Returns whether `vdb-rs` will read the grid's values as half floats: it decides
+    /// that from this table alone (the last `is_saved_as_half_float` entry, of type
+    /// `bool`, non-zero), not from the grid type, so the caller checks the two agree.
+    fn skip_metadata(&mut self, what: &str) -> Result<bool> {
         let count = self.u32(what)?;
+        let mut half = false;
         for _ in 0..count {
             let name = self.string(what)?;
             let ty = self.string(what)?;
@@ -546,9 +584,12 @@ impl<'a> Bytes<'a> {
                     ),
                 ));
             }
-            self.take(n, what)?;
+            let value = self.take(n, what)?;
+            if name == HALF_FLOAT_KEY {
+                half = ty == "bool" && value[0] != 0;
+            }
         }
-        Ok(())
+        Ok(half)
     }
 }
 
@@ -606,10 +647,11 @@ fn parse_archive(path: &Path, data: &[u8]) -> Result<Archive> {
                 format!("{what}: unknown compression flags {compression:#x}"),
             ));
         }
-        r.skip_metadata(&what)?;
+        let meta_half = r.skip_metadata(&what)?;
         grids.push(Descriptor {
             name,
             grid_type,
+            meta_half,
             instance_parent,
             grid_pos,
             block_pos,
