@@ -1,8 +1,9 @@
 //! Photon-sphere sets as PLY files (the only user of `ply-rs-bw`).
 //!
 //! A sphere set is one `vertex` element with these properties (any order; other
-//! properties and other elements are ignored, so files written by MeshLab, CloudCompare
-//! or Blender load as long as they carry the four required ones):
+//! properties and the values of other elements are ignored, so files written by MeshLab,
+//! CloudCompare or Blender load as long as they carry the four required ones; every
+//! declared element must still be present, and nothing may follow them):
 //!
 //! | property | meaning | required | accepted types |
 //! |---|---|---|---|
@@ -22,7 +23,9 @@
 //! # Malformed files
 //!
 //! Every failure is an [`Error`] naming the file, what was expected and what was found;
-//! nothing panics. The reader never allocates the header's claimed element count up
+//! nothing panics. Refused besides bad values: a `format` version other than 1.0, a
+//! binary header over an ASCII body, ASCII rows with more or fewer values than their
+//! properties (naming the line), and any data after the declared elements. The reader never allocates the header's claimed element count up
 //! front: before reading a binary payload it checks that the file is long enough for the
 //! declared count (`count x bytes per vertex`), so a header claiming 4e9 vertices in a
 //! 1 KB file fails at once; beyond that, `ply-rs-bw` caps its pre-allocation at 65536
@@ -42,7 +45,7 @@ use ply_rs_bw::ply::{
 };
 use ply_rs_bw::writer::Writer;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// A photon-sphere set: spheres and optional per-photon power and direction.
@@ -261,6 +264,37 @@ pub fn read_ply_from<R: Read>(source: R, name: &Path, len: Option<u64>) -> Resul
         }
     }
 
+    if (header.version.major, header.version.minor) != (1, 0) {
+        return Err(fmt(format!(
+            "invalid PLY header: expected `format {} 1.0` (the only PLY version), found \
+             version {}.{}",
+            header.encoding, header.version.major, header.version.minor
+        )));
+    }
+    let header_lines = {
+        let head = &reader.get_ref().get_ref().head;
+        let end = (header_len as usize).min(head.len());
+        head[..end].iter().filter(|&&b| b == b'\n').count()
+    };
+    if header.encoding != Encoding::Ascii {
+        let peek = reader
+            .get_mut()
+            .fill_buf()
+            .map_err(|e| Error::io(&file, e))?;
+        let peek = &peek[..peek.len().min(512)];
+        if looks_like_ascii_numbers(peek) {
+            let first = String::from_utf8_lossy(peek.split(|&b| b == b'\n').next().unwrap_or(b""))
+                .trim()
+                .to_string();
+            return Err(fmt(format!(
+                "the header declares `format {}`, but the data after `end_header` is ASCII \
+                 text (line {}: `{first}`); expected binary data, or `format ascii 1.0`",
+                header.encoding,
+                header_lines + 1
+            )));
+        }
+    }
+
     // Which element is `vertex`, and what precedes it.
     let Some(vpos) = header.elements.keys().position(|k| k == "vertex") else {
         let found: Vec<&str> = header.elements.keys().map(String::as_str).collect();
@@ -276,7 +310,7 @@ pub fn read_ply_from<R: Read>(source: R, name: &Path, len: Option<u64>) -> Resul
     // Early check of the declared size against the file length.
     if let Some(len) = len {
         let remaining = len.saturating_sub(header_len);
-        let needed = elements[..=vpos].iter().fold(0u64, |acc, e| {
+        let needed = elements.iter().fold(0u64, |acc, e| {
             acc.saturating_add(min_bytes(e, header.encoding))
         });
         if needed > remaining {
@@ -297,8 +331,8 @@ pub fn read_ply_from<R: Read>(source: R, name: &Path, len: Option<u64>) -> Resul
                     "exactly"
                 },
                 per,
-                if vpos > 0 {
-                    ", after the preceding elements"
+                if elements.len() > 1 {
+                    ", with the other elements"
                 } else {
                     ""
                 },
@@ -308,25 +342,40 @@ pub fn read_ply_from<R: Read>(source: R, name: &Path, len: Option<u64>) -> Resul
         }
     }
 
-    // Skip the elements before `vertex`.
+    // Skip the elements before `vertex`, read it, and skip those after it (every
+    // declared element is read, so that bytes after the declared body are found).
     let skip = Parser::<Skip>::new();
-    for e in &elements[..vpos] {
-        skip.read_payload_for_element(&mut reader, e, &header)
-            .map_err(|err| {
-                fmt(format!(
-                    "reading element `{}` ({}): {err}",
-                    e.name, header.encoding
-                ))
-            })?;
+    let mut line = header_lines;
+    let mut vertices = Vec::new();
+    for (k, e) in elements.iter().enumerate() {
+        if header.encoding == Encoding::Ascii {
+            if k == vpos {
+                vertices = read_ascii_rows(&vparser, reader.get_mut(), e, &mut line, &file)?;
+            } else {
+                read_ascii_rows(&skip, reader.get_mut(), e, &mut line, &file)?;
+            }
+            continue;
+        }
+        if k == vpos {
+            vertices = vparser
+                .read_payload_for_element(&mut reader, vdef, &header)
+                .map_err(|err| {
+                    fmt(format!(
+                        "reading {} vertices ({}): {err}",
+                        vdef.count, header.encoding
+                    ))
+                })?;
+        } else {
+            skip.read_payload_for_element(&mut reader, e, &header)
+                .map_err(|err| {
+                    fmt(format!(
+                        "reading element `{}` ({}): {err}",
+                        e.name, header.encoding
+                    ))
+                })?;
+        }
     }
-    let vertices = vparser
-        .read_payload_for_element(&mut reader, vdef, &header)
-        .map_err(|err| {
-            fmt(format!(
-                "reading {} vertices ({}): {err}",
-                vdef.count, header.encoding
-            ))
-        })?;
+    check_end(reader.get_mut(), header.encoding, len, line, &file)?;
     if vertices.len() != vdef.count {
         return Err(fmt(format!(
             "expected {} vertices, found {}",
@@ -335,6 +384,141 @@ pub fn read_ply_from<R: Read>(source: R, name: &Path, len: Option<u64>) -> Resul
         )));
     }
     to_set(&vertices, cols, &file)
+}
+
+/// True when `peek` (the first bytes after a binary header) reads as rows of ASCII
+/// numbers: only digits, signs, points, exponents and whitespace, with a line break.
+fn looks_like_ascii_numbers(peek: &[u8]) -> bool {
+    !peek.is_empty()
+        && peek.contains(&b'\n')
+        && peek.iter().any(u8::is_ascii_digit)
+        && peek
+            .iter()
+            .all(|b| b.is_ascii_digit() || b" \t\r\n+-.eE".contains(b))
+}
+
+/// How many values an ASCII row of `def` must hold (a list counts its length token and
+/// its items); `None` when a list length does not parse (the row parser reports it).
+fn expected_values(def: &ElementDef, row: &str) -> Option<usize> {
+    let mut toks = row.split_whitespace();
+    let mut n = 0;
+    for p in def.properties.values() {
+        match p.data_type {
+            PropertyType::Scalar(_) => {
+                n += 1;
+                toks.next();
+            }
+            PropertyType::List(..) => {
+                let items: usize = toks.next()?.parse().ok()?;
+                n += 1 + items;
+                for _ in 0..items {
+                    toks.next();
+                }
+            }
+        }
+    }
+    Some(n)
+}
+
+/// Reads the `def.count` ASCII rows of one element, one line each, checking that each
+/// row has exactly the values its properties declare (`ply-rs-bw` ignores extra ones).
+/// `line` is the last line read so far (1-based), advanced per row.
+fn read_ascii_rows<E: PropertyAccess, R: BufRead>(
+    parser: &Parser<E>,
+    reader: &mut R,
+    def: &ElementDef,
+    line: &mut usize,
+    file: &Path,
+) -> Result<Vec<E>> {
+    let mut out = Vec::new();
+    let mut row = String::new();
+    for i in 0..def.count {
+        row.clear();
+        *line += 1;
+        let err = |msg: String| Error::Syntax {
+            file: file.to_path_buf(),
+            line: *line,
+            column: 1,
+            msg,
+        };
+        if reader.read_line(&mut row).map_err(|e| Error::io(file, e))? == 0 {
+            return Err(err(format!(
+                "expected {} rows of element `{}`, found {i} (end of file)",
+                def.count, def.name
+            )));
+        }
+        let found = row.split_whitespace().count();
+        if let Some(expected) = expected_values(def, &row)
+            && expected != found
+        {
+            return Err(err(format!(
+                "row {i} of element `{}`: expected {expected} values (its properties: {}), \
+                 found {found}",
+                def.name,
+                def.properties
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        let e = parser
+            .read_ascii_element(&row, def)
+            .map_err(|e| err(format!("row {i} of element `{}`: {e}", def.name)))?;
+        out.push(e);
+    }
+    Ok(out)
+}
+
+/// Fails when anything follows the declared body: any byte in a binary file, anything
+/// but whitespace in an ASCII one. `line` is the last line of the body.
+fn check_end<R: Read>(
+    reader: &mut BufReader<Counting<R>>,
+    encoding: Encoding,
+    len: Option<u64>,
+    line: usize,
+    file: &Path,
+) -> Result<()> {
+    let consumed = reader.get_ref().read - reader.buffer().len() as u64;
+    let mut rest = Vec::new();
+    Read::by_ref(reader)
+        .take(4096)
+        .read_to_end(&mut rest)
+        .map_err(|e| Error::io(file, e))?;
+    let extra = match len {
+        Some(len) => len.saturating_sub(consumed).to_string(),
+        None if rest.len() == 4096 => "4096 or more".to_string(),
+        None => rest.len().to_string(),
+    };
+    if encoding == Encoding::Ascii {
+        if let Some(at) = rest.iter().position(|b| !b.is_ascii_whitespace()) {
+            let line = line + 1 + rest[..at].iter().filter(|&&b| b == b'\n').count();
+            let text: String = String::from_utf8_lossy(&rest[at..])
+                .lines()
+                .next()
+                .unwrap_or("")
+                .chars()
+                .take(40)
+                .collect();
+            return Err(Error::Syntax {
+                file: file.to_path_buf(),
+                line,
+                column: 1,
+                msg: format!(
+                    "expected the end of the file after the declared elements, found `{text}`"
+                ),
+            });
+        }
+    } else if !rest.is_empty() {
+        return Err(Error::format(
+            file,
+            format!(
+                "{extra} bytes follow the body the header declares (which ends at byte \
+                 {consumed}); expected the end of the file (wrong element count?)"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Which optional triples are present.

@@ -156,7 +156,7 @@ fn reads_big_endian_ascii_and_double() {
 fn skips_elements_before_vertex() {
     let mut f = b"ply\nformat binary_little_endian 1.0\nelement camera 2\nproperty float fov\n\
 property list uchar int idx\nelement vertex 1\nproperty float x\nproperty float y\n\
-property float z\nproperty float radius\nelement face 4000000000\n\
+property float z\nproperty float radius\nelement face 1\n\
 property list uchar int vertex_indices\nend_header\n"
         .to_vec();
     for _ in 0..2 {
@@ -166,11 +166,21 @@ property list uchar int vertex_indices\nend_header\n"
         f.extend(8i32.to_le_bytes());
     }
     f.extend(le_payload(&[0.1, 0.2, 0.3, 0.4]));
+    // the element after `vertex` is read and ignored
+    f.push(3);
+    for i in 0..3i32 {
+        f.extend(i.to_le_bytes());
+    }
     let set = read_bytes(&f, "cam.ply").unwrap();
     assert_eq!(
         set.spheres,
         vec![Sphere::new(Vec3::new(0.1, 0.2, 0.3), 0.4)]
     );
+    // but it must be there: a claimed count without its data is truncation
+    let text = String::from_utf8_lossy(&f).replace("element face 1\n", "element face 4000000000\n");
+    let g = text.into_bytes();
+    let msg = err_text(read_bytes(&g[..g.len() - 13], "cam.ply"), "cam.ply");
+    assert!(msg.contains("truncated or absurd size"), "{msg}");
 }
 
 #[test]
@@ -368,4 +378,75 @@ fn prefixes_and_corruptions_never_panic() {
         let _ = read_bytes(&b, "c.ply");
         let _ = read_ply_from(&b[..], Path::new("c"), None);
     }
+}
+
+#[test]
+fn rejects_a_binary_header_over_an_ascii_body() {
+    let mut f = header("binary_little_endian", 2, &XYZR);
+    f.extend_from_slice(b"0.5 0.25 1 0.1\n1 2 3 0.5\n");
+    let msg = err_text(read_bytes(&f, "mixed.ply"), "mixed.ply");
+    assert!(
+        msg.contains("binary_little_endian")
+            && msg.contains("ASCII text")
+            && msg.contains("line 9"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn rejects_bytes_after_the_declared_body() {
+    let mut f = header("binary_little_endian", 1, &XYZR);
+    f.extend_from_slice(&le_payload(&[0.0, 0.0, 0.0, 1.0]));
+    f.extend_from_slice(&[7u8; 5]);
+    let msg = err_text(read_bytes(&f, "long.ply"), "long.ply");
+    assert!(msg.contains("5 bytes follow the body"), "{msg}");
+    // the same without the length known up front
+    let msg = err_text(
+        read_ply_from(&f[..], Path::new("long.ply"), None),
+        "long.ply",
+    );
+    assert!(msg.contains("5 bytes follow the body"), "{msg}");
+    // ASCII: a row beyond the count is refused, trailing blank lines are fine
+    let mut f = header("ascii", 1, &XYZR);
+    f.extend_from_slice(b"0 0 0 1\n\n");
+    read_bytes(&f, "a.ply").unwrap();
+    f.extend_from_slice(b"1 1 1 1\n");
+    let msg = err_text(read_bytes(&f, "a.ply"), "a.ply");
+    assert!(
+        msg.contains("a.ply:11:") && msg.contains("expected the end of the file"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn rejects_ply_versions_other_than_1_0() {
+    let f = String::from_utf8(header("ascii", 1, &XYZR))
+        .unwrap()
+        .replace("ascii 1.0", "ascii 2.0")
+        + "0 0 0 1\n";
+    let msg = err_text(read_bytes(f.as_bytes(), "v2.ply"), "v2.ply");
+    assert!(
+        msg.contains("format ascii 1.0") && msg.contains("found version 2.0"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn rejects_ascii_rows_with_extra_or_missing_values() {
+    let mut f = header("ascii", 2, &XYZR);
+    f.extend_from_slice(b"0 0 0 1\n1 1 1 1 9\n");
+    let msg = err_text(read_bytes(&f, "extra.ply"), "extra.ply");
+    assert!(
+        msg.contains("extra.ply:10:")
+            && msg.contains("expected 4 values")
+            && msg.contains("found 5"),
+        "{msg}"
+    );
+    let mut f = header("ascii", 1, &XYZR);
+    f.extend_from_slice(b"0 0 1.5\n");
+    let msg = err_text(read_bytes(&f, "short.ply"), "short.ply");
+    assert!(
+        msg.contains("short.ply:9:") && msg.contains("found 3"),
+        "{msg}"
+    );
 }

@@ -944,3 +944,62 @@ fn vdb_half_float_flag_disagreeing_with_the_grid_type() {
     );
     assert!(msg.contains("t.vdb"), "{msg}");
 }
+
+fn obj_error(obj: &[u8]) -> String {
+    let (_d, scene) = temp_scene(&[("m.obj", obj)]);
+    err_at(
+        &with(r#""shapes": [{"type": "mesh", "file": "m.obj", "material": {"type": "diffuse"}}]"#),
+        &scene,
+    )
+}
+
+#[test]
+fn obj_face_with_a_missing_normal_names_its_line() {
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//7\n");
+    assert!(
+        msg.contains("shapes[0].file") && msg.contains("m.obj:5:"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("`3//7`") && msg.contains("normal 7") && msg.contains("1..=1"),
+        "{msg}"
+    );
+    // no `vn` at all, and a texture coordinate that does not exist
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("normal 1"),
+        "{msg}"
+    );
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/2 2/2 3/2\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("texture coordinate 2"),
+        "{msg}"
+    );
+    // negative (relative) indices are checked against the statements before the face
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("vertex -4"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn obj_faces_of_one_or_two_vertices_name_their_line() {
+    for (face, n) in [("f 1", 1), ("f 1 2", 2), ("f 1 2 # 3", 2)] {
+        let obj = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n{face}\n");
+        let msg = obj_error(obj.as_bytes());
+        assert!(msg.contains("m.obj:5:1"), "{msg}");
+        assert!(
+            msg.contains("at least 3 vertices") && msg.contains(&format!("found {n}")),
+            "{msg}"
+        );
+    }
+    // valid relative indices still load
+    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf -3//-1 -2//-1 -1//-1\n";
+    let (_d, scene) = temp_scene(&[("m.obj", obj)]);
+    Scene::from_json(
+        &with(r#""shapes": [{"type": "mesh", "file": "m.obj", "material": {"type": "diffuse"}}]"#),
+        &scene,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+}

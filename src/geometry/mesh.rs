@@ -138,9 +138,10 @@ impl TriangleMesh {
     /// a malformed statement; [`Error::Format`] for indices out of range, non-finite
     /// coordinates or a file without triangles.
     pub fn load_obj(path: &Path) -> Result<Self> {
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        check_obj_faces(path, &bytes)?;
         let mut reader = LineCounter {
-            inner: std::io::BufReader::new(file),
+            inner: std::io::Cursor::new(&bytes[..]),
             lines: 0,
         };
         let opts = tobj::LoadOptions {
@@ -233,6 +234,90 @@ impl TriangleMesh {
         }
         Ok(mesh)
     }
+}
+
+/// Checks what `tobj` accepts in silence: faces of fewer than 3 vertices (dropped) and
+/// texture-coordinate or normal indices that reference no `vt` / `vn` statement of the
+/// file (dropped or misread). Every face corner `v`, `v/t`, `v//n` or `v/t/n` is
+/// checked against the file's counts (1-based, or negative: relative to the statements
+/// before the face). A malformed index is left to `tobj`, which reports it.
+fn check_obj_faces(path: &Path, bytes: &[u8]) -> Result<()> {
+    let statements = |kw: &[u8]| {
+        bytes
+            .split(|&b| b == b'\n')
+            .filter(|l| l.split(u8::is_ascii_whitespace).find(|t| !t.is_empty()) == Some(kw))
+            .count()
+    };
+    let totals = [statements(b"v"), statements(b"vt"), statements(b"vn")];
+    let mut before = [0usize; 3];
+    let kinds = ["vertex", "texture coordinate", "normal"];
+    let keywords = ["v", "vt", "vn"];
+    for (line_no, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let mut toks = line
+            .split(u8::is_ascii_whitespace)
+            .filter(|t| !t.is_empty())
+            .map(|t| (t.as_ptr() as usize - line.as_ptr() as usize, t));
+        let Some((_, kw)) = toks.next() else { continue };
+        if let Some(k) = keywords.iter().position(|k| k.as_bytes() == kw) {
+            before[k] += 1;
+            continue;
+        }
+        if kw != b"f" {
+            continue;
+        }
+        let err = |column: usize, msg: String| Error::Syntax {
+            file: path.to_path_buf(),
+            line: line_no + 1,
+            column: column + 1,
+            msg,
+        };
+        let corners: Vec<(usize, &[u8])> = toks.take_while(|(_, t)| t[0] != b'#').collect();
+        if corners.len() < 3 {
+            return Err(err(
+                0,
+                format!(
+                    "expected a face of at least 3 vertices, found {} (a point or a line \
+                     has no area)",
+                    corners.len()
+                ),
+            ));
+        }
+        for (col, corner) in corners {
+            for (k, field) in corner.split(|&b| b == b'/').enumerate().take(3) {
+                if field.is_empty() {
+                    continue;
+                }
+                let Some(i) = std::str::from_utf8(field)
+                    .ok()
+                    .and_then(|f| f.parse::<i64>().ok())
+                else {
+                    continue;
+                };
+                let ok = if i > 0 {
+                    i as u64 <= totals[k] as u64
+                } else {
+                    i != 0 && i.unsigned_abs() <= before[k] as u64
+                };
+                if !ok {
+                    return Err(err(
+                        col,
+                        format!(
+                            "face corner `{}` references {} {i}; expected 1..={} or \
+                             -{}..=-1 (the file has {} `{}` statements, {} before this line)",
+                            String::from_utf8_lossy(corner),
+                            kinds[k],
+                            totals[k],
+                            before[k],
+                            totals[k],
+                            keywords[k],
+                            before[k]
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A `BufRead` that counts the lines handed out, so that a parse error can name its
