@@ -147,7 +147,15 @@ fn scale_mode() {
 
 #[test]
 fn bad_arguments_are_clear() {
-    let cases: [(&[&str], &[&str]); 8] = [
+    let cases: [(&[&str], &[&str]); 10] = [
+        (
+            &["bench", "--size", "100", "--pass-budget", "-1"],
+            &["--pass-budget", "a positive number of seconds", "-1"],
+        ),
+        (
+            &["bench", "--size", "100", "--pass-budget", "NaN"],
+            &["--pass-budget", "a positive number of seconds", "NaN"],
+        ),
         (
             &["bench", "--index", "kdtree,octree"],
             &["octree", "brute, kdtree, grid, bvh, hashtree, kiddo"],

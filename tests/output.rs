@@ -175,3 +175,93 @@ fn cli_errors_are_one_line_with_nonzero_exit() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("expected one of path"));
 }
+
+/// `hashbeam render` of the shipped Cornell box, tiny, to `out`, with `extra` flags.
+fn render_small(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.json");
+    hashbeam()
+        .args([
+            "render",
+            scene,
+            "--spp",
+            "1",
+            "--resolution",
+            "8x8",
+            "--threads",
+            "1",
+        ])
+        .args(extra)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cli_checks_the_output_before_rendering() {
+    let dir = tempfile::tempdir().unwrap();
+    // a missing directory fails at once, naming it, before the scene is even loaded
+    let out = dir.path().join("no/such/dir/c.exr");
+    let t = std::time::Instant::now();
+    let o = render_small(&out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no/such/dir") && err.contains("No such file"),
+        "{err}"
+    );
+    assert!(t.elapsed().as_secs_f64() < 5.0);
+}
+
+#[test]
+fn cli_refuses_to_replace_a_read_only_output_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.exr");
+    std::fs::write(&out, b"keep me").unwrap();
+    let mut perm = std::fs::metadata(&out).unwrap().permissions();
+    perm.set_readonly(true);
+    std::fs::set_permissions(&out, perm).unwrap();
+    let o = render_small(&out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("read-only") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
+    let o = render_small(&out, &["--force"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(read_exr(&out).is_ok());
+}
+
+#[test]
+fn atomic_writes_leave_no_temp_files_across_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.exr");
+    // a temporary file left by a killed run is reused, not joined by another one
+    let stale = hashbeam::film::temp_path(&out);
+    assert_eq!(stale, dir.path().join(".c.exr.tmp"));
+    std::fs::write(&stale, b"stale").unwrap();
+    for _ in 0..2 {
+        let o = render_small(&out, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["c.exr", "c.png"]);
+}
+
+#[test]
+fn cli_rejects_a_non_finite_exposure() {
+    let dir = tempfile::tempdir().unwrap();
+    for v in ["NaN", "inf", "-inf", "1000"] {
+        let o = render_small(&dir.path().join("c.exr"), &["--exposure", v]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{v}: {err}");
+        assert!(err.contains("--exposure") && err.contains(v), "{err}");
+    }
+    assert!(!dir.path().join("c.png").exists());
+}

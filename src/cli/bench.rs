@@ -75,7 +75,12 @@ pub struct BenchArgs {
     pub fixed: Option<String>,
     /// Seconds one timed pass may take: a slower contender (brute, or kiddo on clustered
     /// data) is timed on an evenly spread subset of the queries, marked `*` in the tables.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 2.0,
+        allow_negative_numbers = true
+    )]
     pub pass_budget: f64,
     /// No progress line on stderr.
     #[arg(long)]

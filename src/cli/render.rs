@@ -29,6 +29,9 @@ pub struct RenderArgs {
     /// preview is written beside it.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Replace an existing output (EXR or PNG) even when it is read-only.
+    #[arg(long)]
+    pub force: bool,
     /// Samples per pixel (default: the scene's `render.spp`, else 64).
     #[arg(long, conflicts_with = "time")]
     pub spp: Option<u32>,
@@ -52,7 +55,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
     /// Exposure of the PNG preview in stops (the EXR is not affected).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
     pub exposure: f32,
     /// Largest number of scattering events on a path (default: the scene's
     /// `render.max_depth`, else 64).
@@ -161,6 +164,23 @@ fn parse_index(s: &str) -> std::result::Result<IndexKind, String> {
         .map_err(|e: hashbeam::index::IndexError| e.to_string())
 }
 
+/// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
+const MAX_EXPOSURE_STOPS: f32 = 126.0;
+
+fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
+    let bad = || {
+        format!(
+            "expected a number of stops in -{MAX_EXPOSURE_STOPS}..={MAX_EXPOSURE_STOPS}, \
+             found `{s}`"
+        )
+    };
+    let v: f32 = s.trim().parse().map_err(|_| bad())?;
+    if !v.is_finite() || v.abs() > MAX_EXPOSURE_STOPS {
+        return Err(bad());
+    }
+    Ok(v)
+}
+
 fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
     let bad = || format!("expected WIDTHxHEIGHT such as 640x480, found `{s}`");
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
@@ -219,6 +239,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
             expected: "a path ending in .exr".into(),
             found: output.display().to_string(),
         });
+    }
+    // fail before the render, not after it
+    for path in [output.clone(), output.with_extension("png")] {
+        hashbeam::film::check_writable(&path, args.force)?;
     }
     let t_load = Instant::now();
     let mut scene = Scene::load(&args.scene)?;

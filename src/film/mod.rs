@@ -167,8 +167,67 @@ pub fn accumulate(sum: &mut [f64; 3], l: Rgb) {
     sum[2] += l.b as f64;
 }
 
-/// Writes a file atomically: `write` fills a temporary file in `path`'s directory,
-/// which is then synced and renamed to `path`.
+/// The directory `path` is written in (`.` for a bare file name).
+fn parent_dir(path: &Path) -> std::path::PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    }
+}
+
+/// The temporary file of an atomic write of `path`: `.NAME.tmp` beside it. The name is
+/// fixed (not per process), so a file left by a killed run is truncated and replaced by
+/// the next write of the same output instead of accumulating; two processes writing
+/// the same output at once are not supported.
+pub fn temp_path(path: &Path) -> std::path::PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "image".into());
+    parent_dir(path).join(format!(".{name}.tmp"))
+}
+
+/// Checks, before any work, that [`write_atomic`] can write `path`: its directory
+/// exists and accepts a new file (probed by creating and removing the temporary file),
+/// and an existing `path` is not read-only unless `overwrite_read_only` (as `cp`
+/// refuses without `-f`).
+///
+/// # Errors
+/// [`Error::Io`] naming the directory or `path`; [`Error::Argument`] for a read-only
+/// output.
+pub fn check_writable(path: &Path, overwrite_read_only: bool) -> Result<()> {
+    let dir = parent_dir(path);
+    match std::fs::metadata(&dir) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => {
+            return Err(Error::io(
+                &dir,
+                std::io::Error::new(
+                    std::io::ErrorKind::NotADirectory,
+                    "the output's directory is not a directory",
+                ),
+            ));
+        }
+        Err(e) => return Err(Error::io(&dir, e)),
+    }
+    if let Ok(m) = std::fs::metadata(path)
+        && m.permissions().readonly()
+        && !overwrite_read_only
+    {
+        return Err(Error::Argument {
+            arg: "--output".into(),
+            expected: "a writable output, or --force to replace a read-only one".into(),
+            found: format!("{} exists and is read-only", path.display()),
+        });
+    }
+    let tmp = temp_path(path);
+    std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    let _ = std::fs::remove_file(&tmp);
+    Ok(())
+}
+
+/// Writes a file atomically: `write` fills a temporary file in `path`'s directory
+/// ([`temp_path`]), which is then synced and renamed to `path`.
 ///
 /// # Errors
 /// [`Error::Io`] naming `path` when the directory is not writable or a write fails;
@@ -177,15 +236,7 @@ pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut std::fs::File) -> Result<()>,
 ) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "image".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
         write(&mut f)?;
