@@ -1003,3 +1003,29 @@ fn obj_faces_of_one_or_two_vertices_name_their_line() {
     )
     .unwrap_or_else(|e| panic!("{e}"));
 }
+
+#[test]
+fn camera_far_out_blames_position_or_look_at_not_up() {
+    check(
+        r#"{"camera": {"position": [0, 0, 3e38], "look_at": [0, 0, 0]}}"#,
+        &["camera.position", "finite length", "[0, 0, 3000000"],
+    );
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [-3e38, 0, 0]}}"#,
+        &["camera.look_at", "finite length"],
+    );
+    let msg = err_at(
+        r#"{"camera": {"position": [0, 0, 3e38], "look_at": [0, 0, 0]}}"#,
+        Path::new("test.json"),
+    );
+    assert!(!msg.contains("camera.up"), "{msg}");
+}
+
+#[test]
+fn utf8_byte_order_mark_is_accepted() {
+    let (_d, scene) = temp_scene(&[(
+        "scene.json",
+        "\u{feff}{\"camera\": {\"position\": [0, 0, 5], \"look_at\": [0, 0, 0]}}".as_bytes(),
+    )]);
+    Scene::load(&scene).unwrap_or_else(|e| panic!("{e}"));
+}

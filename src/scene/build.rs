@@ -728,6 +728,21 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             fmt_v(&target.to_array()),
         ));
     }
+    // a view direction whose length overflows f32 cannot be normalised: blame the
+    // point that is far out, not `camera.up`
+    if (target - eye).normalize_or_zero() == Vec3::ZERO {
+        let (field, v) = if eye.abs().max_element() >= target.abs().max_element() {
+            ("camera.position", eye)
+        } else {
+            ("camera.look_at", target)
+        };
+        return Err(ctx.invalid(
+            field,
+            "`position` and `look_at` close enough for `look_at - position` to have a \
+             finite length (coordinates of magnitude below about 1e19)",
+            fmt_v(&v.to_array()),
+        ));
+    }
     Camera::look_at(eye, target, up, fov, w, h).ok_or_else(|| {
         ctx.invalid(
             "camera.up",

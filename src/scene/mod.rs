@@ -169,6 +169,8 @@ impl Scene {
     /// # Errors
     /// As [`Scene::load`].
     pub fn from_json(text: &str, file: &Path) -> Result<Scene> {
+        // a UTF-8 byte-order mark (as some Windows editors write) is not JSON: skip it
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let desc = parse(text, file)?;
         let dir = file.parent().unwrap_or(Path::new(""));
         let ctx = build::Ctx { file, dir };
