@@ -30,6 +30,11 @@ use crate::sampling::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_
 use crate::spectrum::Rgb;
 use std::f32::consts::PI;
 
+/// Below this `sin^2` of a cone's half-angle, `1 - cos` is computed by its Taylor
+/// expansion `sin^2 / 2` (and cap directions from `sin^2` directly): `1 - cos` in f32
+/// has lost too many digits there (the same threshold as pbrt-v4's sphere sampling).
+const SMALL_CONE_SIN2: f32 = 0.000_685_23;
+
 /// A light sample for next-event estimation.
 #[derive(Clone, Copy, Debug)]
 pub struct LightSample {
@@ -524,7 +529,7 @@ impl SphereCone {
         let sin2_max = r2 / dc2;
         let cos_max = (1.0 - sin2_max).max(0.0).sqrt();
         // a tiny cone: 1 - cos loses its digits, use the Taylor expansion
-        let one_minus_cos_max = if sin2_max < 0.000_685_23 {
+        let one_minus_cos_max = if sin2_max < SMALL_CONE_SIN2 {
             sin2_max / 2.0
         } else {
             1.0 - cos_max
@@ -547,7 +552,7 @@ impl SphereCone {
             let c = (self.cos_max - 1.0) * u.x + 1.0;
             (c, (1.0 - c * c).max(0.0))
         };
-        if self.sin2_max < 0.000_685_23 {
+        if self.sin2_max < SMALL_CONE_SIN2 {
             sin2_t = self.sin2_max * u.x;
             cos_t = (1.0 - sin2_t).sqrt();
         }

@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// Tile edge in pixels.
+/// Tile edge in pixels, of every integrator's camera pass (defined here only).
 pub const TILE_SIZE: u32 = 16;
 /// Target duration of a pass (seconds).
 pub const PASS_SECONDS: f64 = 1.0;

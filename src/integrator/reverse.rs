@@ -101,6 +101,10 @@ use crate::integrator::path::MAX_NULL_CROSSINGS;
 use crate::integrator::photon::estimate::NORMAL_COS;
 use crate::integrator::photon::map::kernel_weight;
 use crate::integrator::photon::{Kernel, TILE_SIZE, progressive_scale_sq};
+
+/// Default `near` distance as a fraction of the scene diagonal (the diagonal of
+/// `Scene::world_bounds`): `near = 0.05 * diagonal`.
+pub const DEFAULT_NEAR_DIAGONAL_FRACTION: f32 = 0.05;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Transmittance};
@@ -178,7 +182,7 @@ impl ReverseOptions {
             near: {
                 let diag = scene.world_bounds.extent().length();
                 if diag.is_finite() && diag > 0.0 {
-                    0.05 * diag
+                    DEFAULT_NEAR_DIAGONAL_FRACTION * diag
                 } else {
                     0.0
                 }

@@ -117,8 +117,12 @@ use std::str::FromStr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Tile edge of the camera pass (pixels).
-pub const TILE_SIZE: u32 = 16;
+/// Tile edge of the camera pass (pixels): the renderer's one tile size.
+pub use crate::render::TILE_SIZE;
+
+/// Default largest density radius as a fraction of the scene diagonal (the diagonal of
+/// `Scene::world_bounds`): `r_max = 0.02 * diagonal`.
+pub const DEFAULT_R_MAX_DIAGONAL_FRACTION: f32 = 0.02;
 
 /// A normalised 2D kernel `K(u)`, `u = d^2 / r^2 in [0, 1]`, with
 /// `int_disk K(d^2 / r^2) / r^2 dA = 1`.
@@ -275,7 +279,7 @@ impl PhotonOptions {
             radius: RadiusMode::Density {
                 k: 16,
                 r_max: if diag.is_finite() && diag > 0.0 {
-                    0.02 * diag
+                    DEFAULT_R_MAX_DIAGONAL_FRACTION * diag
                 } else {
                     1.0
                 },
