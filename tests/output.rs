@@ -265,3 +265,31 @@ fn cli_rejects_a_non_finite_exposure() {
     }
     assert!(!dir.path().join("c.png").exists());
 }
+
+#[test]
+fn info_counts_declared_materials_and_prints_no_negative_zero() {
+    // 4 declared materials, 1 inline, 1 emitter without a material (which gets a black
+    // one): 4 are declared, 2 more are made for shapes
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("m.json");
+    std::fs::write(
+        &scene,
+        r#"{"camera": {"position": [0, 0, 5], "look_at": [0, 0, 0]},
+            "materials": [{"name": "a", "type": "diffuse"}, {"name": "b", "type": "mirror"},
+                          {"name": "c", "type": "dielectric"}, {"name": "d", "type": "diffuse"}],
+            "shapes": [{"type": "sphere", "material": "a"},
+                       {"type": "sphere", "material": {"type": "diffuse"}},
+                       {"type": "sphere", "emission": 1}]}"#,
+    )
+    .unwrap();
+    let o = hashbeam().arg("info").arg(&scene).output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(s.contains("materials  4 (plus 2 unnamed"), "{s}");
+    // the Cornell box camera looks along -z: its forward has negative zeros
+    let cornell = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell.json");
+    let o = hashbeam().args(["info", cornell]).output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("materials  4 (plus 1 unnamed"), "{s}");
+    assert!(!s.contains("-0.0,") && !s.contains("[-0.0"), "{s}");
+}

@@ -26,12 +26,12 @@ pub fn run(args: InfoArgs) -> Result<()> {
     println!("scene      {}", args.scene.display());
     let c = &scene.camera;
     println!(
-        "camera     {}x{}, fov {} deg, at {:?} looking {:?}",
+        "camera     {}x{}, fov {} deg, at {} looking {}",
         c.width,
         c.height,
         c.fov_y,
-        c.position.to_array(),
-        c.forward().to_array()
+        v3(c.position),
+        v3(c.forward())
     );
     println!(
         "shapes     {} ({} triangles)",
@@ -47,8 +47,8 @@ pub fn run(args: InfoArgs) -> Result<()> {
     {
         let kind = match s {
             Shape::Mesh(m) => format!("mesh, {} triangles", m.triangle_count()),
-            Shape::Sphere(sp) => format!("sphere, radius {}", sp.radius),
-            Shape::Disk(d) => format!("disk, radius {}", d.radius),
+            Shape::Sphere(sp) => format!("sphere, radius {}", sp.radius + 0.0),
+            Shape::Disk(d) => format!("disk, radius {}", d.radius + 0.0),
         };
         let mat = match &scene.materials[info.material as usize] {
             Material::Diffuse { .. } => "diffuse",
@@ -91,13 +91,28 @@ pub fn run(args: InfoArgs) -> Result<()> {
         let p = l.power();
         println!(
             "  [{i}] {kind}, power [{:.4}, {:.4}, {:.4}] W, picked with p = {:.4}",
-            p.r,
-            p.g,
-            p.b,
+            p.r + 0.0,
+            p.g + 0.0,
+            p.b + 0.0,
             scene.light_sampler.pmf(i)
         );
     }
-    println!("materials  {}", scene.materials.len());
+    // `scene.materials` also holds one entry per inline material and per emitter
+    // without a material: count what the scene declares, and say what else there is
+    let declared = scene
+        .material_names
+        .iter()
+        .filter(|n| !n.is_empty())
+        .count();
+    let other = scene.materials.len() - declared;
+    println!(
+        "materials  {declared}{}",
+        if other > 0 {
+            format!(" (plus {other} unnamed: inline in shapes or the black default of emitters)")
+        } else {
+            String::new()
+        }
+    );
     println!("media      {}", scene.media.len());
     for (i, m) in scene.media.iter().enumerate() {
         let name = &scene.medium_names[i];
@@ -110,23 +125,28 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 let (sa, ss) = (m.sigma_a(Vec3::ZERO), m.sigma_s(Vec3::ZERO));
                 println!(
                     "  [{i}] `{name}`: homogeneous, sigma_a [{}, {}, {}], sigma_s [{}, {}, {}] per unit, {phase}",
-                    sa.r, sa.g, sa.b, ss.r, ss.g, ss.b
+                    sa.r + 0.0,
+                    sa.g + 0.0,
+                    sa.b + 0.0,
+                    ss.r + 0.0,
+                    ss.g + 0.0,
+                    ss.b + 0.0
                 )
             }
             Some(d) => {
                 let gi = d.info();
                 println!(
-                    "  [{i}] `{name}`: grid `{}`, {}x{}x{} voxels ({} active, density {}..{}), voxel {:?}, bounds {:?} .. {:?}, {:.2} MiB, {phase}",
+                    "  [{i}] `{name}`: grid `{}`, {}x{}x{} voxels ({} active, density {}..{}), voxel {}, bounds {} .. {}, {:.2} MiB, {phase}",
                     gi.name,
                     gi.dims.x,
                     gi.dims.y,
                     gi.dims.z,
                     gi.active_voxels,
-                    gi.min,
-                    gi.max,
-                    gi.voxel_size.to_array(),
-                    gi.bounds.min.to_array(),
-                    gi.bounds.max.to_array(),
+                    gi.min + 0.0,
+                    gi.max + 0.0,
+                    v3(gi.voxel_size),
+                    v3(gi.bounds.min),
+                    v3(gi.bounds.max),
                     gi.memory_bytes as f64 / (1 << 20) as f64
                 );
             }
@@ -140,11 +160,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     if b.is_empty() {
         println!("bounds     (empty)");
     } else {
-        println!(
-            "bounds     {:?} .. {:?}",
-            b.min.to_array(),
-            b.max.to_array()
-        );
+        println!("bounds     {} .. {}", v3(b.min), v3(b.max));
     }
     println!(
         "bvh        {} nodes, {} leaves, depth {}, {:.2} MiB",
@@ -188,6 +204,13 @@ pub fn run(args: InfoArgs) -> Result<()> {
         }
     );
     Ok(())
+}
+
+/// `[x, y, z]` as `{:?}` writes each number, but never `-0.0` (adding `0.0` turns a
+/// negative zero into `0.0` and changes nothing else).
+fn v3(v: Vec3) -> String {
+    let [x, y, z] = v.to_array().map(|c| c + 0.0);
+    format!("[{x:?}, {y:?}, {z:?}]")
 }
 
 fn medium_name(scene: &Scene, m: Option<u32>) -> String {
