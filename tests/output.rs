@@ -200,7 +200,7 @@ fn render_small(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
 #[test]
 fn cli_checks_the_output_before_rendering() {
     let dir = tempfile::tempdir().unwrap();
-    // a missing directory fails at once, naming it, before the scene is even loaded
+    // a missing directory fails at once, naming it, before the render
     let out = dir.path().join("no/such/dir/c.exr");
     let t = std::time::Instant::now();
     let o = render_small(&out, &[]);

@@ -240,10 +240,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
             found: output.display().to_string(),
         });
     }
-    // fail before the render, not after it
-    for path in [output.clone(), output.with_extension("png")] {
-        hashbeam::film::check_writable(&path, args.force)?;
-    }
     let t_load = Instant::now();
     let mut scene = Scene::load(&args.scene)?;
     let (method, from_scene) = match args.integrator {
@@ -397,6 +393,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         threads: args.threads,
         integrator: Integrator::new(IntegratorKind::Path, &scene),
     };
+    check_output(&output, args.force)?;
 
     let bar = match args.time {
         Some(t) => {
@@ -545,6 +542,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
             found: "0".into(),
         });
     }
+    check_output(output, args.force)?;
     let mut progress = Progressive::new(args, output, "photon", opts.passes);
     let mut on_pass = |r: &PassReport| -> Result<()> {
         let msg = format!("{} photons stored", r.stored);
@@ -683,6 +681,15 @@ impl<'a> Progressive<'a> {
     }
 }
 
+/// Fails before the render, not after it, when the EXR or its PNG cannot be written
+/// (called once every argument is validated, so that argument errors come first).
+fn check_output(output: &Path, force: bool) -> Result<()> {
+    for path in [output.to_path_buf(), output.with_extension("png")] {
+        hashbeam::film::check_writable(&path, force)?;
+    }
+    Ok(())
+}
+
 fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
     let (w, h) = (film.width(), film.height());
     let image = film.image();
@@ -791,6 +798,7 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicB
             found: "0".into(),
         });
     }
+    check_output(output, args.force)?;
     let mut progress = Progressive::new(args, output, "reverse", opts.passes);
     let mut on_pass = |r: &reverse::PassReport| -> Result<()> {
         let msg = format!("{} camera points", r.points);
