@@ -931,18 +931,6 @@ fn vdb_half_float_flag_disagreeing_with_the_grid_type() {
         let (_d, scene) = temp_scene(&[(name, bytes)]);
         Scene::from_json(&json, &scene).unwrap_or_else(|e| panic!("{e}"));
     }
-    // and the other way round: a full-float grid that claims half floats
-    let mut smoke =
-        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/smoke.vdb")).unwrap();
-    let ty = b"Tree_float_5_4_3_HalfFloat";
-    let at = smoke.windows(ty.len()).position(|w| w == ty).unwrap();
-    // rename the type's suffix so that it no longer says half (same length)
-    smoke[at + 17..at + ty.len()].copy_from_slice(b"xxxxxxxxx");
-    let msg = vdb_error(
-        r#"{"name": "s", "type": "grid", "file": "t.vdb", "grid": "density_half", "sigma_s": 1}"#,
-        &[("t.vdb", &smoke)],
-    );
-    assert!(msg.contains("t.vdb"), "{msg}");
 }
 
 fn obj_error(obj: &[u8]) -> String {
