@@ -15,6 +15,7 @@
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
+#![deny(unsafe_code)]
 
 pub mod bench;
 pub mod camera;

@@ -882,3 +882,138 @@ fn media_load_and_nest() {
     let g = s.shapes[1].media.unwrap();
     assert_eq!((g.interior, g.exterior), (None, Some(0)));
 }
+
+/// `volumes/smoke.vdb` with `edit` applied to the bytes of its `density_half` grid's
+/// `is_saved_as_half_float` metadata entry (key, type, size, value).
+fn smoke_with_half_flag(edit: impl Fn(&mut [u8])) -> Vec<u8> {
+    let mut smoke =
+        std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/volumes/smoke.vdb")).unwrap();
+    let key = b"is_saved_as_half_float";
+    let at = smoke
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("smoke.vdb has the half-float flag");
+    // key, then `\x04\0\0\0bool`, then the size `\x01\0\0\0`, then the value byte
+    assert_eq!(
+        &smoke[at + key.len()..at + key.len() + 8],
+        b"\x04\0\0\0bool"
+    );
+    assert_eq!(smoke[at + key.len() + 12], 1);
+    edit(&mut smoke[at..at + key.len() + 13]);
+    smoke
+}
+
+#[test]
+fn vdb_half_float_flag_disagreeing_with_the_grid_type() {
+    // once a SIGSEGV inside Blosc: vdb-rs sized its buffers from the flag, not the type
+    let key_len = b"is_saved_as_half_float".len();
+    let flipped = smoke_with_half_flag(|e| e[key_len + 12] = 0);
+    let renamed = smoke_with_half_flag(|e| e[key_len - 1] = b'X');
+    for (name, bytes) in [("flipped.vdb", &flipped), ("renamed.vdb", &renamed)] {
+        let msg = vdb_error(
+            &format!(
+                r#"{{"name": "s", "type": "grid", "file": "{name}", "grid": "density_half", "sigma_s": 1}}"#
+            ),
+            &[(name, bytes)],
+        );
+        assert!(msg.contains("media[0].file") && msg.contains(name), "{msg}");
+        assert!(
+            msg.contains("`density_half`")
+                && msg.contains("is_saved_as_half_float")
+                && msg.contains("is missing or false")
+                && msg.contains("half floats"),
+            "{msg}"
+        );
+        // the full-precision grid of the same file still reads
+        let json = media(&format!(
+            r#"{{"name": "s", "type": "grid", "file": "{name}", "grid": "density", "sigma_s": 1}}"#
+        ));
+        let (_d, scene) = temp_scene(&[(name, bytes)]);
+        Scene::from_json(&json, &scene).unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
+fn obj_error(obj: &[u8]) -> String {
+    let (_d, scene) = temp_scene(&[("m.obj", obj)]);
+    err_at(
+        &with(r#""shapes": [{"type": "mesh", "file": "m.obj", "material": {"type": "diffuse"}}]"#),
+        &scene,
+    )
+}
+
+#[test]
+fn obj_face_with_a_missing_normal_names_its_line() {
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//7\n");
+    assert!(
+        msg.contains("shapes[0].file") && msg.contains("m.obj:5:"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("`3//7`") && msg.contains("normal 7") && msg.contains("1..=1"),
+        "{msg}"
+    );
+    // no `vn` at all, and a texture coordinate that does not exist
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("normal 1"),
+        "{msg}"
+    );
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/2 2/2 3/2\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("texture coordinate 2"),
+        "{msg}"
+    );
+    // negative (relative) indices are checked against the statements before the face
+    let msg = obj_error(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
+    assert!(
+        msg.contains("m.obj:4:") && msg.contains("vertex -4"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn obj_faces_of_one_or_two_vertices_name_their_line() {
+    for (face, n) in [("f 1", 1), ("f 1 2", 2), ("f 1 2 # 3", 2)] {
+        let obj = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n{face}\n");
+        let msg = obj_error(obj.as_bytes());
+        assert!(msg.contains("m.obj:5:1"), "{msg}");
+        assert!(
+            msg.contains("at least 3 vertices") && msg.contains(&format!("found {n}")),
+            "{msg}"
+        );
+    }
+    // valid relative indices still load
+    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf -3//-1 -2//-1 -1//-1\n";
+    let (_d, scene) = temp_scene(&[("m.obj", obj)]);
+    Scene::from_json(
+        &with(r#""shapes": [{"type": "mesh", "file": "m.obj", "material": {"type": "diffuse"}}]"#),
+        &scene,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn camera_far_out_blames_position_or_look_at_not_up() {
+    check(
+        r#"{"camera": {"position": [0, 0, 3e38], "look_at": [0, 0, 0]}}"#,
+        &["camera.position", "finite length", "[0, 0, 3000000"],
+    );
+    check(
+        r#"{"camera": {"position": [0, 0, 1], "look_at": [-3e38, 0, 0]}}"#,
+        &["camera.look_at", "finite length"],
+    );
+    let msg = err_at(
+        r#"{"camera": {"position": [0, 0, 3e38], "look_at": [0, 0, 0]}}"#,
+        Path::new("test.json"),
+    );
+    assert!(!msg.contains("camera.up"), "{msg}");
+}
+
+#[test]
+fn utf8_byte_order_mark_is_accepted() {
+    let (_d, scene) = temp_scene(&[(
+        "scene.json",
+        "\u{feff}{\"camera\": {\"position\": [0, 0, 5], \"look_at\": [0, 0, 0]}}".as_bytes(),
+    )]);
+    Scene::load(&scene).unwrap_or_else(|e| panic!("{e}"));
+}

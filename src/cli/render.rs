@@ -29,6 +29,9 @@ pub struct RenderArgs {
     /// preview is written beside it.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Replace an existing output (EXR or PNG) even when it is read-only.
+    #[arg(long)]
+    pub force: bool,
     /// Samples per pixel (default: the scene's `render.spp`, else 64).
     #[arg(long, conflicts_with = "time")]
     pub spp: Option<u32>,
@@ -52,7 +55,7 @@ pub struct RenderArgs {
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
     /// Exposure of the PNG preview in stops (the EXR is not affected).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
     pub exposure: f32,
     /// Largest number of scattering events on a path (default: the scene's
     /// `render.max_depth`, else 64).
@@ -160,6 +163,23 @@ fn parse_integrator(s: &str) -> std::result::Result<Method, String> {
 fn parse_index(s: &str) -> std::result::Result<IndexKind, String> {
     s.parse()
         .map_err(|e: hashbeam::index::IndexError| e.to_string())
+}
+
+/// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
+const MAX_EXPOSURE_STOPS: f32 = 126.0;
+
+fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
+    let bad = || {
+        format!(
+            "expected a number of stops in -{MAX_EXPOSURE_STOPS}..={MAX_EXPOSURE_STOPS}, \
+             found `{s}`"
+        )
+    };
+    let v: f32 = s.trim().parse().map_err(|_| bad())?;
+    if !v.is_finite() || v.abs() > MAX_EXPOSURE_STOPS {
+        return Err(bad());
+    }
+    Ok(v)
 }
 
 fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
@@ -374,6 +394,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         threads: args.threads,
         integrator: Integrator::new(IntegratorKind::Path, &scene),
     };
+    check_output(&output, args.force)?;
 
     let bar = match args.time {
         Some(t) => {
@@ -522,6 +543,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
             found: "0".into(),
         });
     }
+    check_output(output, args.force)?;
     let mut progress = Progressive::new(args, output, "photon", opts.passes);
     let mut on_pass = |r: &PassReport| -> Result<()> {
         let msg = format!("{} photons stored", r.stored);
@@ -670,6 +692,15 @@ impl<'a> Progressive<'a> {
     }
 }
 
+/// Fails before the render, not after it, when the EXR or its PNG cannot be written
+/// (called once every argument is validated, so that argument errors come first).
+fn check_output(output: &Path, force: bool) -> Result<()> {
+    for path in [output.to_path_buf(), output.with_extension("png")] {
+        hashbeam::film::check_writable(&path, force)?;
+    }
+    Ok(())
+}
+
 fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
     let (w, h) = (film.width(), film.height());
     let image = film.image();
@@ -778,6 +809,7 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicB
             found: "0".into(),
         });
     }
+    check_output(output, args.force)?;
     let mut progress = Progressive::new(args, output, "reverse", opts.passes);
     let mut on_pass = |r: &reverse::PassReport| -> Result<()> {
         let msg = format!("{} camera points", r.points);

@@ -24,7 +24,12 @@ const NO_FACE: u32 = 8;
 const CELL_MAX: u64 = (Q_LIMIT - 1) >> SUB_BITS;
 
 /// Hints the cache to fetch `lines` 64-byte lines from `r` (a prefetch never faults).
+///
+/// The crate's one `unsafe` block: `_mm_prefetch` is an `unsafe` intrinsic although it
+/// only hints the cache; batching the dependent loads of a query with it is what the
+/// hashtree's point query gains over plain loads (see the module docs).
 #[inline(always)]
+#[allow(unsafe_code)]
 pub(crate) fn prefetch_lines<T>(r: &T, lines: usize) {
     #[cfg(all(target_arch = "x86_64", target_feature = "sse"))]
     for l in 0..lines {
