@@ -221,7 +221,7 @@ fn scale_mode() {
 
 #[test]
 fn bad_arguments_are_clear() {
-    let cases: [(&[&str], &[&str]); 10] = [
+    let cases: [(&[&str], &[&str]); 12] = [
         (
             &["bench", "--size", "100", "--pass-budget", "-1"],
             &["--pass-budget", "a positive number of seconds", "-1"],
