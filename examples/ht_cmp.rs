@@ -9,7 +9,7 @@
 //!
 //! `SETS`: comma-separated of point, short, quarter, whole (or `all`). Rows come from
 //! `SPECS` (default `kdtree;hashtree`): `;`-separated `kind[,key=value...]` with keys
-//! leaf, depth, load, cell (grid cell scale), tuned (1 = start from
+//! leaf, load, cell (grid cell scale), tuned (1 = start from
 //! `BuildOptions::tuned(kind)`, the default; 0 = `BuildOptions::default()`) and the
 //! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share). `ONLY=k` runs the
 //! `k`-th row alone (for profilers: one build, one counted pass, `ROUNDS` timed passes).
@@ -50,7 +50,6 @@ fn parse_spec(s: &str) -> Spec {
         match k.as_str() {
             "tuned" => {}
             "leaf" => opts.max_leaf = v.parse().unwrap(),
-            "depth" => opts.table_depth = v.parse().unwrap(),
             "load" => opts.table_load = v.parse().unwrap(),
             "cell" => opts.grid_cell_scale = v.parse().unwrap(),
             _ => {

@@ -223,14 +223,12 @@ pub struct DensityRadius {
 /// Build options shared by the structures (each uses those that apply to it).
 #[derive(Clone, Debug, PartialEq)]
 pub struct BuildOptions {
-    /// Maximum spheres per leaf (kdtree, bvh, hashtree). Default 8.
+    /// Maximum spheres per leaf (kdtree, bvh). Default 8.
     pub max_leaf: usize,
-    /// Maximum tree depth (kdtree, hashtree; bvh uses it as a bound too). Default 40.
+    /// Maximum tree depth (kdtree; bvh uses it as a bound too). Default 40.
     pub max_depth: u32,
     /// Hash-table slots per stored entry (grid, hashtree). Default 2.0.
     pub table_load: f32,
-    /// Hashtree: levels per table (the depth bound of the paper's criterion); 0 = automatic.
-    pub table_depth: u32,
     /// Grid: cell edge as a multiple of the mean sphere diameter. Default 1.0.
     pub grid_cell_scale: f32,
     /// Recompute every radius from local density before building.
@@ -243,7 +241,6 @@ impl Default for BuildOptions {
             max_leaf: 8,
             max_depth: 40,
             table_load: 2.0,
-            table_depth: 0,
             grid_cell_scale: 1.0,
             density_radius: None,
         }
@@ -262,7 +259,7 @@ impl BuildOptions {
     /// | kdtree   | 64         | (unused)          | default |
     /// | grid     | (unused)   | 1.0               | default |
     /// | bvh      | 64         | (unused)          | default |
-    /// | hashtree | 32         | (unused)          | default |
+    /// | hashtree | (unused)   | (unused)          | default |
     ///
     /// Chosen by a sweep with `examples/ht_cmp.rs` (`SPECS="kdtree,leaf=32;..."`, 1e6
     /// spheres, 10 000 coherent queries per stream, 3 interleaved rounds, median ratio;
@@ -291,14 +288,19 @@ impl BuildOptions {
     /// are within the noise for the kd-tree and the BVH (64 kept: fewer tests per hit).
     /// The grid's cell scale 0.5 / 1 / 2 gave 0.95 / 1.03 / 0.38 of kdtree leaf 8 on
     /// clustered points and 0.47 / 0.71 / 0.70 on uniform quarter segments, so 1.0
-    /// stays. The hashtree's groups (its kd leaves) hold up to `HashTreeParams::leaf_factor`
-    /// (4) times `max_leaf` spheres; with 4 sub-boxes per group its tests per hit stay near
-    /// 7 from leaf 8 to leaf 64, and 32 was best or tied on 6 of the 8 streams.
+    /// stays. The hashtree rows are the earlier tree-of-tables design (groups of up to 4 x
+    /// `max_leaf` spheres). The current hashtree has fixed 8-sphere blocks and no leaf
+    /// size: its knobs are [`HashTreeParams`] (level ratio 2, cell factor 1, block spread
+    /// 2 and level share 0.03, chosen by `examples/ht_cmp.rs` runs in 2026-12-17: level
+    /// ratio sqrt 2 gave 0.6-0.8x the ratio-2 throughput on clustered data from twice the
+    /// level probes, ratio 4 and cell factor 1.5 were within the noise on segments and
+    /// slower on points, and blocks without the spread rule tested 1.9x the spheres).
     pub fn tuned(kind: IndexKind) -> BuildOptions {
         let max_leaf = match kind {
             IndexKind::Kdtree | IndexKind::Bvh => 64,
-            IndexKind::Hashtree => 32,
-            IndexKind::Brute | IndexKind::Grid => BuildOptions::default().max_leaf,
+            IndexKind::Brute | IndexKind::Grid | IndexKind::Hashtree => {
+                BuildOptions::default().max_leaf
+            }
         };
         BuildOptions {
             max_leaf,
@@ -322,15 +324,8 @@ impl BuildOptions {
                 self.grid_cell_scale, self.table_load
             ),
             IndexKind::Hashtree => format!(
-                "leaf {}, depth {}, load {}, table levels {}",
-                self.max_leaf,
-                self.max_depth,
-                self.table_load,
-                if self.table_depth == 0 {
-                    "auto".to_string()
-                } else {
-                    self.table_depth.to_string()
-                }
+                "8-sphere blocks, levels from block size (ratio 2), load {}",
+                self.table_load
             ),
         };
         own + &radius
