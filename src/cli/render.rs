@@ -77,7 +77,7 @@ pub struct RenderArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub write_every: Option<f64>,
     /// photon: the index of every photon map: brute, kdtree, grid, bvh, hashtree
-    /// [default: hashtree].
+    /// [default: kdtree, the fastest on the shipped scenes].
     #[arg(long, value_parser = parse_index)]
     pub index: Option<IndexKind>,
     /// photon: print the stage profile (the paper's Table 1 layout), photons stored per

@@ -81,7 +81,7 @@
 //! | `light_paths` | light paths per pass | 200 000 |
 //! | `passes` | passes (an upper bound with `time_limit`) | 16 |
 //! | `pass_spp` | camera paths per pixel per pass | 1 |
-//! | `index` | the index of every camera-point map | `hashtree` |
+//! | `index` | the index of every camera-point map | `kdtree` (as photon) |
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
 //! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
@@ -174,8 +174,8 @@ impl ReverseOptions {
             pass_spp: 1,
             seed: 0,
             threads: None,
-            index: IndexKind::Hashtree,
-            build: BuildOptions::tuned(IndexKind::Hashtree),
+            index: IndexKind::Kdtree,
+            build: BuildOptions::tuned(IndexKind::Kdtree),
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             pixel_radius: 2.0,

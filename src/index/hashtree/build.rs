@@ -270,10 +270,10 @@ fn block_refs(ladder: &Ladder, bb: &[f32; 6], level: u32, block: u32, out: &mut 
 
 /// Checks the options and parameters this structure uses.
 fn check(opts: &BuildOptions, params: &HashTreeParams) -> Result<(), IndexError> {
-    if !(opts.table_load.is_finite() && (1.25..=64.0).contains(&opts.table_load)) {
+    if !(opts.table_load.is_finite() && opts.table_load > 0.0 && opts.table_load <= 64.0) {
         return Err(IndexError::Option {
             option: "table_load",
-            expected: "a number in [1.25, 64]",
+            expected: "a number in (0, 64]",
             found: opts.table_load.to_string(),
         });
     }

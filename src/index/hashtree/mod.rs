@@ -202,8 +202,8 @@ impl HashTree {
     /// Builds the structure with the default [`HashTreeParams`].
     ///
     /// # Errors
-    /// Non-finite or negative sphere data, a `table_load` that is not a finite number
-    /// `>= 1.25`.
+    /// Non-finite or negative sphere data, a `table_load` outside `(0, 64]` (slots per
+    /// stored cell; every probe sequence keeps a free slot whatever the load).
     pub fn build(spheres: &[Sphere], opts: &BuildOptions) -> Result<Self, IndexError> {
         Self::build_with(spheres, opts, &HashTreeParams::default())
     }

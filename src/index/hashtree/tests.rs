@@ -278,7 +278,11 @@ fn options_are_checked() {
             ..Default::default()
         },
         BuildOptions {
-            table_load: 1.0,
+            table_load: 0.0,
+            ..Default::default()
+        },
+        BuildOptions {
+            table_load: 100.0,
             ..Default::default()
         },
     ];

@@ -87,7 +87,7 @@
 //! | `photons` | photons emitted per pass | 200 000 |
 //! | `passes` | passes (an upper bound with `time_limit`) | 16 |
 //! | `pass_spp` | camera samples per pixel per pass | 1 |
-//! | `index` | the index structure of every map | `hashtree` |
+//! | `index` | the index structure of every map | `kdtree` (the fastest on the shipped scenes: README "Benchmarks") |
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
 //! | `radius` | `Density { k, r_max }` or `Fixed(r)` (scene units) | `Density { k: 16, r_max: 0.02 * scene diagonal }` (the diagonal of `Scene::world_bounds`) |
@@ -272,8 +272,8 @@ impl PhotonOptions {
             pass_spp: 1,
             seed: 0,
             threads: None,
-            index: IndexKind::Hashtree,
-            build: BuildOptions::tuned(IndexKind::Hashtree),
+            index: IndexKind::Kdtree,
+            build: BuildOptions::tuned(IndexKind::Kdtree),
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             radius: RadiusMode::Density {
