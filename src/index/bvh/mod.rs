@@ -11,7 +11,7 @@
 //!   each of the three axes (bin counts, box bounds and centre bounds per bin); the 45
 //!   candidate planes are scored by `area(L) n_L + area(R) n_R` (ties: the more balanced
 //!   split, then the first axis / plane), and the spheres are partitioned in place. A node
-//!   becomes a leaf when it holds at most [`BuildOptions::max_leaf`] spheres or reaches the
+//!   becomes a leaf when it holds at most [`super::BuildOptions::max_leaf`] spheres or reaches the
 //!   depth bound. When the remaining depth budget gets tight
 //!   (`depth + ceil(log2(n / max_leaf)) >= depth bound`), when all centres coincide, or when
 //!   no plane separates the centres, the node is split at the object median of its longest
@@ -30,7 +30,7 @@
 //!   lanes, tested 4 at a time with `wide::f32x4`, and per child either a node index or a
 //!   leaf's first block and sphere count; the root's box and reference sit in the
 //!   structure. Nodes are depth-first in one `Vec`. Each leaf's spheres fill whole blocks
-//!   of the layout every structure shares ([`super::blocks`]: centres and squared radii
+//!   of the layout every structure shares (`blocks.rs`: centres and squared radii
 //!   in 8 lanes, 128 bytes on two cache lines, padding lanes with a squared radius of
 //!   `-1`, input indices in a separate column) in tree order, so a leaf is one contiguous
 //!   run tested 8 at a time ([`super::simd::covers8`],

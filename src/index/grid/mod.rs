@@ -5,7 +5,7 @@
 //!
 //! # Design
 //!
-//! * **Cell size** `h = grid_cell_scale * mean diameter` ([`BuildOptions::grid_cell_scale`],
+//! * **Cell size** `h = grid_cell_scale * mean diameter` ([`super::BuildOptions::grid_cell_scale`],
 //!   default 1), then raised where needed to keep the structure bounded (below). pbrt-v4
 //!   uses the largest radius; the mean suits density-adaptive radii, whose spread is wide.
 //! * **Huge spheres** (`r >= 32 h`, which would span more than 66 cells per axis) are kept
@@ -30,7 +30,7 @@
 //!   box); the query computes `E = 2^-20 (M + 2 r_max)`, a bound with a margin of about 5.
 //! * **Storage**: cells sorted by Morton code (neighbouring cells are near in memory) in
 //!   a compressed-sparse-row layout: each cell's references fill whole blocks of the
-//!   layout every structure shares ([`super::blocks`]: centres and squared radii in 8
+//!   layout every structure shares (`blocks.rs`: centres and squared radii in 8
 //!   lanes, 128 bytes on two cache lines, padding lanes with a squared radius of `-1`,
 //!   input indices in a separate column), so a cell is one contiguous run tested 8
 //!   spheres at a time ([`super::simd`], bit-identical to the scalar tests) without

@@ -10,7 +10,7 @@
 //! * **Blocks (the leaves).** Spheres are sorted by radius class (a factor of 4 in
 //!   radius, from the `f32` exponent) and then by the Morton code of their centre, and cut
 //!   into blocks of 8 consecutive spheres (a new block starts where the class changes).
-//!   A block is 8 lanes of centres and squared radii ([`super::blocks`], the layout the
+//!   A block is 8 lanes of centres and squared radii (`blocks.rs`, the layout the
 //!   kd-tree uses too) with its *ball bounds*: the box of its balls, radii inflated by
 //!   `2^-20` plus a margin of `2^-14` of the scene scale, rounded outward to `f32`.
 //! * **Levels.** Level `l` is a regular grid of cubic cells of edge `w_l = w_0 *
