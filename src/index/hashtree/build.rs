@@ -63,6 +63,14 @@ pub(crate) fn quant(x: f64, lo: f64, scale: f64) -> u64 {
     }
 }
 
+/// The directory cell of `x` along one axis: `floor((x - lo) * scale)` clamped to
+/// `[0, n)` (monotone, so a point inside a box falls in one of the box's directory cells).
+#[inline(always)]
+pub(crate) fn dir_cell(x: f64, lo: f64, scale: f64, n: usize) -> usize {
+    let v = ((x - lo) * scale).floor();
+    if v >= 0.0 { (v as usize).min(n - 1) } else { 0 }
+}
+
 /// The key of the coarse cell holding cell `c` of level `level`.
 #[inline(always)]
 pub(crate) fn coarse_key(level: u32, c: [u64; 3]) -> u64 {
@@ -480,14 +488,6 @@ pub(crate) fn build(
         let e = bhi[a] - blo[a];
         if e > 0.0 { dir_n as f64 / e } else { 0.0 }
     });
-    let dir_cell = |a: usize, x: f64| -> usize {
-        let v = ((x - blo[a]) * dir_scale[a]).floor();
-        if v >= 0.0 {
-            (v as usize).min(dir_n as usize - 1)
-        } else {
-            0
-        }
-    };
     let dn = dir_n as usize;
     let dir: Vec<u64> = bounds
         .par_iter()
@@ -495,8 +495,10 @@ pub(crate) fn build(
         .fold(
             || vec![0u64; dn * dn * dn],
             |mut d, (bb, &l)| {
-                let lo: [usize; 3] = std::array::from_fn(|a| dir_cell(a, bb[a] as f64));
-                let hi: [usize; 3] = std::array::from_fn(|a| dir_cell(a, bb[a + 3] as f64));
+                let lo: [usize; 3] =
+                    std::array::from_fn(|a| dir_cell(bb[a] as f64, blo[a], dir_scale[a], dn));
+                let hi: [usize; 3] =
+                    std::array::from_fn(|a| dir_cell(bb[a + 3] as f64, blo[a], dir_scale[a], dn));
                 for x in lo[0]..=hi[0] {
                     for y in lo[1]..=hi[1] {
                         for z in lo[2]..=hi[2] {
@@ -555,7 +557,6 @@ pub(crate) fn build(
         ],
     };
     Ok(HashTree {
-        lo: blo,
         clip_lo: blo,
         clip_hi: bhi,
         levels,

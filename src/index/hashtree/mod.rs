@@ -142,9 +142,8 @@ pub(crate) struct Level {
 /// The multi-level hash tables (see the module docs).
 #[derive(Clone, Debug)]
 pub struct HashTree {
-    /// Lower corner of the quantised box (world).
-    lo: [f64; 3],
-    /// The box of all bounds, as `f64` (segments are clipped to it).
+    /// The box of all bounds, as `f64`: its lower corner is the origin of every level's
+    /// quantiser and of the directory; segments are clipped to it.
     clip_lo: [f64; 3],
     clip_hi: [f64; 3],
     /// Occupied levels, finest first.

@@ -1,6 +1,6 @@
 //! The two queries of the multi-level hash tables (see the parent module's docs).
 
-use super::build::{coarse_key, hash, key, quant};
+use super::build::{coarse_key, dir_cell, hash, key, quant};
 use super::{CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Q_LIMIT, SUB_BITS, Slot};
 use crate::index::QueryCounter;
 use crate::index::blocks::W;
@@ -243,14 +243,8 @@ impl HashTree {
             return;
         }
         let dn = self.dir_n as usize;
-        let dc: [usize; 3] = std::array::from_fn(|a| {
-            let v = ((pd[a] - self.lo[a]) * self.dir_scale[a]).floor();
-            if v >= 0.0 {
-                (v as usize).min(dn - 1)
-            } else {
-                0
-            }
-        });
+        let dc: [usize; 3] =
+            std::array::from_fn(|a| dir_cell(pd[a], self.clip_lo[a], self.dir_scale[a], dn));
         let present = self.dir[(dc[0] * dn + dc[1]) * dn + dc[2]];
         let mut batch = Batch::new();
         for lv in &self.levels {
@@ -259,7 +253,7 @@ impl HashTree {
             {
                 continue;
             }
-            let q: [u64; 3] = std::array::from_fn(|a| quant(pd[a], self.lo[a], lv.scale));
+            let q: [u64; 3] = std::array::from_fn(|a| quant(pd[a], self.clip_lo[a], lv.scale));
             let c = q.map(|x| x >> SUB_BITS);
             // the position in the window that starts at cell c - 1
             let s = q.map(|x| ((x & ((1 << SUB_BITS) - 1)) + (1 << SUB_BITS)) as u8);
@@ -372,7 +366,7 @@ impl HashTree {
             return;
         };
         let s = lv.scale;
-        let go: [f64; 3] = std::array::from_fn(|a| (o[a] - self.lo[a]) * s);
+        let go: [f64; 3] = std::array::from_fn(|a| (o[a] - self.clip_lo[a]) * s);
         let dq: [f64; 3] = d.map(|x| x * s);
         let inv = dq.map(|x| 1.0 / x);
         let cell_of = |a: usize, t: f64| -> u64 {
@@ -456,27 +450,7 @@ impl HashTree {
                 continue;
             }
             counter.visit(1);
-            {
-                // look ahead: the slot of the cell after this one
-                let mut a = 0;
-                if next[1] < next[a] {
-                    a = 1;
-                }
-                if next[2] < next[a] {
-                    a = 2;
-                }
-                let mut nc = c;
-                nc[a] = if dq[a] > 0.0 {
-                    c[a] + 1
-                } else {
-                    c[a].wrapping_sub(1)
-                } & CELL_MAX;
-                prefetch_lines(&self.slots[hash(key(lv.id, nc), self.slot_bits)], 1);
-            }
             if let Some(slot) = self.find(key(lv.id, c)) {
-                for j in 0..(slot.count as usize).div_ceil(CH).min(4) {
-                    prefetch_lines(&self.chunks[slot.chunk as usize + j], 3);
-                }
                 let l = Local {
                     o: std::array::from_fn(|a| {
                         (go[a] + t_in * dq[a] - (c[a] as f64 - 1.0) * cw) as f32
