@@ -7,6 +7,7 @@
 //! cargo run --release --example ht_cmp -- N DATASET SETS ROUNDS [QUERIES=20000]
 //! ```
 //!
+//! `DATASET` may be a PLY file of spheres (its first `N` are used).
 //! `SETS`: comma-separated of point, short, quarter, whole (or `all`). Rows come from
 //! `SPECS` (default `kdtree;hashtree`): `;`-separated `kind[,key=value...]` with keys
 //! leaf, load, cell (grid cell scale), tuned (1 = start from
@@ -59,6 +60,7 @@ fn parse_spec(s: &str) -> Spec {
                     "factor" => pp.cell_factor = v.parse().unwrap(),
                     "classes" => pp.radius_classes = v != "0",
                     "spread" => pp.block_spread = v.parse().unwrap(),
+                    "run" => pp.run_spread = v.parse().unwrap(),
                     "share" => pp.min_level_share = v.parse().unwrap(),
                     _ => panic!("unknown key {k}"),
                 }
@@ -167,7 +169,12 @@ fn main() {
         std::process::exit(2);
     }
     let n: usize = a[1].parse().expect("N");
-    let d: Dataset = a[2].parse().expect("dataset");
+    let ply = a[2].ends_with(".ply");
+    let d: Dataset = if ply {
+        Dataset::Uniform
+    } else {
+        a[2].parse().expect("dataset")
+    };
     let sets: Vec<String> = if a[3] == "all" {
         ["point", "short", "quarter", "whole"]
             .map(String::from)
@@ -187,7 +194,15 @@ fn main() {
         .map(parse_spec)
         .collect();
     let only: Option<usize> = std::env::var("ONLY").ok().map(|x| x.parse().expect("ONLY"));
-    let s = spheres(d, n);
+    let s = if ply {
+        let mut v = hashbeam::ply::read_ply(std::path::Path::new(&a[2]))
+            .expect("PLY")
+            .spheres;
+        v.truncate(n.max(1));
+        v
+    } else {
+        spheres(d, n)
+    };
     let st = QueryStreams::generate(&s, nq, 1);
     let rows: Vec<usize> = match only {
         Some(k) => vec![k],

@@ -85,7 +85,12 @@ fn radius_class(r: f32) -> u64 {
 
 /// Step 1: the sphere order (radius class, then Morton code of the centre; ties by
 /// index) and the blocks' first spheres in it.
-fn block_order(spheres: &[Sphere], classes: bool, spread: f32) -> (Vec<u32>, Vec<u32>) {
+fn block_order(
+    spheres: &[Sphere],
+    classes: bool,
+    spread: f32,
+    run_factor: f32,
+) -> (Vec<u32>, Vec<u32>) {
     let b = spheres.iter().fold(Aabb::EMPTY, |mut b, s| {
         b.grow(s.center);
         b
@@ -99,6 +104,26 @@ fn block_order(spheres: &[Sphere], classes: bool, spread: f32) -> (Vec<u32>, Vec
         })
         .collect();
     keyed.par_sort_unstable();
+    // the typical spread of 8 consecutive centres: where the spheres are sparse (spacing
+    // above the radius), blocks may spread as far as their neighbours do
+    let mut runs: Vec<f32> = keyed
+        .chunks(W)
+        .map(|c| {
+            let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+            for &(_, i) in c {
+                lo = lo.min(spheres[i as usize].center);
+                hi = hi.max(spheres[i as usize].center);
+            }
+            (hi - lo).max_element()
+        })
+        .collect();
+    let typical = if runs.is_empty() {
+        0.0
+    } else {
+        let mid = runs.len() / 2;
+        *runs.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
+    let run_lim = run_factor * typical;
     let mut starts = Vec::with_capacity(spheres.len() / W + 2);
     let mut prev_class = u64::MAX;
     let mut in_block = 0usize;
@@ -110,7 +135,10 @@ fn block_order(spheres: &[Sphere], classes: bool, spread: f32) -> (Vec<u32>, Vec
         // a block ends at 8 spheres, at a class change, or
         // where its centres would spread over more than `spread` times its first radius
         // along an axis (a jump of the Morton curve)
-        if class != prev_class || in_block == W || (nhi - nlo).max_element() > spread * r0 {
+        if class != prev_class
+            || in_block == W
+            || (nhi - nlo).max_element() > (spread * r0).max(run_lim)
+        {
             starts.push(j as u32);
             in_block = 0;
             prev_class = class;
@@ -327,7 +355,12 @@ pub(crate) fn build(
         chi = Vec3::ZERO;
     }
     let grid = Grid::new(clo, chi, rmax, 0);
-    let (order, starts) = block_order(spheres, params.radius_classes, params.block_spread as f32);
+    let (order, starts) = block_order(
+        spheres,
+        params.radius_classes,
+        params.block_spread as f32,
+        params.run_spread as f32,
+    );
     let blocks = Blocks::gather(spheres, &order, &starts);
     let bounds = block_bounds(spheres, &grid, &order, &starts);
     drop(order);

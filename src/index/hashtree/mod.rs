@@ -9,7 +9,13 @@
 //!
 //! * **Blocks (the leaves).** Spheres are sorted by radius class (a factor of 4 in
 //!   radius, from the `f32` exponent) and then by the Morton code of their centre, and cut
-//!   into blocks of 8 consecutive spheres (a new block starts where the class changes).
+//!   into blocks of 8 consecutive spheres. A new block starts where the class changes,
+//!   and where its centres would spread (along an axis) over more than the larger of
+//!   `block_spread` times its first radius and `run_spread` times the median spread of 8
+//!   consecutive centres: the first limit cuts at the jumps of the Morton curve in dense
+//!   sets, the second keeps blocks full in sparse ones (spacing above the radius, as the
+//!   camera points of a reverse-mode volume map are; by the first limit alone those
+//!   blocks held 1.2 spheres and a map took 658 bytes per sphere).
 //!   A block is 8 lanes of centres and squared radii (`blocks.rs`, the layout the
 //!   kd-tree uses too) with its *ball bounds*: the box of its balls, radii inflated by
 //!   `2^-20` plus a margin of `2^-14` of the scene scale, rounded outward to `f32`.
@@ -180,6 +186,10 @@ pub struct HashTreeParams {
     /// than `block_spread` times its first radius along an axis (default 2; `inf`: always
     /// 8 spheres).
     pub block_spread: f64,
+    /// ... unless it is below `run_spread` times the median spread of 8 consecutive
+    /// centres (the larger of the two limits applies; default 2; 0: the radius rule
+    /// alone).
+    pub run_spread: f64,
     /// A level with less than this share of the blocks is merged into the next coarser
     /// occupied one (default 0.03; 0: every level kept).
     pub min_level_share: f64,
@@ -192,6 +202,7 @@ impl Default for HashTreeParams {
             cell_factor: 1.0,
             radius_classes: true,
             block_spread: 2.0,
+            run_spread: 2.0,
             min_level_share: 0.03,
         }
     }

@@ -1,6 +1,6 @@
 //! Unit tests of the multi-level hash tables: the SIMD and scalar paths agree on whole
-//! structures, every parameter (level ratio, cell factor, radius classes, a crowded hash
-//! table) and the far-origin scan are exact against the brute-force oracle, and
+//! structures, every parameter (level ratio, cell factor, radius classes, the block
+//! rules, a crowded hash table) and the far-origin scan are exact against the brute-force oracle, and
 //! degenerate input stays bounded.
 
 use super::*;
@@ -116,6 +116,24 @@ fn every_parameter_is_exact() {
                 ..Default::default()
             },
         ),
+        // the radius rule alone ends blocks (no run rule)
+        (
+            "radius-rule-only",
+            BuildOptions::default(),
+            HashTreeParams {
+                run_spread: 0.0,
+                ..Default::default()
+            },
+        ),
+        // wide runs: blocks spread far past their radii
+        (
+            "run-16",
+            BuildOptions::default(),
+            HashTreeParams {
+                run_spread: 16.0,
+                ..Default::default()
+            },
+        ),
         // no radius classes: blocks mix radii
         (
             "no-classes",
@@ -133,6 +151,29 @@ fn every_parameter_is_exact() {
         }
         check(&ht, &s, 700, 2, name);
     }
+}
+
+/// Sparse spheres (radius a fifth of the spacing, as camera points in a thin medium are):
+/// blocks stay full and the memory within budget, where ending blocks by the radius
+/// alone made singleton blocks, 0.15 lane occupancy and 658 bytes per sphere on a
+/// reverse-mode volume map.
+#[test]
+fn sparse_spheres_fill_their_blocks() {
+    let n = 20_000;
+    let mut rng = Rng::from_seed(11, 0);
+    let spacing = 1.0 / (n as f32).cbrt();
+    let s: Vec<Sphere> = (0..n)
+        .map(|_| {
+            let c = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+            Sphere::new(c, 0.2 * spacing * (1.0 + rng.uniform()))
+        })
+        .collect();
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    let occupancy = n as f64 / (8 * ht.blocks.blocks.len()) as f64;
+    assert!(occupancy > 0.8, "lane occupancy {occupancy:.2}");
+    let per_sphere = ht.stats().bytes as f64 / n as f64;
+    assert!(per_sphere < 64.0, "{per_sphere:.1} bytes per sphere");
+    check(&ht, &s, 700, 4, "sparse");
 }
 
 #[test]
