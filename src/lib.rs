@@ -7,11 +7,11 @@
 //!
 //! | layer | modules |
 //! |---|---|
-//! | 0 | [`math`], [`spectrum`], [`error`] |
+//! | 0 | [`math`], [`spectrum`], [`error`], [`profile`] (stage profile) |
 //! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
 //! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene), [`bench`](mod@bench) (query benchmarks over every photon-sphere structure) |
-//! | 4 | [`integrator`] (the path tracer, progressive photon mapping), [`render`] (the parallel render loop), [`profile`] (stage profile) |
+//! | 4 | [`integrator`] (the progressive engine, the path tracer, progressive photon mapping) |
 //!
 //! See `README.md` for the command-line tool.
 #![deny(missing_docs)]
@@ -31,7 +31,6 @@ pub mod math;
 pub mod medium;
 pub mod ply;
 pub mod profile;
-pub mod render;
 pub mod sampling;
 pub mod scene;
 pub mod spectrum;

@@ -176,7 +176,7 @@ fn caustic_power_is_conserved_and_the_estimate_integrates_to_it() {
     // a fixed radius, resolved by the integration grid below (5 points per radius)
     opts.radius = RadiusMode::Fixed(r as f32);
     opts.alpha = 0.999;
-    opts.seed = 1;
+    opts.run.seed = 1;
     let floor = 0u32;
     let (mut tally, mut tally_disc, mut integral) = (Vec::new(), Vec::new(), Vec::new());
     // irradiance integral over the disc: midpoint rule on a square grid of the floor

@@ -7,9 +7,9 @@ mod photon_common;
 use hashbeam::film::Film;
 use hashbeam::index::IndexKind;
 use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
+use hashbeam::integrator::progressive::NoSink;
 use hashbeam::scene::Scene;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 /// `scenes/cornell_fog.json` (haze, VDB smoke in a null box, glass ball: volume,
 /// caustic and global maps) at 24x24 pixels.
@@ -23,14 +23,13 @@ fn small_cornell() -> Scene {
 fn render(s: &Scene, kind: IndexKind, threads: usize, single: SingleScatter, fg: bool) -> Film {
     let mut opts = PhotonOptions::new(s);
     opts.photons = 20_000;
-    opts.passes = 2;
+    opts.run.passes = 2;
     opts.index = kind;
-    opts.threads = Some(threads);
+    opts.run.threads = Some(threads);
     opts.single_scatter = single;
     opts.final_gather = fg;
-    opts.seed = 9;
-    let out = photon::render(s, &opts, &mut |_| Ok(()), &AtomicBool::new(false))
-        .unwrap_or_else(|e| panic!("{kind}: {e}"));
+    opts.run.seed = 9;
+    let out = photon::render(s, &opts, &mut NoSink).unwrap_or_else(|e| panic!("{kind}: {e}"));
     assert_eq!(out.stats.rejected, 0);
     assert!(
         out.stats.stored.iter().all(|&n| n > 0),

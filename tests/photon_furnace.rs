@@ -44,7 +44,7 @@ fn furnace(name: &str, medium: &str, single: SingleScatter) {
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 200_000;
     opts.single_scatter = single;
-    opts.seed = 3;
+    opts.run.seed = 3;
     let rays: Vec<Ray> = (0..RAYS)
         .map(|i| {
             let mut r = Rng::keyed(&[99, i as u64]);

@@ -229,7 +229,7 @@ fn run(
         opts.radius = RadiusMode::Fixed(radius);
         opts.alpha = alpha;
         opts.single_scatter = mode;
-        opts.seed = 11;
+        opts.run.seed = 11;
         passes(sc, &opts, 1, n_passes, |pass, est, maps| {
             let targets: Vec<usize> = if shared {
                 (0..gs.len()).collect()

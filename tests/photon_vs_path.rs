@@ -19,7 +19,6 @@ mod photon_common;
 use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
 use hashbeam::scene::Scene;
 use photon_common::{PassRegions, compare, cornell_fog, path_batches, scene};
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Photon batches: region means of every pass's own image.
@@ -29,7 +28,7 @@ fn photon_batches(s: &Scene, opts: &PhotonOptions, block: u32) -> Vec<Vec<[f64; 
         passes.push(r.film, r.pass);
         Ok(())
     };
-    let res = photon::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
+    let res = photon::render(s, opts, &mut on_pass).unwrap();
     assert_eq!(res.stats.rejected, 0);
     passes.out
 }
@@ -70,9 +69,9 @@ fn cornell_fog_photon_matches_path() {
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 50_000;
-    opts.passes = 16;
+    opts.run.passes = 16;
     opts.pass_spp = 4;
-    opts.seed = 5;
+    opts.run.seed = 5;
     let t = Instant::now();
     let ph = photon_batches(&s, &opts, 8);
     let t_ph = t.elapsed();
@@ -89,11 +88,11 @@ fn cornell_fog_final_gather_and_nee_match_path() {
     let pt = path_batches(&s, 16, 64, 8);
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 50_000;
-    opts.passes = 16;
+    opts.run.passes = 16;
     opts.pass_spp = 4;
     opts.final_gather = true;
     opts.single_scatter = SingleScatter::Nee;
-    opts.seed = 6;
+    opts.run.seed = 6;
     let ph = photon_batches(&s, &opts, 8);
     compare(
         "cornell fog, final gather, nee",
@@ -113,8 +112,8 @@ fn vdb_smoke_photon_matches_path() {
     let t_pt = t.elapsed();
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 100_000;
-    opts.passes = 32;
-    opts.seed = 5;
+    opts.run.passes = 32;
+    opts.run.seed = 5;
     let t = Instant::now();
     let ph = photon_batches(&s, &opts, 8);
     let t_ph = t.elapsed();

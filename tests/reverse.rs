@@ -25,11 +25,11 @@ mod photon_common;
 
 use hashbeam::camera::Camera;
 use hashbeam::index::IndexKind;
+use hashbeam::integrator::progressive::NoSink;
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::math::Vec3;
 use hashbeam::scene::Scene;
 use photon_common::{PassRegions, compare, cornell_fog, film_f64, path_batches};
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Reverse batches: region means of every pass's own image.
@@ -39,7 +39,7 @@ fn reverse_batches(s: &Scene, opts: &ReverseOptions, block: u32) -> Vec<Vec<[f64
         passes.push(r.film, r.pass);
         Ok(())
     };
-    let res = reverse::render(s, opts, &mut on_pass, &AtomicBool::new(false)).unwrap();
+    let res = reverse::render(s, opts, &mut on_pass).unwrap();
     assert_eq!(res.stats.rejected, 0);
     assert!(res.stats.points[0] > 0 && res.stats.points[1] > 0);
     passes.out
@@ -53,10 +53,10 @@ fn cornell_fog_reverse_matches_path() {
     let t_pt = t.elapsed();
     let mut opts = ReverseOptions::new(&s);
     opts.light_paths = 50_000;
-    opts.passes = 16;
+    opts.run.passes = 16;
     opts.pass_spp = 4;
     opts.pixel_radius = 1.0;
-    opts.seed = 5;
+    opts.run.seed = 5;
     let t = Instant::now();
     let rv = reverse_batches(&s, &opts, 8);
     let t_rv = t.elapsed();
@@ -84,10 +84,10 @@ fn camera_in_fog_reverse_matches_path() {
     let pt = path_batches(&s, 16, 64, 8);
     let mut opts = ReverseOptions::new(&s);
     opts.light_paths = 50_000;
-    opts.passes = 16;
+    opts.run.passes = 16;
     opts.pass_spp = 4;
     opts.pixel_radius = 1.0;
-    opts.seed = 7;
+    opts.run.seed = 7;
     let rv = reverse_batches(&s, &opts, 8);
     compare("camera in fog reverse", "reverse", &pt, &rv, 5.0, 0.06);
 }
@@ -96,12 +96,12 @@ fn small_render(threads: usize, index: IndexKind) -> Vec<[f64; 3]> {
     let s = cornell_fog(24);
     let mut opts = ReverseOptions::new(&s);
     opts.light_paths = 6_000;
-    opts.passes = 2;
+    opts.run.passes = 2;
     opts.pass_spp = 2;
-    opts.seed = 3;
-    opts.threads = Some(threads);
+    opts.run.seed = 3;
+    opts.run.threads = Some(threads);
     opts.index = index;
-    let r = reverse::render(&s, &opts, &mut |_| Ok(()), &AtomicBool::new(false)).unwrap();
+    let r = reverse::render(&s, &opts, &mut NoSink).unwrap();
     assert!(r.stats.deposits > 0);
     film_f64(&r.film)
 }

@@ -525,7 +525,7 @@ fn unknown_single_scatter_and_wrong_final_gather_type() {
 /// integrator's defaults apply) and the integrator defaults to the path tracer.
 #[test]
 fn render_block_settings_are_read() {
-    use hashbeam::scene::{IntegratorName, SingleScatterName};
+    use hashbeam::scene::{Integrator, SingleScatterName};
     let s = Scene::from_json(
         &with(
             r#""render": {"integrator": "photon", "passes": 7, "photons": 12345, "pass_spp": 3,
@@ -536,7 +536,7 @@ fn render_block_settings_are_read() {
     )
     .unwrap();
     let r = s.settings;
-    assert_eq!(r.integrator, IntegratorName::Photon);
+    assert_eq!(r.integrator, Integrator::Photon);
     assert_eq!(
         (r.passes, r.photons, r.pass_spp, r.final_gather),
         (Some(7), Some(12345), Some(3), Some(true))
@@ -551,11 +551,11 @@ fn render_block_settings_are_read() {
         Path::new("test.json"),
     )
     .unwrap();
-    assert_eq!(rev.settings.integrator, IntegratorName::Reverse);
+    assert_eq!(rev.settings.integrator, Integrator::Reverse);
     let d = Scene::from_json(&with(r#""render": {}"#), Path::new("test.json"))
         .unwrap()
         .settings;
-    assert_eq!(d.integrator, IntegratorName::Path);
+    assert_eq!(d.integrator, Integrator::Path);
     assert_eq!(
         (
             d.passes,

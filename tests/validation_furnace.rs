@@ -29,7 +29,7 @@
 mod common;
 
 use common::reference::Batches;
-use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::integrator::PathTracer;
 use hashbeam::math::{Ray, Vec3};
 use hashbeam::sampling::{Rng, stream, uniform_sphere};
 use hashbeam::scene::Scene;
@@ -56,7 +56,7 @@ fn estimate(
     n: usize,
     ray: impl Fn(&mut Rng) -> Ray + Sync,
 ) -> [Batches; 3] {
-    let integrator = Integrator::new(IntegratorKind::Path, scene);
+    let integrator = PathTracer::new(scene.settings.max_depth);
     let means: Vec<[f64; 3]> = (0..K as u64)
         .into_par_iter()
         .map(|b| {

@@ -10,11 +10,11 @@ mod common;
 use common::render_path;
 use hashbeam::geometry::Shape;
 use hashbeam::integrator::photon::{self, PhotonOptions, RadiusMode, SingleScatter};
+use hashbeam::integrator::progressive::NoSink;
 use hashbeam::material::Material;
-use hashbeam::scene::{IntegratorName, Scene, SingleScatterName};
+use hashbeam::scene::{Integrator, Scene, SingleScatterName};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
 const SCENES: [&str; 5] = [
     "cornell.json",
@@ -79,7 +79,7 @@ fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
         assert_eq!(o.photons, n);
     }
     if let Some(n) = set.passes {
-        assert_eq!(o.passes, n);
+        assert_eq!(o.run.passes, n);
     }
     assert_eq!(o.pass_spp, set.pass_spp.unwrap_or(1));
     if let Some(fg) = set.final_gather {
@@ -103,10 +103,10 @@ fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
         panic!("density radii expected");
     }
     o.photons = 20_000;
-    o.passes = 1;
-    o.threads = Some(threads);
+    o.run.passes = 1;
+    o.run.threads = Some(threads);
     o.validate().unwrap();
-    let out = photon::render(s, &o, &mut |_| Ok(()), &AtomicBool::new(false)).unwrap();
+    let out = photon::render(s, &o, &mut NoSink).unwrap();
     assert_eq!(out.stats.rejected, 0);
     out.film.image()
 }
@@ -116,10 +116,10 @@ fn shipped_photon_scenes_render_small_and_thread_independent() {
     for name in SCENES {
         let mut s = Scene::load(&path(name)).unwrap_or_else(|e| panic!("{e}"));
         if name == "cornell.json" {
-            assert_eq!(s.settings.integrator, IntegratorName::Path);
+            assert_eq!(s.settings.integrator, Integrator::Path);
             continue;
         }
-        assert_eq!(s.settings.integrator, IntegratorName::Photon, "{name}");
+        assert_eq!(s.settings.integrator, Integrator::Photon, "{name}");
         s.camera = s.camera.clone().with_resolution(24, 16);
         let (a, b) = (render_photon(&s, 1), render_photon(&s, 2));
         assert!(

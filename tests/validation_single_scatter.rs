@@ -27,7 +27,7 @@ mod common;
 use common::reference::{
     Airlight, Batches, ISOTROPIC, airlight_behind, airlight_iso, airlight_t, airlight_theta, hg,
 };
-use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::integrator::PathTracer;
 use hashbeam::math::{Ray, Vec3};
 use hashbeam::sampling::{Rng, stream};
 use hashbeam::scene::Scene;
@@ -165,7 +165,7 @@ fn scene(c: &Case) -> Scene {
 
 /// `K` batch means per channel of the path tracer's estimate along the +z ray.
 fn estimate(scene: &Scene, case_index: u64) -> [Batches; 3] {
-    let integrator = Integrator::new(IntegratorKind::Path, scene);
+    let integrator = PathTracer::new(scene.settings.max_depth);
     let ray = Ray::new(Vec3::ZERO, Vec3::Z);
     let means: Vec<[f64; 3]> = (0..K as u64)
         .into_par_iter()

@@ -15,16 +15,18 @@
 //! written. Errors (unknown index, unreadable scene, bad numbers) are returned to the
 //! caller, which prints them and exits with 1.
 
+use crate::cli::options::{PassArgs, RunArgs, check_seconds, parse_integrator};
 use clap::Args;
 use hashbeam::index::{BuildOptions, IndexKind};
+use hashbeam::integrator::Integrator;
 use hashbeam::integrator::photon::{self, PhotonOptions};
+use hashbeam::integrator::progressive::{NoSink, ProgressiveOptions};
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::profile::{Profile, Stage};
 use hashbeam::scene::Scene;
 use hashbeam::{Error, Result};
 use serde::Serialize;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 /// Arguments of `hashbeam compare`.
@@ -42,30 +44,19 @@ pub struct CompareArgs {
         required_unless_present = "passes"
     )]
     pub time: Option<f64>,
-    /// Passes each index renders instead of (or, with --time, at most) a time.
-    #[arg(long)]
-    pub passes: Option<u32>,
     /// Index structures, comma-separated: brute, kdtree, grid, bvh, hashtree, all.
     #[arg(long, default_value = "kdtree,hashtree")]
     pub index: String,
     /// The integrator: photon (forward photon maps) or reverse (camera photon maps).
-    #[arg(long, default_value = "photon")]
-    pub integrator: String,
-    /// Photons (light paths) per pass [default: the integrator's, 200000].
-    #[arg(long)]
-    pub photons: Option<u64>,
-    /// Camera samples per pixel per pass [default: 1].
-    #[arg(long)]
-    pub pass_spp: Option<u32>,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Seed of the random numbers.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Override the camera resolution, WIDTHxHEIGHT.
-    #[arg(long, value_parser = parse_resolution)]
-    pub resolution: Option<(u32, u32)>,
+    #[arg(long, default_value = "photon", value_parser = parse_integrator)]
+    pub integrator: Integrator,
+    /// Passes (each index renders them instead of, or with --time at most, a time),
+    /// photons and camera samples per pass.
+    #[command(flatten)]
+    pub pass: PassArgs,
+    /// Threads, seed, resolution.
+    #[command(flatten)]
+    pub run: RunArgs,
     /// Run the list of indices this many times, one after the other (kdtree, hashtree,
     /// kdtree, hashtree, ...), and add up each index's passes and times: on a shared
     /// machine, load that changes during the runs then hits every index alike.
@@ -74,27 +65,6 @@ pub struct CompareArgs {
     /// Also write the figures as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-}
-
-fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
-    let bad = || format!("expected WIDTHxHEIGHT such as 640x480, found `{s}`");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = w.trim().parse().map_err(|_| bad())?;
-    let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    let max = hashbeam::scene::MAX_RESOLUTION;
-    if w == 0 || h == 0 || w > max || h > max {
-        return Err(format!(
-            "expected width and height in 1..={max}, found `{s}`"
-        ));
-    }
-    Ok((w, h))
-}
-
-/// The integrators `compare` runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Which {
-    Photon,
-    Reverse,
 }
 
 /// One index's run.
@@ -128,6 +98,15 @@ struct Report {
     rows: Vec<Row>,
 }
 
+/// The shared options of one run: every index gets the same schedule, seed and threads.
+fn apply_run(args: &CompareArgs, o: &mut ProgressiveOptions, passes: u32, time: Option<Duration>) {
+    o.passes = passes;
+    o.time_limit = time;
+    o.seed = args.run.seed;
+    o.threads = args.run.threads;
+    o.profile = true;
+}
+
 /// Runs `hashbeam compare`.
 pub fn run(args: CompareArgs) -> Result<()> {
     let bad = |arg: &str, expected: &str, found: String| Error::Argument {
@@ -135,31 +114,21 @@ pub fn run(args: CompareArgs) -> Result<()> {
         expected: expected.into(),
         found,
     };
-    if let Some(t) = args.time
-        && !(t.is_finite() && t > 0.0)
-    {
-        return Err(bad("--time", "a positive number of seconds", t.to_string()));
-    }
-    if args.passes == Some(0) {
+    check_seconds("--time", args.time)?;
+    if args.pass.passes == Some(0) {
         return Err(bad("--passes", "at least 1", "0".into()));
     }
     if args.rounds == 0 {
         return Err(bad("--rounds", "at least 1", "0".into()));
     }
-    if args.threads == Some(0) {
-        return Err(bad("--threads", "at least 1", "0".into()));
+    args.run.check()?;
+    if args.integrator == Integrator::Path {
+        return Err(bad(
+            "--integrator",
+            "photon or reverse",
+            "`path` (it has no photon maps to index)".into(),
+        ));
     }
-    let which = match args.integrator.as_str() {
-        "photon" => Which::Photon,
-        "reverse" => Which::Reverse,
-        other => {
-            return Err(bad(
-                "--integrator",
-                "photon or reverse",
-                format!("`{other}`"),
-            ));
-        }
-    };
     let kinds = IndexKind::parse_list(&args.index).map_err(|e| {
         bad(
             "--index",
@@ -171,12 +140,11 @@ pub fn run(args: CompareArgs) -> Result<()> {
         return Err(bad("--index", "at least one index", "an empty list".into()));
     }
     let mut scene = Scene::load(&args.scene)?;
-    if let Some((w, h)) = args.resolution {
+    if let Some((w, h)) = args.run.resolution {
         scene.camera = scene.camera.clone().with_resolution(w, h);
     }
     let time_limit = args.time.map(Duration::from_secs_f64);
-    let passes = args.passes.unwrap_or(u32::MAX);
-    let cancel = AtomicBool::new(false);
+    let passes = args.pass.passes.unwrap_or(u32::MAX);
     let mut runs: Vec<(u32, Profile)> = kinds.iter().map(|_| (0, Profile::default())).collect();
     let mut photons = 0;
     for round in 0..args.rounds {
@@ -188,44 +156,37 @@ pub fn run(args: CompareArgs) -> Result<()> {
                 round + 1,
                 args.rounds
             );
-            let (seconds, n, profile) = match which {
-                Which::Photon => {
+            let (seconds, n, profile) = match args.integrator {
+                Integrator::Path => unreachable!("refused above"),
+                Integrator::Photon => {
                     let mut o = PhotonOptions::from_scene(&scene);
-                    o.passes = passes;
-                    o.time_limit = time_limit;
-                    if let Some(n) = args.photons {
+                    apply_run(&args, &mut o.run, passes, time_limit);
+                    if let Some(n) = args.pass.photons {
                         o.photons = n;
                     }
-                    if let Some(n) = args.pass_spp {
+                    if let Some(n) = args.pass.pass_spp {
                         o.pass_spp = n;
                     }
-                    o.seed = args.seed;
-                    o.threads = args.threads;
                     o.index = kind;
                     o.build = BuildOptions::tuned(kind);
-                    o.profile = true;
                     photons = o.photons;
-                    let r = photon::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                    let r = photon::render(&scene, &o, &mut NoSink)?;
                     let s = r.stats;
                     (s.elapsed, s.passes, s.profile)
                 }
-                Which::Reverse => {
+                Integrator::Reverse => {
                     let mut o = ReverseOptions::from_scene(&scene);
-                    o.passes = passes;
-                    o.time_limit = time_limit;
-                    if let Some(n) = args.photons {
+                    apply_run(&args, &mut o.run, passes, time_limit);
+                    if let Some(n) = args.pass.photons {
                         o.light_paths = n;
                     }
-                    if let Some(n) = args.pass_spp {
+                    if let Some(n) = args.pass.pass_spp {
                         o.pass_spp = n;
                     }
-                    o.seed = args.seed;
-                    o.threads = args.threads;
                     o.index = kind;
                     o.build = BuildOptions::tuned(kind);
-                    o.profile = true;
                     photons = o.light_paths;
-                    let r = reverse::render(&scene, &o, &mut |_| Ok(()), &cancel)?;
+                    let r = reverse::render(&scene, &o, &mut NoSink)?;
                     let s = r.stats;
                     (s.elapsed, s.passes, s.profile)
                 }
@@ -266,9 +227,9 @@ pub fn run(args: CompareArgs) -> Result<()> {
         "{}: {w}x{h}, integrator {}, {photons} photons/pass, seed {}, {} threads, {}",
         args.scene.display(),
         args.integrator,
-        args.seed,
+        args.run.seed,
         rows[0].threads,
-        match (args.time, args.passes) {
+        match (args.time, args.pass.passes) {
             (Some(t), _) => format!("{t} s per index and round"),
             (None, Some(p)) => format!("{p} passes per index and round"),
             (None, None) => String::new(),
@@ -343,10 +304,10 @@ pub fn run(args: CompareArgs) -> Result<()> {
     if let Some(path) = &args.json {
         let report = Report {
             scene: args.scene.display().to_string(),
-            integrator: args.integrator.clone(),
+            integrator: args.integrator.to_string(),
             resolution: [w, h],
             photons_per_pass: photons,
-            seed: args.seed,
+            seed: args.run.seed,
             time_s: args.time,
             rounds: args.rounds,
             stages: Stage::ALL.iter().map(|s| s.name()).collect(),

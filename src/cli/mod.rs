@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod compare;
 pub mod info;
+pub mod options;
 pub mod render;
 
 use clap::{Parser, Subcommand};

@@ -1,26 +1,33 @@
 //! `hashbeam render`: render a scene file to EXR + PNG.
+//!
+//! Every flag is applied to the options once ([`photon_options`], [`reverse_options`],
+//! [`path_options`] share [`apply_run`] and [`apply_photon_family`]), and which
+//! integrators take a flag is one table ([`FLAGS`]).
 
+use crate::cli::options::{
+    PassArgs, RunArgs, check_seconds, parse_index, parse_integrator, parse_range,
+};
 use clap::Args;
 use hashbeam::film::{ExrMetadata, Film, write_exr, write_png};
 use hashbeam::index::{BuildOptions, IndexKind};
+use hashbeam::integrator::Integrator;
+use hashbeam::integrator::path::{self, PathOptions, PathPass};
 use hashbeam::integrator::photon::{
-    self, Kernel, MapKind, PassReport, PhotonOptions, PhotonStats, RadiusMode, SingleScatter,
+    self, Kernel, MapKind, PhotonOptions, PhotonPass, PhotonStats, RadiusMode, SingleScatter,
 };
-use hashbeam::integrator::reverse::{self, ReverseOptions, ReverseStats};
-use hashbeam::integrator::{Integrator, IntegratorKind};
-use hashbeam::render::{Progress, RenderOptions, render};
-use hashbeam::scene::{IntegratorName, Scene};
+use hashbeam::integrator::progressive::{Cancel, PassDone, PassSink, ProgressiveOptions};
+use hashbeam::integrator::reverse::{self, ReverseOptions, ReversePass, ReverseStats};
+use hashbeam::scene::Scene;
 use hashbeam::{Error, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Arguments of `hashbeam render`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n  hashbeam render scenes/cornell_fog.json --integrator reverse --passes 16 --pixel-radius 3 --stats\n\nCtrl-C finishes the current pass and writes the image; a second Ctrl-C aborts."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n  hashbeam render scenes/cornell_fog.json --integrator reverse --passes 16 --pixel-radius 3 --stats\n  hashbeam render scenes/cornell_fog.json --passes 16 --pass-range 0..8 -o part0.exr\n\nCtrl-C stops within about a second: the pass under way is dropped and the image of the completed passes is written; a second Ctrl-C aborts."
 )]
 pub struct RenderArgs {
     /// The scene file (JSON, see scenes/README.md).
@@ -32,28 +39,26 @@ pub struct RenderArgs {
     /// Replace an existing output (EXR or PNG) even when it is read-only.
     #[arg(long)]
     pub force: bool,
-    /// Samples per pixel (default: the scene's `render.spp`, else 64).
+    /// path: samples per pixel (default: the scene's `render.spp`, else 64).
     #[arg(long, conflicts_with = "time")]
     pub spp: Option<u32>,
-    /// Render for this many seconds instead of a fixed sample count.
+    /// path: render only samples A..B-1 (0-based) of the `--spp` schedule (merge the
+    /// parts with `hashbeam merge`).
+    #[arg(long, value_parser = parse_range, value_name = "A..B")]
+    pub spp_range: Option<Range<u32>>,
+    /// Render for this many seconds instead of a fixed sample (pass) count.
     #[arg(long, allow_negative_numbers = true)]
     pub time: Option<f64>,
-    /// Worker threads (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Seed of the random numbers.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Threads, seed, resolution.
+    #[command(flatten)]
+    pub run: RunArgs,
     /// The integrator: `path` (unbiased volumetric path tracer), `photon`
     /// (progressive volumetric photon mapping; the options below marked "photon") or
-    /// `reverse` (progressive photon mapping with reverse camera photon maps; it takes
-    /// the options marked "photon" that make sense for it and "reverse")
+    /// `reverse` (progressive photon mapping with reverse camera photon maps; the
+    /// options marked "reverse")
     /// [default: the scene's `render.integrator`, else path].
     #[arg(long, value_parser = parse_integrator)]
-    pub integrator: Option<Method>,
-    /// Override the camera resolution, WIDTHxHEIGHT.
-    #[arg(long, value_parser = parse_resolution)]
-    pub resolution: Option<(u32, u32)>,
+    pub integrator: Option<Integrator>,
     /// Exposure of the PNG preview in stops (the EXR is not affected).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
     pub exposure: f32,
@@ -61,27 +66,22 @@ pub struct RenderArgs {
     /// `render.max_depth`, else 64).
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// photon: passes (photon tracing, map build, camera pass), an upper bound with
-    /// `--time` [default: the scene's `render.passes`, else 16; unbounded with `--time`].
-    #[arg(long)]
-    pub passes: Option<u32>,
-    /// photon: photons emitted per pass [default: the scene's `render.photons`, else
-    /// 200000].
-    #[arg(long)]
-    pub photons: Option<u64>,
-    /// photon: camera samples per pixel per pass [default: the scene's
-    /// `render.pass_spp`, else 1].
-    #[arg(long)]
-    pub pass_spp: Option<u32>,
-    /// photon: write the image so far every this many seconds (atomically).
+    /// Passes, photons and camera samples per pass.
+    #[command(flatten)]
+    pub pass: PassArgs,
+    /// photon, reverse: render only passes A..B-1 (0-based) of the `--passes` schedule
+    /// (merge the parts with `hashbeam merge`).
+    #[arg(long, value_parser = parse_range, value_name = "A..B")]
+    pub pass_range: Option<Range<u32>>,
+    /// photon, reverse: write the image so far every this many seconds (atomically).
     #[arg(long, allow_negative_numbers = true)]
     pub write_every: Option<f64>,
-    /// photon: the index of every photon map: brute, kdtree, grid, bvh, hashtree
-    /// [default: kdtree, the fastest on the shipped scenes].
+    /// photon, reverse: the index of every photon map: brute, kdtree, grid, bvh,
+    /// hashtree [default: kdtree, the fastest on the shipped scenes].
     #[arg(long, value_parser = parse_index)]
     pub index: Option<IndexKind>,
-    /// photon: print the stage profile (the paper's Table 1 layout), photons stored per
-    /// map, radius range and index memory.
+    /// photon, reverse: print the stage profile (the paper's Table 1 layout), photons
+    /// stored per map, radius range and index memory.
     #[arg(long)]
     pub stats: bool,
     /// photon: write the last pass's photon maps as PLY spheres: FILE.ply becomes
@@ -89,10 +89,11 @@ pub struct RenderArgs {
     /// the largest first).
     #[arg(long)]
     pub dump_photons: Option<PathBuf>,
-    /// photon: density-estimation kernel, constant or biweight [default: biweight].
+    /// photon, reverse: density-estimation kernel, constant or biweight [default:
+    /// biweight].
     #[arg(long)]
     pub kernel: Option<Kernel>,
-    /// photon: progressive radius parameter alpha in (0, 1) [default: 0.6667].
+    /// photon, reverse: progressive radius parameter alpha in (0, 1) [default: 0.6667].
     #[arg(long, allow_negative_numbers = true)]
     pub alpha: Option<f32>,
     /// photon: neighbours for the density radius [default: the scene's `render.k`,
@@ -118,8 +119,8 @@ pub struct RenderArgs {
     /// photon: no final gathering, whatever the scene's `render.final_gather` says.
     #[arg(long, conflicts_with = "final_gather")]
     pub no_final_gather: bool,
-    /// photon: build the maps of a pass one after the other instead of concurrently
-    /// (largest first).
+    /// photon, reverse: build the maps of a pass one after the other instead of
+    /// concurrently (largest first).
     #[arg(long)]
     pub sequential_build: bool,
     /// reverse: first-pass radius of the camera points in pixel footprints at their
@@ -128,41 +129,52 @@ pub struct RenderArgs {
     pub pixel_radius: Option<f32>,
 }
 
-/// The integrators of the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Method {
-    /// Unbiased path tracer.
-    Path,
-    /// Progressive photon mapping.
-    Photon,
-    /// Progressive photon mapping with reverse (camera) photon maps.
-    Reverse,
-}
+const PATH: &[Integrator] = &[Integrator::Path];
+const PHOTON: &[Integrator] = &[Integrator::Photon];
+const REVERSE: &[Integrator] = &[Integrator::Reverse];
+const PROGRESSIVE: &[Integrator] = &[Integrator::Photon, Integrator::Reverse];
 
-impl std::fmt::Display for Method {
-    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        f.write_str(match self {
-            Method::Path => "path",
-            Method::Photon => "photon",
-            Method::Reverse => "reverse",
-        })
+/// The one table of the integrator-specific flags: (flag, integrators it belongs to,
+/// whether it is given).
+type Flag = (&'static str, &'static [Integrator], fn(&RenderArgs) -> bool);
+
+/// Which integrators take which flag (every flag not listed applies to all).
+const FLAGS: &[Flag] = &[
+    ("--spp", PATH, |a| a.spp.is_some()),
+    ("--spp-range", PATH, |a| a.spp_range.is_some()),
+    ("--passes", PROGRESSIVE, |a| a.pass.passes.is_some()),
+    ("--photons", PROGRESSIVE, |a| a.pass.photons.is_some()),
+    ("--pass-spp", PROGRESSIVE, |a| a.pass.pass_spp.is_some()),
+    ("--pass-range", PROGRESSIVE, |a| a.pass_range.is_some()),
+    ("--write-every", PROGRESSIVE, |a| a.write_every.is_some()),
+    ("--index", PROGRESSIVE, |a| a.index.is_some()),
+    ("--stats", PROGRESSIVE, |a| a.stats),
+    ("--dump-photons", PHOTON, |a| a.dump_photons.is_some()),
+    ("--kernel", PROGRESSIVE, |a| a.kernel.is_some()),
+    ("--alpha", PROGRESSIVE, |a| a.alpha.is_some()),
+    ("--k", PHOTON, |a| a.k.is_some()),
+    ("--r-max", PHOTON, |a| a.r_max.is_some()),
+    ("--radius", PHOTON, |a| a.radius.is_some()),
+    ("--single-scatter", PHOTON, |a| a.single_scatter.is_some()),
+    ("--final-gather", PHOTON, |a| a.final_gather),
+    ("--no-final-gather", PHOTON, |a| a.no_final_gather),
+    ("--sequential-build", PROGRESSIVE, |a| a.sequential_build),
+    ("--pixel-radius", REVERSE, |a| a.pixel_radius.is_some()),
+];
+
+/// The first flag given that `method` does not take, as an error.
+fn check_flags(args: &RenderArgs, method: Integrator, chosen_by: &str) -> Result<()> {
+    for (name, takes, given) in FLAGS {
+        if given(args) && !takes.contains(&method) {
+            let names: Vec<&str> = takes.iter().map(|i| i.name()).collect();
+            return Err(Error::Argument {
+                arg: (*name).into(),
+                expected: format!("this option only with --integrator {}", names.join(" or ")),
+                found: chosen_by.into(),
+            });
+        }
     }
-}
-
-fn parse_integrator(s: &str) -> std::result::Result<Method, String> {
-    match s {
-        "path" => Ok(Method::Path),
-        "photon" => Ok(Method::Photon),
-        "reverse" => Ok(Method::Reverse),
-        _ => Err(format!(
-            "expected one of path, photon, reverse, found `{s}`"
-        )),
-    }
-}
-
-fn parse_index(s: &str) -> std::result::Result<IndexKind, String> {
-    s.parse()
-        .map_err(|e: hashbeam::index::IndexError| e.to_string())
+    Ok(())
 }
 
 /// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
@@ -182,45 +194,11 @@ fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
     Ok(v)
 }
 
-fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
-    let bad = || format!("expected WIDTHxHEIGHT such as 640x480, found `{s}`");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = w.trim().parse().map_err(|_| bad())?;
-    let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    let max = hashbeam::scene::MAX_RESOLUTION;
-    if w == 0 || h == 0 || w > max || h > max {
-        return Err(format!(
-            "expected width and height in 1..={max}, found `{s}`"
-        ));
-    }
-    Ok((w, h))
-}
-
 /// Runs `hashbeam render`.
 pub fn run(args: RenderArgs) -> Result<()> {
-    if let Some(t) = args.time
-        && !(t.is_finite() && t > 0.0)
-    {
-        return Err(Error::Argument {
-            arg: "--time".into(),
-            expected: "a positive number of seconds".into(),
-            found: t.to_string(),
-        });
-    }
-    if args.spp == Some(0) {
-        return Err(Error::Argument {
-            arg: "--spp".into(),
-            expected: "at least 1".into(),
-            found: "0".into(),
-        });
-    }
-    if args.threads == Some(0) {
-        return Err(Error::Argument {
-            arg: "--threads".into(),
-            expected: "at least 1".into(),
-            found: "0".into(),
-        });
-    }
+    check_seconds("--time", args.time)?;
+    check_seconds("--write-every", args.write_every)?;
+    args.run.check()?;
     let output = args.output.clone().unwrap_or_else(|| {
         let stem = args
             .scene
@@ -243,108 +221,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
     }
     let t_load = Instant::now();
     let mut scene = Scene::load(&args.scene)?;
-    let (method, from_scene) = match args.integrator {
-        Some(m) => (m, false),
-        None => (
-            match scene.settings.integrator {
-                IntegratorName::Path => Method::Path,
-                IntegratorName::Photon => Method::Photon,
-                IntegratorName::Reverse => Method::Reverse,
-            },
-            true,
-        ),
-    };
-    let chosen_by = if from_scene {
-        format!(
-            "the scene's render.integrator `{}` (choose with --integrator)",
-            method
-        )
+    let method = args.integrator.unwrap_or(scene.settings.integrator);
+    let chosen_by = if args.integrator.is_none() {
+        format!("the scene's render.integrator `{method}` (choose with --integrator)")
     } else {
         format!("--integrator {method}")
     };
-    if method == Method::Path {
-        // (option, set, the integrators that take it)
-        let photon_only = [
-            ("--passes", args.passes.is_some(), "photon or reverse"),
-            ("--photons", args.photons.is_some(), "photon or reverse"),
-            ("--pass-spp", args.pass_spp.is_some(), "photon or reverse"),
-            (
-                "--write-every",
-                args.write_every.is_some(),
-                "photon or reverse",
-            ),
-            ("--index", args.index.is_some(), "photon or reverse"),
-            ("--stats", args.stats, "photon or reverse"),
-            ("--dump-photons", args.dump_photons.is_some(), "photon"),
-            ("--kernel", args.kernel.is_some(), "photon or reverse"),
-            ("--alpha", args.alpha.is_some(), "photon or reverse"),
-            ("--k", args.k.is_some(), "photon"),
-            ("--r-max", args.r_max.is_some(), "photon"),
-            ("--radius", args.radius.is_some(), "photon"),
-            ("--single-scatter", args.single_scatter.is_some(), "photon"),
-            ("--final-gather", args.final_gather, "photon"),
-            ("--no-final-gather", args.no_final_gather, "photon"),
-            (
-                "--sequential-build",
-                args.sequential_build,
-                "photon or reverse",
-            ),
-            ("--pixel-radius", args.pixel_radius.is_some(), "reverse"),
-        ];
-        if let Some((name, _, only)) = photon_only.iter().find(|(_, on, _)| *on) {
-            return Err(Error::Argument {
-                arg: (*name).into(),
-                expected: format!("this option only with --integrator {only}"),
-                found: chosen_by,
-            });
-        }
-    } else if args.spp.is_some() {
-        return Err(Error::Argument {
-            arg: "--spp".into(),
-            expected: format!(
-                "--passes and --pass-spp with --integrator {method} (--spp with --integrator path)"
-            ),
-            found: chosen_by,
-        });
-    }
-    let photon_only = [
-        ("--dump-photons", args.dump_photons.is_some()),
-        ("--k", args.k.is_some()),
-        ("--r-max", args.r_max.is_some()),
-        ("--radius", args.radius.is_some()),
-        ("--single-scatter", args.single_scatter.is_some()),
-        ("--final-gather", args.final_gather),
-        ("--no-final-gather", args.no_final_gather),
-    ];
-    let reverse_only = [("--pixel-radius", args.pixel_radius.is_some())];
-    let misplaced = match method {
-        Method::Reverse => photon_only
-            .iter()
-            .find(|(_, on)| *on)
-            .map(|(n, _)| (*n, "photon")),
-        Method::Photon => reverse_only
-            .iter()
-            .find(|(_, on)| *on)
-            .map(|(n, _)| (*n, "reverse")),
-        Method::Path => None,
-    };
-    if let Some((name, only)) = misplaced {
-        return Err(Error::Argument {
-            arg: name.into(),
-            expected: format!("this option only with --integrator {only}"),
-            found: chosen_by,
-        });
-    }
-    if let Some(w) = args.write_every
-        && !(w.is_finite() && w > 0.0)
-    {
-        return Err(Error::Argument {
-            arg: "--write-every".into(),
-            expected: "a positive number of seconds".into(),
-            found: w.to_string(),
-        });
-    }
-    if let Some((w, h)) = args.resolution {
+    check_flags(&args, method, &chosen_by)?;
+    if let Some((w, h)) = args.run.resolution {
         scene.camera = scene.camera.clone().with_resolution(w, h);
     }
     if let Some(d) = args.max_depth {
@@ -364,143 +248,94 @@ pub fn run(args: RenderArgs) -> Result<()> {
         eprintln!("warning: the scene has no lights (and no emissive shapes): the image is black");
     }
 
-    // Ctrl-C: finish the pass and write; a second one aborts
-    let cancel = Arc::new(AtomicBool::new(false));
+    // Ctrl-C: drop the pass under way and write; a second one aborts
+    let cancel = Cancel::new();
     {
         let cancel = cancel.clone();
         let _ = ctrlc::set_handler(move || {
-            if cancel.swap(true, Ordering::SeqCst) {
+            if cancel.set() {
                 eprintln!("\naborted");
                 std::process::exit(130);
             }
-            eprintln!("\ninterrupted: finishing the current pass, then writing the image");
+            eprintln!("\ninterrupted: dropping the pass under way, writing the completed passes");
         });
     }
-    if method == Method::Photon {
-        return run_photon(&args, &scene, &output, &cancel);
+    match method {
+        Integrator::Photon => run_photon(&args, &scene, &output, cancel),
+        Integrator::Reverse => run_reverse(&args, &scene, &output, cancel),
+        Integrator::Path => run_path(&args, &scene, &output, cancel),
     }
-    if method == Method::Reverse {
-        return run_reverse(&args, &scene, &output, &cancel);
-    }
-    let spp = match (args.spp, args.time) {
-        (Some(n), _) => n,
-        (None, Some(_)) => u32::MAX,
-        (None, None) => scene.settings.spp,
-    };
-    let opts = RenderOptions {
-        spp,
-        time_limit: args.time.map(Duration::from_secs_f64),
-        seed: args.seed,
-        threads: args.threads,
-        integrator: Integrator::new(IntegratorKind::Path, &scene),
-    };
-    check_output(&output, args.force)?;
-
-    let bar = match args.time {
-        Some(t) => {
-            let b = ProgressBar::new((t * 1000.0) as u64);
-            b.set_style(
-                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
-            b
-        }
-        None => {
-            let b = ProgressBar::new(spp as u64 * w as u64 * h as u64);
-            b.set_style(
-                ProgressStyle::with_template(
-                    "{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% ETA {eta}",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-            );
-            b
-        }
-    };
-    let timed = args.time.is_some();
-    let pixels = w as u64 * h as u64;
-    let on_progress = |p: Progress| {
-        if timed {
-            bar.set_position(p.elapsed.as_millis() as u64);
-            bar.set_message(format!("{} spp", p.done / pixels.max(1)));
-        } else {
-            bar.set_position(p.done);
-        }
-    };
-    let (film, stats) = render(&scene, &opts, &on_progress, &cancel)?;
-    bar.finish_and_clear();
-
-    let image = film.image();
-    let command_line: Vec<String> = std::env::args().collect();
-    let meta = ExrMetadata {
-        command_line: command_line.join(" "),
-        scene: args.scene.display().to_string(),
-        integrator: method.to_string(),
-        spp: stats.spp,
-        seed: args.seed,
-        render_time_s: stats.elapsed.as_secs_f64(),
-    };
-    if stats.spp == 0 {
-        return Err(Error::Argument {
-            arg: if timed {
-                "--time".into()
-            } else {
-                "--spp".into()
-            },
-            expected: "time for at least one sample per pixel".into(),
-            found: "the render was stopped before the first pass ended".into(),
-        });
-    }
-    write_exr(&output, w, h, &image, &meta)?;
-    let png = output.with_extension("png");
-    write_png(&png, w, h, &image, args.exposure)?;
-    let rate = (stats.spp * pixels) as f64 / stats.elapsed.as_secs_f64().max(1e-9);
-    eprintln!(
-        "{} spp in {:.2} s ({:.2} M samples/s, {} passes){}; wrote {} and {}",
-        stats.spp,
-        stats.elapsed.as_secs_f64(),
-        rate / 1e6,
-        stats.passes,
-        if stats.cancelled { ", interrupted" } else { "" },
-        output.display(),
-        png.display()
-    );
-    if stats.rejected > 0 {
-        eprintln!(
-            "warning: {} samples with a non-finite value were dropped",
-            stats.rejected
-        );
-    }
-    Ok(())
 }
 
-/// The photon options: the command line's, else the scene's `render` block's, else the
-/// integrator's defaults.
-fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
-    let mut o = PhotonOptions::from_scene(scene);
-    if let Some(n) = args.passes {
+/// The options every integrator shares, from the command line: the schedule (`units`,
+/// its range), time limit, partial writes, seed, threads, profile, cancel.
+fn apply_run(args: &RenderArgs, o: &mut ProgressiveOptions, units: Option<u32>, cancel: Cancel) {
+    if let Some(n) = units {
         o.passes = n;
     } else if args.time.is_some() {
         o.passes = u32::MAX;
     }
-    if let Some(n) = args.photons {
-        o.photons = n;
-    }
-    if let Some(n) = args.pass_spp {
-        o.pass_spp = n;
-    }
+    o.range = args.pass_range.clone().or(args.spp_range.clone());
     o.time_limit = args.time.map(Duration::from_secs_f64);
-    o.seed = args.seed;
-    o.threads = args.threads;
+    o.write_every = args.write_every.map(Duration::from_secs_f64);
+    o.seed = args.run.seed;
+    o.threads = args.run.threads;
+    o.profile = args.stats;
+    o.cancel = cancel;
+}
+
+/// The settings the photon integrators share (`photons` is the light paths of
+/// `reverse`).
+#[allow(clippy::too_many_arguments)]
+fn apply_photon_family(
+    args: &RenderArgs,
+    scene: &Scene,
+    photons: &mut u64,
+    pass_spp: &mut u32,
+    index: &mut IndexKind,
+    build: &mut BuildOptions,
+    kernel: &mut Kernel,
+    alpha: &mut f32,
+    parallel_build: &mut bool,
+    max_depth: &mut u32,
+) {
+    if let Some(n) = args.pass.photons {
+        *photons = n;
+    }
+    if let Some(n) = args.pass.pass_spp {
+        *pass_spp = n;
+    }
     if let Some(k) = args.index {
-        o.index = k;
-        o.build = BuildOptions::tuned(k);
+        *index = k;
+        *build = BuildOptions::tuned(k);
     }
     if let Some(k) = args.kernel {
-        o.kernel = k;
+        *kernel = k;
     }
     if let Some(a) = args.alpha {
-        o.alpha = a;
+        *alpha = a;
     }
+    *parallel_build = !args.sequential_build;
+    *max_depth = scene.settings.max_depth;
+}
+
+/// The photon options: the command line's, else the scene's `render` block's, else the
+/// integrator's defaults.
+fn photon_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PhotonOptions {
+    let mut o = PhotonOptions::from_scene(scene);
+    apply_run(args, &mut o.run, args.pass.passes, cancel);
+    apply_photon_family(
+        args,
+        scene,
+        &mut o.photons,
+        &mut o.pass_spp,
+        &mut o.index,
+        &mut o.build,
+        &mut o.kernel,
+        &mut o.alpha,
+        &mut o.parallel_build,
+        &mut o.max_depth,
+    );
     if let RadiusMode::Density { k, r_max } = o.radius {
         o.radius = RadiusMode::Density {
             k: args.k.unwrap_or(k),
@@ -518,40 +353,274 @@ fn photon_options(args: &RenderArgs, scene: &Scene) -> PhotonOptions {
     } else if args.no_final_gather {
         o.final_gather = false;
     }
-    o.parallel_build = !args.sequential_build;
-    o.max_depth = scene.settings.max_depth;
-    o.profile = args.stats;
     o
 }
 
-/// `--dump-photons FILE.ply`: the file for maps of `kind` (`FILE-volume.ply`, ...).
-fn dump_path(base: &Path, kind: MapKind) -> PathBuf {
-    let stem = base
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "photons".into());
-    base.with_file_name(format!("{stem}-{}.ply", kind.name()))
+/// The reverse options from the command line.
+fn reverse_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> ReverseOptions {
+    let mut o = ReverseOptions::from_scene(scene);
+    apply_run(args, &mut o.run, args.pass.passes, cancel);
+    apply_photon_family(
+        args,
+        scene,
+        &mut o.light_paths,
+        &mut o.pass_spp,
+        &mut o.index,
+        &mut o.build,
+        &mut o.kernel,
+        &mut o.alpha,
+        &mut o.parallel_build,
+        &mut o.max_depth,
+    );
+    if let Some(r) = args.pixel_radius {
+        o.pixel_radius = r;
+    }
+    o
 }
 
-fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBool) -> Result<()> {
-    let opts = photon_options(args, scene);
-    opts.validate()?;
-    if opts.passes == 0 {
-        return Err(Error::Argument {
-            arg: "--passes".into(),
-            expected: "at least 1".into(),
-            found: "0".into(),
-        });
+/// The path tracer's options from the command line.
+fn path_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PathOptions {
+    let mut o = PathOptions::new(scene, scene.settings.spp);
+    apply_run(args, &mut o.run, args.spp, cancel);
+    o
+}
+
+/// The progress bar ("pass N of M", ETA, constant width), partial writes
+/// (`--write-every`) and final write of every integrator.
+struct Progress<'a> {
+    bar: ProgressBar,
+    output: &'a Path,
+    exposure: f32,
+    timed: bool,
+    /// What a unit is called on the bar ("pass", "sample").
+    unit: &'static str,
+    command_line: String,
+    scene: String,
+    integrator: Integrator,
+    seed: u64,
+}
+
+impl<'a> Progress<'a> {
+    fn new(
+        args: &RenderArgs,
+        output: &'a Path,
+        integrator: Integrator,
+        run: &ProgressiveOptions,
+    ) -> Self {
+        let units = run.units();
+        let (bar, template) = match args.time {
+            Some(t) => (
+                ProgressBar::new((t * 1000.0) as u64),
+                "{spinner} [{elapsed_precise}] {bar:30} {prefix:<22!} ETA {eta:>4} {msg:40!}",
+            ),
+            None => (
+                ProgressBar::new(units.len() as u64),
+                "{spinner} [{elapsed_precise}] {bar:30} {prefix:<22!} ETA {eta:>4} {msg:40!}",
+            ),
+        };
+        bar.set_style(
+            ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        let unit = if integrator == Integrator::Path {
+            "sample"
+        } else {
+            "pass"
+        };
+        let p = Self {
+            bar,
+            output,
+            exposure: args.exposure,
+            timed: args.time.is_some(),
+            unit,
+            command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            scene: args.scene.display().to_string(),
+            integrator,
+            seed: args.run.seed,
+        };
+        p.bar.set_prefix(p.counter(0, run.passes));
+        p
     }
+
+    /// "pass N of M" (or "pass N" for a render bounded by time only).
+    fn counter(&self, n: u64, total: u32) -> String {
+        if total == u32::MAX {
+            format!("{} {n}", self.unit)
+        } else {
+            format!("{} {n} of {total}", self.unit)
+        }
+    }
+
+    fn meta(&self, spp: u64, elapsed: Duration) -> ExrMetadata {
+        ExrMetadata {
+            command_line: self.command_line.clone(),
+            scene: self.scene.clone(),
+            integrator: self.integrator.name().into(),
+            spp,
+            seed: self.seed,
+            render_time_s: elapsed.as_secs_f64(),
+        }
+    }
+
+    /// After each pass: the bar.
+    fn update<R>(&mut self, d: &PassDone<R>, what: &str) {
+        let held: u64 = d.held.iter().map(|r| r.len() as u64).sum();
+        if self.timed {
+            self.bar.set_position(d.elapsed.as_millis() as u64);
+        }
+        self.bar.set_prefix(self.counter(held, d.total));
+        self.bar.set_message(format!(
+            "{what}, {:.2} s/pass",
+            d.elapsed.as_secs_f64() / d.pass.max(1) as f64
+        ));
+    }
+
+    /// The image so far (a partial write).
+    fn write_partial(&mut self, film: &Film, elapsed: Duration) -> Result<()> {
+        let meta = self.meta(film.samples(), elapsed);
+        write_exr(
+            self.output,
+            film.width(),
+            film.height(),
+            &film.image(),
+            &meta,
+        )
+    }
+
+    /// The final EXR and PNG; an error when not one pass completed.
+    fn finish(
+        &self,
+        film: &Film,
+        passes: u32,
+        spp: u64,
+        elapsed: Duration,
+        flag: &str,
+    ) -> Result<()> {
+        self.bar.finish_and_clear();
+        if passes == 0 {
+            return Err(Error::Argument {
+                arg: if self.timed {
+                    "--time".into()
+                } else {
+                    flag.into()
+                },
+                expected: format!("time for at least one {}", self.unit),
+                found: "the render was stopped before the first pass ended".into(),
+            });
+        }
+        write_outputs(film, self.output, self.exposure, &self.meta(spp, elapsed))
+    }
+}
+
+/// The sink of every integrator's render: the bar and the partial writes.
+struct Sink<'p, 'a> {
+    progress: &'p mut Progress<'a>,
+}
+
+impl Sink<'_, '_> {
+    fn pass<R>(&mut self, d: &PassDone<R>, units: u64, what: &str) {
+        if !self.progress.timed {
+            self.progress.bar.inc(units);
+        }
+        self.progress.update(d, what);
+    }
+}
+
+impl PassSink<PhotonPass> for Sink<'_, '_> {
+    fn pass(&mut self, d: &PassDone<PhotonPass>) -> Result<()> {
+        Sink::pass(self, d, 1, &format!("{} photons stored", d.report.stored));
+        Ok(())
+    }
+    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, elapsed)
+    }
+}
+
+impl PassSink<ReversePass> for Sink<'_, '_> {
+    fn pass(&mut self, d: &PassDone<ReversePass>) -> Result<()> {
+        Sink::pass(self, d, 1, &format!("{} camera points", d.report.points));
+        Ok(())
+    }
+    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, elapsed)
+    }
+}
+
+impl PassSink<PathPass> for Sink<'_, '_> {
+    fn pass(&mut self, d: &PassDone<PathPass>) -> Result<()> {
+        let n = d.report.samples.len() as u64;
+        Sink::pass(self, d, n, &format!("{} spp", d.film.samples()));
+        Ok(())
+    }
+    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, elapsed)
+    }
+}
+
+/// Fails before the render, not after it, when the EXR or its PNG cannot be written
+/// (called once every argument is validated, so that argument errors come first).
+fn check_output(output: &Path, force: bool) -> Result<()> {
+    for path in [output.to_path_buf(), output.with_extension("png")] {
+        hashbeam::film::check_writable(&path, force)?;
+    }
+    Ok(())
+}
+
+fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
+    let (w, h) = (film.width(), film.height());
+    let image = film.image();
+    write_exr(output, w, h, &image, meta)?;
+    write_png(&output.with_extension("png"), w, h, &image, exposure)
+}
+
+fn warn_rejected(rejected: u64, what: &str) {
+    if rejected > 0 {
+        eprintln!("warning: {rejected} {what} with a non-finite value were dropped");
+    }
+}
+
+fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
+    let opts = path_options(args, scene, cancel);
+    opts.run.validate("--spp", "--spp-range")?;
     check_output(output, args.force)?;
-    let mut progress = Progressive::new(args, output, "photon", opts.passes);
-    let mut on_pass = |r: &PassReport| -> Result<()> {
-        let msg = format!("{} photons stored", r.stored);
-        progress.pass(r.pass, r.elapsed, r.film, &msg)
+    let mut progress = Progress::new(args, output, Integrator::Path, &opts.run);
+    let mut sink = Sink {
+        progress: &mut progress,
     };
-    let result = photon::render(scene, &opts, &mut on_pass, cancel)?;
+    let (film, stats) = path::render(scene, &opts, &mut sink)?;
+    progress.finish(&film, stats.passes, stats.spp, stats.elapsed, "--spp")?;
+    let pixels = film.width() as u64 * film.height() as u64;
+    let rate = (stats.spp * pixels) as f64 / stats.elapsed.as_secs_f64().max(1e-9);
+    eprintln!(
+        "{} spp in {:.2} s ({:.2} M samples/s, {} passes){}; wrote {} and {}",
+        stats.spp,
+        stats.elapsed.as_secs_f64(),
+        rate / 1e6,
+        stats.passes,
+        if stats.cancelled { ", interrupted" } else { "" },
+        output.display(),
+        output.with_extension("png").display()
+    );
+    warn_rejected(stats.rejected, "samples");
+    Ok(())
+}
+
+fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
+    let opts = photon_options(args, scene, cancel);
+    opts.validate()?;
+    check_output(output, args.force)?;
+    let mut progress = Progress::new(args, output, Integrator::Photon, &opts.run);
+    let mut sink = Sink {
+        progress: &mut progress,
+    };
+    let result = photon::render(scene, &opts, &mut sink)?;
     let stats = &result.stats;
-    progress.finish(&result.film, stats.passes, stats.spp, stats.elapsed)?;
+    progress.finish(
+        &result.film,
+        stats.passes,
+        stats.spp,
+        stats.elapsed,
+        "--passes",
+    )?;
     eprintln!(
         "{} passes in {:.2} s ({:.3} s/pass, {} photons/pass, {} spp){}; wrote {} and {}",
         stats.passes,
@@ -563,12 +632,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
         output.display(),
         output.with_extension("png").display()
     );
-    if stats.rejected > 0 {
-        eprintln!(
-            "warning: {} samples with a non-finite value were dropped",
-            stats.rejected
-        );
-    }
+    warn_rejected(stats.rejected, "samples");
     if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
         for kind in MapKind::ALL {
             let mut of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
@@ -597,115 +661,48 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBo
     Ok(())
 }
 
-/// The progress bar, partial writes (`--write-every`) and final write of the
-/// progressive integrators (`photon`, `reverse`).
-struct Progressive<'a> {
-    bar: ProgressBar,
-    output: &'a Path,
-    exposure: f32,
-    timed: bool,
-    write_every: Option<Duration>,
-    last_write: Duration,
-    command_line: String,
-    scene: String,
-    integrator: &'static str,
-    seed: u64,
-}
-
-impl<'a> Progressive<'a> {
-    fn new(args: &RenderArgs, output: &'a Path, integrator: &'static str, passes: u32) -> Self {
-        let bar = match args.time {
-            Some(t) => ProgressBar::new((t * 1000.0) as u64),
-            None => ProgressBar::new(passes as u64),
-        };
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        Self {
-            bar,
-            output,
-            exposure: args.exposure,
-            timed: args.time.is_some(),
-            write_every: args.write_every.map(Duration::from_secs_f64),
-            last_write: Duration::ZERO,
-            command_line: std::env::args().collect::<Vec<_>>().join(" "),
-            scene: args.scene.display().to_string(),
-            integrator,
-            seed: args.seed,
-        }
-    }
-
-    fn meta(&self, spp: u64, elapsed: Duration) -> ExrMetadata {
-        ExrMetadata {
-            command_line: self.command_line.clone(),
-            scene: self.scene.clone(),
-            integrator: self.integrator.into(),
-            spp,
-            seed: self.seed,
-            render_time_s: elapsed.as_secs_f64(),
-        }
-    }
-
-    /// After each pass: the bar, and the partial image when `--write-every` is due.
-    fn pass(&mut self, pass: u32, elapsed: Duration, film: &Film, what: &str) -> Result<()> {
-        if self.timed {
-            self.bar.set_position(elapsed.as_millis() as u64);
-        } else {
-            self.bar.set_position(pass as u64);
-        }
-        self.bar.set_message(format!(
-            "pass {pass}, {what}, {:.2} s/pass",
-            elapsed.as_secs_f64() / pass.max(1) as f64
-        ));
-        if let Some(every) = self.write_every
-            && elapsed - self.last_write >= every
-        {
-            let meta = self.meta(film.samples(), elapsed);
-            write_exr(
-                self.output,
-                film.width(),
-                film.height(),
-                &film.image(),
-                &meta,
-            )?;
-            self.last_write = elapsed;
-        }
-        Ok(())
-    }
-
-    /// The final EXR and PNG; an error when not one pass completed.
-    fn finish(&self, film: &Film, passes: u32, spp: u64, elapsed: Duration) -> Result<()> {
-        self.bar.finish_and_clear();
-        if passes == 0 {
-            return Err(Error::Argument {
-                arg: if self.timed {
-                    "--time".into()
-                } else {
-                    "--passes".into()
-                },
-                expected: "time for at least one pass".into(),
-                found: "the render was stopped before the first pass ended".into(),
-            });
-        }
-        write_outputs(film, self.output, self.exposure, &self.meta(spp, elapsed))
-    }
-}
-
-/// Fails before the render, not after it, when the EXR or its PNG cannot be written
-/// (called once every argument is validated, so that argument errors come first).
-fn check_output(output: &Path, force: bool) -> Result<()> {
-    for path in [output.to_path_buf(), output.with_extension("png")] {
-        hashbeam::film::check_writable(&path, force)?;
+fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
+    let opts = reverse_options(args, scene, cancel);
+    opts.validate()?;
+    check_output(output, args.force)?;
+    let mut progress = Progress::new(args, output, Integrator::Reverse, &opts.run);
+    let mut sink = Sink {
+        progress: &mut progress,
+    };
+    let result = reverse::render(scene, &opts, &mut sink)?;
+    let stats = &result.stats;
+    progress.finish(
+        &result.film,
+        stats.passes,
+        stats.spp,
+        stats.elapsed,
+        "--passes",
+    )?;
+    eprintln!(
+        "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
+        stats.passes,
+        stats.elapsed.as_secs_f64(),
+        stats.elapsed.as_secs_f64() / stats.passes as f64,
+        opts.light_paths,
+        stats.spp,
+        if stats.cancelled { ", interrupted" } else { "" },
+        output.display(),
+        output.with_extension("png").display()
+    );
+    warn_rejected(stats.rejected, "samples or deposits");
+    if args.stats {
+        print_reverse_stats(&opts, stats);
     }
     Ok(())
 }
 
-fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
-    let (w, h) = (film.width(), film.height());
-    let image = film.image();
-    write_exr(output, w, h, &image, meta)?;
-    write_png(&output.with_extension("png"), w, h, &image, exposure)
+/// `--dump-photons FILE.ply`: the file for maps of `kind` (`FILE-volume.ply`, ...).
+fn dump_path(base: &Path, kind: MapKind) -> PathBuf {
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "photons".into());
+    base.with_file_name(format!("{stem}-{}.ply", kind.name()))
 }
 
 fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {
@@ -761,84 +758,6 @@ fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {
             m.radii_time.as_secs_f64() * 1e3
         );
     }
-}
-
-/// The reverse options from the command line.
-fn reverse_options(args: &RenderArgs, scene: &Scene) -> ReverseOptions {
-    let mut o = ReverseOptions::from_scene(scene);
-    if let Some(n) = args.passes {
-        o.passes = n;
-    } else if args.time.is_some() {
-        o.passes = u32::MAX;
-    }
-    if let Some(n) = args.photons {
-        o.light_paths = n;
-    }
-    if let Some(n) = args.pass_spp {
-        o.pass_spp = n;
-    }
-    o.time_limit = args.time.map(Duration::from_secs_f64);
-    o.seed = args.seed;
-    o.threads = args.threads;
-    if let Some(k) = args.index {
-        o.index = k;
-        o.build = BuildOptions::tuned(k);
-    }
-    if let Some(k) = args.kernel {
-        o.kernel = k;
-    }
-    if let Some(a) = args.alpha {
-        o.alpha = a;
-    }
-    if let Some(r) = args.pixel_radius {
-        o.pixel_radius = r;
-    }
-    o.parallel_build = !args.sequential_build;
-    o.max_depth = scene.settings.max_depth;
-    o.profile = args.stats;
-    o
-}
-
-fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: &AtomicBool) -> Result<()> {
-    let opts = reverse_options(args, scene);
-    opts.validate()?;
-    if opts.passes == 0 {
-        return Err(Error::Argument {
-            arg: "--passes".into(),
-            expected: "at least 1".into(),
-            found: "0".into(),
-        });
-    }
-    check_output(output, args.force)?;
-    let mut progress = Progressive::new(args, output, "reverse", opts.passes);
-    let mut on_pass = |r: &reverse::PassReport| -> Result<()> {
-        let msg = format!("{} camera points", r.points);
-        progress.pass(r.pass, r.elapsed, r.film, &msg)
-    };
-    let result = reverse::render(scene, &opts, &mut on_pass, cancel)?;
-    let stats = &result.stats;
-    progress.finish(&result.film, stats.passes, stats.spp, stats.elapsed)?;
-    eprintln!(
-        "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
-        stats.passes,
-        stats.elapsed.as_secs_f64(),
-        stats.elapsed.as_secs_f64() / stats.passes as f64,
-        opts.light_paths,
-        stats.spp,
-        if stats.cancelled { ", interrupted" } else { "" },
-        output.display(),
-        output.with_extension("png").display()
-    );
-    if stats.rejected > 0 {
-        eprintln!(
-            "warning: {} samples or deposits with a non-finite value were dropped",
-            stats.rejected
-        );
-    }
-    if args.stats {
-        print_reverse_stats(&opts, stats);
-    }
-    Ok(())
 }
 
 fn print_reverse_stats(opts: &ReverseOptions, s: &ReverseStats) {

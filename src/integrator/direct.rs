@@ -6,15 +6,13 @@
 //! intersections are timed as geometry intersection.
 
 use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
-use crate::integrator::lightpath::intersect;
-use crate::integrator::path::MAX_NULL_CROSSINGS;
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec2, Vec3};
 use crate::medium::Phase;
 use crate::profile::{Probe, Stage};
 use crate::sampling::{Rng, power_heuristic};
-use crate::scene::Scene;
+use crate::scene::{MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 
 /// Direct light at a scattering vertex: one light chosen by power and sampled,
@@ -23,6 +21,35 @@ use crate::spectrum::Rgb;
 /// heuristic (as the path tracer does). `skip_positional` leaves point and spot
 /// lights out (the photon single-scatter estimate counts them by equiangular sampling).
 pub(crate) fn direct_light(
+    scene: &Scene,
+    v: &Vertex,
+    wo: Vec3,
+    skip_positional: bool,
+    rng: &mut Rng,
+    probe: &mut Probe,
+) -> Rgb {
+    let p = v.position();
+    let l = light_sample(scene, v, wo, skip_positional, rng, probe);
+    // BSDF / phase sampling towards area lights
+    if !scene.lights.iter().any(|x| matches!(x, Light::Area { .. })) {
+        return l;
+    }
+    let u_lobe = rng.uniform();
+    let u = rng.uniform2();
+    let Some((wi, weight, pdf_s)) = v.sample(wo, u_lobe, u) else {
+        return l;
+    };
+    let (ray, m) = v.spawn(wi, scene);
+    l + weight * emission_mis(scene, ray, m, p, pdf_s, rng, probe)
+}
+
+/// The light-sampling half of [`direct_light`]: one light chosen by power and sampled
+/// (one number for the choice, two for the point on it), with a shadow ray,
+/// MIS-weighted by the power heuristic against `v`'s own sampling pdf for area lights.
+/// The one next-event estimator: the path tracer calls it at every scattering vertex
+/// and finds emitters by its own continuation (the other half of the MIS), the photon
+/// integrators through [`direct_light`].
+pub(crate) fn light_sample(
     scene: &Scene,
     v: &Vertex,
     wo: Vec3,
@@ -60,17 +87,7 @@ pub(crate) fn direct_light(
             }
         }
     }
-    // BSDF / phase sampling towards area lights
-    if !scene.lights.iter().any(|x| matches!(x, Light::Area { .. })) {
-        return l;
-    }
-    let u_lobe = rng.uniform();
-    let u = rng.uniform2();
-    let Some((wi, weight, pdf_s)) = v.sample(wo, u_lobe, u) else {
-        return l;
-    };
-    let (ray, m) = v.spawn(wi, scene);
-    l + weight * emission_mis(scene, ray, m, p, pdf_s, rng, probe)
+    l
 }
 
 /// Emission reached from `p` along `ray` (through null surfaces, attenuated by the
@@ -88,7 +105,7 @@ fn emission_mis(
     let mut tr = Rgb::WHITE;
     let mut l = Rgb::BLACK;
     for _ in 0..MAX_NULL_CROSSINGS {
-        let hit = intersect(scene, &ray, probe);
+        let hit = scene.intersect_timed(&ray, probe);
         if let Some(m) = medium {
             let end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
             if end > 0.0 {

@@ -36,14 +36,13 @@
 //! since the light), `Caustic` (only specular events, at least one), `Other`.
 
 use crate::geometry::SurfaceHit;
-use crate::integrator::path::MAX_NULL_CROSSINGS;
 use crate::light::EmissionSample;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
-use crate::profile::{Probe, Stage};
+use crate::profile::Probe;
 use crate::sampling::{Rng, stream};
-use crate::scene::{LightMedium, Scene};
+use crate::scene::{LightMedium, MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 
 /// What a light path did before an event.
@@ -104,27 +103,6 @@ pub trait LightVisitor {
         _probe: &mut Probe,
     ) {
     }
-}
-
-/// The part of medium `m` along `ray` (unit direction) before `t_hit`: `[t0, t1]`, the
-/// global medium clipped to the scene's box; `None` when empty.
-#[inline]
-pub(crate) fn medium_segment(scene: &Scene, m: u32, ray: &Ray, t_hit: f32) -> Option<(f32, f32)> {
-    if Some(m) == scene.global_medium {
-        let (t0, t1) = scene.world_bounds.clip(ray.o, ray.d.recip(), 0.0, t_hit)?;
-        (t1 > t0).then_some((t0, t1))
-    } else {
-        (t_hit > 0.0).then_some((0.0, t_hit))
-    }
-}
-
-/// Timed closest-hit query.
-#[inline(always)]
-pub(crate) fn intersect(scene: &Scene, ray: &Ray, probe: &mut Probe) -> Option<SurfaceHit> {
-    let t = probe.start();
-    let hit = scene.intersect(ray, f32::INFINITY);
-    probe.stop(Stage::GeometryIntersection, t);
-    hit
 }
 
 /// Russian roulette from weight `beta` to `next`: survive with probability
@@ -194,11 +172,11 @@ pub fn trace_light_path<V: LightVisitor>(
     let mut depth = 0u32;
     let mut nulls = 0u32;
     loop {
-        let hit = intersect(scene, &ray, probe);
+        let hit = scene.intersect_timed(&ray, probe);
         // the medium up to the surface
         if let Some(m) = medium {
             let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
-            if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+            if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
                 let sub = Ray::new(ray.at(t0), ray.d);
                 v.segment(m, &sub, t1 - t0, beta, history, &mut rng, probe);
                 let med = &scene.media[m as usize];

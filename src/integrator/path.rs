@@ -28,16 +28,22 @@
 //! | `max_depth` | largest number of scattering events on a path (0: emitters seen directly only) | 64 (scene `render.max_depth`) |
 //! | `rr_depth` | scattering events before Russian roulette starts | 3 |
 
-use crate::geometry::{SurfaceHit, offset_ray_origin};
-use crate::material::{Material, TransportMode};
+use crate::error::Result;
+use crate::film::Film;
+use crate::integrator::direct::{Vertex, light_sample};
+use crate::integrator::progressive::{
+    CameraWalk, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles, run_passes,
+    with_threads,
+};
 use crate::math::{Ray, Vec3};
-use crate::medium::{MediumEvent, Phase};
+use crate::medium::MediumEvent;
+use crate::profile::Probe;
 use crate::sampling::{Rng, power_heuristic};
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
 
-/// Most null surfaces crossed in a row before a path (or shadow ray) gives up.
-pub const MAX_NULL_CROSSINGS: u32 = 256;
+/// The null-crossing rule, beside the scene (re-exported).
+pub use crate::scene::MAX_NULL_CROSSINGS;
 
 /// Path tracer options.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -60,50 +66,52 @@ impl PathTracer {
     /// Radiance along the camera ray `ray` (unit direction), one sample.
     pub fn li(&self, scene: &Scene, ray: &Ray, rng: &mut Rng) -> Rgb {
         let mut l = Rgb::BLACK;
-        let mut beta = Rgb::WHITE;
-        let mut ray = *ray;
-        let mut medium = scene.camera.medium;
+        let mut walk = CameraWalk::new(*ray, scene.camera.medium);
         // state of the last scattering event, for MIS on emitters hit afterwards
         let mut specular = true;
         let mut prev_pdf = 0.0f32;
         let mut prev_p = ray.o;
         let mut eta_scale = 1.0f32;
-        let mut depth = 0u32;
-        let mut nulls = 0u32;
+        let mut probe = Probe::new(false);
         loop {
+            let ray = walk.ray;
             let hit = scene.intersect(&ray, f32::INFINITY);
             // the medium up to the surface (or the end of the global medium)
-            if let Some(m) = medium {
+            if let Some(m) = walk.medium {
                 let t_end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
                 match scene.media[m as usize].sample_interaction(&ray, t_end, rng) {
                     MediumEvent::Scatter { p, weight, .. } => {
-                        beta *= weight;
-                        if depth >= self.max_depth || beta.is_black() {
+                        walk.beta *= weight;
+                        if walk.depth >= self.max_depth || walk.beta.is_black() {
                             break;
                         }
-                        depth += 1;
+                        walk.depth += 1;
                         let wo = -ray.d;
                         let phase = scene.media[m as usize].phase();
-                        let v = Vertex::Medium { p, phase };
-                        l += beta * self.sample_light(scene, &v, wo, medium, rng);
+                        let v = Vertex::Medium {
+                            p,
+                            phase,
+                            medium: m,
+                        };
+                        l += walk.beta * light_sample(scene, &v, wo, false, rng, &mut probe);
                         let Some(ps) = phase.sample(wo, rng.uniform2()) else {
                             break;
                         };
-                        beta *= ps.value / ps.pdf;
+                        walk.beta *= ps.value / ps.pdf;
                         specular = false;
                         prev_pdf = ps.pdf;
                         prev_p = p;
-                        ray = Ray::new(p, ps.wi);
-                        nulls = 0;
-                        if !self.survives(&mut beta, eta_scale, depth, rng) {
+                        walk.ray = Ray::new(p, ps.wi);
+                        walk.nulls = 0;
+                        if !self.survives(&mut walk.beta, eta_scale, walk.depth, rng) {
                             break;
                         }
                         continue;
                     }
                     MediumEvent::Absorb { .. } => break,
                     MediumEvent::Escape { weight } => {
-                        beta *= weight;
-                        if beta.is_black() {
+                        walk.beta *= weight;
+                        if walk.beta.is_black() {
                             break;
                         }
                     }
@@ -118,54 +126,41 @@ impl PathTracer {
                 let le = light.radiance(hit.ng, wo);
                 if !le.is_black() {
                     if specular {
-                        l += beta * le;
+                        l += walk.beta * le;
                     } else {
                         let pdf_l = scene.light_sampler.pmf(li)
                             * light.pdf_li(scene.geometry.shapes(), prev_p, hit.p, hit.ng);
-                        l += beta * le * power_heuristic(prev_pdf, pdf_l);
+                        l += walk.beta * le * power_heuristic(prev_pdf, pdf_l);
                     }
                 }
             }
             let mat = scene.material(&hit);
-            if mat.is_null() {
-                // a medium boundary: pass through, not a scattering event
-                nulls += 1;
-                if nulls > MAX_NULL_CROSSINGS {
-                    break;
-                }
-                medium = scene.medium_after(&hit, ray.d, medium);
-                ray = hit.spawn(ray.d);
-                continue;
+            let medium = walk.medium;
+            match walk.at_surface(scene, &hit, mat, self.max_depth) {
+                SurfaceStep::Crossed => continue,
+                SurfaceStep::End => break,
+                SurfaceStep::Scatter => {}
             }
-            nulls = 0;
-            if depth >= self.max_depth {
-                break;
-            }
-            depth += 1;
             // next-event estimation
             if !mat.is_specular() {
-                let v = Vertex::Surface { hit: &hit, mat };
-                l += beta * self.sample_light(scene, &v, wo, medium, rng);
+                let v = Vertex::Surface {
+                    hit: &hit,
+                    mat,
+                    medium,
+                };
+                l += walk.beta * light_sample(scene, &v, wo, false, rng, &mut probe);
             }
             // continue the path by sampling the BSDF
-            let u_lobe = rng.uniform();
-            let u = rng.uniform2();
-            let Some(bs) = mat.sample(wo, &hit, u_lobe, u, TransportMode::Radiance) else {
+            let Some(bs) = walk.sample_bsdf(scene, &hit, mat, rng) else {
                 break;
             };
-            beta *= bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
             specular = bs.is_specular;
             prev_pdf = bs.pdf;
             prev_p = hit.p;
             if bs.is_transmission {
                 eta_scale *= bs.eta * bs.eta;
             }
-            if beta.is_black() || !beta.is_finite() {
-                break;
-            }
-            medium = scene.medium_after(&hit, bs.wi, medium);
-            ray = hit.spawn(bs.wi);
-            if !self.survives(&mut beta, eta_scale, depth, rng) {
+            if !self.survives(&mut walk.beta, eta_scale, walk.depth, rng) {
                 break;
             }
         }
@@ -186,89 +181,142 @@ impl PathTracer {
         }
         true
     }
+}
 
-    /// One light sample at a scattering vertex (non-specular surface or medium point),
-    /// MIS-weighted for area lights; `medium` is the medium on the incoming side.
-    fn sample_light(
-        &self,
-        scene: &Scene,
-        v: &Vertex,
-        wo: Vec3,
-        medium: Option<u32>,
-        rng: &mut Rng,
-    ) -> Rgb {
-        let u_light = rng.uniform();
-        let u = rng.uniform2();
-        let Some((li, pmf)) = scene.light_sampler.sample(u_light) else {
-            return Rgb::BLACK;
-        };
-        let light = &scene.lights[li];
-        let p = v.position();
-        let Some(ls) = light.sample_li(scene.geometry.shapes(), p, u) else {
-            return Rgb::BLACK;
-        };
-        if ls.li.is_black() || ls.pdf.is_nan() || ls.pdf <= 0.0 {
-            return Rgb::BLACK;
+/// Options of a path-traced render: the schedule (samples per pixel as units) and the
+/// tracer.
+#[derive(Clone, Debug)]
+pub struct PathOptions {
+    /// Samples per pixel as the schedule's units (`run.passes` is the spp; a
+    /// `run.range` renders samples `A..B` only), seed, threads, time, cancel.
+    pub run: ProgressiveOptions,
+    /// The estimator.
+    pub tracer: PathTracer,
+}
+
+impl PathOptions {
+    /// `spp` samples per pixel with the scene's `max_depth`.
+    pub fn new(scene: &Scene, spp: u32) -> Self {
+        Self {
+            run: ProgressiveOptions::new(spp),
+            tracer: PathTracer::new(scene.settings.max_depth),
         }
-        let (f, scatter_pdf) = v.eval(wo, ls.wi);
-        if f.is_black() {
-            return Rgb::BLACK;
-        }
-        let (origin, shadow_medium) = match v {
-            Vertex::Surface { hit, .. } => (
-                offset_ray_origin(hit.p, hit.err, hit.ng, ls.p - hit.p),
-                scene.medium_after(hit, ls.wi, medium),
+    }
+
+    /// Every setting that changes the image, as `(name, canonical value)` sorted by
+    /// name (the samples are the schedule, recorded apart).
+    pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
+        vec![
+            ("max_depth".to_string(), self.tracer.max_depth.to_string()),
+            (
+                "resolution".into(),
+                format!("{}x{}", scene.camera.width, scene.camera.height),
             ),
-            Vertex::Medium { p, .. } => (*p, medium),
-        };
-        let tr = transmittance(scene, origin, ls.p, shadow_medium, rng);
-        if tr.is_black() {
-            return Rgb::BLACK;
-        }
-        let pdf_light = pmf * ls.pdf;
-        let w = if ls.is_delta {
-            1.0
-        } else {
-            power_heuristic(pdf_light, scatter_pdf)
-        };
-        f * ls.li * tr * (w / pdf_light)
+            ("rr_depth".into(), self.tracer.rr_depth.to_string()),
+        ]
     }
 }
 
-/// A scattering vertex for next-event estimation.
-enum Vertex<'a> {
-    /// A non-specular surface point.
-    Surface {
-        hit: &'a SurfaceHit,
-        mat: &'a Material,
-    },
-    /// A real scattering event in a medium.
-    Medium { p: Vec3, phase: Phase },
+/// What a path-traced pass reports to the sink: its samples.
+#[derive(Clone, Debug)]
+pub struct PathPass {
+    /// The samples of the pass.
+    pub samples: std::ops::Range<u32>,
 }
 
-impl Vertex<'_> {
-    #[inline]
-    fn position(&self) -> Vec3 {
-        match self {
-            Vertex::Surface { hit, .. } => hit.p,
-            Vertex::Medium { p, .. } => *p,
-        }
-    }
+/// What a path-traced render did.
+#[derive(Clone, Debug, Default)]
+pub struct PathStats {
+    /// Samples per pixel in the film.
+    pub spp: u64,
+    /// Passes.
+    pub passes: u32,
+    /// Wall-clock time.
+    pub elapsed: std::time::Duration,
+    /// Samples dropped for a non-finite value.
+    pub rejected: u64,
+    /// True when the cancel flag stopped the render early.
+    pub cancelled: bool,
+    /// The samples the film holds.
+    pub held: Vec<std::ops::Range<u32>>,
+}
 
-    /// The scattering function times the cosine (surfaces) and its sampling pdf.
-    #[inline]
-    fn eval(&self, wo: Vec3, wi: Vec3) -> (Rgb, f32) {
-        match self {
-            Vertex::Surface { hit, mat } => (
-                mat.eval(wo, wi, hit, TransportMode::Radiance) * wi.dot(hit.ns).abs(),
-                mat.pdf(wo, wi, hit),
-            ),
-            Vertex::Medium { phase, .. } => {
-                let p = phase.eval(wo, wi);
-                (Rgb::splat(p), phase.pdf(wo, wi))
-            }
-        }
-    }
+/// Renders `scene` with the path tracer through [`run_passes`]: the samples of
+/// `opts.run` not already in `film` (`held`; a fresh film and no ranges for a new
+/// render), in passes of about [`crate::integrator::progressive::PASS_SECONDS`]. Sample
+/// `s` of pixel `p` draws all its numbers from `Rng::keyed(&[seed, stream::CAMERA, p,
+/// s])` and every pixel adds its samples in order, so the image is the same, bit for
+/// bit, for any thread count and any grouping of samples into passes. Samples whose
+/// radiance is not finite are dropped (counted in [`PathStats::rejected`]).
+///
+/// # Errors
+/// Invalid options, a thread pool that cannot be created, or the sink's error.
+pub fn render(
+    scene: &Scene,
+    opts: &PathOptions,
+    sink: &mut (dyn PassSink<PathPass> + Send),
+) -> Result<(Film, PathStats)> {
+    render_resumed(scene, opts, None, sink)
+}
+
+/// [`render`] continuing from `start`: a film and the samples it holds (a checkpoint).
+///
+/// # Errors
+/// As [`render`].
+pub fn render_resumed(
+    scene: &Scene,
+    opts: &PathOptions,
+    film: Option<(Film, Vec<std::ops::Range<u32>>)>,
+    sink: &mut (dyn PassSink<PathPass> + Send),
+) -> Result<(Film, PathStats)> {
+    opts.run.validate("--spp", "--spp-range")?;
+    with_threads(opts.run.threads, || {
+        let cam = &scene.camera;
+        let (mut film, held) =
+            film.unwrap_or_else(|| (Film::new(cam.width, cam.height), Vec::new()));
+        let mut rejected = 0u64;
+        let run = run_passes(
+            &opts.run,
+            PassSize::Timed,
+            &mut film,
+            held,
+            sink,
+            &mut |film, input| {
+                let samples = input.units.start as u64..input.units.end as u64;
+                let Some(tiles) = camera_tiles(
+                    scene,
+                    film,
+                    opts.run.seed,
+                    samples,
+                    true,
+                    &opts.run.cancel,
+                    || (),
+                    |_, ray, rng, _, _| opts.tracer.li(scene, ray, rng),
+                    |_| {},
+                    |_| {},
+                ) else {
+                    return Ok(None);
+                };
+                for t in &tiles {
+                    film.set_tile_sums(&t.tile, &t.sums);
+                    rejected += t.bad;
+                }
+                film.add_samples(input.units.len() as u64);
+                Ok(Some(PathPass {
+                    samples: input.units,
+                }))
+            },
+        )?;
+        let stats = PathStats {
+            spp: film.samples(),
+            passes: run.passes,
+            elapsed: run.elapsed,
+            rejected,
+            cancelled: run.cancelled,
+            held: run.held,
+        };
+        Ok((film, stats))
+    })
 }
 
 /// Transmittance from `origin` (already offset off any surface) to `target`, starting

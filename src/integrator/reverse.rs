@@ -94,26 +94,26 @@ use crate::geometry::SurfaceHit;
 use crate::index::{BuildOptions, CrossingHit, Index, IndexKind, Sphere, SphereIndex};
 use crate::integrator::direct::{Vertex, direct_light};
 use crate::integrator::groups::{build_largest_first, group_by_slot, morton_order};
-use crate::integrator::lightpath::{
-    History, LightPaths, LightVisitor, intersect, medium_segment, trace_light_path,
+use crate::integrator::kernel::{Kernel, NORMAL_COS, kernel_weight, progressive_scale_sq};
+use crate::integrator::lightpath::{History, LightPaths, LightVisitor, trace_light_path};
+use crate::integrator::progressive::{
+    CameraWalk, PassDone, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles,
+    run_passes, with_threads,
 };
-use crate::integrator::path::MAX_NULL_CROSSINGS;
-use crate::integrator::photon::estimate::NORMAL_COS;
-use crate::integrator::photon::map::kernel_weight;
-use crate::integrator::photon::{Kernel, TILE_SIZE, progressive_scale_sq};
 
 /// Default `near` distance as a fraction of the scene diagonal (the diagonal of
 /// `Scene::world_bounds`): `near = 0.05 * diagonal`.
 pub const DEFAULT_NEAR_DIAGONAL_FRACTION: f32 = 0.05;
+use crate::integrator::photon::{check, resolution};
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Transmittance};
 use crate::profile::{Probe, Profile, Stage};
-use crate::sampling::{Rng, stream};
-use crate::scene::Scene;
+use crate::sampling::Rng;
+use crate::scene::{Scene, rules};
 use crate::spectrum::Rgb;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 /// Light paths per parallel work item.
@@ -128,18 +128,13 @@ pub const WAVE: u64 = 64;
 /// Options of the reverse photon-mapping renderer (see the module docs for the table).
 #[derive(Clone, Debug)]
 pub struct ReverseOptions {
+    /// The schedule (passes as units), its range, time limit, partial writes, seed,
+    /// threads, profile and cancel flag.
+    pub run: ProgressiveOptions,
     /// Light paths per pass.
     pub light_paths: u64,
-    /// Passes (an upper bound when `time_limit` is set).
-    pub passes: u32,
-    /// Stop starting passes after this long.
-    pub time_limit: Option<Duration>,
     /// Camera paths per pixel per pass.
     pub pass_spp: u32,
-    /// Seed of all random numbers.
-    pub seed: u64,
-    /// Worker threads (`None`: one per core).
-    pub threads: Option<usize>,
     /// The index structure of every camera-point map.
     pub index: IndexKind,
     /// Index build options (`density_radius` is ignored).
@@ -160,20 +155,15 @@ pub struct ReverseOptions {
     pub max_depth: u32,
     /// Build the maps of a pass concurrently, largest first.
     pub parallel_build: bool,
-    /// Measure the stage profile.
-    pub profile: bool,
 }
 
 impl ReverseOptions {
     /// Defaults for `scene` (see the module docs).
     pub fn new(scene: &Scene) -> Self {
         Self {
+            run: ProgressiveOptions::new(16),
             light_paths: 200_000,
-            passes: 16,
-            time_limit: None,
             pass_spp: 1,
-            seed: 0,
-            threads: None,
             index: IndexKind::Kdtree,
             build: BuildOptions::tuned(IndexKind::Kdtree),
             kernel: Kernel::Biweight,
@@ -189,7 +179,6 @@ impl ReverseOptions {
             },
             max_depth: scene.settings.max_depth,
             parallel_build: true,
-            profile: false,
         }
     }
 
@@ -200,7 +189,7 @@ impl ReverseOptions {
         let mut o = Self::new(scene);
         let set = &scene.settings;
         if let Some(n) = set.passes {
-            o.passes = n;
+            o.run.passes = n;
         }
         if let Some(n) = set.photons {
             o.light_paths = n;
@@ -216,42 +205,41 @@ impl ReverseOptions {
     /// # Errors
     /// [`Error::Argument`] naming the option (as on the command line).
     pub fn validate(&self) -> Result<()> {
-        let bad = |arg: &str, expected: &str, found: String| {
-            Err(Error::Argument {
-                arg: arg.into(),
-                expected: expected.into(),
-                found,
-            })
-        };
-        if self.light_paths == 0 || self.light_paths > u32::MAX as u64 {
-            return bad(
-                "--photons",
-                "a light-path count in 1..=4294967295",
-                self.light_paths.to_string(),
-            );
-        }
-        if self.pass_spp == 0 {
-            return bad("--pass-spp", "at least 1", "0".into());
-        }
-        if !(self.alpha > 0.0 && self.alpha < 1.0) {
-            return bad("--alpha", "a number in (0, 1)", self.alpha.to_string());
-        }
-        if !(self.pixel_radius.is_finite() && self.pixel_radius > 0.0) {
-            return bad(
-                "--pixel-radius",
-                "a finite number of pixel footprints > 0",
-                self.pixel_radius.to_string(),
-            );
-        }
-        if !(self.near.is_finite() && self.near >= 0.0) {
-            return bad("near", "a finite distance >= 0", self.near.to_string());
-        }
-        if let Some(t) = self.time_limit
-            && t.is_zero()
-        {
-            return bad("--time", "a positive number of seconds", "0".into());
-        }
-        Ok(())
+        check(
+            "--photons",
+            rules::photons(self.light_paths),
+            self.light_paths,
+        )?;
+        check("--pass-spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
+        check("--alpha", rules::alpha(self.alpha), self.alpha)?;
+        let footprints = !(self.pixel_radius.is_finite() && self.pixel_radius > 0.0);
+        check(
+            "--pixel-radius",
+            footprints.then_some("a finite number of pixel footprints > 0"),
+            self.pixel_radius,
+        )?;
+        let near = !(self.near.is_finite() && self.near >= 0.0);
+        check("near", near.then_some("a finite distance >= 0"), self.near)?;
+        self.run.validate("--passes", "--pass-range")
+    }
+
+    /// Every setting that changes the image, as `(name, canonical value)` sorted by
+    /// name (as [`crate::integrator::photon::PhotonOptions::settings`]; `photons` is the
+    /// light paths per pass).
+    pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
+        let mut v = vec![
+            ("alpha".to_string(), format!("{:?}", self.alpha)),
+            ("index".into(), self.index.to_string()),
+            ("kernel".into(), self.kernel.to_string()),
+            ("max_depth".into(), self.max_depth.to_string()),
+            ("near".into(), format!("{:?}", self.near)),
+            ("pass_spp".into(), self.pass_spp.to_string()),
+            ("photons".into(), self.light_paths.to_string()),
+            ("pixel_radius".into(), format!("{:?}", self.pixel_radius)),
+            ("resolution".into(), resolution(scene)),
+        ];
+        v.sort();
+        v
     }
 }
 
@@ -412,9 +400,10 @@ pub fn pixel_angle(scene: &Scene) -> f32 {
     2.0 * (cam.fov_y.to_radians() * 0.5).tan() / cam.height.max(1) as f32
 }
 
-/// Traces camera sample `s` of pixel `(x, y)`: returns the radiance added to the pixel at
-/// once (emission through specular chains, direct light at the surface point) and
-/// appends its camera point (if any) to `out`.
+/// Follows camera ray `ray` of pixel `(x, y)` (its numbers from `rng`, as the camera
+/// tile loop drew them): returns the radiance added to the pixel at once (emission
+/// through specular chains, direct light at the surface point) and appends its camera
+/// point (if any) to `out`.
 #[allow(clippy::too_many_arguments)]
 fn camera_path(
     scene: &Scene,
@@ -422,32 +411,28 @@ fn camera_path(
     radius_scale: f32,
     x: u32,
     y: u32,
-    s: u64,
+    ray: &Ray,
+    rng: &mut Rng,
     out: &mut Vec<CameraPoint>,
     probe: &mut Probe,
 ) -> Rgb {
     let cam = &scene.camera;
     let pixel = y * cam.width + x;
-    let mut rng = Rng::keyed(&[opts.seed, stream::CAMERA, pixel as u64, s]);
-    let u = rng.uniform2();
-    let mut ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
     let mut l = Rgb::BLACK;
-    let mut beta = Rgb::WHITE;
-    let mut medium = cam.medium;
+    let mut walk = CameraWalk::new(*ray, cam.medium);
     let mut length = 0.0f32;
-    let mut depth = 0u32;
-    let mut nulls = 0u32;
     let n_media = scene.media.len() as u32;
     loop {
-        let hit = intersect(scene, &ray, probe);
+        let ray = walk.ray;
+        let hit = scene.intersect_timed(&ray, probe);
         // one free-flight sample along the medium segment
-        if let Some(m) = medium {
+        if let Some(m) = walk.medium {
             let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
-            if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+            if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
                 let sub = Ray::new(ray.at(t0), ray.d);
-                match scene.media[m as usize].sample_interaction(&sub, t1 - t0, &mut rng) {
+                match scene.media[m as usize].sample_interaction(&sub, t1 - t0, rng) {
                     MediumEvent::Scatter { t, p, weight } => {
-                        let w = beta * weight;
+                        let w = walk.beta * weight;
                         if !w.is_black() && w.is_finite() {
                             out.push(CameraPoint {
                                 p,
@@ -463,8 +448,8 @@ fn camera_path(
                     }
                     MediumEvent::Absorb { .. } => return l,
                     MediumEvent::Escape { weight } => {
-                        beta *= weight;
-                        if beta.is_black() || !beta.is_finite() {
+                        walk.beta *= weight;
+                        if walk.beta.is_black() || !walk.beta.is_finite() {
                             return l;
                         }
                     }
@@ -477,36 +462,28 @@ fn camera_path(
         length += hit.t;
         let wo = -ray.d;
         if let Some((_, light)) = scene.area_light(&hit) {
-            l += beta * light.radiance(hit.ng, wo);
+            l += walk.beta * light.radiance(hit.ng, wo);
         }
         let mat = scene.material(&hit);
-        if mat.is_null() {
-            nulls += 1;
-            if nulls > MAX_NULL_CROSSINGS {
-                return l;
-            }
-            medium = scene.medium_after(&hit, ray.d, medium);
-            ray = hit.spawn(ray.d);
-            continue;
+        let medium = walk.medium;
+        match walk.at_surface(scene, &hit, mat, opts.max_depth) {
+            SurfaceStep::Crossed => continue,
+            SurfaceStep::End => return l,
+            SurfaceStep::Scatter => {}
         }
-        nulls = 0;
-        if depth >= opts.max_depth {
-            return l;
-        }
-        depth += 1;
         if !mat.is_specular() {
             let v = Vertex::Surface {
                 hit: &hit,
                 mat,
                 medium,
             };
-            l += beta * direct_light(scene, &v, wo, false, &mut rng, probe);
+            l += walk.beta * direct_light(scene, &v, wo, false, rng, probe);
             let reflects = !matches!(mat, Material::Diffuse { albedo } if albedo.is_black());
             if reflects {
                 out.push(CameraPoint {
                     p: hit.p,
                     wo,
-                    weight: beta,
+                    weight: walk.beta,
                     radius: radius_scale * length.max(opts.near),
                     pixel,
                     slot: n_media + hit.shape,
@@ -515,33 +492,10 @@ fn camera_path(
             }
             return l;
         }
-        let Some(bs) = mat.sample(
-            wo,
-            &hit,
-            rng.uniform(),
-            rng.uniform2(),
-            TransportMode::Radiance,
-        ) else {
-            return l;
-        };
-        beta *= bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
-        if beta.is_black() || !beta.is_finite() {
+        if walk.sample_bsdf(scene, &hit, mat, rng).is_none() {
             return l;
         }
-        medium = scene.medium_after(&hit, bs.wi, medium);
-        ray = hit.spawn(bs.wi);
     }
-}
-
-/// What the camera paths of one tile produced.
-struct CameraTile {
-    /// Radiance added to the pixels at once (row-major in the tile).
-    sums: Vec<[f64; 3]>,
-    /// The camera points, in pixel and sample order.
-    points: Vec<CameraPoint>,
-    /// Samples dropped for a non-finite value.
-    bad: u64,
-    probe: Probe,
 }
 
 /// A light path's deposit into a camera point.
@@ -667,17 +621,15 @@ impl LightVisitor for Gather<'_> {
     }
 }
 
-/// What one pass did (handed to the `on_pass` callback of [`render`]).
-pub struct PassReport<'a> {
-    /// The pass just finished (1-based).
-    pub pass: u32,
-    /// Time since the render started.
-    pub elapsed: Duration,
-    /// The film after this pass.
-    pub film: &'a Film,
+/// What one pass reports to the sink.
+#[derive(Clone, Debug)]
+pub struct ReversePass {
     /// Camera points stored this pass.
     pub points: usize,
 }
+
+/// What the sink of [`render`] hears after every pass.
+pub type PassReport<'a> = PassDone<'a, ReversePass>;
 
 /// What a reverse render did.
 #[derive(Clone, Debug, Default)]
@@ -690,8 +642,10 @@ pub struct ReverseStats {
     pub elapsed: Duration,
     /// Deposits (and camera samples) dropped for a non-finite value.
     pub rejected: u64,
-    /// True when `cancel` stopped the render early.
+    /// True when the cancel flag stopped the render early.
     pub cancelled: bool,
+    /// The passes the film holds (0-based, sorted ranges).
+    pub held: Vec<Range<u32>>,
     /// Light paths over all passes.
     pub light_paths: u64,
     /// Camera points over all passes: volume, surface.
@@ -719,39 +673,53 @@ pub struct ReverseRender {
     pub stats: ReverseStats,
 }
 
-/// Renders `scene` progressively with reverse photon maps: passes until `opts.passes`
-/// or `opts.time_limit` or `cancel`; `on_pass` runs on the calling thread after every
-/// pass and may stop the render by returning an error.
+/// Renders `scene` progressively with reverse photon maps through the engine's
+/// [`run_passes`]: the passes of `opts.run` until the time limit or the cancel flag
+/// (checked inside the camera pass and before every light path); the sink hears of
+/// every pass and may stop the render by returning an error.
 ///
 /// # Errors
 /// Invalid options ([`ReverseOptions::validate`]), a thread pool that cannot be
-/// created, index errors, or the error of `on_pass`.
+/// created, index errors, or the error of the sink.
 pub fn render(
     scene: &Scene,
     opts: &ReverseOptions,
-    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
-    cancel: &AtomicBool,
+    sink: &mut (dyn PassSink<ReversePass> + Send),
+) -> Result<ReverseRender> {
+    render_resumed(scene, opts, None, sink)
+}
+
+/// [`render`] continuing from `start`: a film and the passes it holds (a checkpoint);
+/// the held passes are skipped.
+///
+/// # Errors
+/// As [`render`].
+pub fn render_resumed(
+    scene: &Scene,
+    opts: &ReverseOptions,
+    start: Option<(Film, Vec<Range<u32>>)>,
+    sink: &mut (dyn PassSink<ReversePass> + Send),
 ) -> Result<ReverseRender> {
     opts.validate()?;
-    crate::render::with_threads(opts.threads, || {
-        render_in_pool(scene, opts, on_pass, cancel)
+    with_threads(opts.run.threads, || {
+        render_in_pool(scene, opts, start, sink)
     })
 }
 
 fn render_in_pool(
     scene: &Scene,
     opts: &ReverseOptions,
-    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
-    cancel: &AtomicBool,
+    start: Option<(Film, Vec<Range<u32>>)>,
+    sink: &mut (dyn PassSink<ReversePass> + Send),
 ) -> Result<ReverseRender> {
     let cam = &scene.camera;
-    let mut film = Film::new(cam.width, cam.height);
-    let tiles = film.tiles(TILE_SIZE);
+    let (mut film, held) = start.unwrap_or_else(|| (Film::new(cam.width, cam.height), Vec::new()));
     let threads = rayon::current_num_threads();
-    let start = Instant::now();
+    let cancel = &opts.run.cancel;
+    let profile = opts.run.profile;
     let paths = LightPaths {
         count: opts.light_paths,
-        seed: opts.seed,
+        seed: opts.run.seed,
         max_depth: opts.max_depth,
     };
     let theta = pixel_angle(scene);
@@ -759,173 +727,164 @@ fn render_in_pool(
         radius_range: [(f32::INFINITY, 0.0); 2],
         ..ReverseStats::default()
     };
-    let mut probe = Probe::new(opts.profile);
     let n_pixels = cam.width as usize * cam.height as usize;
-    for pass in 1..=opts.passes {
-        if cancel.load(Ordering::Relaxed) {
-            stats.cancelled = true;
-            break;
-        }
-        if let Some(limit) = opts.time_limit
-            && start.elapsed() >= limit
-        {
-            break;
-        }
-        let radius_scale =
-            opts.pixel_radius * theta * progressive_scale_sq(pass, opts.alpha).sqrt() as f32;
-        // camera points
-        let first = (pass - 1) as u64 * opts.pass_spp as u64;
-        let parts: Vec<CameraTile> = tiles
-            .par_iter()
-            .map(|tile| {
-                let mut probe = Probe::new(opts.profile);
-                let t0 = probe.start();
-                let snap = probe.snapshot();
-                let mut sums = vec![[0.0; 3]; tile.pixel_count()];
-                let mut pts = Vec::with_capacity(tile.pixel_count() * opts.pass_spp as usize);
-                let mut bad = 0;
-                let mut i = 0;
-                for y in tile.y0..tile.y1 {
-                    for x in tile.x0..tile.x1 {
-                        for s in first..first + opts.pass_spp as u64 {
-                            let before = pts.len();
-                            let l = camera_path(
+    let run = run_passes(
+        &opts.run,
+        PassSize::One,
+        &mut film,
+        held,
+        sink,
+        &mut |film, input| {
+            let pass = input.units.start + 1;
+            let mut probe = Probe::new(profile);
+            let mut pass_stats = ReverseStats::default();
+            let radius_scale =
+                opts.pixel_radius * theta * progressive_scale_sq(pass, opts.alpha).sqrt() as f32;
+            // camera points
+            let first = (pass - 1) as u64 * opts.pass_spp as u64;
+            let Some(parts) = camera_tiles(
+                scene,
+                film,
+                opts.run.seed,
+                first..first + opts.pass_spp as u64,
+                false,
+                cancel,
+                || {
+                    let probe = Probe::new(profile);
+                    let t0 = probe.start();
+                    let snap = probe.snapshot();
+                    // points, the count before the current sample, the probe and its start
+                    (Vec::new(), 0usize, probe, t0, snap)
+                },
+                |(pts, before, probe, _, _), ray, rng, x, y| {
+                    *before = pts.len();
+                    camera_path(scene, opts, radius_scale, x, y, ray, rng, pts, probe)
+                },
+                |(pts, before, ..)| pts.truncate(*before),
+                |(_, _, probe, t0, snap)| probe.exclusive(Stage::RadianceComputation, *t0, *snap),
+            ) else {
+                return Ok(None);
+            };
+            let mut pass_sum = vec![[0.0f64; 3]; n_pixels];
+            let mut points = Vec::new();
+            for part in parts {
+                let tile = part.tile;
+                let (pts, _, p, _, _) = part.state;
+                let w = (tile.x1 - tile.x0) as usize;
+                for (k, s) in part.sums.iter().enumerate() {
+                    let (x, y) = (tile.x0 as usize + k % w, tile.y0 as usize + k / w);
+                    let d = &mut pass_sum[y * cam.width as usize + x];
+                    for c in 0..3 {
+                        d[c] += s[c];
+                    }
+                }
+                points.extend_from_slice(&pts);
+                pass_stats.rejected += part.bad;
+                probe.merge(&p);
+            }
+            for p in &points {
+                let k = usize::from(p.hit.is_some());
+                pass_stats.points[k] += 1;
+                stats.radius_range[k].0 = stats.radius_range[k].0.min(p.radius);
+                stats.radius_range[k].1 = stats.radius_range[k].1.max(p.radius);
+            }
+            // maps
+            let maps = PointMaps::build(scene, &points, opts)?;
+            drop(points);
+            if cancel.is_set() {
+                return Ok(None);
+            }
+            probe.add(Stage::IndexBuild, maps.build_wall * threads as u32);
+            pass_stats.build_wall += maps.build_wall;
+            let bytes: usize = maps.maps.iter().map(|m| m.index.stats().bytes).sum();
+            // light paths, in waves of chunks; deposits added in chunk order
+            let mut acc = vec![[0.0f64; 3]; maps.total];
+            if maps.total > 0 {
+                let chunks = opts.light_paths.div_ceil(CHUNK);
+                let wave = WAVE.max(4 * threads as u64);
+                let mut c0 = 0;
+                while c0 < chunks {
+                    let c1 = (c0 + wave).min(chunks);
+                    let parts: Option<Vec<(Vec<Splat>, [u64; 2], Probe)>> = (c0..c1)
+                        .into_par_iter()
+                        .map(|c| {
+                            let mut probe = Probe::new(profile);
+                            let t0 = probe.start();
+                            let snap = probe.snapshot();
+                            let mut g = Gather {
                                 scene,
-                                opts,
-                                radius_scale,
-                                x,
-                                y,
-                                s,
-                                &mut pts,
-                                &mut probe,
-                            );
-                            if l.is_finite() {
-                                accumulate(&mut sums[i], l);
+                                maps: &maps,
+                                kernel: opts.kernel,
+                                splats: Vec::new(),
+                                hits: Vec::new(),
+                                covered: Vec::new(),
+                                track: Transmittance::new(),
+                                queries: [0; 2],
+                            };
+                            for i in c * CHUNK..((c + 1) * CHUNK).min(opts.light_paths) {
+                                if cancel.is_set() {
+                                    return None;
+                                }
+                                trace_light_path(scene, &paths, pass, i, &mut g, &mut probe);
+                            }
+                            probe.exclusive(Stage::PhotonTracing, t0, snap);
+                            Some((g.splats, g.queries, probe))
+                        })
+                        .collect();
+                    let Some(parts) = parts else {
+                        return Ok(None);
+                    };
+                    let t = probe.start();
+                    for (splats, q, p) in &parts {
+                        pass_stats.queries[0] += q[0];
+                        pass_stats.queries[1] += q[1];
+                        for s in splats {
+                            if s.value.is_finite() {
+                                accumulate(&mut acc[s.point as usize], s.value);
                             } else {
-                                bad += 1;
-                                pts.truncate(before);
+                                pass_stats.rejected += 1;
                             }
                         }
-                        i += 1;
+                        pass_stats.deposits += splats.len() as u64;
+                        probe.merge(p);
+                    }
+                    probe.stop(Stage::RadianceComputation, t);
+                    c0 = c1;
+                }
+            }
+            // resolve: every point's sum to its pixel
+            for m in &maps.maps {
+                for (k, &px) in m.pixel.iter().enumerate() {
+                    let a = acc[m.offset as usize + k];
+                    let d = &mut pass_sum[px as usize];
+                    for c in 0..3 {
+                        d[c] += a[c];
                     }
                 }
-                probe.exclusive(Stage::RadianceComputation, t0, snap);
-                CameraTile {
-                    sums,
-                    points: pts,
-                    bad,
-                    probe,
-                }
-            })
-            .collect();
-        let mut pass_sum = vec![[0.0f64; 3]; n_pixels];
-        let mut points = Vec::new();
-        for (tile, part) in tiles.iter().zip(parts) {
-            let CameraTile {
-                sums,
-                points: pts,
-                bad,
-                probe: p,
-            } = part;
-            let w = (tile.x1 - tile.x0) as usize;
-            for (k, s) in sums.iter().enumerate() {
-                let (x, y) = (tile.x0 as usize + k % w, tile.y0 as usize + k / w);
-                let d = &mut pass_sum[y * cam.width as usize + x];
-                for c in 0..3 {
-                    d[c] += s[c];
-                }
             }
-            points.extend_from_slice(&pts);
-            stats.rejected += bad;
-            probe.merge(&p);
-        }
-        for p in &points {
-            let k = usize::from(p.hit.is_some());
-            stats.points[k] += 1;
-            stats.radius_range[k].0 = stats.radius_range[k].0.min(p.radius);
-            stats.radius_range[k].1 = stats.radius_range[k].1.max(p.radius);
-        }
-        // maps
-        let maps = PointMaps::build(scene, &points, opts)?;
-        drop(points);
-        probe.add(Stage::IndexBuild, maps.build_wall * threads as u32);
-        stats.build_wall += maps.build_wall;
-        let bytes: usize = maps.maps.iter().map(|m| m.index.stats().bytes).sum();
-        stats.index_bytes = stats.index_bytes.max(bytes);
-        // light paths, in waves of chunks; deposits added in chunk order
-        let mut acc = vec![[0.0f64; 3]; maps.total];
-        if maps.total > 0 {
-            let chunks = opts.light_paths.div_ceil(CHUNK);
-            let wave = WAVE.max(4 * threads as u64);
-            let mut c0 = 0;
-            while c0 < chunks {
-                let c1 = (c0 + wave).min(chunks);
-                let parts: Vec<(Vec<Splat>, [u64; 2], Probe)> = (c0..c1)
-                    .into_par_iter()
-                    .map(|c| {
-                        let mut probe = Probe::new(opts.profile);
-                        let t0 = probe.start();
-                        let snap = probe.snapshot();
-                        let mut g = Gather {
-                            scene,
-                            maps: &maps,
-                            kernel: opts.kernel,
-                            splats: Vec::new(),
-                            hits: Vec::new(),
-                            covered: Vec::new(),
-                            track: Transmittance::new(),
-                            queries: [0; 2],
-                        };
-                        for i in c * CHUNK..((c + 1) * CHUNK).min(opts.light_paths) {
-                            trace_light_path(scene, &paths, pass, i, &mut g, &mut probe);
-                        }
-                        probe.exclusive(Stage::PhotonTracing, t0, snap);
-                        (g.splats, g.queries, probe)
-                    })
-                    .collect();
-                let t = probe.start();
-                for (splats, q, p) in &parts {
-                    stats.queries[0] += q[0];
-                    stats.queries[1] += q[1];
-                    for s in splats {
-                        if s.value.is_finite() {
-                            accumulate(&mut acc[s.point as usize], s.value);
-                        } else {
-                            stats.rejected += 1;
-                        }
-                    }
-                    stats.deposits += splats.len() as u64;
-                    probe.merge(p);
-                }
-                probe.stop(Stage::RadianceComputation, t);
-                c0 = c1;
+            // the pass is complete: its numbers count from here on
+            film.add_sums(&pass_sum);
+            film.add_samples(opts.pass_spp as u64);
+            stats.light_paths += opts.light_paths;
+            stats.index_bytes = stats.index_bytes.max(bytes);
+            stats.rejected += pass_stats.rejected;
+            stats.build_wall += pass_stats.build_wall;
+            stats.deposits += pass_stats.deposits;
+            for k in 0..2 {
+                stats.points[k] += pass_stats.points[k];
+                stats.queries[k] += pass_stats.queries[k];
             }
-        }
-        stats.light_paths += opts.light_paths;
-        // resolve: every point's sum to its pixel
-        for m in &maps.maps {
-            for (k, &px) in m.pixel.iter().enumerate() {
-                let a = acc[m.offset as usize + k];
-                let d = &mut pass_sum[px as usize];
-                for c in 0..3 {
-                    d[c] += a[c];
-                }
-            }
-        }
-        film.add_sums(&pass_sum);
-        film.add_samples(opts.pass_spp as u64);
-        stats.passes = pass;
-        on_pass(&PassReport {
-            pass,
-            elapsed: start.elapsed(),
-            film: &film,
-            points: maps.total,
-        })?;
-    }
+            input.probe.merge(&probe);
+            Ok(Some(ReversePass { points: maps.total }))
+        },
+    )?;
+    stats.passes = run.passes;
+    stats.held = run.held;
+    stats.cancelled = run.cancelled;
     stats.spp = film.samples();
-    stats.elapsed = start.elapsed();
+    stats.elapsed = run.elapsed;
     stats.profile = Profile {
-        probe,
+        probe: run.probe,
         wall: stats.elapsed,
         threads,
     };

@@ -2,7 +2,7 @@
 //! file, the field path (`shapes[3].radius`), what is allowed and what was found.
 
 use super::desc::*;
-use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo};
+use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, rules};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
@@ -947,41 +947,43 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
     };
     let settings = RenderSettings {
         spp: match desc.render.spp {
-            Some(0) => return Err(ctx.invalid("render.spp", "at least 1 sample per pixel", 0)),
+            Some(n) if let Some(e) = rules::spp(n) => {
+                return Err(ctx.invalid("render.spp", e, n));
+            }
             Some(n) => n,
             None => DEFAULT_SPP,
         },
         max_depth: desc.render.max_depth.unwrap_or(DEFAULT_MAX_DEPTH),
         integrator: desc.render.integrator.unwrap_or_default(),
         passes: match desc.render.passes {
-            Some(0) => return Err(ctx.invalid("render.passes", "at least 1 pass", 0)),
+            Some(n) if let Some(e) = rules::passes(n) => {
+                return Err(ctx.invalid("render.passes", e, n));
+            }
             p => p,
         },
         photons: match desc.render.photons {
-            Some(n) if n == 0 || n > u32::MAX as u64 => {
-                return Err(ctx.invalid("render.photons", "a photon count in 1..=4294967295", n));
+            Some(n) if let Some(e) = rules::photons(n) => {
+                return Err(ctx.invalid("render.photons", e, n));
             }
             p => p,
         },
         pass_spp: match desc.render.pass_spp {
-            Some(0) => {
-                return Err(ctx.invalid(
-                    "render.pass_spp",
-                    "at least 1 sample per pixel per pass",
-                    0,
-                ));
+            Some(n) if let Some(e) = rules::pass_spp(n) => {
+                return Err(ctx.invalid("render.pass_spp", e, n));
             }
             p => p,
         },
         final_gather: desc.render.final_gather,
         single_scatter: desc.render.single_scatter,
         k: match desc.render.k {
-            Some(0) => return Err(ctx.invalid("render.k", "at least 1 neighbour", 0)),
+            Some(k) if let Some(e) = rules::neighbours(k as u64) => {
+                return Err(ctx.invalid("render.k", e, k));
+            }
             k => k,
         },
         r_max: match desc.render.r_max {
-            Some(r) if !(r.is_finite() && r > 0.0) => {
-                return Err(ctx.invalid("render.r_max", "a finite radius > 0", r));
+            Some(r) if let Some(e) = rules::radius(r) => {
+                return Err(ctx.invalid("render.r_max", e, r));
             }
             r => r,
         },

@@ -96,7 +96,7 @@ pub struct PhaseDesc {
 #[serde(deny_unknown_fields)]
 pub struct RenderDesc {
     /// The integrator (default: path).
-    pub integrator: Option<IntegratorName>,
+    pub integrator: Option<Integrator>,
     /// Path tracer: samples per pixel.
     pub spp: Option<u32>,
     /// Largest number of scattering events on a path.
@@ -117,10 +117,13 @@ pub struct RenderDesc {
     pub r_max: Option<f32>,
 }
 
-/// The integrators a scene can ask for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+/// The integrators: the one enum of their names, for scene files (`render.integrator`),
+/// the command line (`--integrator`) and checkpoints (re-exported as
+/// `hashbeam::integrator::Integrator`; it lives here, below the integrators, because the
+/// scene file names it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum IntegratorName {
+pub enum Integrator {
     /// The unbiased volumetric path tracer.
     #[default]
     Path,
@@ -130,14 +133,37 @@ pub enum IntegratorName {
     Reverse,
 }
 
-impl IntegratorName {
+impl Integrator {
+    /// Every integrator, in the order `--help` lists them.
+    pub const ALL: [Integrator; 3] = [Integrator::Path, Integrator::Photon, Integrator::Reverse];
+
     /// The name in scene files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            IntegratorName::Path => "path",
-            IntegratorName::Photon => "photon",
-            IntegratorName::Reverse => "reverse",
+            Integrator::Path => "path",
+            Integrator::Photon => "photon",
+            Integrator::Reverse => "reverse",
         }
+    }
+}
+
+impl std::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Self::ALL
+            .iter()
+            .find(|k| k.name() == s)
+            .copied()
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                format!("expected one of {}, found `{s}`", names.join(", "))
+            })
     }
 }
 

@@ -22,8 +22,9 @@
 
 mod build;
 pub mod desc;
+pub mod rules;
 
-pub use desc::{IntegratorName, SingleScatterName};
+pub use desc::{Integrator, SingleScatterName};
 
 pub use build::{
     DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION, VACUUM,
@@ -36,13 +37,14 @@ use crate::light::{Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
+use crate::profile::{Probe, Stage};
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
     /// The integrator `hashbeam render` uses without `--integrator` (default path).
-    pub integrator: IntegratorName,
+    pub integrator: Integrator,
     /// Path tracer: samples per pixel (default [`DEFAULT_SPP`]).
     pub spp: u32,
     /// Largest number of scattering events on a path (default [`DEFAULT_MAX_DEPTH`]).
@@ -102,6 +104,11 @@ pub enum LightMedium {
 
 /// Most surfaces a point-location ray passes before giving up ([`Scene::medium_at`]).
 pub const MAX_LOCATE_CROSSINGS: u32 = 256;
+
+/// Most null surfaces (medium boundaries) a path or shadow ray crosses in a row before
+/// it gives up: the one null-crossing rule of every walk, a guard against degenerate
+/// geometry.
+pub const MAX_NULL_CROSSINGS: u32 = 256;
 
 /// A validated scene, ready to render.
 #[derive(Debug)]
@@ -181,6 +188,28 @@ impl Scene {
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
         self.geometry.intersect(ray, t_max)
+    }
+
+    /// [`Scene::intersect`] without a bound, its time added to `probe`'s geometry
+    /// intersection stage.
+    #[inline(always)]
+    pub fn intersect_timed(&self, ray: &Ray, probe: &mut Probe) -> Option<SurfaceHit> {
+        let t = probe.start();
+        let hit = self.intersect(ray, f32::INFINITY);
+        probe.stop(Stage::GeometryIntersection, t);
+        hit
+    }
+
+    /// The part of medium `m` along `ray` (unit direction) before `t_hit`: `[t0, t1]`,
+    /// the global medium clipped to the scene's box; `None` when empty.
+    #[inline]
+    pub fn medium_segment(&self, m: u32, ray: &Ray, t_hit: f32) -> Option<(f32, f32)> {
+        if Some(m) == self.global_medium {
+            let (t0, t1) = self.world_bounds.clip(ray.o, ray.d.recip(), 0.0, t_hit)?;
+            (t1 > t0).then_some((t0, t1))
+        } else {
+            (t_hit > 0.0).then_some((0.0, t_hit))
+        }
     }
 
     /// The material of a hit.

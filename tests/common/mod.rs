@@ -4,11 +4,11 @@
 pub mod reference;
 
 use hashbeam::film::Film;
-use hashbeam::integrator::{Integrator, IntegratorKind};
-use hashbeam::render::{RenderOptions, render};
+use hashbeam::integrator::PathOptions;
+use hashbeam::integrator::path::render;
+use hashbeam::integrator::progressive::NoSink;
 use hashbeam::scene::Scene;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 /// A scene from JSON text, reported as `test.json`.
 pub fn scene(json: &str) -> Scene {
@@ -17,14 +17,10 @@ pub fn scene(json: &str) -> Scene {
 
 /// Renders `spp` samples per pixel with the path tracer.
 pub fn render_path(scene: &Scene, spp: u32, seed: u64, threads: Option<usize>) -> Film {
-    let opts = RenderOptions {
-        spp,
-        time_limit: None,
-        seed,
-        threads,
-        integrator: Integrator::new(IntegratorKind::Path, scene),
-    };
-    let (film, stats) = render(scene, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
+    let mut opts = PathOptions::new(scene, spp);
+    opts.run.seed = seed;
+    opts.run.threads = threads;
+    let (film, stats) = render(scene, &opts, &mut NoSink).unwrap();
     assert_eq!(stats.rejected, 0, "non-finite samples");
     assert_eq!(stats.spp, spp as u64);
     film

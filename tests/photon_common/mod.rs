@@ -3,12 +3,12 @@
 #![allow(dead_code)]
 
 use hashbeam::film::Film;
+use hashbeam::integrator::PathOptions;
+use hashbeam::integrator::path::render;
 use hashbeam::integrator::photon::{Estimator, PhotonMaps, PhotonOptions, Scratch, trace_pass};
-use hashbeam::integrator::{Integrator, IntegratorKind};
-use hashbeam::render::{RenderOptions, render};
+use hashbeam::integrator::progressive::{Cancel, NoSink};
 use hashbeam::scene::Scene;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 /// A scene from JSON text; relative paths resolve against the repository root.
 pub fn scene(json: &str) -> Scene {
@@ -26,7 +26,7 @@ pub fn passes(
 ) {
     let settings = opts.trace_settings();
     for pass in first..=last {
-        let (photons, _) = trace_pass(scene, &settings, pass, false);
+        let (photons, _) = trace_pass(scene, &settings, pass, false, &Cancel::new()).unwrap();
         let maps = PhotonMaps::build(scene, &photons, opts, pass).unwrap();
         drop(photons);
         let est = Estimator {
@@ -107,14 +107,9 @@ pub fn film_f64(f: &Film) -> Vec<[f64; 3]> {
 pub fn path_batches(s: &Scene, k: u32, spp: u32, block: u32) -> Vec<Vec<[f64; 3]>> {
     (0..k)
         .map(|i| {
-            let opts = RenderOptions {
-                spp,
-                time_limit: None,
-                seed: 1000 + i as u64,
-                threads: None,
-                integrator: Integrator::new(IntegratorKind::Path, s),
-            };
-            let (film, st) = render(s, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
+            let mut opts = PathOptions::new(s, spp);
+            opts.run.seed = 1000 + i as u64;
+            let (film, st) = render(s, &opts, &mut NoSink).unwrap();
             assert_eq!(st.rejected, 0);
             regions(&film_f64(&film), s.camera.width, s.camera.height, block)
         })

@@ -33,14 +33,14 @@
 //! `max_depth` bounds the surface events of the camera path. Each camera sample uses
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
 
-use super::map::{PhotonMap, kernel_weight};
+use super::map::PhotonMap;
 use super::{PhotonMaps, PhotonOptions, SingleScatter};
 use crate::geometry::SurfaceHit;
 use crate::index::{CrossingHit, SphereIndex};
 pub use crate::integrator::direct::shadow_transmittance;
 use crate::integrator::direct::{Vertex, direct_light};
-use crate::integrator::lightpath::{intersect, medium_segment};
-use crate::integrator::path::MAX_NULL_CROSSINGS;
+use crate::integrator::kernel::{NORMAL_COS, kernel_weight};
+use crate::integrator::progressive::{CameraWalk, SurfaceStep};
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
@@ -50,10 +50,6 @@ use crate::sampling::Rng;
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
-
-/// Surface photons count at a hit only when the cosine between their surface normal and
-/// the hit's exceeds this (keeps photons of one face of a box off the adjacent face).
-pub const NORMAL_COS: f32 = 0.8;
 
 /// Per-thread buffers of the camera pass.
 #[derive(Debug)]
@@ -104,23 +100,20 @@ impl Estimator<'_> {
         let scene = self.scene;
         let opts = self.opts;
         let mut l = Rgb::BLACK;
-        let mut beta = Rgb::WHITE;
-        let mut ray = *ray;
-        let mut medium = medium;
+        let mut walk = CameraWalk::new(*ray, medium);
         let mut specular = true;
         let mut gathered = false;
-        let mut depth = 0u32;
-        let mut nulls = 0u32;
         loop {
-            let hit = intersect(scene, &ray, &mut scratch.probe);
-            if let Some(m) = medium {
+            let ray = walk.ray;
+            let hit = scene.intersect_timed(&ray, &mut scratch.probe);
+            if let Some(m) = walk.medium {
                 let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
-                if let Some((t0, t1)) = medium_segment(scene, m, &ray, t_hit) {
+                if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
                     let sub = Ray::new(ray.at(t0), ray.d);
                     let len = t1 - t0;
-                    l += beta * self.inscatter(&sub, m, len, rng, scratch);
-                    beta *= scratch.track.eval(len);
-                    if beta.is_black() {
+                    l += walk.beta * self.inscatter(&sub, m, len, rng, scratch);
+                    walk.beta *= scratch.track.eval(len);
+                    if walk.beta.is_black() {
                         break;
                     }
                 }
@@ -130,23 +123,16 @@ impl Estimator<'_> {
             };
             let wo = -ray.d;
             if specular && let Some((_, light)) = scene.area_light(&hit) {
-                l += beta * light.radiance(hit.ng, wo);
+                l += walk.beta * light.radiance(hit.ng, wo);
             }
             let mat = scene.material(&hit);
-            if mat.is_null() {
-                nulls += 1;
-                if nulls > MAX_NULL_CROSSINGS {
-                    break;
-                }
-                medium = scene.medium_after(&hit, ray.d, medium);
-                ray = hit.spawn(ray.d);
-                continue;
+            let medium = walk.medium;
+            match walk.at_surface(scene, &hit, mat, opts.max_depth) {
+                SurfaceStep::Crossed => continue,
+                SurfaceStep::End => break,
+                SurfaceStep::Scatter => {}
             }
-            nulls = 0;
-            if depth >= opts.max_depth {
-                break;
-            }
-            depth += 1;
+            let beta = walk.beta;
             if !mat.is_specular() {
                 let s = hit.shape;
                 if gathered {
@@ -168,21 +154,9 @@ impl Estimator<'_> {
                 gathered = true;
                 specular = false;
             }
-            let Some(bs) = mat.sample(
-                wo,
-                &hit,
-                rng.uniform(),
-                rng.uniform2(),
-                TransportMode::Radiance,
-            ) else {
-                break;
-            };
-            beta *= bs.f * (bs.wi.dot(hit.ns).abs() / bs.pdf);
-            if beta.is_black() || !beta.is_finite() {
+            if walk.sample_bsdf(scene, &hit, mat, rng).is_none() {
                 break;
             }
-            medium = scene.medium_after(&hit, bs.wi, medium);
-            ray = hit.spawn(bs.wi);
         }
         l
     }

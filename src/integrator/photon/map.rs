@@ -27,7 +27,7 @@
 //! Per photon: position, direction, power, radius squared (44 bytes), plus the normal
 //! for surface photons (12 bytes), plus the index (see its `IndexStats::bytes`).
 
-use super::{Kernel, RadiusMode};
+use super::RadiusMode;
 use crate::error::{Error, Result};
 use crate::index::{
     BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
@@ -88,14 +88,6 @@ pub struct Photon {
     pub normal: Vec3,
     /// The map it belongs to.
     pub key: MapKey,
-}
-
-/// The progressive factor `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` of pass `i`
-/// (1-based; `s_1 = 1`): Knaus & Zwicker's `r_{i+1}^2 = r_i^2 (i + alpha) / (i + 1)`.
-/// It falls like `i^(alpha - 1)`.
-pub fn progressive_scale_sq(pass: u32, alpha: f32) -> f64 {
-    let a = alpha as f64;
-    (1..pass.max(1)).fold(1.0f64, |s, j| s * (j as f64 + a) / (j as f64 + 1.0))
 }
 
 /// One photon map: columns of photon data, radii and the index over their spheres.
@@ -281,33 +273,4 @@ pub fn write_ply_maps(path: &Path, maps: &[&PhotonMap]) -> Result<()> {
         }
     }
     write_ply(path, &set)
-}
-
-/// The kernel weight `K(u) / r^2` of a photon at squared distance `dist_sq` with radius
-/// squared `radius_sq`; 0 outside the disk or for a zero radius.
-#[inline(always)]
-pub fn kernel_weight(kernel: Kernel, dist_sq: f32, radius_sq: f32) -> f32 {
-    if radius_sq <= 0.0 || dist_sq > radius_sq {
-        return 0.0;
-    }
-    kernel.eval(dist_sq / radius_sq) / radius_sq
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn progressive_factor_follows_the_recurrence() {
-        let a = 2.0 / 3.0;
-        assert_eq!(progressive_scale_sq(1, a), 1.0);
-        for i in 1..50u32 {
-            let r = progressive_scale_sq(i + 1, a) / progressive_scale_sq(i, a);
-            let want = (i as f64 + a as f64) / (i as f64 + 1.0);
-            assert!((r - want).abs() < 1e-12);
-        }
-        // falls like i^(alpha - 1): s_i^2 i^(1 - alpha) tends to 1 / Gamma(1 + alpha)
-        let c = progressive_scale_sq(100_000, a) * 100_000f64.powf(1.0 - a as f64);
-        assert!((c - 1.0 / 0.902_745_292_950_934).abs() < 1e-3, "{c}");
-    }
 }

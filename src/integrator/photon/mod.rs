@@ -99,79 +99,28 @@ pub mod estimate;
 pub mod map;
 pub mod trace;
 
+pub use crate::integrator::kernel::{Kernel, progressive_scale_sq};
 pub use estimate::{Estimator, Scratch};
-pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap, progressive_scale_sq};
+pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap};
 pub use trace::{TraceSettings, trace_pass};
 
 use crate::error::{Error, Result};
-use crate::film::{Film, Tile, accumulate};
+use crate::film::Film;
 use crate::index::{BuildOptions, IndexKind};
 use crate::integrator::groups::{build_largest_first, group_by_slot};
-use crate::profile::{Probe, Profile, Stage};
-use crate::sampling::{Rng, stream};
-use crate::scene::Scene;
-use rayon::prelude::*;
-use std::f32::consts::FRAC_1_PI;
+use crate::integrator::progressive::{
+    PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles, run_passes, with_threads,
+};
+use crate::profile::{Profile, Stage};
+use crate::scene::{Scene, rules};
 use std::fmt;
+use std::ops::Range;
 use std::str::FromStr;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-
-/// Tile edge of the camera pass (pixels): the renderer's one tile size.
-pub use crate::render::TILE_SIZE;
 
 /// Default largest density radius as a fraction of the scene diagonal (the diagonal of
 /// `Scene::world_bounds`): `r_max = 0.02 * diagonal`.
 pub const DEFAULT_R_MAX_DIAGONAL_FRACTION: f32 = 0.02;
-
-/// A normalised 2D kernel `K(u)`, `u = d^2 / r^2 in [0, 1]`, with
-/// `int_disk K(d^2 / r^2) / r^2 dA = 1`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kernel {
-    /// `1 / pi`.
-    Constant,
-    /// Silverman's biweight `3 / pi (1 - u)^2`.
-    Biweight,
-}
-
-impl Kernel {
-    /// `K(u)` for `u` in `[0, 1]`.
-    #[inline(always)]
-    pub fn eval(self, u: f32) -> f32 {
-        match self {
-            Kernel::Constant => FRAC_1_PI,
-            Kernel::Biweight => {
-                let a = 1.0 - u;
-                3.0 * FRAC_1_PI * a * a
-            }
-        }
-    }
-
-    /// The name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Kernel::Constant => "constant",
-            Kernel::Biweight => "biweight",
-        }
-    }
-}
-
-impl FromStr for Kernel {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "constant" => Ok(Kernel::Constant),
-            "biweight" => Ok(Kernel::Biweight),
-            _ => Err(format!("expected constant or biweight, found `{s}`")),
-        }
-    }
-}
-
-impl fmt::Display for Kernel {
-    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// How single scattering of direct light in media is counted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -220,18 +169,13 @@ pub enum RadiusMode {
 /// Options of the photon-mapping renderer (see the module docs for the table).
 #[derive(Clone, Debug)]
 pub struct PhotonOptions {
+    /// The schedule (passes as units, an upper bound with a time limit), its range,
+    /// time limit, partial writes, seed, threads, profile and cancel flag.
+    pub run: ProgressiveOptions,
     /// Photons emitted per pass.
     pub photons: u64,
-    /// Passes (an upper bound when `time_limit` is set).
-    pub passes: u32,
-    /// Stop starting passes after this long.
-    pub time_limit: Option<Duration>,
     /// Camera samples per pixel per pass.
     pub pass_spp: u32,
-    /// Seed of all random numbers.
-    pub seed: u64,
-    /// Worker threads (`None`: one per core).
-    pub threads: Option<usize>,
     /// The index structure of every map.
     pub index: IndexKind,
     /// Index build options (`density_radius` is ignored: radii come from `radius`);
@@ -257,8 +201,6 @@ pub struct PhotonOptions {
     /// already, so two cores leave little idle time to recover; it is kept because it
     /// helps the scene with many mid-sized maps and costs nothing elsewhere.
     pub parallel_build: bool,
-    /// Measure the stage profile.
-    pub profile: bool,
 }
 
 impl PhotonOptions {
@@ -266,12 +208,9 @@ impl PhotonOptions {
     pub fn new(scene: &Scene) -> Self {
         let diag = scene.world_bounds.extent().length();
         Self {
+            run: ProgressiveOptions::new(16),
             photons: 200_000,
-            passes: 16,
-            time_limit: None,
             pass_spp: 1,
-            seed: 0,
-            threads: None,
             index: IndexKind::Kdtree,
             build: BuildOptions::tuned(IndexKind::Kdtree),
             kernel: Kernel::Biweight,
@@ -288,7 +227,6 @@ impl PhotonOptions {
             final_gather: false,
             max_depth: scene.settings.max_depth,
             parallel_build: true,
-            profile: false,
         }
     }
 
@@ -300,7 +238,7 @@ impl PhotonOptions {
         let mut o = Self::new(scene);
         let set = &scene.settings;
         if let Some(n) = set.passes {
-            o.passes = n;
+            o.run.passes = n;
         }
         if let Some(n) = set.photons {
             o.photons = n;
@@ -331,59 +269,73 @@ impl PhotonOptions {
     /// # Errors
     /// [`Error::Argument`] naming the option (as on the command line).
     pub fn validate(&self) -> Result<()> {
-        let bad = |arg: &str, expected: &str, found: String| {
-            Err(Error::Argument {
-                arg: arg.into(),
-                expected: expected.into(),
-                found,
-            })
-        };
-        if self.photons == 0 || self.photons > u32::MAX as u64 {
-            return bad(
-                "--photons",
-                "a photon count in 1..=4294967295",
-                self.photons.to_string(),
-            );
-        }
-        if self.pass_spp == 0 {
-            return bad("--pass-spp", "at least 1", "0".into());
-        }
-        if !(self.alpha > 0.0 && self.alpha < 1.0) {
-            return bad("--alpha", "a number in (0, 1)", self.alpha.to_string());
-        }
+        check("--photons", rules::photons(self.photons), self.photons)?;
+        check("--pass-spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
+        check("--alpha", rules::alpha(self.alpha), self.alpha)?;
         match self.radius {
             RadiusMode::Density { k, r_max } => {
-                if k == 0 {
-                    return bad("--k", "at least 1 neighbour", "0".into());
-                }
-                if r_max.is_nan() || r_max <= 0.0 {
-                    return bad("--r-max", "a radius > 0", r_max.to_string());
-                }
+                check("--k", rules::neighbours(k as u64), k)?;
+                check("--r-max", rules::radius(r_max), r_max)?;
             }
-            RadiusMode::Fixed(r) => {
-                if !(r.is_finite() && r > 0.0) {
-                    return bad("--radius", "a finite radius > 0", r.to_string());
-                }
-            }
+            RadiusMode::Fixed(r) => check("--radius", rules::radius(r), r)?,
         }
-        if let Some(t) = self.time_limit
-            && t.is_zero()
-        {
-            return bad("--time", "a positive number of seconds", "0".into());
-        }
-        Ok(())
+        self.run.validate("--passes", "--pass-range")
+    }
+
+    /// Every setting that changes the image, as `(name, canonical value)` sorted by
+    /// name: what a checkpoint records and a continuation or merge must agree on (the
+    /// schedule, range, seed, threads, time limit and build strategy are not settings:
+    /// the schedule and seed are recorded apart, the rest does not change the image).
+    pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
+        let mut v = vec![
+            ("alpha".to_string(), format!("{:?}", self.alpha)),
+            ("final_gather".into(), self.final_gather.to_string()),
+            ("index".into(), self.index.to_string()),
+            ("kernel".into(), self.kernel.to_string()),
+            ("max_depth".into(), self.max_depth.to_string()),
+            ("pass_spp".into(), self.pass_spp.to_string()),
+            ("photons".into(), self.photons.to_string()),
+            (
+                "radius".into(),
+                match self.radius {
+                    RadiusMode::Density { k, r_max } => format!("density k={k} r_max={r_max:?}"),
+                    RadiusMode::Fixed(r) => format!("fixed {r:?}"),
+                },
+            ),
+            ("resolution".into(), resolution(scene)),
+            ("single_scatter".into(), self.single_scatter.to_string()),
+        ];
+        v.sort();
+        v
     }
 
     /// The tracing settings.
     pub fn trace_settings(&self) -> TraceSettings {
         TraceSettings {
             photons: self.photons,
-            seed: self.seed,
+            seed: self.run.seed,
             max_depth: self.max_depth,
             single_scatter: self.single_scatter,
             final_gather: self.final_gather,
         }
     }
+}
+
+/// `Err` naming `arg` when `rule` (one of [`crate::scene::rules`]) was broken by `found`.
+pub(crate) fn check(arg: &str, rule: Option<&str>, found: impl fmt::Display) -> Result<()> {
+    match rule {
+        None => Ok(()),
+        Some(expected) => Err(Error::Argument {
+            arg: arg.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }),
+    }
+}
+
+/// The camera resolution as a setting: `WIDTHxHEIGHT`.
+pub(crate) fn resolution(scene: &Scene) -> String {
+    format!("{}x{}", scene.camera.width, scene.camera.height)
 }
 
 /// The maps of one pass, with lookup by medium and shape.
@@ -503,19 +455,15 @@ impl PhotonMaps {
     }
 }
 
-/// What one pass did (handed to the `on_pass` callback of [`render`]).
-pub struct PassReport<'a> {
-    /// The pass just finished (1-based).
-    pub pass: u32,
-    /// Time since the render started.
-    pub elapsed: Duration,
-    /// The film after this pass.
-    pub film: &'a Film,
-    /// This pass's maps.
-    pub maps: &'a PhotonMaps,
+/// What one pass reports to the sink ([`PassReport`] with the film and the count).
+#[derive(Clone, Debug)]
+pub struct PhotonPass {
     /// Photons stored this pass.
     pub stored: usize,
 }
+
+/// What the sink of [`render`] hears after every pass.
+pub type PassReport<'a> = PassDone<'a, PhotonPass>;
 
 /// What a photon render did.
 #[derive(Clone, Debug, Default)]
@@ -528,8 +476,10 @@ pub struct PhotonStats {
     pub elapsed: Duration,
     /// Samples dropped for a non-finite value.
     pub rejected: u64,
-    /// True when `cancel` stopped the render early.
+    /// True when the cancel flag stopped the render early.
     pub cancelled: bool,
+    /// The passes the film holds (0-based, sorted ranges).
+    pub held: Vec<Range<u32>>,
     /// Photons emitted over all passes.
     pub emitted: u64,
     /// Photons stored over all passes, per [`MapKind`] (volume, caustic, global).
@@ -556,116 +506,142 @@ pub struct PhotonRender {
     pub maps: Option<PhotonMaps>,
 }
 
-/// Renders `scene` progressively: passes until `opts.passes` or `opts.time_limit` or
-/// `cancel`; `on_pass` runs on the calling thread after every pass (progress, partial
-/// images) and may stop the render by returning an error.
+/// Renders `scene` progressively through the engine's [`run_passes`]: the passes of
+/// `opts.run` (all `0..passes`, or its `range`), until the time limit or the cancel flag;
+/// the sink hears of every pass (progress, partial images) and may stop the render by
+/// returning an error. Pass `i` (0-based unit) is the `i + 1`-th of the schedule: its
+/// photons, radius factor and camera samples depend on `i` alone.
 ///
 /// # Errors
 /// Invalid options ([`PhotonOptions::validate`]), a thread pool that cannot be created,
-/// index errors, or the error of `on_pass`.
+/// index errors, or the error of the sink.
 pub fn render(
     scene: &Scene,
     opts: &PhotonOptions,
-    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
-    cancel: &AtomicBool,
+    sink: &mut (dyn PassSink<PhotonPass> + Send),
+) -> Result<PhotonRender> {
+    render_resumed(scene, opts, None, sink)
+}
+
+/// [`render`] continuing from `start`: a film and the passes it holds (a checkpoint);
+/// the held passes are skipped.
+///
+/// # Errors
+/// As [`render`].
+pub fn render_resumed(
+    scene: &Scene,
+    opts: &PhotonOptions,
+    start: Option<(Film, Vec<Range<u32>>)>,
+    sink: &mut (dyn PassSink<PhotonPass> + Send),
 ) -> Result<PhotonRender> {
     opts.validate()?;
-    crate::render::with_threads(opts.threads, || {
-        render_in_pool(scene, opts, on_pass, cancel)
+    with_threads(opts.run.threads, || {
+        render_in_pool(scene, opts, start, sink)
     })
 }
 
 fn render_in_pool(
     scene: &Scene,
     opts: &PhotonOptions,
-    on_pass: &mut (dyn FnMut(&PassReport) -> Result<()> + Send),
-    cancel: &AtomicBool,
+    start: Option<(Film, Vec<Range<u32>>)>,
+    sink: &mut (dyn PassSink<PhotonPass> + Send),
 ) -> Result<PhotonRender> {
     let cam = &scene.camera;
-    let mut film = Film::new(cam.width, cam.height);
-    let tiles = film.tiles(TILE_SIZE);
+    let (mut film, held) = start.unwrap_or_else(|| (Film::new(cam.width, cam.height), Vec::new()));
     let threads = rayon::current_num_threads();
-    let start = Instant::now();
     let settings = opts.trace_settings();
+    let cancel = &opts.run.cancel;
+    let profile = opts.run.profile;
     let mut stats = PhotonStats {
         radius_range: [(f32::INFINITY, 0.0); 3],
         ..PhotonStats::default()
     };
-    let mut probe = Probe::new(opts.profile);
     let mut last: Option<PhotonMaps> = None;
-    for pass in 1..=opts.passes {
-        if cancel.load(Ordering::Relaxed) {
-            stats.cancelled = true;
-            break;
-        }
-        if let Some(limit) = opts.time_limit
-            && start.elapsed() >= limit
-        {
-            break;
-        }
-        drop(last.take());
-        // photons
-        let (photons, p) = trace_pass(scene, &settings, pass, opts.profile);
-        probe.merge(&p);
-        stats.emitted += opts.photons;
-        // maps
-        let maps = PhotonMaps::build(scene, &photons, opts, pass)?;
-        drop(photons);
-        probe.add(Stage::IndexBuild, maps.build_wall * threads as u32);
-        stats.build_wall += maps.build_wall;
-        let mut bytes = 0;
-        let mut stored = 0;
-        for m in &maps.maps {
-            let k = m.key.kind as usize;
-            stats.stored[k] += m.len() as u64;
-            stored += m.len();
-            let st = m.stats(String::new());
-            stats.radius_range[k].0 = stats.radius_range[k].0.min(st.r_min);
-            stats.radius_range[k].1 = stats.radius_range[k].1.max(st.r_max);
-            bytes += st.index_bytes;
-        }
-        stats.index_bytes = stats.index_bytes.max(bytes);
-        // camera pass
-        let first = (pass - 1) * opts.pass_spp;
-        let est = Estimator {
-            scene,
-            maps: &maps,
-            opts,
-        };
-        let results: Vec<(Tile, Vec<[f64; 3]>, u64, Probe)> = tiles
-            .par_iter()
-            .map(|tile| {
-                let mut scratch = Scratch::new(opts.profile);
-                let mut sums = film.tile_sums(tile);
-                let t0 = scratch.probe.start();
-                let snap = scratch.probe.snapshot();
-                let bad = camera_tile(&est, tile, first, opts.pass_spp, &mut sums, &mut scratch);
-                scratch
-                    .probe
-                    .exclusive(Stage::RadianceComputation, t0, snap);
-                (*tile, sums, bad, scratch.probe)
-            })
-            .collect();
-        for (tile, sums, bad, p) in &results {
-            film.set_tile_sums(tile, sums);
-            stats.rejected += bad;
-            probe.merge(p);
-        }
-        film.add_samples(opts.pass_spp as u64);
-        stats.passes = pass;
-        on_pass(&PassReport {
-            pass,
-            elapsed: start.elapsed(),
-            film: &film,
-            maps: &maps,
-            stored,
-        })?;
-        last = Some(maps);
-    }
+    let run = run_passes(
+        &opts.run,
+        PassSize::One,
+        &mut film,
+        held,
+        sink,
+        &mut |film, input| {
+            let pass = input.units.start + 1;
+            drop(last.take());
+            // photons
+            let Some((photons, p)) = trace_pass(scene, &settings, pass, profile, cancel) else {
+                return Ok(None);
+            };
+            // maps
+            let maps = PhotonMaps::build(scene, &photons, opts, pass)?;
+            drop(photons);
+            if cancel.is_set() {
+                return Ok(None);
+            }
+            // camera pass
+            let first = (pass - 1) as u64 * opts.pass_spp as u64;
+            let est = Estimator {
+                scene,
+                maps: &maps,
+                opts,
+            };
+            let Some(results) = camera_tiles(
+                scene,
+                film,
+                opts.run.seed,
+                first..first + opts.pass_spp as u64,
+                true,
+                cancel,
+                || {
+                    let scratch = Scratch::new(profile);
+                    let t0 = scratch.probe.start();
+                    let snap = scratch.probe.snapshot();
+                    (scratch, t0, snap)
+                },
+                |(scratch, _, _), ray, rng, _, _| est.li(ray, rng, scratch),
+                |_| {},
+                |(scratch, t0, snap)| {
+                    scratch
+                        .probe
+                        .exclusive(Stage::RadianceComputation, *t0, *snap)
+                },
+            ) else {
+                return Ok(None);
+            };
+            // the pass is complete: its numbers count from here on
+            input.probe.merge(&p);
+            stats.emitted += opts.photons;
+            input
+                .probe
+                .add(Stage::IndexBuild, maps.build_wall * threads as u32);
+            stats.build_wall += maps.build_wall;
+            let mut bytes = 0;
+            let mut stored = 0;
+            for m in &maps.maps {
+                let k = m.key.kind as usize;
+                stats.stored[k] += m.len() as u64;
+                stored += m.len();
+                let st = m.stats(String::new());
+                stats.radius_range[k].0 = stats.radius_range[k].0.min(st.r_min);
+                stats.radius_range[k].1 = stats.radius_range[k].1.max(st.r_max);
+                bytes += st.index_bytes;
+            }
+            stats.index_bytes = stats.index_bytes.max(bytes);
+            for t in &results {
+                film.set_tile_sums(&t.tile, &t.sums);
+                stats.rejected += t.bad;
+                input.probe.merge(&t.state.0.probe);
+            }
+            film.add_samples(opts.pass_spp as u64);
+            last = Some(maps);
+            Ok(Some(PhotonPass { stored }))
+        },
+    )?;
+    stats.passes = run.passes;
+    stats.held = run.held;
+    stats.cancelled = run.cancelled;
     stats.spp = film.samples();
-    stats.elapsed = start.elapsed();
+    stats.elapsed = run.elapsed;
     stats.profile = Profile {
-        probe,
+        probe: run.probe,
         wall: stats.elapsed,
         threads,
     };
@@ -686,57 +662,4 @@ fn render_in_pool(
         stats,
         maps: last,
     })
-}
-
-/// Adds samples `first .. first + n` of every pixel of `tile`; returns the number of
-/// samples dropped for a non-finite value.
-fn camera_tile(
-    est: &Estimator,
-    tile: &Tile,
-    first: u32,
-    n: u32,
-    sums: &mut [[f64; 3]],
-    scratch: &mut Scratch,
-) -> u64 {
-    let cam = &est.scene.camera;
-    let mut bad = 0;
-    let mut i = 0;
-    for y in tile.y0..tile.y1 {
-        for x in tile.x0..tile.x1 {
-            let pixel = y as u64 * cam.width as u64 + x as u64;
-            for s in first..first + n {
-                let mut rng = Rng::keyed(&[est.opts.seed, stream::CAMERA, pixel, s as u64]);
-                let u = rng.uniform2();
-                let ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
-                let l = est.li(&ray, &mut rng, scratch);
-                if l.is_finite() {
-                    accumulate(&mut sums[i], l);
-                } else {
-                    bad += 1;
-                }
-            }
-            i += 1;
-        }
-    }
-    bad
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Both kernels integrate to 1 over the unit disk (midpoint rule in `u = d^2`:
-    /// `int_disk K(d^2) dA = pi int_0^1 K(u) du`).
-    #[test]
-    fn kernels_are_normalised() {
-        for k in [Kernel::Constant, Kernel::Biweight] {
-            let n = 100_000;
-            let s: f64 = (0..n)
-                .map(|i| k.eval((i as f32 + 0.5) / n as f32) as f64)
-                .sum::<f64>()
-                * std::f64::consts::PI
-                / n as f64;
-            assert!((s - 1.0).abs() < 1e-5, "{k}: {s}");
-        }
-    }
 }

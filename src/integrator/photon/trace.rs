@@ -26,6 +26,7 @@ use super::SingleScatter;
 use super::map::{MapKey, MapKind, Photon};
 use crate::geometry::SurfaceHit;
 use crate::integrator::lightpath::{History, LightPaths, LightVisitor, trace_light_path};
+use crate::integrator::progressive::Cancel;
 use crate::math::Vec3;
 use crate::profile::{Probe, Stage};
 use crate::scene::Scene;
@@ -51,29 +52,37 @@ pub struct TraceSettings {
 }
 
 /// Traces the photons of pass `pass` (1-based); returns them in photon order, and the
-/// probe with the tracing and intersection times.
+/// probe with the tracing and intersection times; `None` when `cancel` is set during the
+/// tracing (checked before every photon).
 pub fn trace_pass(
     scene: &Scene,
     settings: &TraceSettings,
     pass: u32,
     profile: bool,
-) -> (Vec<Photon>, Probe) {
+    cancel: &Cancel,
+) -> Option<(Vec<Photon>, Probe)> {
     let n = settings.photons;
     let chunks = n.div_ceil(CHUNK);
     let parts: Vec<(Vec<Photon>, Probe)> = (0..chunks)
         .into_par_iter()
         .map(|c| {
+            if cancel.is_set() {
+                return None;
+            }
             let mut probe = Probe::new(profile);
             let t0 = probe.start();
             let snap = probe.snapshot();
             let mut out = Vec::with_capacity(CHUNK as usize);
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                if cancel.is_set() {
+                    return None;
+                }
                 trace_photon(scene, settings, pass, i, &mut out, &mut probe);
             }
             probe.exclusive(Stage::PhotonTracing, t0, snap);
-            (out, probe)
+            Some((out, probe))
         })
-        .collect();
+        .collect::<Option<_>>()?;
     let total: usize = parts.iter().map(|p| p.0.len()).sum();
     let mut photons = Vec::with_capacity(total);
     let mut probe = Probe::new(profile);
@@ -81,7 +90,7 @@ pub fn trace_pass(
         photons.extend_from_slice(&p);
         probe.merge(&pr);
     }
-    (photons, probe)
+    Some((photons, probe))
 }
 
 /// Stores the photons of one light path.

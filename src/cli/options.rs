@@ -1,0 +1,107 @@
+//! What `render` and `compare` share on the command line: the argument groups flattened
+//! into both, the one parser of each value type and the one rule of each setting that
+//! only the command line has (the library validates the rest and names the field; its
+//! names are the flags').
+
+use clap::Args;
+use hashbeam::integrator::Integrator;
+use hashbeam::{Error, Result};
+use std::ops::Range;
+
+/// The options of every render: threads, seed, resolution.
+#[derive(Clone, Debug, Args)]
+pub struct RunArgs {
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed of the random numbers.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override the camera resolution, WIDTHxHEIGHT.
+    #[arg(long, value_parser = parse_resolution)]
+    pub resolution: Option<(u32, u32)>,
+}
+
+/// The schedule of the photon integrators: passes, photons and camera samples per pass.
+#[derive(Clone, Debug, Args)]
+pub struct PassArgs {
+    /// photon, reverse: passes (photon tracing, map build, camera pass), an upper bound
+    /// with `--time` [render: the scene's `render.passes`, else 16; unbounded with
+    /// `--time`].
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// photon, reverse: photons (light paths) emitted per pass [default: the scene's
+    /// `render.photons`, else 200000].
+    #[arg(long)]
+    pub photons: Option<u64>,
+    /// photon, reverse: camera samples per pixel per pass [default: the scene's
+    /// `render.pass_spp`, else 1].
+    #[arg(long)]
+    pub pass_spp: Option<u32>,
+}
+
+impl RunArgs {
+    /// The rule of `--threads`: at least 1.
+    pub fn check(&self) -> Result<()> {
+        if self.threads == Some(0) {
+            return Err(Error::Argument {
+                arg: "--threads".into(),
+                expected: "at least 1".into(),
+                found: "0".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The rule of a number of seconds (`--time`, `--write-every`): finite and positive.
+pub fn check_seconds(flag: &str, v: Option<f64>) -> Result<()> {
+    if let Some(t) = v
+        && !(t.is_finite() && t > 0.0)
+    {
+        return Err(Error::Argument {
+            arg: flag.into(),
+            expected: "a positive number of seconds".into(),
+            found: t.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// `WIDTHxHEIGHT`, each in `1..=MAX_RESOLUTION`.
+pub fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("expected WIDTHxHEIGHT such as 640x480, found `{s}`");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    let max = hashbeam::scene::MAX_RESOLUTION;
+    if w == 0 || h == 0 || w > max || h > max {
+        return Err(format!(
+            "expected width and height in 1..={max}, found `{s}`"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// `A..B` (0-based, half-open, `A < B`): passes or samples of a schedule.
+pub fn parse_range(s: &str) -> std::result::Result<Range<u32>, String> {
+    let bad = || format!("expected a range A..B of indices with A < B, such as 0..8, found `{s}`");
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let a: u32 = a.trim().parse().map_err(|_| bad())?;
+    let b: u32 = b.trim().parse().map_err(|_| bad())?;
+    if a >= b {
+        return Err(bad());
+    }
+    Ok(a..b)
+}
+
+/// `path`, `photon` or `reverse`.
+pub fn parse_integrator(s: &str) -> std::result::Result<Integrator, String> {
+    s.parse()
+}
+
+/// An index structure name.
+pub fn parse_index(s: &str) -> std::result::Result<hashbeam::index::IndexKind, String> {
+    s.parse()
+        .map_err(|e: hashbeam::index::IndexError| e.to_string())
+}

@@ -1,0 +1,191 @@
+//! Ctrl-C (SIGINT) ends a render within about a second, inside a long pass, and the
+//! image of the completed passes is written (issue 13, class 3).
+//!
+//! A child `hashbeam render` is interrupted with `kill -INT` and the time from the
+//! signal to its exit is measured. The passes are long: millions of photons or light
+//! paths per pass (a pass then lasts tens of seconds on two cores), so the signal comes
+//! in the middle of the first pass and a render that only looked at the flag between
+//! passes would take that long to stop. The bound asserted is 3 s, a generous margin
+//! over the 1 s target on a loaded 2-core machine (the flag is checked before every
+//! photon, light path and camera pixel); the measured times are printed.
+#![cfg(unix)]
+
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Target: 1 s; bound asserted: 3 s (load on a shared machine).
+const BOUND: Duration = Duration::from_secs(3);
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn hashbeam")
+}
+
+/// `kill -INT` the child; returns its output and the seconds from the signal to exit.
+fn sigint(child: Child) -> (Output, f64) {
+    let t0 = Instant::now();
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("run kill")
+        .success();
+    assert!(ok, "kill -INT failed");
+    let out = child.wait_with_output().unwrap();
+    (out, t0.elapsed().as_secs_f64())
+}
+
+/// Waits until `path` exists (a partial write), at most `limit`.
+fn wait_for(path: &Path, child: &mut Child, limit: Duration) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!(
+                "hashbeam exited before writing {}: {status}",
+                path.display()
+            );
+        }
+        assert!(t0.elapsed() < limit, "no partial write after {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Interrupts a render of one long pass after `after`; returns the stderr and the
+/// seconds from the signal to the exit.
+fn interrupt_long_pass(args: &[&str], after: Duration) -> (String, f64) {
+    let child = spawn(args);
+    std::thread::sleep(after);
+    let (out, dt) = sigint(child);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    (stderr, dt)
+}
+
+fn long_pass(integrator: &str, out: &str) -> Vec<String> {
+    [
+        "render",
+        "scenes/cornell_fog.json",
+        "--integrator",
+        integrator,
+        "--resolution",
+        "32x24",
+        "--passes",
+        "4",
+        "--photons",
+        "4000000",
+        "--threads",
+        "2",
+        "-o",
+        out,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn sigint_stops_the_photon_tracing_of_a_long_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.exr");
+    let args = long_pass("photon", out.to_str().unwrap());
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_millis(1500));
+    eprintln!("photon, in photon tracing: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    // no pass completed: the render says so (and writes nothing)
+    assert!(
+        stderr.contains("stopped before the first pass ended"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn sigint_stops_the_light_paths_of_a_long_reverse_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.exr");
+    let args = long_pass("reverse", out.to_str().unwrap());
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_millis(1500));
+    eprintln!("reverse, in light paths: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    assert!(
+        stderr.contains("stopped before the first pass ended"),
+        "{stderr}"
+    );
+}
+
+/// The path tracer in a dense medium (fog 40 times denser than `cornell_fog.json`'s):
+/// stopped inside a camera pass, it writes the samples of the completed passes.
+#[test]
+fn sigint_stops_a_path_traced_pass_and_writes_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("dense.json");
+    let text = std::fs::read_to_string("scenes/cornell_fog.json").unwrap();
+    let text = text.replace("\"sigma_s\": 0.2", "\"sigma_s\": 8.0");
+    assert!(text.contains("8.0"), "the fog's sigma_s was not found");
+    // cornell_fog.json refers to no other file: the copy renders from anywhere
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.path().join("d.exr");
+    let child = spawn(&[
+        "render",
+        scene.to_str().unwrap(),
+        "--integrator",
+        "path",
+        "--resolution",
+        "160x120",
+        "--spp",
+        "100000",
+        "--threads",
+        "2",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    std::thread::sleep(Duration::from_millis(2500));
+    let (o, dt) = sigint(child);
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    eprintln!("path, dense fog: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    let (w, h, _) = hashbeam::film::read_exr(&out).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((w, h), (160, 120));
+}
+
+/// Interrupted after a partial write (`--write-every`), a photon render ends with the
+/// image of its completed passes, readable.
+#[test]
+fn sigint_after_a_partial_write_leaves_the_completed_passes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w.exr");
+    let mut child = spawn(&[
+        "render",
+        "scenes/cornell_fog.json",
+        "--integrator",
+        "photon",
+        "--resolution",
+        "32x24",
+        "--passes",
+        "100000",
+        "--photons",
+        "2000",
+        "--write-every",
+        "0.001",
+        "--threads",
+        "2",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    wait_for(&out, &mut child, Duration::from_secs(60));
+    let (o, dt) = sigint(child);
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    eprintln!("photon, short passes: SIGINT to exit {dt:.3} s");
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    let (w, h, _) = hashbeam::film::read_exr(&out).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((w, h), (32, 24));
+}
