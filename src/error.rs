@@ -62,6 +62,16 @@ pub enum Error {
         #[source]
         source: Box<Error>,
     },
+    /// A file does not fit with the others it is used with: a checkpoint of another
+    /// render (scene, setting, seed named), of another image size, or holding passes
+    /// another part holds too.
+    #[error("{}: {what}", file.display())]
+    Incompatible {
+        /// The file.
+        file: PathBuf,
+        /// Every difference, named.
+        what: String,
+    },
     /// Input handed to a photon-sphere index is unusable.
     #[error(transparent)]
     Index(#[from] crate::index::IndexError),

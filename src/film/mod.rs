@@ -18,9 +18,13 @@
 //! in the same directory, flushed, then renamed over the destination, so a reader never
 //! sees a half-written image (and an interrupted render leaves the previous file).
 
+pub mod checkpoint;
 mod exr;
 mod png;
 
+pub use checkpoint::{
+    RangeSet, RenderRecord, SceneDigest, Unit, merge, read_checkpoint, write_checkpoint,
+};
 pub use exr::{ExrMetadata, read_exr, write_exr};
 pub use png::{srgb_oetf, write_png};
 
@@ -67,6 +71,41 @@ impl Film {
             sum: vec![[0.0; 3]; width as usize * height as usize],
             samples: 0,
         }
+    }
+
+    /// A film holding `sums` (row-major from the top-left, one per pixel) of `samples`
+    /// samples per pixel: what [`Film::sums`] and [`Film::samples`] return, e.g. read
+    /// back from a checkpoint ([`read_checkpoint`]).
+    ///
+    /// ```
+    /// use hashbeam::film::Film;
+    /// let f = Film::from_sums(2, 1, vec![[2.0; 3], [4.0, 0.0, 0.0]], 2).unwrap();
+    /// assert_eq!(f.pixel(1, 0).r, 2.0);
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when `sums` does not hold `width * height` pixels.
+    pub fn from_sums(width: u32, height: u32, sums: Vec<[f64; 3]>, samples: u64) -> Result<Self> {
+        let n = width as usize * height as usize;
+        if sums.len() != n {
+            return Err(Error::invalid(
+                "",
+                "sums",
+                format!("{width} x {height} = {n} pixel sums"),
+                sums.len(),
+            ));
+        }
+        Ok(Self {
+            width,
+            height,
+            sum: sums,
+            samples,
+        })
+    }
+
+    /// The per-pixel sums, row-major from the top-left.
+    pub fn sums(&self) -> &[[f64; 3]] {
+        &self.sum
     }
 
     /// Width in pixels.

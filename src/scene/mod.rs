@@ -22,6 +22,9 @@
 
 mod build;
 pub mod desc;
+mod digest;
+
+pub use digest::{ReferencedFile, referenced_files, scene_digest};
 
 pub use desc::{IntegratorName, SingleScatterName};
 
@@ -150,17 +153,7 @@ impl Scene {
     /// [`Error::Syntax`] with line and column, [`Error::Invalid`] with the field path,
     /// [`Error::Within`] for errors in the files it references.
     pub fn load(path: &Path) -> Result<Scene> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let text = String::from_utf8(bytes).map_err(|e| {
-            Error::format(
-                path,
-                format!(
-                    "expected UTF-8 JSON text, found an invalid byte at offset {}",
-                    e.utf8_error().valid_up_to()
-                ),
-            )
-        })?;
-        Self::from_json(&text, path)
+        Self::from_json(&read_text(path)?, path)
     }
 
     /// Validates scene JSON `text` reported as `file` (relative paths in it resolve
@@ -169,8 +162,6 @@ impl Scene {
     /// # Errors
     /// As [`Scene::load`].
     pub fn from_json(text: &str, file: &Path) -> Result<Scene> {
-        // a UTF-8 byte-order mark (as some Windows editors write) is not JSON: skip it
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let desc = parse(text, file)?;
         let dir = file.parent().unwrap_or(Path::new(""));
         let ctx = build::Ctx { file, dir };
@@ -262,8 +253,29 @@ impl Scene {
     }
 }
 
+/// The text of a scene file.
+fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        Error::format(
+            path,
+            format!(
+                "expected UTF-8 JSON text, found an invalid byte at offset {}",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })?;
+    Ok(text)
+}
+
 /// Parses the JSON with the field path of any error.
 fn parse(text: &str, file: &Path) -> Result<desc::SceneDesc> {
+    // a UTF-8 byte-order mark (as some Windows editors write) is not JSON: skip it
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    parse_json(text, file)
+}
+
+fn parse_json(text: &str, file: &Path) -> Result<desc::SceneDesc> {
     let mut de = serde_json::Deserializer::from_str(text);
     let result: std::result::Result<desc::SceneDesc, _> = serde_path_to_error::deserialize(&mut de);
     let syntax = |path: String, e: serde_json::Error| {
