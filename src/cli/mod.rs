@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod compare;
 pub mod info;
+pub mod merge;
 pub mod render;
 
 use clap::{Parser, Subcommand};
@@ -38,6 +39,9 @@ pub enum Commands {
     /// Render a scene with each index for the same time and compare the passes done
     /// (the paper's Tables 2-4) and the stage profiles (Table 1).
     Compare(compare::CompareArgs),
+    /// Sum checkpoints of the same render (disjoint pass or sample ranges) into one EXR
+    /// (a checkpoint too) and its PNG preview.
+    Merge(merge::MergeArgs),
 }
 
 /// Runs a parsed command line; `Ok` holds the exit code (`bench --verify` returns 1 on a
@@ -48,5 +52,6 @@ pub fn run(cli: Cli) -> hashbeam::Result<i32> {
         Commands::Info(a) => info::run(a).map(|()| 0),
         Commands::Bench(a) => bench::run(a),
         Commands::Compare(a) => compare::run(a).map(|()| 0),
+        Commands::Merge(a) => merge::run(a).map(|()| 0),
     }
 }
