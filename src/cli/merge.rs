@@ -1,6 +1,7 @@
 //! `hashbeam merge`: sums checkpoints of the same render (pass or sample ranges rendered
 //! by separate processes or machines, see `--pass-range`) into one image.
 
+use crate::cli::options::parse_exposure;
 use clap::Args;
 use hashbeam::Result;
 use hashbeam::film::checkpoint::read_checkpoint_with_meta;
@@ -36,23 +37,6 @@ pub struct MergeArgs {
     /// Exposure of the PNG preview in stops (the EXR is not affected).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_exposure)]
     pub exposure: f32,
-}
-
-/// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
-const MAX_EXPOSURE_STOPS: f32 = 126.0;
-
-fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
-    let bad = || {
-        format!(
-            "expected a number of stops in -{MAX_EXPOSURE_STOPS}..={MAX_EXPOSURE_STOPS}, \
-             found `{s}`"
-        )
-    };
-    let v: f32 = s.trim().parse().map_err(|_| bad())?;
-    if !v.is_finite() || v.abs() > MAX_EXPOSURE_STOPS {
-        return Err(bad());
-    }
-    Ok(v)
 }
 
 /// Runs `hashbeam merge`.

@@ -105,3 +105,21 @@ pub fn parse_index(s: &str) -> std::result::Result<hashbeam::index::IndexKind, S
     s.parse()
         .map_err(|e: hashbeam::index::IndexError| e.to_string())
 }
+
+/// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
+pub const MAX_EXPOSURE_STOPS: f32 = 126.0;
+
+/// `--exposure`: a finite number of stops in `-126..=126`.
+pub fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
+    let bad = || {
+        format!(
+            "expected a number of stops in -{MAX_EXPOSURE_STOPS}..={MAX_EXPOSURE_STOPS}, \
+             found `{s}`"
+        )
+    };
+    let v: f32 = s.trim().parse().map_err(|_| bad())?;
+    if !v.is_finite() || v.abs() > MAX_EXPOSURE_STOPS {
+        return Err(bad());
+    }
+    Ok(v)
+}

@@ -5,10 +5,12 @@
 //! integrators take a flag is one table ([`FLAGS`]).
 
 use crate::cli::options::{
-    PassArgs, RunArgs, check_seconds, parse_index, parse_integrator, parse_range,
+    PassArgs, RunArgs, check_seconds, parse_exposure, parse_index, parse_integrator, parse_range,
 };
 use clap::Args;
-use hashbeam::film::{ExrMetadata, Film, write_exr, write_png};
+use hashbeam::film::{
+    ExrMetadata, Film, RangeSet, RenderRecord, Unit, read_checkpoint, write_checkpoint, write_png,
+};
 use hashbeam::index::{BuildOptions, IndexKind};
 use hashbeam::integrator::Integrator;
 use hashbeam::integrator::path::{self, PathOptions, PathPass};
@@ -39,6 +41,13 @@ pub struct RenderArgs {
     /// Replace an existing output (EXR or PNG) even when it is read-only.
     #[arg(long)]
     pub force: bool,
+    /// Continue the render held by this checkpoint (an EXR hashbeam wrote: final,
+    /// `--write-every`, on Ctrl-C or left by a killed job): its passes (samples) are
+    /// skipped, the others of the schedule (or of `--pass-range`) rendered and added;
+    /// refused, naming the difference, when the scene, a referenced file, a setting or
+    /// the seed differ. The output defaults to this file.
+    #[arg(long, value_name = "FILE.exr")]
+    pub resume: Option<PathBuf>,
     /// path: samples per pixel (default: the scene's `render.spp`, else 64).
     #[arg(long, conflicts_with = "time")]
     pub spp: Option<u32>,
@@ -177,36 +186,23 @@ fn check_flags(args: &RenderArgs, method: Integrator, chosen_by: &str) -> Result
     Ok(())
 }
 
-/// Largest `--exposure` magnitude in stops: `2^±126` is still a normal f32 factor.
-const MAX_EXPOSURE_STOPS: f32 = 126.0;
-
-fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
-    let bad = || {
-        format!(
-            "expected a number of stops in -{MAX_EXPOSURE_STOPS}..={MAX_EXPOSURE_STOPS}, \
-             found `{s}`"
-        )
-    };
-    let v: f32 = s.trim().parse().map_err(|_| bad())?;
-    if !v.is_finite() || v.abs() > MAX_EXPOSURE_STOPS {
-        return Err(bad());
-    }
-    Ok(v)
-}
-
 /// Runs `hashbeam render`.
 pub fn run(args: RenderArgs) -> Result<()> {
     check_seconds("--time", args.time)?;
     check_seconds("--write-every", args.write_every)?;
     args.run.check()?;
-    let output = args.output.clone().unwrap_or_else(|| {
-        let stem = args
-            .scene
-            .file_stem()
-            .map(|s| s.to_os_string())
-            .unwrap_or_else(|| "render".into());
-        PathBuf::from(stem).with_extension("exr")
-    });
+    let output = args
+        .output
+        .clone()
+        .or(args.resume.clone())
+        .unwrap_or_else(|| {
+            let stem = args
+                .scene
+                .file_stem()
+                .map(|s| s.to_os_string())
+                .unwrap_or_else(|| "render".into());
+            PathBuf::from(stem).with_extension("exr")
+        });
     if output
         .extension()
         .and_then(|e| e.to_str())
@@ -390,6 +386,8 @@ fn path_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PathOptions
 struct Progress<'a> {
     bar: ProgressBar,
     output: &'a Path,
+    /// What every EXR written records (its `held` is set at each write).
+    record: RenderRecord,
     exposure: f32,
     timed: bool,
     /// What a unit is called on the bar ("pass", "sample").
@@ -406,6 +404,7 @@ impl<'a> Progress<'a> {
         output: &'a Path,
         integrator: Integrator,
         run: &ProgressiveOptions,
+        record: RenderRecord,
     ) -> Self {
         let units = run.units();
         let (bar, template) = match args.time {
@@ -429,6 +428,7 @@ impl<'a> Progress<'a> {
         let p = Self {
             bar,
             output,
+            record,
             exposure: args.exposure,
             timed: args.time.is_some(),
             unit,
@@ -474,29 +474,24 @@ impl<'a> Progress<'a> {
         ));
     }
 
-    /// The image so far (a partial write).
-    fn write_partial(&mut self, film: &Film, elapsed: Duration) -> Result<()> {
+    /// The image so far (a partial write): a checkpoint holding `held`.
+    fn write_partial(&mut self, film: &Film, held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.record.held = held.iter().cloned().collect();
         let meta = self.meta(film.samples(), elapsed);
-        write_exr(
-            self.output,
-            film.width(),
-            film.height(),
-            &film.image(),
-            &meta,
-        )
+        write_checkpoint(self.output, film, &self.record, &meta)
     }
 
-    /// The final EXR and PNG; an error when not one pass completed.
+    /// The final EXR (a checkpoint holding `held`) and PNG; an error when the film holds
+    /// nothing.
     fn finish(
-        &self,
+        &mut self,
         film: &Film,
-        passes: u32,
-        spp: u64,
+        held: &[Range<u32>],
         elapsed: Duration,
         flag: &str,
     ) -> Result<()> {
         self.bar.finish_and_clear();
-        if passes == 0 {
+        if film.samples() == 0 {
             return Err(Error::Argument {
                 arg: if self.timed {
                     "--time".into()
@@ -507,7 +502,15 @@ impl<'a> Progress<'a> {
                 found: "the render was stopped before the first pass ended".into(),
             });
         }
-        write_outputs(film, self.output, self.exposure, &self.meta(spp, elapsed))
+        self.write_partial(film, held, elapsed)?;
+        let (w, h) = (film.width(), film.height());
+        write_png(
+            &self.output.with_extension("png"),
+            w,
+            h,
+            &film.image(),
+            self.exposure,
+        )
     }
 }
 
@@ -530,8 +533,8 @@ impl PassSink<PhotonPass> for Sink<'_, '_> {
         Sink::pass(self, d, 1, &format!("{} photons stored", d.report.stored));
         Ok(())
     }
-    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
-        self.progress.write_partial(film, elapsed)
+    fn write(&mut self, film: &Film, held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, held, elapsed)
     }
 }
 
@@ -540,8 +543,8 @@ impl PassSink<ReversePass> for Sink<'_, '_> {
         Sink::pass(self, d, 1, &format!("{} camera points", d.report.points));
         Ok(())
     }
-    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
-        self.progress.write_partial(film, elapsed)
+    fn write(&mut self, film: &Film, held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, held, elapsed)
     }
 }
 
@@ -551,8 +554,8 @@ impl PassSink<PathPass> for Sink<'_, '_> {
         Sink::pass(self, d, n, &format!("{} spp", d.film.samples()));
         Ok(())
     }
-    fn write(&mut self, film: &Film, _held: &[Range<u32>], elapsed: Duration) -> Result<()> {
-        self.progress.write_partial(film, elapsed)
+    fn write(&mut self, film: &Film, held: &[Range<u32>], elapsed: Duration) -> Result<()> {
+        self.progress.write_partial(film, held, elapsed)
     }
 }
 
@@ -565,11 +568,43 @@ fn check_output(output: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-fn write_outputs(film: &Film, output: &Path, exposure: f32, meta: &ExrMetadata) -> Result<()> {
-    let (w, h) = (film.width(), film.height());
-    let image = film.image();
-    write_exr(output, w, h, &image, meta)?;
-    write_png(&output.with_extension("png"), w, h, &image, exposure)
+/// The record every EXR of this render carries, and the film to continue from with
+/// `--resume` (checked against it).
+type Start = Option<(Film, Vec<Range<u32>>)>;
+
+fn record_and_start(
+    args: &RenderArgs,
+    integrator: Integrator,
+    run: &ProgressiveOptions,
+    settings: Vec<(String, String)>,
+) -> Result<(RenderRecord, Start)> {
+    let record = RenderRecord {
+        digest: hashbeam::scene::scene_digest(&args.scene)?,
+        integrator: integrator.name().into(),
+        settings,
+        seed: run.seed,
+        unit: if integrator == Integrator::Path {
+            Unit::Samples
+        } else {
+            Unit::Passes
+        },
+        total: (run.passes != u32::MAX).then_some(run.passes),
+        held: RangeSet::new(),
+    };
+    let Some(part) = &args.resume else {
+        return Ok((record, None));
+    };
+    let (film, held) = read_checkpoint(part)?;
+    record.check_same_render(&held, &part.display().to_string())?;
+    eprintln!(
+        "resuming {}: it holds {} {} ({})",
+        part.display(),
+        held.held.len(),
+        held.unit,
+        held.held
+    );
+    let ranges = held.held.ranges().to_vec();
+    Ok((record, Some((film, ranges))))
 }
 
 fn warn_rejected(rejected: u64, what: &str) {
@@ -582,12 +617,14 @@ fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> 
     let opts = path_options(args, scene, cancel);
     opts.run.validate("--spp", "--spp-range")?;
     check_output(output, args.force)?;
-    let mut progress = Progress::new(args, output, Integrator::Path, &opts.run);
+    let (record, start) =
+        record_and_start(args, Integrator::Path, &opts.run, opts.settings(scene))?;
+    let mut progress = Progress::new(args, output, Integrator::Path, &opts.run, record);
     let mut sink = Sink {
         progress: &mut progress,
     };
-    let (film, stats) = path::render(scene, &opts, &mut sink)?;
-    progress.finish(&film, stats.passes, stats.spp, stats.elapsed, "--spp")?;
+    let (film, stats) = path::render_resumed(scene, &opts, start, &mut sink)?;
+    progress.finish(&film, &stats.held, stats.elapsed, "--spp")?;
     let pixels = film.width() as u64 * film.height() as u64;
     let rate = (stats.spp * pixels) as f64 / stats.elapsed.as_secs_f64().max(1e-9);
     eprintln!(
@@ -608,24 +645,20 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
     let opts = photon_options(args, scene, cancel);
     opts.validate()?;
     check_output(output, args.force)?;
-    let mut progress = Progress::new(args, output, Integrator::Photon, &opts.run);
+    let (record, start) =
+        record_and_start(args, Integrator::Photon, &opts.run, opts.settings(scene))?;
+    let mut progress = Progress::new(args, output, Integrator::Photon, &opts.run, record);
     let mut sink = Sink {
         progress: &mut progress,
     };
-    let result = photon::render(scene, &opts, &mut sink)?;
+    let result = photon::render_resumed(scene, &opts, start, &mut sink)?;
     let stats = &result.stats;
-    progress.finish(
-        &result.film,
-        stats.passes,
-        stats.spp,
-        stats.elapsed,
-        "--passes",
-    )?;
+    progress.finish(&result.film, &stats.held, stats.elapsed, "--passes")?;
     eprintln!(
         "{} passes in {:.2} s ({:.3} s/pass, {} photons/pass, {} spp){}; wrote {} and {}",
         stats.passes,
         stats.elapsed.as_secs_f64(),
-        stats.elapsed.as_secs_f64() / stats.passes as f64,
+        stats.elapsed.as_secs_f64() / stats.passes.max(1) as f64,
         opts.photons,
         stats.spp,
         if stats.cancelled { ", interrupted" } else { "" },
@@ -665,24 +698,20 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) 
     let opts = reverse_options(args, scene, cancel);
     opts.validate()?;
     check_output(output, args.force)?;
-    let mut progress = Progress::new(args, output, Integrator::Reverse, &opts.run);
+    let (record, start) =
+        record_and_start(args, Integrator::Reverse, &opts.run, opts.settings(scene))?;
+    let mut progress = Progress::new(args, output, Integrator::Reverse, &opts.run, record);
     let mut sink = Sink {
         progress: &mut progress,
     };
-    let result = reverse::render(scene, &opts, &mut sink)?;
+    let result = reverse::render_resumed(scene, &opts, start, &mut sink)?;
     let stats = &result.stats;
-    progress.finish(
-        &result.film,
-        stats.passes,
-        stats.spp,
-        stats.elapsed,
-        "--passes",
-    )?;
+    progress.finish(&result.film, &stats.held, stats.elapsed, "--passes")?;
     eprintln!(
         "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
         stats.passes,
         stats.elapsed.as_secs_f64(),
-        stats.elapsed.as_secs_f64() / stats.passes as f64,
+        stats.elapsed.as_secs_f64() / stats.passes.max(1) as f64,
         opts.light_paths,
         stats.spp,
         if stats.cancelled { ", interrupted" } else { "" },
