@@ -32,8 +32,8 @@ use crate::error::Result;
 use crate::film::Film;
 use crate::integrator::direct::{Vertex, light_sample};
 use crate::integrator::progressive::{
-    CameraWalk, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles, run_passes,
-    with_threads,
+    CameraWalk, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles, resolution,
+    run_passes, with_threads,
 };
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
@@ -208,10 +208,7 @@ impl PathOptions {
     pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
         vec![
             ("max_depth".to_string(), self.tracer.max_depth.to_string()),
-            (
-                "resolution".into(),
-                format!("{}x{}", scene.camera.width, scene.camera.height),
-            ),
+            ("resolution".into(), resolution(scene)),
             ("rr_depth".into(), self.tracer.rr_depth.to_string()),
         ]
     }

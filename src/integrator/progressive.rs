@@ -46,6 +46,7 @@ use crate::sampling::{Rng, stream};
 use crate::scene::{MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 use rayon::prelude::*;
+use std::fmt;
 use std::ops::Range;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -578,6 +579,23 @@ impl CameraWalk {
         self.ray = hit.spawn(bs.wi);
         Some(bs)
     }
+}
+
+/// `Err` naming `arg` when `rule` (one of [`crate::scene::rules`]) was broken by `found`.
+pub(crate) fn check(arg: &str, rule: Option<&str>, found: impl fmt::Display) -> Result<()> {
+    match rule {
+        None => Ok(()),
+        Some(expected) => Err(Error::Argument {
+            arg: arg.into(),
+            expected: expected.into(),
+            found: found.to_string(),
+        }),
+    }
+}
+
+/// The camera resolution as a setting: `WIDTHxHEIGHT`.
+pub(crate) fn resolution(scene: &Scene) -> String {
+    format!("{}x{}", scene.camera.width, scene.camera.height)
 }
 
 #[cfg(test)]

@@ -97,14 +97,13 @@ use crate::integrator::groups::{build_largest_first, group_by_slot, morton_order
 use crate::integrator::kernel::{Kernel, NORMAL_COS, kernel_weight, progressive_scale_sq};
 use crate::integrator::lightpath::{History, LightPaths, LightVisitor, trace_light_path};
 use crate::integrator::progressive::{
-    CameraWalk, PassDone, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles,
-    run_passes, with_threads,
+    CameraWalk, PassDone, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles, check,
+    resolution, run_passes, with_threads,
 };
 
 /// Default `near` distance as a fraction of the scene diagonal (the diagonal of
 /// `Scene::world_bounds`): `near = 0.05 * diagonal`.
 pub const DEFAULT_NEAR_DIAGONAL_FRACTION: f32 = 0.05;
-use crate::integrator::photon::{check, resolution};
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::{MediumEvent, Transmittance};
@@ -498,6 +497,9 @@ fn camera_path(
     }
 }
 
+/// What a chunk of light paths produced: its deposits, queries and probe.
+type ChunkOut = (Vec<Splat>, [u64; 2], Probe);
+
 /// A light path's deposit into a camera point.
 #[derive(Clone, Copy, Debug)]
 struct Splat {
@@ -805,7 +807,7 @@ fn render_in_pool(
                 let mut c0 = 0;
                 while c0 < chunks {
                     let c1 = (c0 + wave).min(chunks);
-                    let parts: Option<Vec<(Vec<Splat>, [u64; 2], Probe)>> = (c0..c1)
+                    let parts: Option<Vec<ChunkOut>> = (c0..c1)
                         .into_par_iter()
                         .map(|c| {
                             let mut probe = Probe::new(profile);

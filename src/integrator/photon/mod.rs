@@ -104,12 +104,13 @@ pub use estimate::{Estimator, Scratch};
 pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap};
 pub use trace::{TraceSettings, trace_pass};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::film::Film;
 use crate::index::{BuildOptions, IndexKind};
 use crate::integrator::groups::{build_largest_first, group_by_slot};
 use crate::integrator::progressive::{
-    PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles, run_passes, with_threads,
+    PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles, check, resolution, run_passes,
+    with_threads,
 };
 use crate::profile::{Profile, Stage};
 use crate::scene::{Scene, rules};
@@ -267,7 +268,7 @@ impl PhotonOptions {
     /// Checks the options.
     ///
     /// # Errors
-    /// [`Error::Argument`] naming the option (as on the command line).
+    /// [`crate::Error::Argument`] naming the option (as on the command line).
     pub fn validate(&self) -> Result<()> {
         check("--photons", rules::photons(self.photons), self.photons)?;
         check("--pass-spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
@@ -319,23 +320,6 @@ impl PhotonOptions {
             final_gather: self.final_gather,
         }
     }
-}
-
-/// `Err` naming `arg` when `rule` (one of [`crate::scene::rules`]) was broken by `found`.
-pub(crate) fn check(arg: &str, rule: Option<&str>, found: impl fmt::Display) -> Result<()> {
-    match rule {
-        None => Ok(()),
-        Some(expected) => Err(Error::Argument {
-            arg: arg.into(),
-            expected: expected.into(),
-            found: found.to_string(),
-        }),
-    }
-}
-
-/// The camera resolution as a setting: `WIDTHxHEIGHT`.
-pub(crate) fn resolution(scene: &Scene) -> String {
-    format!("{}x{}", scene.camera.width, scene.camera.height)
 }
 
 /// The maps of one pass, with lookup by medium and shape.
@@ -400,7 +384,7 @@ impl PhotonMaps {
     /// Groups `photons` into maps and builds them (radii and indices) for pass `pass`.
     ///
     /// # Errors
-    /// [`Error::Index`] when an index rejects the data.
+    /// [`crate::Error::Index`] when an index rejects the data.
     pub fn build(
         scene: &Scene,
         photons: &[Photon],
