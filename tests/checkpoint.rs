@@ -156,9 +156,9 @@ fn merge_sums_the_parts_in_pass_order() {
     assert_eq!(m.samples(), 10);
     // reference: the sums added in pass order, starting from zero as one run does
     for (i, s) in m.sums().iter().enumerate() {
-        for ch in 0..3 {
+        for (ch, got) in s.iter().enumerate() {
             let want = ((0.0 + fa.sums()[i][ch]) + fb.sums()[i][ch]) + fc.sums()[i][ch];
-            assert_eq!(s[ch].to_bits(), want.to_bits(), "pixel {i} channel {ch}");
+            assert_eq!(got.to_bits(), want.to_bits(), "pixel {i} channel {ch}");
         }
     }
     // any order of the arguments gives the same bits
@@ -190,7 +190,8 @@ fn merge_refuses_another_render_naming_each_difference() {
     let dir = tempfile::tempdir().unwrap();
     let base = record("0..4");
     let a = part(dir.path(), "a.exr", &film(4, 4, 4, 1), &base);
-    let cases: Vec<(&str, Box<dyn Fn(&mut RenderRecord)>, Vec<&str>)> = vec![
+    type Edit = Box<dyn Fn(&mut RenderRecord)>;
+    let cases: Vec<(&str, Edit, Vec<&str>)> = vec![
         (
             "scene",
             Box::new(|r| r.digest.scene.1 = "c".repeat(64)),
@@ -444,9 +445,9 @@ fn merge_cli_end_to_end() {
     assert_eq!(r.held.to_string(), "0..8, 12..16");
     assert_eq!(m.samples(), 12);
     for (i, s) in m.sums().iter().enumerate() {
-        for c in 0..3 {
+        for (c, got) in s.iter().enumerate() {
             let want: f64 = films.iter().map(|f| f.sums()[i][c]).sum();
-            assert!((s[c] - want).abs() <= 1e-12 * want.abs(), "pixel {i}");
+            assert!((got - want).abs() <= 1e-12 * want.abs(), "pixel {i}");
         }
     }
     assert!(d.join("final.png").is_file());

@@ -540,6 +540,15 @@ pub fn write_checkpoint(
     record: &RenderRecord,
     meta: &ExrMetadata,
 ) -> Result<()> {
+    if !record.integrator.is_ascii() {
+        return Err(Error::format(
+            path,
+            format!(
+                "integrator name: expected ASCII, found `{}`",
+                record.integrator
+            ),
+        ));
+    }
     let sums = film.sums();
     let mut channels = Vec::with_capacity(6);
     for (c, name) in RGB.iter().enumerate() {
@@ -566,15 +575,6 @@ pub fn write_checkpoint(
         (ATTR_HELD.to_string(), record.held.to_string()),
         (ATTR_WEIGHT.to_string(), film.samples().to_string()),
     ];
-    if !record.integrator.is_ascii() {
-        return Err(Error::format(
-            path,
-            format!(
-                "integrator name: expected ASCII, found `{}`",
-                record.integrator
-            ),
-        ));
-    }
     let extras = ExrExtras {
         channels,
         text,
