@@ -142,15 +142,25 @@ fn spawn(args: &[String]) -> Child {
         .expect("spawn hashbeam")
 }
 
-fn wait_for(path: &Path, child: &mut Child) {
+/// Waits until `path` is written anew: it exists and its modification time is not
+/// `before` (the time it had when the child started, `None` when absent).
+fn wait_for_write(path: &Path, before: Option<std::time::SystemTime>, child: &mut Child) {
     let t0 = Instant::now();
-    while !path.exists() {
+    loop {
+        let now = std::fs::metadata(path).and_then(|m| m.modified()).ok();
+        if now.is_some() && now != before {
+            return;
+        }
         if let Some(s) = child.try_wait().unwrap() {
             panic!("hashbeam exited ({s}) before writing {}", path.display());
         }
         assert!(t0.elapsed() < Duration::from_secs(60), "no partial write");
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+fn mtime(path: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(path).and_then(|m| m.modified()).ok()
 }
 
 fn signal(child: &Child, sig: &str) {
@@ -187,7 +197,7 @@ fn interrupted_by_sigint_and_resumed_equals_the_single_run() {
     ));
     let part = dir.path().join("part.exr");
     let mut child = spawn(&with_output(long_photon(), &part));
-    wait_for(&part, &mut child);
+    wait_for_write(&part, None, &mut child);
     std::thread::sleep(Duration::from_millis(200));
     signal(&child, "-INT");
     let out = child.wait_with_output().unwrap();
@@ -213,7 +223,8 @@ fn interrupted_by_sigint_and_resumed_equals_the_single_run() {
     assert!(d < 1e-5, "{d}");
 }
 
-/// SIGKILL at moments spread over the periodic writes: the output is always a readable
+/// SIGKILL at moments spread over the periodic writes (0, 37 and 151 ms after a new
+/// write of the output, each run resuming the last): the output is always a readable
 /// checkpoint of the completed passes (writes are atomic), and resuming it ends with
 /// the single run's image.
 #[test]
@@ -230,8 +241,9 @@ fn sigkill_during_periodic_writes_leaves_a_readable_checkpoint() {
         if part.exists() {
             c.extend(strings(&["--resume", part.to_str().unwrap()]));
         }
+        let before = mtime(&part);
         let mut child = spawn(&with_output(c, &part));
-        wait_for(&part, &mut child);
+        wait_for_write(&part, before, &mut child);
         std::thread::sleep(Duration::from_millis(delay_ms));
         signal(&child, "-KILL");
         let _ = child.wait();

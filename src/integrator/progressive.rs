@@ -85,7 +85,7 @@ impl Cancel {
 }
 
 /// The options every progressive render shares (embedded in the photon and reverse
-/// options, and in the path tracer's [`PathOptions`]).
+/// options, and in the path tracer's [`crate::integrator::path::PathOptions`]).
 #[derive(Clone, Debug)]
 pub struct ProgressiveOptions {
     /// Units of the schedule, `N`: passes (photon, reverse) or samples per pixel (path);
