@@ -381,6 +381,11 @@ fn path_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PathOptions
     o
 }
 
+/// The progress bar: fixed-width fields, the message filling the rest of the terminal
+/// line (truncated), so the bar never changes width nor wraps.
+const BAR_TEMPLATE: &str =
+    "{spinner} [{elapsed_precise}] {bar:20} {prefix:<16!} ETA {eta:>3} {wide_msg}";
+
 /// The progress bar ("pass N of M", ETA, constant width), partial writes
 /// (`--write-every`) and final write of every integrator.
 struct Progress<'a> {
@@ -407,18 +412,13 @@ impl<'a> Progress<'a> {
         record: RenderRecord,
     ) -> Self {
         let units = run.units();
-        let (bar, template) = match args.time {
-            Some(t) => (
-                ProgressBar::new((t * 1000.0) as u64),
-                "{spinner} [{elapsed_precise}] {bar:30} {prefix:<22!} ETA {eta:>4} {msg:40!}",
-            ),
-            None => (
-                ProgressBar::new(units.len() as u64),
-                "{spinner} [{elapsed_precise}] {bar:30} {prefix:<22!} ETA {eta:>4} {msg:40!}",
-            ),
+        let bar = match args.time {
+            Some(t) => ProgressBar::new((t * 1000.0) as u64),
+            None => ProgressBar::new(units.len() as u64),
         };
         bar.set_style(
-            ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template(BAR_TEMPLATE)
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         let unit = if integrator == Integrator::Path {
             "sample"
