@@ -20,7 +20,7 @@
 //! included, at most `r_max`; `r_max` for every photon of a map with fewer than `k`; or
 //! a fixed radius) and the progressive factor
 //! `s_i^2 = prod_{j=1}^{i-1} (j + alpha) / (j + 1)` (Knaus & Zwicker 2011; see
-//! [`progressive_scale_sq`]).
+//! [`crate::integrator::kernel::progressive_scale_sq`]).
 //!
 //! # Memory
 //!
