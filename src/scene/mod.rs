@@ -22,8 +22,12 @@
 
 mod build;
 pub mod desc;
+mod digest;
+pub mod rules;
 
-pub use desc::{IntegratorName, SingleScatterName};
+pub use digest::{ReferencedFile, referenced_files, scene_digest};
+
+pub use desc::{Integrator, SingleScatterName};
 
 pub use build::{
     DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION, VACUUM,
@@ -36,13 +40,14 @@ use crate::light::{Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
+use crate::profile::{Probe, Stage};
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
     /// The integrator `hashbeam render` uses without `--integrator` (default path).
-    pub integrator: IntegratorName,
+    pub integrator: Integrator,
     /// Path tracer: samples per pixel (default [`DEFAULT_SPP`]).
     pub spp: u32,
     /// Largest number of scattering events on a path (default [`DEFAULT_MAX_DEPTH`]).
@@ -103,6 +108,11 @@ pub enum LightMedium {
 /// Most surfaces a point-location ray passes before giving up ([`Scene::medium_at`]).
 pub const MAX_LOCATE_CROSSINGS: u32 = 256;
 
+/// Most null surfaces (medium boundaries) a path or shadow ray crosses in a row before
+/// it gives up: the one null-crossing rule of every walk, a guard against degenerate
+/// geometry.
+pub const MAX_NULL_CROSSINGS: u32 = 256;
+
 /// A validated scene, ready to render.
 #[derive(Debug)]
 pub struct Scene {
@@ -150,17 +160,7 @@ impl Scene {
     /// [`Error::Syntax`] with line and column, [`Error::Invalid`] with the field path,
     /// [`Error::Within`] for errors in the files it references.
     pub fn load(path: &Path) -> Result<Scene> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let text = String::from_utf8(bytes).map_err(|e| {
-            Error::format(
-                path,
-                format!(
-                    "expected UTF-8 JSON text, found an invalid byte at offset {}",
-                    e.utf8_error().valid_up_to()
-                ),
-            )
-        })?;
-        Self::from_json(&text, path)
+        Self::from_json(&read_text(path)?, path)
     }
 
     /// Validates scene JSON `text` reported as `file` (relative paths in it resolve
@@ -169,8 +169,6 @@ impl Scene {
     /// # Errors
     /// As [`Scene::load`].
     pub fn from_json(text: &str, file: &Path) -> Result<Scene> {
-        // a UTF-8 byte-order mark (as some Windows editors write) is not JSON: skip it
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let desc = parse(text, file)?;
         let dir = file.parent().unwrap_or(Path::new(""));
         let ctx = build::Ctx { file, dir };
@@ -181,6 +179,28 @@ impl Scene {
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
         self.geometry.intersect(ray, t_max)
+    }
+
+    /// [`Scene::intersect`] without a bound, its time added to `probe`'s geometry
+    /// intersection stage.
+    #[inline(always)]
+    pub fn intersect_timed(&self, ray: &Ray, probe: &mut Probe) -> Option<SurfaceHit> {
+        let t = probe.start();
+        let hit = self.intersect(ray, f32::INFINITY);
+        probe.stop(Stage::GeometryIntersection, t);
+        hit
+    }
+
+    /// The part of medium `m` along `ray` (unit direction) before `t_hit`: `[t0, t1]`,
+    /// the global medium clipped to the scene's box; `None` when empty.
+    #[inline]
+    pub fn medium_segment(&self, m: u32, ray: &Ray, t_hit: f32) -> Option<(f32, f32)> {
+        if Some(m) == self.global_medium {
+            let (t0, t1) = self.world_bounds.clip(ray.o, ray.d.recip(), 0.0, t_hit)?;
+            (t1 > t0).then_some((t0, t1))
+        } else {
+            (t_hit > 0.0).then_some((0.0, t_hit))
+        }
     }
 
     /// The material of a hit.
@@ -262,8 +282,29 @@ impl Scene {
     }
 }
 
+/// The text of a scene file.
+fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        Error::format(
+            path,
+            format!(
+                "expected UTF-8 JSON text, found an invalid byte at offset {}",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })?;
+    Ok(text)
+}
+
 /// Parses the JSON with the field path of any error.
 fn parse(text: &str, file: &Path) -> Result<desc::SceneDesc> {
+    // a UTF-8 byte-order mark (as some Windows editors write) is not JSON: skip it
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    parse_json(text, file)
+}
+
+fn parse_json(text: &str, file: &Path) -> Result<desc::SceneDesc> {
     let mut de = serde_json::Deserializer::from_str(text);
     let result: std::result::Result<desc::SceneDesc, _> = serde_path_to_error::deserialize(&mut de);
     let syntax = |path: String, e: serde_json::Error| {
