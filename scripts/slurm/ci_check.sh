@@ -24,13 +24,15 @@
 #
 # The daemons it started are stopped on exit, whatever happened. On a failure or a
 # timeout it prints the job states, the job logs and the tails of the daemon logs.
-# Needs root (slurmd starts the jobs). Environment:
+# Needs root (slurmd starts the jobs) or password-less sudo. Environment:
 #   SLURM_CHECK_TIMEOUT  seconds to wait for the jobs (default 300)
 #   SLURM_CHECK_PORT     slurmctld port; slurmd takes the next one (default 6817)
 #   SLURM_CHECK_KEEP=1   keep the temporary folder (it is kept anyway on a failure)
-#   HASHBEAM_BIN         the hashbeam binary to use (default: cargo build --release)
+#   HASHBEAM_BIN         the hashbeam binary (default: cargo build --release, target/release)
+#   EXR_DIFF_BIN         examples/exr_diff (default: the same build)
 set -euo pipefail
-start_time=$SECONDS
+export SLURM_CHECK_START=${SLURM_CHECK_START:-$(date +%s)}
+elapsed() { echo $(($(date +%s) - SLURM_CHECK_START)); }
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 repo=$(pwd)
 
@@ -40,7 +42,22 @@ port=${SLURM_CHECK_PORT:-6817}
 say() { echo "slurm check: $*"; }
 fail() { echo "slurm check: FAILED: $*" >&2; exit 1; }
 
-[[ $(id -u) -eq 0 ]] || fail "needs root (slurmd runs the jobs; SlurmUser=root)"
+# The binaries (not in the self-test): HASHBEAM_BIN and EXR_DIFF_BIN, else a release build.
+if [[ $selftest != 1 ]]; then
+  if [[ -z ${HASHBEAM_BIN:-} || -z ${EXR_DIFF_BIN:-} ]]; then
+    say "building hashbeam and examples/exr_diff (release)"
+    cargo build --release --quiet --bin hashbeam --example exr_diff
+  fi
+  export HASHBEAM_BIN=${HASHBEAM_BIN:-$repo/target/release/hashbeam}
+  export EXR_DIFF_BIN=${EXR_DIFF_BIN:-$repo/target/release/examples/exr_diff}
+fi
+# The cluster part needs root (slurmd starts the jobs; SlurmUser=root): as another user,
+# it goes on under `sudo -n` with the binaries built above.
+if [[ $(id -u) -ne 0 ]]; then
+  sudo -n true 2>/dev/null || fail "needs root or password-less sudo (slurmd runs the jobs as root)"
+  exec sudo -n --preserve-env=SLURM_CHECK_START,SLURM_CHECK_SELFTEST,SLURM_CHECK_TIMEOUT,SLURM_CHECK_PORT,SLURM_CHECK_KEEP,HASHBEAM_BIN,EXR_DIFF_BIN \
+    bash "$repo/scripts/slurm/ci_check.sh"
+fi
 
 # ---- 1. packages and munge --------------------------------------------------------
 need=()
@@ -100,24 +117,39 @@ on_exit() {
   else
     echo "slurm check: files kept in $work" >&2
   fi
-  echo "slurm check: wall time $((SECONDS - start_time)) s"
+  echo "slurm check: wall time $(elapsed) s"
   ((ok == 1)) || exit 1
 }
 trap on_exit EXIT
 trap 'exit 130' INT TERM
 
+# `scontrol -o show job` lines as "JOB STATE" (JOB is ARRAYJOB_TASK for array tasks);
+# with "full", also the name, the reason and the exit code.
+job_states() {
+  awk -v full="${1:-}" '{
+    delete f
+    for (i = 1; i <= NF; i++) { n = index($i, "="); if (n) f[substr($i, 1, n - 1)] = substr($i, n + 1) }
+    if (!("JobId" in f)) next
+    id = ("ArrayTaskId" in f) ? f["ArrayJobId"] "_" f["ArrayTaskId"] : f["JobId"]
+    line = id " " f["JobState"]
+    if (full) line = line " name=" f["JobName"] " reason=" f["Reason"] " exit=" f["ExitCode"]
+    print line
+  }'
+}
+
 show_logs() {
   set +e
   echo "---- jobs" >&2
-  scontrol -o show job 2>&1 | sed -E 's/.*(JobId=[^ ]+).*(JobName=[^ ]+).*(JobState=[^ ]+ Reason=[^ ]+).*(ExitCode=[^ ]+).*/\1 \2 \3 \4/' >&2
+  scontrol -o show job 2>&1 | job_states full >&2
   for f in "$work"/out/logs/*; do
     [[ -f $f ]] || continue
     echo "---- $f (tail)" >&2
     tail -n 20 "$f" >&2
   done
-  for f in "$work"/log/slurmctld.log "$work"/log/slurmd.log "$work"/log/munged.log \
-    "$work"/log/slurmctld.out "$work"/log/slurmd.out; do
+  for f in "$work"/log/{slurmctld,slurmd,munged}.{log,out}; do
+    # A daemon's .out repeats its .log; it is shown when the .log is empty.
     [[ -s $f ]] || continue
+    [[ $f == *.out && -s ${f%.out}.log ]] && continue
     echo "---- $f (tail)" >&2
     tail -n 30 "$f" >&2
   done
@@ -208,7 +240,7 @@ for _ in $(seq 60); do
   sleep 1
 done
 [[ $state == idle ]] || fail_logs "node $node is '${state:-not known}' after 60 s, not idle"
-say "cluster up: node $node idle, $cpus CPUs, $mem MiB ($((SECONDS - start_time)) s)"
+say "cluster up: node $node idle, $cpus CPUs, $mem MiB ($(elapsed) s)"
 
 # ---- 3. the array job and the merge job -------------------------------------------
 scene=scenes/cornell_fog.json
@@ -243,17 +275,10 @@ esac
 EOF
   chmod +x "$bin"
   say "self-test mode: a stand-in writes one file per array task, the merge concatenates them"
-elif [[ -n ${HASHBEAM_BIN:-} ]]; then
-  bin=$HASHBEAM_BIN
 else
-  say "building hashbeam and examples/exr_diff (release)"
-  cargo build --release --quiet --bin hashbeam --example exr_diff
-  bin=$repo/target/release/hashbeam
-fi
-if [[ $selftest != 1 ]]; then
-  diff_bin=$(dirname "$bin")/examples/exr_diff
-  [[ -x $diff_bin ]] || cargo build --release --quiet --example exr_diff
-  [[ -x $diff_bin ]] || diff_bin=$repo/target/release/examples/exr_diff
+  bin=$HASHBEAM_BIN diff_bin=$EXR_DIFF_BIN
+  [[ -x $bin ]] || fail "$bin is not an executable (HASHBEAM_BIN)"
+  [[ -x $diff_bin ]] || fail "$diff_bin is not an executable (EXR_DIFF_BIN)"
   "$bin" render --help | grep -q -- '--pass-range' ||
     fail "$bin render has no --pass-range (issue 12's engine work is not in this build); SLURM_CHECK_SELFTEST=1 checks the cluster part alone"
   "$bin" merge --help >/dev/null 2>&1 ||
@@ -265,8 +290,7 @@ fi
 wait_jobs() {
   local t0=$SECONDS states bad
   while :; do
-    states=$(for j in "$@"; do scontrol -o show job "$j" 2>/dev/null; done |
-      sed -nE 's/.*JobId=([0-9]+).*JobState=([A-Z_]+).*/\1 \2/p')
+    states=$(for j in "$@"; do scontrol -o show job "$j" 2>/dev/null; done | job_states)
     [[ -n $states ]] || fail_logs "scontrol knows none of the jobs $*"
     if ! grep -qE ' (PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED|REQUEUED|RESIZING|STAGE_OUT)$' <<<"$states"; then
       break
