@@ -83,7 +83,8 @@ started=()  # "name pid" of every daemon this script started
 stop_daemons() {
   local entry name pid i
   # Jobs first (a slurmstepd outlives slurmd), then the daemons, newest first.
-  if [[ -n ${SLURM_CONF:-} ]] && [[ ${#started[@]} -gt 1 ]]; then
+  # (Only on this script's cluster: SLURM_CONF may name another one until it is set below.)
+  if [[ ${SLURM_CONF:-} == "$work/slurm.conf" ]] && [[ ${#started[@]} -gt 1 ]]; then
     scancel --quiet --user=root >/dev/null 2>&1 || true
     for ((i = 0; i < 30; i++)); do
       [[ -z $(squeue -h -o %i 2>/dev/null) ]] && break

@@ -94,6 +94,8 @@ fi
 task_args=()
 [[ -z $cpus ]] || task_args+=(--cpus-per-task="$cpus")
 [[ -z $limit ]] || task_args+=(--time="$limit")
+[[ $env_file != *,* ]] || die "the output folder $out has a comma in its path, which sbatch --export cannot pass"
+# shellcheck disable=SC2054 # the commas belong to sbatch's --export list
 common=(--parsable --chdir="$out" --export=ALL,HASHBEAM_JOB_ENV="$env_file")
 array_id=$(sbatch "${common[@]}" --array="$array" --output="$out/logs/render-%A_%a.out" \
   "${sbatch_args[@]}" "${task_args[@]}" "$here/render.sbatch")
