@@ -13,7 +13,8 @@
 #
 # Options:
 #   --tasks T            array tasks (T <= N)
-#   --passes N           passes of the schedule (photon, reverse) or samples per pixel (path)
+#   --passes N           passes of the schedule (photon, reverse) or samples per pixel
+#                        (path; --spp N is the same option)
 #   --integrator NAME    photon (default), reverse or path
 #   --out DIR            output folder (created; it must be on a file system the nodes share)
 #   --hashbeam PATH      the hashbeam binary (default: target/release/hashbeam of this
