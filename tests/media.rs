@@ -1197,3 +1197,276 @@ fn phase_sample_value_matches_eval() {
         / 1000.0;
     assert!(mean > 0.8, "g = 0.95 scatters forward: mean cosine {mean}");
 }
+
+// ------------------------------------------------------------------------------------
+// Hot voxels (issue 13, class 4) and extreme phase functions (class 6)
+
+/// A smooth field `1 + 0.5 sin(3x) cos(2y)` on `[0, 1]^3`, 17^3 lattice, with the voxel
+/// `(8, 8, 8)` (at `(0.5, 0.5, 0.5)`) replaced by `hot` when given.
+fn hot_grid(hot: Option<f32>) -> DensityGrid {
+    let b = Aabb {
+        min: Vec3::ZERO,
+        max: Vec3::ONE,
+    };
+    DensityGrid::from_fn(b, UVec3::splat(17), |p| {
+        match hot {
+            Some(h) if (p - Vec3::splat(0.5)).abs().max_element() < 0.01 => return h,
+            _ => {}
+        }
+        1.0 + 0.5 * (3.0 * p.x).sin() * (2.0 * p.y).cos()
+    })
+    .unwrap()
+}
+
+/// Mean and variance of `n` transmittance estimates (green channel) and the escape
+/// fraction of `n` free flights along `ray` over `[0, len]`.
+fn transmittance_stats(m: &Medium, ray: &Ray, len: f32, n: usize, r: &mut Rng) -> (f64, f64, f64) {
+    let (mut s1, mut s2, mut esc) = (0.0f64, 0.0f64, 0usize);
+    for _ in 0..n {
+        let t = m.transmittance(ray, len, r).g as f64;
+        assert!(t.is_finite());
+        s1 += t;
+        s2 += t * t;
+        if let MediumEvent::Escape { weight } = m.sample_interaction(ray, len, r) {
+            assert!(
+                (weight.g - 1.0).abs() < 1e-5,
+                "grey medium: weight {weight:?}"
+            );
+            esc += 1;
+        }
+    }
+    let mean = s1 / n as f64;
+    (mean, s2 / n as f64 - mean * mean, esc as f64 / n as f64)
+}
+
+#[test]
+fn hot_voxel_estimators_stay_unbiased() {
+    // A voxel of 300 (or 1e8) among densities near 1: every ray through its majorant
+    // cells is refined into ray-local lattice majorants. Reference: T = exp(-tau) with
+    // tau the exact optical depth of the trilinear field (Medium::optical_depth, which
+    // test optical_depth_of_affine_fields_is_exact checks); ratio tracking's mean within
+    // 5 standard errors (sample variance, 200k walks), delta tracking's escape fraction
+    // within 5 binomial standard errors.
+    let n = 200_000;
+    let mut r = rng(60);
+    // rays through the hot lattice cells (y, z offsets of a fraction of a voxel) and
+    // one in the hot majorant cell that passes a voxel away from it
+    let cases: [(f32, f32, f32, f32); 4] = [
+        (300.0, 0.5 + 0.9 / 16.0, 0.5 + 0.8 / 16.0, 0.5),
+        (300.0, 0.47, 0.54, 0.1),
+        (1e8, 0.5 + 1.5 / 16.0, 0.5 + 1.2 / 16.0, 0.2),
+        (1e8, 0.5 - 1.3 / 16.0, 0.5 + 0.4 / 16.0, 0.1),
+    ];
+    for (hot, y, z, sigma) in cases {
+        let m = Medium::grid(
+            hot_grid(Some(hot)),
+            grey(0.0),
+            grey(sigma),
+            Phase::Isotropic,
+        )
+        .unwrap();
+        let ray = Ray::new(Vec3::new(-0.2, y, z), Vec3::X);
+        let len = 1.4;
+        let t_ref = (-m.optical_depth(&ray, 0.0, len).g as f64).exp();
+        assert!(
+            t_ref > 0.05 && t_ref < 0.95,
+            "case ({hot}, {y}, {z}): T = {t_ref} should be informative"
+        );
+        let (mean, var, esc) = transmittance_stats(&m, &ray, len, n, &mut r);
+        assert_mean(
+            &format!("hot {hot} ray ({y}, {z}) ratio tracking T"),
+            mean,
+            t_ref,
+            var,
+            n,
+        );
+        assert_mean(
+            &format!("hot {hot} ray ({y}, {z}) escape fraction"),
+            esc,
+            t_ref,
+            t_ref * (1.0 - t_ref),
+            n,
+        );
+    }
+}
+
+#[test]
+fn hot_voxel_does_not_change_transmittance_away_from_it() {
+    // The same ray with and without a 1e8 voxel a voxel and a half away: the exact
+    // optical depths agree (the hot voxel's trilinear support does not reach the ray),
+    // and the estimates of both match it.
+    let ray = Ray::new(Vec3::new(-0.2, 0.5 + 1.5 / 16.0, 0.5), Vec3::X);
+    let len = 1.4;
+    let mut r = rng(61);
+    let n = 200_000;
+    let plain = Medium::grid(hot_grid(None), grey(0.3), grey(0.4), Phase::Isotropic).unwrap();
+    let hot = Medium::grid(hot_grid(Some(1e8)), grey(0.3), grey(0.4), Phase::Isotropic).unwrap();
+    let tau = plain.optical_depth(&ray, 0.0, len).g as f64;
+    assert!((tau - hot.optical_depth(&ray, 0.0, len).g as f64).abs() < 1e-9 * tau);
+    let t_ref = (-tau).exp();
+    for (name, m) in [("plain", &plain), ("hot", &hot)] {
+        let (mut s1, mut s2, mut esc) = (0.0f64, 0.0f64, 0.0f64);
+        for _ in 0..n {
+            let t = m.transmittance(&ray, len, &mut r).g as f64;
+            s1 += t;
+            s2 += t * t;
+            if let MediumEvent::Escape { weight } = m.sample_interaction(&ray, len, &mut r) {
+                esc += weight.g as f64;
+            }
+        }
+        let mean = s1 / n as f64;
+        assert_mean(
+            &format!("{name}: T"),
+            mean,
+            t_ref,
+            s2 / n as f64 - mean * mean,
+            n,
+        );
+        // grey coefficients: Woodcock tracking, P(escape) = T with weight 1
+        assert_mean(
+            &format!("{name}: escape"),
+            esc / n as f64,
+            t_ref,
+            t_ref * (1.0 - t_ref),
+            n,
+        );
+    }
+}
+
+#[test]
+fn russian_roulette_keeps_dense_transmittance_unbiased() {
+    // A dense ray (tau about 9, T about 1e-4): most walks fall below the roulette
+    // threshold. The mean stays exp(-tau) within 5 standard errors (sample variance).
+    let g = hot_grid(None);
+    let m = Medium::grid(g, grey(2.0), grey(4.0), Phase::Isotropic).unwrap();
+    let ray = Ray::new(Vec3::new(-0.2, 0.3, 0.6), Vec3::X);
+    let len = 1.4;
+    let t_ref = (-m.optical_depth(&ray, 0.0, len).g as f64).exp();
+    assert!(t_ref < 1e-3 && t_ref > 1e-5, "T = {t_ref}");
+    let mut r = rng(62);
+    let n = 400_000;
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for _ in 0..n {
+        let t = m.transmittance(&ray, len, &mut r).g as f64;
+        s1 += t;
+        s2 += t * t;
+    }
+    let mean = s1 / n as f64;
+    assert_mean(
+        "dense ratio tracking with roulette",
+        mean,
+        t_ref,
+        s2 / n as f64 - mean * mean,
+        n,
+    );
+}
+
+#[test]
+fn ray_majorants_bound_the_density_on_the_ray() {
+    // For random rays through a grid with a hot voxel: at 64 points of every reported
+    // piece the density is at most the piece's majorant, and the pieces that do not
+    // touch the hot voxel's cells get majorants near the cold field (below 3).
+    let g = hot_grid(Some(1e8));
+    let mut r = rng(63);
+    let w2i = g.world_to_index();
+    for _ in 0..2000 {
+        let o = Vec3::splat(0.5) + uniform_sphere(r.uniform2()) * 1.2;
+        let target = Vec3::splat(0.5) + uniform_sphere(r.uniform2()) * 0.2;
+        let d = (target - o).normalize();
+        let (oi, di) = (w2i.transform_point3(o), w2i.transform_vector3(d));
+        g.ray_majorants(oi, di, 0.0, 3.0, |ta, tb, maj| {
+            assert!(maj.is_finite() && maj > 0.0);
+            let mut near_hot = false;
+            for k in 0..64 {
+                let t = ta + (tb - ta) * (k as f32 + 0.5) / 64.0;
+                let p = oi + di * t;
+                let dens = g.density_index(p);
+                assert!(
+                    dens <= maj * (1.0 + 1e-4),
+                    "density {dens} above majorant {maj}"
+                );
+                near_hot |= (p - Vec3::splat(8.0)).abs().max_element() < 1.0;
+            }
+            assert!(near_hot || maj < 3.0, "cold piece with majorant {maj}");
+            true
+        });
+    }
+}
+
+#[test]
+fn henyey_greenstein_near_one_is_finite_with_exact_moments() {
+    // g = +-0.9999 and +-0.99999: every sample has a unit direction and a finite positive
+    // value and pdf; the pdf is finite at mu = +-1; E[mu] = g and
+    // E[mu^2] = (1 + 2 g^2) / 3 within 5 standard errors (exact variances from
+    // E[mu^4] = (8 g^4 + 20 g^2 + 7) / 35).
+    let mut r = rng(64);
+    for g in [0.9999f32, -0.9999, 0.99999, -0.99999] {
+        let p = Phase::henyey_greenstein(g).unwrap();
+        for mu in [-1.0f32, -0.5, 0.0, 0.999_999, 1.0] {
+            let v = henyey_greenstein(mu, g);
+            assert!(v.is_finite() && v > 0.0, "g {g} mu {mu}: {v}");
+        }
+        let peak =
+            (1.0 + g.abs() as f64) / (4.0 * std::f64::consts::PI * (1.0 - g.abs() as f64).powi(2));
+        let at = if g > 0.0 { 1.0 } else { -1.0 };
+        let v = henyey_greenstein(at, g) as f64;
+        assert!((v / peak - 1.0).abs() < 1e-5, "peak {v} vs {peak}");
+        let g = g as f64;
+        let m2 = (1.0 + 2.0 * g * g) / 3.0;
+        let m4 = (8.0 * g.powi(4) + 20.0 * g * g + 7.0) / 35.0;
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for _ in 0..N {
+            let wo = uniform_sphere(r.uniform2());
+            let s = p.sample(wo, r.uniform2()).unwrap();
+            assert!((s.wi.length() - 1.0).abs() < 1e-4);
+            assert!(s.value.is_finite() && s.value > 0.0 && s.pdf == s.value);
+            assert!(p.eval(wo, s.wi).is_finite());
+            let mu = -wo.dot(s.wi) as f64;
+            s1 += mu;
+            s2 += mu * mu;
+        }
+        assert_mean(&format!("g {g} E[mu]"), s1 / N as f64, g, m2 - g * g, N);
+        assert_mean(
+            &format!("g {g} E[mu^2]"),
+            s2 / N as f64,
+            m2,
+            m4 - m2 * m2,
+            N,
+        );
+    }
+}
+
+#[test]
+fn coefficients_beyond_f32_range_are_refused() {
+    // sigma 3e38 would overflow the estimators' sums: refused with the bound in the
+    // message (homogeneous per coefficient; grid as density times sigma_t)
+    let e = Medium::homogeneous(grey(0.0), grey(3e38), Phase::Isotropic).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("sigma_s") && msg.contains("1e30") && msg.contains("3"),
+        "{msg}"
+    );
+    let e = Medium::grid(
+        hot_grid(Some(1e8)),
+        grey(1e22),
+        grey(1e22),
+        Phase::Isotropic,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("1e30") && e.contains("100000000"), "{e}");
+    // up to the bound: finite estimates
+    assert!(Medium::homogeneous(grey(1e30), grey(1e30), Phase::Isotropic).is_ok());
+    let m = Medium::homogeneous(grey(0.0), Rgb::new(1e30, 1.0, 1e-30), Phase::Isotropic).unwrap();
+    let mut r = rng(65);
+    let ray = Ray::new(Vec3::ZERO, Vec3::X);
+    for _ in 0..10_000 {
+        match m.sample_interaction(&ray, 1.0, &mut r) {
+            MediumEvent::Scatter { weight, .. } | MediumEvent::Escape { weight } => {
+                assert!(weight.is_finite(), "{weight:?}")
+            }
+            MediumEvent::Absorb { .. } => {}
+        }
+        assert!(m.transmittance(&ray, 1.0, &mut r).is_finite());
+    }
+}

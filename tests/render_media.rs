@@ -204,6 +204,24 @@ fn furnace(medium: &str, box_lo: f64, box_hi: f64, camera: [f64; 3], spp: u32) {
     check_channels("furnace", &film, 16, &|_, _, c| le[c]);
 }
 
+/// Henyey-Greenstein at `g = +-0.99999` (issue 13, class 6): the path tracer used to drop
+/// most samples as non-finite; now none (`render_path` asserts zero rejected samples) and
+/// the furnace holds.
+#[test]
+fn extreme_hg_furnace_keeps_the_wall_radiance() {
+    for g in [0.99999, -0.99999, 0.9999] {
+        furnace(
+            &format!(
+                r#"{{"name": "m", "type": "homogeneous", "sigma_s": [0.5, 1, 2], "phase": {{"type": "hg", "g": {g}}}}}"#
+            ),
+            -1.0,
+            1.0,
+            [0.2, -0.3, 0.5],
+            16,
+        );
+    }
+}
+
 #[test]
 fn homogeneous_furnace_keeps_the_wall_radiance() {
     furnace(

@@ -683,6 +683,18 @@ fn media(body: &str) -> String {
 }
 
 #[test]
+fn sigma_beyond_the_f32_range_is_refused() {
+    check(
+        &media(r#"{"name": "f", "type": "homogeneous", "sigma_s": 3e38}"#),
+        &[
+            "media[0].sigma_s",
+            "<= 1e30",
+            "300000000000000000000000000000000000000",
+        ],
+    );
+}
+
+#[test]
 fn negative_sigma() {
     check(
         &media(r#"{"name": "f", "type": "homogeneous", "sigma_s": [1, -1, 0]}"#),

@@ -10,10 +10,13 @@
 //! # Parameters (scene-facing)
 //! | medium | field | unit | range | meaning |
 //! |---|---|---|---|---|
-//! | homogeneous | `sigma_a` | 1 / scene unit, RGB | `>= 0`, finite | absorption coefficient |
-//! | homogeneous | `sigma_s` | 1 / scene unit, RGB | `>= 0`, finite | scattering coefficient |
-//! | grid | `sigma_a` | 1 / scene unit per unit density, RGB | `>= 0`, finite | `sigma_a(p) = density(p) * sigma_a` |
-//! | grid | `sigma_s` | 1 / scene unit per unit density, RGB | `>= 0`, finite | `sigma_s(p) = density(p) * sigma_s` |
+//! | homogeneous | `sigma_a` | 1 / scene unit, RGB | `[0, 1e30]` | absorption coefficient |
+//! | homogeneous | `sigma_s` | 1 / scene unit, RGB | `[0, 1e30]` | scattering coefficient |
+//! | grid | `sigma_a` | 1 / scene unit per unit density, RGB | `[0, 1e30]` | `sigma_a(p) = density(p) * sigma_a` |
+//! | grid | `sigma_s` | 1 / scene unit per unit density, RGB | `[0, 1e30]` | `sigma_s(p) = density(p) * sigma_s` |
+//!
+//! and for a grid, `max density * max_c (sigma_a + sigma_s) <= 1e30`
+//! ([`MAX_COEFFICIENT`]: beyond it `f32` weights would overflow).
 //! | both | `phase` | - | see [`Phase`] | phase function |
 //!
 //! # Rays
@@ -42,8 +45,11 @@
 //!   scatter weight 1.
 //! * **Transmittance** ([`Medium::transmittance`]): exact `exp(-sigma_t t_max)` for
 //!   homogeneous media; ratio tracking for grids, `T^ = prod_i (1 - sigma_t(x_i) / m)` over
-//!   the same tentative collisions (no Russian roulette, so the second moment has the
-//!   closed form `exp(-int (2 sigma_t - sigma_t^2 / m))`, tested).
+//!   the same tentative collisions, with Russian roulette once `|T^|` is below
+//!   [`RR_THRESHOLD`] in every channel (continue with probability [`RR_SURVIVAL`],
+//!   dividing by it: unbiased). Above the threshold the second moment has the closed
+//!   form `exp(-int (2 sigma_t - sigma_t^2 / m))` (tested; the roulette changes it only
+//!   by walks already below `1e-3`).
 //! * **Transmittance track** ([`Medium::transmittance_track`]): one ratio-tracking walk
 //!   recording the step function `T^(t)`, an unbiased estimate of `T(t)` for every `t` at
 //!   once (the Poisson process restricted to `[0, t]` is the process on `[0, t]`).
@@ -54,7 +60,14 @@
 //!
 //! # Cost and memory
 //! Homogeneous: O(1). Grid: O(DDA cells crossed + tentative collisions), each collision
-//! one trilinear lookup; no allocation except the track's reusable buffer.
+//! one trilinear lookup; no allocation except the track's reusable buffer. The work does
+//! not grow with the peak density: a majorant segment that would expect more than
+//! [`HOT_SEGMENT_COLLISIONS`] collisions is refined into the ray's own majorants per
+//! lattice cell (tight on the ray: [`DensityGrid::ray_majorants`]), so the collisions
+//! in it are bounded by a constant times its optical depth; free flight ends at the
+//! first real collision, and ratio tracking's roulette ends it a few collisions after
+//! `T^` falls below [`RR_THRESHOLD`]. A voxel at `1e8` among densities near 1 costs
+//! about as much as the grid without it (`cargo run --release --example hot_voxel`).
 
 mod phase;
 
@@ -65,6 +78,18 @@ use crate::math::{Aabb, Ray, Vec3};
 use crate::sampling::Rng;
 use crate::spectrum::Rgb;
 use crate::volume::{DEFAULT_MAJORANT_CELL, DensityGrid, MajorantGrid};
+
+/// Expected tentative collisions above which a majorant segment is refined into the
+/// ray's per-lattice-cell majorants (see [`DensityGrid::ray_majorants`]). Below it the
+/// coarse majorant is cheaper than the refinement's cell walk.
+pub const HOT_SEGMENT_COLLISIONS: f32 = 32.0;
+
+/// Ratio tracking's Russian-roulette threshold: below it (largest channel of `|T^|`)
+/// each tentative collision may end the walk.
+pub const RR_THRESHOLD: f32 = 1e-3;
+
+/// Probability that a ratio-tracking walk below [`RR_THRESHOLD`] continues.
+pub const RR_SURVIVAL: f32 = 0.5;
 
 /// What happened along a ray segment (see the module documentation for the weights).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -122,15 +147,25 @@ pub enum Medium {
     Grid(Box<GridMedium>),
 }
 
-/// Checks that a coefficient is finite and non-negative in every channel.
+/// Largest accepted coefficient, and largest accepted `density * (sigma_a + sigma_s)` of
+/// a grid (1 / scene unit). The estimators form sums and products of coefficients and
+/// weights in `f32` (largest about 3.4e38): up to this bound they stay finite; above it a
+/// medium would give `inf / inf` weights and a black image, so it is refused. A
+/// coefficient of `1e30` already means a mean free path of `1e-30` scene units, opaque
+/// at any scale a scene can resolve.
+pub const MAX_COEFFICIENT: f32 = 1e30;
+
+/// Checks that a coefficient is finite, non-negative and at most [`MAX_COEFFICIENT`] in
+/// every channel.
 fn check_coefficient(field: &str, v: Rgb) -> Result<()> {
-    if v.is_finite() && v.r >= 0.0 && v.g >= 0.0 && v.b >= 0.0 {
+    let ok = |c: f32| (0.0..=MAX_COEFFICIENT).contains(&c);
+    if ok(v.r) && ok(v.g) && ok(v.b) {
         Ok(())
     } else {
         Err(Error::invalid(
             "",
             field,
-            "finite values >= 0 in every channel (1 / scene unit)",
+            format!("values >= 0 and <= {MAX_COEFFICIENT:e} in every channel (1 / scene unit)"),
             format!("[{}, {}, {}]", v.r, v.g, v.b),
         ))
     }
@@ -141,7 +176,7 @@ impl Medium {
     ///
     /// # Errors
     /// [`Error::Invalid`] with field `sigma_a`, `sigma_s` or `phase.g` (and no file) when a
-    /// coefficient is negative or not finite, or the phase function is invalid; the caller
+    /// coefficient is negative, not finite or above [`MAX_COEFFICIENT`], or the phase function is invalid; the caller
     /// adds the file and the field's prefix with [`Error::in_field`].
     pub fn homogeneous(sigma_a: Rgb, sigma_s: Rgb, phase: Phase) -> Result<Medium> {
         check_coefficient("sigma_a", sigma_a)?;
@@ -170,7 +205,9 @@ impl Medium {
     /// use to show that they would notice).
     ///
     /// # Errors
-    /// As [`Medium::homogeneous`].
+    /// As [`Medium::homogeneous`]; also [`Error::Invalid`] (field `sigma_s`) when the
+    /// grid's largest density times `max_c (sigma_a + sigma_s)` exceeds
+    /// [`MAX_COEFFICIENT`].
     pub fn grid_with_majorant(
         density: DensityGrid,
         sigma_a: Rgb,
@@ -182,6 +219,22 @@ impl Medium {
         check_coefficient("sigma_s", sigma_s)?;
         phase.validate().map_err(|e| e.in_field("", "phase"))?;
         let sigma_t = sigma_a + sigma_s;
+        let peak = density.max_value() as f64 * sigma_t.max_channel() as f64;
+        if peak > MAX_COEFFICIENT as f64 {
+            return Err(Error::invalid(
+                "",
+                "sigma_s",
+                format!(
+                    "coefficients whose product with the grid's largest density ({}) is \
+                     at most {MAX_COEFFICIENT:e} per scene unit",
+                    density.max_value()
+                ),
+                format!(
+                    "sigma_a + sigma_s = {} (peak extinction {peak:e})",
+                    sigma_t.max_channel()
+                ),
+            ));
+        }
         Ok(Medium::Grid(Box::new(GridMedium {
             density,
             sigma_a,
@@ -272,14 +325,7 @@ impl Medium {
     pub fn transmittance(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> Rgb {
         match self {
             Medium::Homogeneous(h) => beer_lambert(h.sigma_t, t_max),
-            Medium::Grid(g) => {
-                let mut tr = Rgb::WHITE;
-                g.ratio_track(ray, t_max, rng, |_, f| {
-                    tr *= f;
-                    !tr.is_black()
-                });
-                tr
-            }
+            Medium::Grid(g) => g.ratio_track(ray, t_max, rng, |_, _| {}),
         }
     }
 
@@ -300,13 +346,8 @@ impl Medium {
             Medium::Homogeneous(h) => out.sigma_t = Some(h.sigma_t),
             Medium::Grid(g) => {
                 out.sigma_t = None;
-                let mut tr = Rgb::WHITE;
                 let steps = &mut out.steps;
-                g.ratio_track(ray, t_max, rng, |t, f| {
-                    tr *= f;
-                    steps.push((t, tr));
-                    !tr.is_black()
-                });
+                g.ratio_track(ray, t_max, rng, |t, tr| steps.push((t, tr)));
             }
         }
     }
@@ -373,6 +414,12 @@ impl GridMedium {
     /// Walks the tentative collisions of `ray` over `[0, t_max]` (a Poisson process of
     /// rate `m = density majorant * sigma_t_max` per segment), calling
     /// `f(t, m, density(t), rng)` at each until it returns false.
+    ///
+    /// A majorant segment expecting more than [`HOT_SEGMENT_COLLISIONS`] tentative
+    /// collisions is refined into the ray's own per-lattice-cell majorants
+    /// ([`DensityGrid::ray_majorants`]): a hot voxel then raises the rate only where the
+    /// ray really passes near it, so the work per segment is bounded by the lattice cells
+    /// crossed plus a constant times the optical depth, whatever the peak density.
     #[inline]
     fn tentative_collisions(
         &self,
@@ -382,8 +429,12 @@ impl GridMedium {
         mut f: impl FnMut(f32, f32, f32, &mut Rng) -> bool,
     ) {
         let (o, d) = self.to_index(ray);
-        self.majorant.walk(o, d, 0.0, t_max, |t0, t1, maj| {
-            let m = maj * self.sigma_t_max;
+        let st_max = self.sigma_t_max;
+        let density = &self.density;
+        let conservative = self.majorant.is_conservative();
+        // the Poisson process of rate `maj * st_max` on [t0, t1]
+        let mut run = |t0: f32, t1: f32, maj: f32, rng: &mut Rng| -> bool {
+            let m = maj * st_max;
             if m.is_nan() || m <= 0.0 {
                 return true;
             }
@@ -393,37 +444,62 @@ impl GridMedium {
                 if t >= t1 {
                     return true;
                 }
-                let density = self.density.density_index(o + d * t);
+                let dens = density.density_index(o + d * t);
                 debug_assert!(
-                    !self.majorant.is_conservative() || density <= maj * (1.0 + 1e-5) + 1e-30,
-                    "majorant {maj} below density {density}"
+                    !conservative || dens <= maj * (1.0 + 1e-4) + 1e-30,
+                    "majorant {maj} below density {dens}"
                 );
-                if !f(t, m, density, rng) {
+                if !f(t, m, dens, rng) {
                     return false;
                 }
+            }
+        };
+        self.majorant.walk(o, d, 0.0, t_max, |t0, t1, maj| {
+            let m = maj * st_max;
+            if conservative && m * (t1 - t0) > HOT_SEGMENT_COLLISIONS {
+                density.ray_majorants(o, d, t0, t1, |ta, tb, local| {
+                    run(ta, tb, local.min(maj), rng)
+                })
+            } else {
+                run(t0, t1, maj, rng)
             }
         });
     }
 
-    /// Ratio tracking: calls `f(t, 1 - sigma_t / m)` at each tentative collision where
-    /// the factor differs from 1, until `f` returns false.
+    /// Ratio tracking with Russian roulette: calls `record(t, T^)` with the running
+    /// estimate after each tentative collision where the factor `1 - sigma_t / m`
+    /// differs from 1, until the estimate is zero; returns the final estimate. Once every
+    /// channel of `|T^|` is below [`RR_THRESHOLD`], each further collision keeps the walk
+    /// with probability [`RR_SURVIVAL`] (dividing `T^` by it) or ends it with `T^ = 0`:
+    /// unbiased, and the walk ends a few collisions after the transmittance becomes
+    /// negligible instead of running until `T^` underflows.
     #[inline]
     fn ratio_track(
         &self,
         ray: &Ray,
         t_max: f32,
         rng: &mut Rng,
-        mut f: impl FnMut(f32, Rgb) -> bool,
-    ) {
+        mut record: impl FnMut(f32, Rgb),
+    ) -> Rgb {
         let st = self.sigma_t;
-        self.tentative_collisions(ray, t_max, rng, |t, m, density, _| {
+        let mut tr = Rgb::WHITE;
+        self.tentative_collisions(ray, t_max, rng, |t, m, density, rng| {
             if density == 0.0 {
                 return true;
             }
             // 1 - sigma_t / m, negative only for a non-conservative majorant
-            let factor = Rgb::WHITE - st * (density / m);
-            f(t, factor)
+            tr *= Rgb::WHITE - st * (density / m);
+            if tr.map(f32::abs).max_channel() < RR_THRESHOLD {
+                tr = if rng.uniform() < RR_SURVIVAL {
+                    tr / RR_SURVIVAL
+                } else {
+                    Rgb::BLACK
+                };
+            }
+            record(t, tr);
+            !tr.is_black()
         });
+        tr
     }
 
     fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {

@@ -110,22 +110,24 @@ impl Phase {
         if !wo.is_finite() {
             return None;
         }
-        // cosine of the scattering angle, measured from the forward direction -wo
-        let mu = match *self {
-            Phase::Isotropic => 1.0 - 2.0 * u.x,
-            Phase::HenyeyGreenstein { g } if g.abs() < G_ISOTROPIC => 1.0 - 2.0 * u.x,
-            Phase::HenyeyGreenstein { g } => {
-                let s = (1.0 - g * g) / (1.0 - g + 2.0 * g * u.x);
-                ((1.0 + g * g - s * s) / (2.0 * g)).clamp(-1.0, 1.0)
+        // cosine of the scattering angle, measured from the forward direction -wo, with
+        // 1 - mu and 1 + mu computed without cancellation (for |g| near 1 the lobe is
+        // narrower than f32 resolves near mu = 1; in f64 it keeps sin(theta) accurate)
+        let (omm, opm) = match *self {
+            Phase::Isotropic => (2.0 * u.x as f64, 2.0 - 2.0 * u.x as f64),
+            Phase::HenyeyGreenstein { g } if g.abs() < G_ISOTROPIC => {
+                (2.0 * u.x as f64, 2.0 - 2.0 * u.x as f64)
             }
+            Phase::HenyeyGreenstein { g } => hg_sample_mu(g as f64, u.x as f64),
         };
-        let sin = (1.0 - mu * mu).max(0.0).sqrt();
+        let mu = (opm - omm) * 0.5;
+        let sin = (omm * opm).max(0.0).sqrt() as f32;
         let phi = 2.0 * PI * u.y;
         let frame = Frame::from_normal(-wo);
-        let wi = frame.to_world(Vec3::new(sin * phi.cos(), sin * phi.sin(), mu));
+        let wi = frame.to_world(Vec3::new(sin * phi.cos(), sin * phi.sin(), mu as f32));
         let value = match *self {
             Phase::Isotropic => 0.25 / PI,
-            Phase::HenyeyGreenstein { g } => henyey_greenstein(mu, g),
+            Phase::HenyeyGreenstein { g } => hg_f64(g as f64, omm, opm),
         };
         Some(PhaseSample {
             wi,
@@ -136,9 +138,40 @@ impl Phase {
 }
 
 /// Henyey-Greenstein as a function of the scattering-angle cosine `mu` (propagation
-/// directions before and after; `mu = 1` is straight on), per steradian.
+/// directions before and after; `mu = 1` is straight on), per steradian. Finite and
+/// positive for every `|g| < 1` and `mu` in `[-1, 1]` (evaluated in `f64` without
+/// cancellation; the peak `(1 + |g|) / (4 pi (1 - |g|)^2)` is at most about `4e13` for
+/// the `f32` values below 1).
 #[inline]
 pub fn henyey_greenstein(mu: f32, g: f32) -> f32 {
-    let denom = 1.0 + g * g - 2.0 * g * mu;
-    (1.0 - g * g) / (4.0 * PI * denom * denom.max(0.0).sqrt())
+    let mu = (mu as f64).clamp(-1.0, 1.0);
+    hg_f64(g as f64, 1.0 - mu, 1.0 + mu)
+}
+
+/// HG from `1 - mu` and `1 + mu`: the denominator `1 + g^2 - 2 g mu` written as a sum of
+/// two non-negative terms, `(1 - g)^2 + 2 g (1 - mu)` for `g >= 0` and
+/// `(1 + g)^2 - 2 g (1 + mu)` for `g < 0`.
+#[inline]
+fn hg_f64(g: f64, omm: f64, opm: f64) -> f32 {
+    let denom = if g >= 0.0 {
+        (1.0 - g) * (1.0 - g) + 2.0 * g * omm.max(0.0)
+    } else {
+        (1.0 + g) * (1.0 + g) - 2.0 * g * opm.max(0.0)
+    };
+    let num = (1.0 - g) * (1.0 + g);
+    (num / (4.0 * std::f64::consts::PI * denom * denom.sqrt())) as f32
+}
+
+/// Inverse-CDF sample of HG for `|g| >= G_ISOTROPIC`: returns `(1 - mu, 1 + mu)`. With
+/// `D = 1 - g + 2 g u` and `s = (1 - g^2) / D`, `mu = (1 + g^2 - s^2) / (2 g)`; the
+/// differences that cancel are formed in closed form,
+/// `1 - mu = (1 - g) (1 - u) (s + 1 - g) / D` and `1 + mu = (1 + g) u (s + 1 + g) / D`,
+/// products of non-negative terms (`D >= 1 - |g| > 0`).
+#[inline]
+fn hg_sample_mu(g: f64, u: f64) -> (f64, f64) {
+    let d = 1.0 - g + 2.0 * g * u;
+    let s = (1.0 - g) * (1.0 + g) / d;
+    let omm = (1.0 - g) * (1.0 - u) * (s + 1.0 - g) / d;
+    let opm = (1.0 + g) * u * (s + 1.0 + g) / d;
+    (omm.clamp(0.0, 2.0), opm.clamp(0.0, 2.0))
 }

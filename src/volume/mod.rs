@@ -452,6 +452,83 @@ impl DensityGrid {
         sum
     }
 
+    /// Walks the index-space ray `o + t d` over `[t0, t1]` lattice cell by lattice cell
+    /// (the cells between integer index coordinates, by [`Dda`]), calling
+    /// `f(ta, tb, majorant)` for each piece inside the support, in order, until `f`
+    /// returns false (then this returns false).
+    ///
+    /// `majorant` bounds the density *on the ray's own piece*, not on the whole cell:
+    /// along a line the trilinear field of one cell is a cubic in `t`, a sum of products
+    /// of three non-negative linear factors, and the largest of its four Bernstein
+    /// coefficients on `[ta, tb]` bounds it there (the convex-hull property), within a
+    /// constant factor of the true maximum (the degree is 3). A relative allowance for the `f32` rounding of the sample points is added
+    /// (`6 eps (|p| + 1)` times the cell's largest corner). So a single very hot voxel
+    /// raises the majorant only of the pieces that really pass near it, and tracking
+    /// through them costs in proportion to the optical depth, not to the peak density.
+    ///
+    /// Cost O(lattice cells crossed), one 8-corner read each; no allocation.
+    pub fn ray_majorants(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t0: f32,
+        t1: f32,
+        mut f: impl FnMut(f32, f32, f32) -> bool,
+    ) -> bool {
+        let dims = (self.support_hi - self.support_lo)
+            .as_ivec3()
+            .max(IVec3::ONE);
+        let Some(dda) = Dda::new(o, d, t0, t1, self.support_lo, 1.0, dims) else {
+            return true;
+        };
+        let lo = self.support_lo.as_ivec3();
+        for (cell, ta, tb) in dda {
+            if tb <= ta {
+                continue;
+            }
+            let base = lo + cell;
+            let v = self.corners(base);
+            let vmax = v.iter().copied().fold(0.0f32, f32::max);
+            if vmax == 0.0 {
+                continue;
+            }
+            let b = base.as_vec3();
+            let p0 = o + d * ta;
+            let p1 = o + d * tb;
+            let q0 = (p0 - b).clamp(Vec3::ZERO, Vec3::ONE).as_dvec3();
+            let q1 = (p1 - b).clamp(Vec3::ZERO, Vec3::ONE).as_dvec3();
+            let mut c = [0.0f64; 4];
+            for (k, &val) in v.iter().enumerate() {
+                if val == 0.0 {
+                    continue;
+                }
+                // the corner's weight is a product of three linear factors in s in [0, 1]
+                let mut fa = [0.0f64; 3];
+                let mut fb = [0.0f64; 3];
+                for a in 0..3 {
+                    let bit = (k >> (2 - a)) & 1 == 1;
+                    let (x0, x1) = (q0[a], q1[a]);
+                    (fa[a], fb[a]) = if bit { (x0, x1) } else { (1.0 - x0, 1.0 - x1) };
+                }
+                let w = val as f64;
+                c[0] += w * fa[0] * fa[1] * fa[2];
+                c[1] += w * (fb[0] * fa[1] * fa[2] + fa[0] * fb[1] * fa[2] + fa[0] * fa[1] * fb[2])
+                    / 3.0;
+                c[2] += w * (fa[0] * fb[1] * fb[2] + fb[0] * fa[1] * fb[2] + fb[0] * fb[1] * fa[2])
+                    / 3.0;
+                c[3] += w * fb[0] * fb[1] * fb[2];
+            }
+            let bound = c.iter().copied().fold(0.0f64, f64::max);
+            let scale = p0.abs().max(p1.abs()).max_element() + 1.0;
+            let slack = 6.0 * f32::EPSILON as f64 * scale as f64 * vmax as f64;
+            let maj = ((bound * (1.0 + 1e-6) + slack) as f32).min(vmax);
+            if maj > 0.0 && !f(ta, tb, maj) {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Largest value of the voxels in the inclusive index box `[lo, hi]` (0 for voxels
     /// outside the storage). Constant bricks are taken whole, data bricks voxel by voxel.
     pub fn max_over(&self, lo: IVec3, hi: IVec3) -> f32 {
