@@ -402,3 +402,227 @@ mod props {
         }
     }
 }
+
+// ------------------------------------------------------------------------------------
+// Extreme sphere sets (issue 13, class 5): every structure is exact on what it accepts,
+// or refuses the set with an error naming the value and the supported range.
+
+fn extreme_cases() -> Vec<Case> {
+    let mut r = Rng::keyed(&[13, 5]);
+    let mut cases = Vec::new();
+    let mut u = move || r.uniform();
+    let mut push = |name: &str, spheres: Vec<Sphere>| {
+        cases.push(Case {
+            name: name.to_string(),
+            spheres,
+        })
+    };
+    let v = |u: &mut dyn FnMut() -> f32, a: f32, b: f32| {
+        Vec3::new(a + (b - a) * u(), a + (b - a) * u(), a + (b - a) * u())
+    };
+    push(
+        "near-f32-max",
+        (0..300)
+            .map(|i| {
+                let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                Sphere::new(v(&mut u, 3.0e38, 3.4e38) * s, 1e36 + 1e37 * u())
+            })
+            .collect(),
+    );
+    push(
+        "radii-1e30-and-1e-38",
+        (0..600)
+            .map(|i| Sphere::new(v(&mut u, 0.0, 1.0), if i % 2 == 0 { 1e30 } else { 1e-38 }))
+            .collect(),
+    );
+    push(
+        "denormal",
+        (0..600)
+            .map(|_| Sphere::new(v(&mut u, -1e-39, 1e-39), 1e-41 + 1e-40 * u()))
+            .collect(),
+    );
+    push(
+        "far-out-centres",
+        (0..600)
+            .map(|_| Sphere::new(v(&mut u, 1e30, 1e30 + 1e25), 1e23 * u()))
+            .collect(),
+    );
+    push(
+        "all-radius-0",
+        (0..600)
+            .map(|_| {
+                let q = |x: f32| (x * 4.0).floor() / 4.0;
+                Sphere::new(Vec3::new(q(u()), q(u()), q(u())), 0.0)
+            })
+            .collect(),
+    );
+    push(
+        "huge-and-tiny-radii",
+        (0..600)
+            .map(|i| {
+                Sphere::new(
+                    v(&mut u, -1.0, 1.0),
+                    [3e38, 1e-30, 0.1, 0.0][i % 4] * (0.5 + 0.6 * u()),
+                )
+            })
+            .collect(),
+    );
+    // the edges of the supported range [1e-18, 1e18]
+    push(
+        "range-edge-far",
+        (0..600)
+            .map(|i| {
+                let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                Sphere::new(
+                    v(&mut u, 0.5e18, 1e18) * s,
+                    [1e18 * (0.5 + 0.5 * u()), 1e-18 * (1.0 + u()), 1e12 * u(), 0.0][i % 4],
+                )
+            })
+            .collect(),
+    );
+    push(
+        "range-edge-tiny",
+        (0..600)
+            .map(|i| {
+                Sphere::new(
+                    v(&mut u, 1e-18, 1e-16),
+                    [1e-18, 1e-17, 0.0, 1e-16][i % 4] * (1.0 + u()),
+                )
+            })
+            .collect(),
+    );
+    push(
+        "range-edge-mixed",
+        (0..600)
+            .map(|i| {
+                Sphere::new(
+                    v(&mut u, -1.0, 1.0) * [1.0, 1e6, 1e17][i % 3],
+                    [1e18 * (0.5 + 0.5 * u()), 1e-18 * (1.0 + u()), 0.5, 0.0, 1e9][i % 5],
+                )
+            })
+            .collect(),
+    );
+    push(
+        "1e6-equal-centres",
+        (0..1_000_000)
+            .map(|i| Sphere::new(Vec3::new(0.25, -0.5, 0.75), 0.1 + 0.01 * (i % 3) as f32))
+            .collect(),
+    );
+    cases
+}
+
+/// Queries that stay finite on extreme sets: centres, points near them at the scale of
+/// their radii, midpoints of two centres (halves first, no overflow); segments between
+/// two centres (direction `c_j / 2 - c_i / 2`), through a centre, tangent to a ball.
+fn extreme_queries(spheres: &[Sphere], n: usize, seed: u64) -> (Vec<Vec3>, Vec<SegQ>) {
+    let mut r = Rng::keyed(&[seed, 9]);
+    let pick = |r: &mut Rng| spheres[r.below(spheres.len() as u32) as usize];
+    let mut points = Vec::new();
+    let mut segs = Vec::new();
+    for i in 0..n {
+        let (a, b) = (pick(&mut r), pick(&mut r));
+        let d = random_dir(&mut r);
+        points.push(match i % 4 {
+            0 => a.center,
+            1 => a.center + d * (a.radius * (r.uniform() * 1.2)),
+            2 => a.center * 0.5 + b.center * 0.5,
+            _ => a.center + d * (a.radius * (1.0 + 1e-6 * (r.uniform() - 0.5))),
+        });
+        let half = b.center * 0.5 - a.center * 0.5;
+        segs.push(match i % 5 {
+            0 => (a.center, half, 0.0, 2.0),
+            1 => (a.center, half, -1.0, 3.0),
+            2 => (a.center - d * a.radius, d, 0.0, 2.0 * a.radius),
+            3 => {
+                let nrm = d.any_orthonormal_vector();
+                (a.center + nrm * a.radius - d * a.radius, d, 0.0, 2.0 * a.radius)
+            }
+            _ => (a.center * 0.5 + b.center * 0.5, d, f32::NEG_INFINITY, f32::INFINITY),
+        });
+    }
+    (points, segs)
+}
+
+fn check_extreme(kind: IndexKind, case: &Case, queries: usize) -> Result<(), String> {
+    let opts = BuildOptions::tuned(kind);
+    let oracle = match Index::build(IndexKind::Brute, &case.spheres, &opts) {
+        Ok(o) => o,
+        Err(e) => {
+            // refused by the shared validation: every kind refuses the same set
+            assert!(Index::build(kind, &case.spheres, &opts).is_err());
+            let msg = e.to_string();
+            assert!(
+                msg.contains("supported range") && msg.contains("sphere"),
+                "{}: refusal without value and range: {msg}",
+                case.name
+            );
+            println!("{kind} on {}: refused: {msg}", case.name);
+            return Ok(());
+        }
+    };
+    let idx = match Index::build(kind, &case.spheres, &opts) {
+        Ok(i) => i,
+        Err(e) => {
+            // a refusal must say which value and what range
+            let msg = e.to_string();
+            assert!(
+                msg.contains("supported") && msg.contains("sphere"),
+                "{kind} on {}: refusal without value and range: {msg}",
+                case.name
+            );
+            println!("{kind} on {}: refused: {msg}", case.name);
+            return Ok(());
+        }
+    };
+    let (points, segs) = extreme_queries(&case.spheres, queries, 21);
+    let mut bad = 0;
+    let mut first = String::new();
+    for (qi, p) in points.iter().enumerate() {
+        let want = oracle.covering_vec(*p);
+        let mut got = Vec::new();
+        idx.covering(*p, |i| got.push(i));
+        got.sort_unstable();
+        if got != want {
+            bad += 1;
+            if first.is_empty() {
+                first = format!("point {qi} {p:?}: {} vs {} hits", got.len(), want.len());
+            }
+        }
+    }
+    for (qi, &(o, d, t0, t1)) in segs.iter().enumerate() {
+        let want = oracle.crossing_vec(o, d, t0, t1);
+        let mut got = Vec::new();
+        idx.crossing(o, d, t0, t1, |h| got.push(h));
+        got.sort_by_key(|h| h.index);
+        let gi: Vec<u32> = got.iter().map(|h| h.index).collect();
+        let wi: Vec<u32> = want.iter().map(|h| h.index).collect();
+        if gi != wi {
+            bad += 1;
+            if first.is_empty() {
+                first = format!(
+                    "segment {qi} ({o:?} + t {d:?}, [{t0}, {t1}]): {} vs {} hits",
+                    gi.len(),
+                    wi.len()
+                );
+            }
+        }
+    }
+    if bad > 0 {
+        return Err(format!("{kind} on {}: {bad} wrong queries, first {first}", case.name));
+    }
+    Ok(())
+}
+
+#[test]
+fn extreme_sets_exact_or_refused() {
+    let mut failures = Vec::new();
+    for case in extreme_cases() {
+        let q = if case.spheres.len() > 100_000 { 40 } else { 400 };
+        for kind in [IndexKind::Kdtree, IndexKind::Grid, IndexKind::Bvh, IndexKind::Hashtree] {
+            if let Err(e) = check_extreme(kind, &case, q) {
+                failures.push(e);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -27,6 +27,19 @@
 //! is not finite, or a negative radius, is rejected with [`IndexError::NonFinite`] /
 //! [`IndexError::NegativeRadius`] naming the first bad index.
 //!
+//! # Supported range
+//! Every structure is exact on every set it accepts, and every structure accepts the
+//! same sets: centre coordinates and radii that are `0` or of magnitude in
+//! `[1e-18, 1e18]` ([`MIN_MAGNITUDE`], [`MAX_MAGNITUDE`]). Outside it `f32` squares
+//! overflow (a radius of `1e20` has an infinite square, which the canonical test reads
+//! as "covers everything") or underflow (a radius of `1e-38` has a zero square, and
+//! denormal differences square to 0), so the brute-force scan itself stops meaning
+//! distance; such sets are refused with [`IndexError::OutOfRange`], naming the first
+//! bad sphere, the value and the range. Scenes are far inside it (a photon map spans
+//! scene units; radii are fractions of it). One residue is left: a query point within
+//! about `3e-23` (where differences square to 0) of a radius-0 ball's centre that has
+//! a coordinate exactly 0 is covered by the canonical test but not by the ball's bounds.
+//!
 //! # Choosing a structure
 //!
 //! [`IndexKind`] names the five structures (`brute`, `kdtree`, `grid`, `bvh`,
@@ -115,6 +128,21 @@ pub enum IndexError {
     NegativeRadius {
         /// Index of the first bad sphere.
         index: usize,
+        /// The offending value.
+        value: f32,
+    },
+    /// A centre coordinate or radius outside the supported range
+    /// ([`MAX_MAGNITUDE`], [`MIN_MAGNITUDE`]), where `f32` squares would overflow or
+    /// underflow and no structure could match the canonical tests exactly.
+    #[error(
+        "sphere {index}: {field} {value:e} is outside the supported range (0 or magnitude \
+         in [{MIN_MAGNITUDE:e}, {MAX_MAGNITUDE:e}])"
+    )]
+    OutOfRange {
+        /// Index of the first bad sphere.
+        index: usize,
+        /// `center` or `radius`.
+        field: &'static str,
         /// The offending value.
         value: f32,
     },
@@ -462,10 +490,23 @@ pub trait SphereIndex: Send + Sync {
     }
 }
 
-/// Checks sphere data: finite centres and radii, radii `>= 0`, count fits `u32`.
+/// Largest supported magnitude of a centre coordinate or a radius. Squared distances of
+/// values up to this bound (`3 (2e18)^2 = 1.2e37`) stay finite in `f32`, so the canonical
+/// tests mean what they say and every structure's conservative bounds contain every hit.
+pub const MAX_MAGNITUDE: f32 = 1e18;
+
+/// Smallest supported non-zero magnitude of a centre coordinate or a radius: a radius of
+/// at least this has a normal `f32` square (`1e-36`), so the canonical tests never accept
+/// a point by underflow outside the ball's bounds. Zero is supported.
+pub const MIN_MAGNITUDE: f32 = 1e-18;
+
+/// Checks sphere data: finite centres and radii, radii `>= 0`, count fits `u32`, and
+/// every coordinate and radius zero or of magnitude in
+/// `[MIN_MAGNITUDE, MAX_MAGNITUDE]` (`[1e-18, 1e18]`).
 ///
 /// # Errors
-/// The first bad sphere, by index.
+/// The first bad sphere, by index: [`IndexError::NonFinite`],
+/// [`IndexError::NegativeRadius`], [`IndexError::OutOfRange`].
 pub fn validate(spheres: &[Sphere]) -> Result<(), IndexError> {
     if spheres.len() > u32::MAX as usize - 1 {
         return Err(IndexError::TooMany {
@@ -493,6 +534,21 @@ pub fn validate(spheres: &[Sphere]) -> Result<(), IndexError> {
         if s.radius < 0.0 {
             return Err(IndexError::NegativeRadius {
                 index: i,
+                value: s.radius,
+            });
+        }
+        let supported = |v: f32| v == 0.0 || (MIN_MAGNITUDE..=MAX_MAGNITUDE).contains(&v.abs());
+        if let Some(&v) = s.center.to_array().iter().find(|v| !supported(**v)) {
+            return Err(IndexError::OutOfRange {
+                index: i,
+                field: "center",
+                value: v,
+            });
+        }
+        if !supported(s.radius) {
+            return Err(IndexError::OutOfRange {
+                index: i,
+                field: "radius",
                 value: s.radius,
             });
         }
