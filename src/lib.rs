@@ -8,7 +8,7 @@
 //! | layer | modules |
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] |
-//! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
+//! | 1 | [`resources`] (memory, thread and pass-size checks before a render allocates), [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
 //! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene), [`bench`](mod@bench) (query benchmarks over every photon-sphere structure) |
 //! | 4 | [`integrator`] (the path tracer, progressive photon mapping), [`render`] (the parallel render loop), [`profile`] (stage profile) |
@@ -32,6 +32,7 @@ pub mod medium;
 pub mod ply;
 pub mod profile;
 pub mod render;
+pub mod resources;
 pub mod sampling;
 pub mod scene;
 pub mod spectrum;

@@ -5,6 +5,7 @@
 use hashbeam::film::{ExrMetadata, read_exr, srgb_oetf, write_exr, write_png};
 use hashbeam::sampling::Rng;
 use hashbeam::spectrum::Rgb;
+use std::path::Path;
 use std::process::Command;
 
 #[test]
@@ -292,4 +293,54 @@ fn info_counts_declared_materials_and_prints_no_negative_zero() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("materials  4 (plus 1 unnamed"), "{s}");
     assert!(!s.contains("-0.0,") && !s.contains("[-0.0"), "{s}");
+}
+
+/// Issue 13 class 2: settings that validation accepts but the machine cannot run are
+/// refused before anything is allocated, with the numbers. The memory case uses a
+/// photon count (4294967295 photons per pass: an estimated 448 GiB) that no test machine
+/// has available; where /proc/meminfo is missing the memory check is skipped, so that
+/// case is only asserted on Linux.
+#[test]
+fn cli_refuses_settings_the_machine_cannot_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.exr");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell_fog.json");
+    let run = |extra: &[&str]| {
+        let o = hashbeam()
+            .args(["render", scene, "-o"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{extra:?} was accepted");
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!out.exists(), "{extra:?} wrote an image");
+        err
+    };
+    let err = run(&["--threads", "100000", "--passes", "1"]);
+    assert!(
+        err.contains("--threads") && err.contains("hardware threads") && err.contains("100000"),
+        "{err}"
+    );
+    let err = run(&[
+        "--integrator",
+        "photon",
+        "--pass-spp",
+        "4294967295",
+        "--photons",
+        "1000",
+    ]);
+    assert!(
+        err.contains("--pass-spp")
+            && err.contains("4294967295")
+            && err.contains("samples per pass"),
+        "{err}"
+    );
+    if Path::new("/proc/meminfo").exists() {
+        let err = run(&["--integrator", "photon", "--photons", "4294967295"]);
+        assert!(
+            err.contains("memory") && err.contains("448.0 GiB") && err.contains("available"),
+            "{err}"
+        );
+    }
 }

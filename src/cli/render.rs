@@ -363,6 +363,37 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if scene.lights.is_empty() {
         eprintln!("warning: the scene has no lights (and no emissive shapes): the image is black");
     }
+    // memory, threads and pass size, before anything large is allocated (issue 13)
+    hashbeam::resources::check(&match method {
+        Method::Path => hashbeam::resources::Request {
+            width: w,
+            height: h,
+            threads: args.threads,
+            ..Default::default()
+        },
+        Method::Photon => {
+            let o = photon_options(&args, &scene);
+            hashbeam::resources::Request {
+                width: w,
+                height: h,
+                photons_per_pass: o.photons,
+                pass_spp: o.pass_spp as u64,
+                stores_camera_points: false,
+                threads: args.threads,
+            }
+        }
+        Method::Reverse => {
+            let o = reverse_options(&args, &scene);
+            hashbeam::resources::Request {
+                width: w,
+                height: h,
+                photons_per_pass: o.light_paths,
+                pass_spp: o.pass_spp as u64,
+                stores_camera_points: true,
+                threads: args.threads,
+            }
+        }
+    })?;
 
     // Ctrl-C: finish the pass and write; a second one aborts
     let cancel = Arc::new(AtomicBool::new(false));
