@@ -36,9 +36,10 @@
 //! denormal differences square to 0), so the brute-force scan itself stops meaning
 //! distance; such sets are refused with [`IndexError::OutOfRange`], naming the first
 //! bad sphere, the value and the range. Scenes are far inside it (a photon map spans
-//! scene units; radii are fractions of it). One residue is left: a query point within
-//! about `3e-23` (where differences square to 0) of a radius-0 ball's centre that has
-//! a coordinate exactly 0 is covered by the canonical test but not by the ball's bounds.
+//! scene units; radii are fractions of it). Not covered by this range: a *query* point
+//! within about `3e-23` of a radius-0 ball's centre, possible only where the centre has
+//! coordinates of magnitude below about `1e-15`; there the canonical test's squared
+//! difference underflows to 0 and may accept a point outside the ball's bounds.
 //!
 //! # Choosing a structure
 //!
