@@ -272,11 +272,15 @@ pub fn student_t_tail(df: f64, t: f64) -> f64 {
     beta_inc(0.5 * df, 0.5, df / (df + t * t))
 }
 
-/// `erfc(x)` for `x >= 0`, as the regularised upper incomplete gamma `Q(1/2, x^2)`:
-/// its series for `x^2 < 3/2`, its continued fraction (modified Lentz) above.
+/// `erfc(x)` for `x >= 0`, as the regularised upper incomplete gamma `Q(1/2, x^2)`.
 pub fn erfc(x: f64) -> f64 {
     assert!(x >= 0.0);
-    let (a, z) = (0.5, x * x);
+    gamma_q(0.5, x * x)
+}
+
+/// Regularised upper incomplete gamma `Q(a, z)` for `a > 0`, `z >= 0`: its series for
+/// `z < a + 1`, its continued fraction (modified Lentz) above.
+pub fn gamma_q(a: f64, z: f64) -> f64 {
     if z == 0.0 {
         return 1.0;
     }
@@ -300,8 +304,15 @@ pub fn erfc(x: f64) -> f64 {
         for i in 1..10_000 {
             let an = -(i as f64) * (i as f64 - a);
             b += 2.0;
-            d = 1.0 / (an * d + b);
+            d = an * d + b;
+            if d.abs() < 1e-300 {
+                d = 1e-300;
+            }
             c = b + an / c;
+            if c.abs() < 1e-300 {
+                c = 1e-300;
+            }
+            d = 1.0 / d;
             let del = d * c;
             h *= del;
             if (del - 1.0).abs() < 1e-16 {
