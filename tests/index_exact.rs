@@ -475,7 +475,12 @@ fn extreme_cases() -> Vec<Case> {
                 let s = if i % 2 == 0 { 1.0 } else { -1.0 };
                 Sphere::new(
                     v(&mut u, 0.5e18, 1e18) * s,
-                    [1e18 * (0.5 + 0.5 * u()), 1e-18 * (1.0 + u()), 1e12 * u(), 0.0][i % 4],
+                    [
+                        1e18 * (0.5 + 0.5 * u()),
+                        1e-18 * (1.0 + u()),
+                        1e12 * u(),
+                        0.0,
+                    ][i % 4],
                 )
             })
             .collect(),
@@ -535,9 +540,19 @@ fn extreme_queries(spheres: &[Sphere], n: usize, seed: u64) -> (Vec<Vec3>, Vec<S
             2 => (a.center - d * a.radius, d, 0.0, 2.0 * a.radius),
             3 => {
                 let nrm = d.any_orthonormal_vector();
-                (a.center + nrm * a.radius - d * a.radius, d, 0.0, 2.0 * a.radius)
+                (
+                    a.center + nrm * a.radius - d * a.radius,
+                    d,
+                    0.0,
+                    2.0 * a.radius,
+                )
             }
-            _ => (a.center * 0.5 + b.center * 0.5, d, f32::NEG_INFINITY, f32::INFINITY),
+            _ => (
+                a.center * 0.5 + b.center * 0.5,
+                d,
+                f32::NEG_INFINITY,
+                f32::INFINITY,
+            ),
         });
     }
     (points, segs)
@@ -608,7 +623,10 @@ fn check_extreme(kind: IndexKind, case: &Case, queries: usize) -> Result<(), Str
         }
     }
     if bad > 0 {
-        return Err(format!("{kind} on {}: {bad} wrong queries, first {first}", case.name));
+        return Err(format!(
+            "{kind} on {}: {bad} wrong queries, first {first}",
+            case.name
+        ));
     }
     Ok(())
 }
@@ -617,8 +635,17 @@ fn check_extreme(kind: IndexKind, case: &Case, queries: usize) -> Result<(), Str
 fn extreme_sets_exact_or_refused() {
     let mut failures = Vec::new();
     for case in extreme_cases() {
-        let q = if case.spheres.len() > 100_000 { 40 } else { 400 };
-        for kind in [IndexKind::Kdtree, IndexKind::Grid, IndexKind::Bvh, IndexKind::Hashtree] {
+        let q = if case.spheres.len() > 100_000 {
+            40
+        } else {
+            400
+        };
+        for kind in [
+            IndexKind::Kdtree,
+            IndexKind::Grid,
+            IndexKind::Bvh,
+            IndexKind::Hashtree,
+        ] {
             if let Err(e) = check_extreme(kind, &case, q) {
                 failures.push(e);
             }
