@@ -29,21 +29,22 @@
 use crate::error::{Error, Result};
 
 /// Film memory per pixel: the `f64` RGB accumulator (24 bytes), the `f32` image written
-/// to EXR (16), the PNG bytes (4), and the integrator's per-pixel state (20).
+/// to EXR (16), the PNG bytes (4), and an allowance of 20 for the integrators'
+/// per-pixel state.
 pub const FILM_BYTES_PER_PIXEL: u64 = 64;
 
 /// Memory per stored photon or camera point: the record (position, direction, power,
-/// normal, map key: 56 bytes), its sphere in the index input (16) and the index's own
-/// share (about 40 for the structures here).
+/// normal, map key; at most 96 bytes with its sphere, checked by a unit test), its
+/// sphere in the index input (16), and an allowance for the index itself.
 pub const MAP_BYTES_PER_ENTRY: u64 = 112;
 
 /// Most worker threads per hardware thread (`std::thread::available_parallelism`):
 /// more only adds scheduling overhead (and at 100 000 threads, minutes of spawning).
 pub const MAX_THREADS_PER_CORE: usize = 4;
 
-/// Most work items (camera samples plus emitted photons) in one pass: about 1e10, several
-/// minutes of one pass on a fast machine. A pass is the unit the render can stop at and
-/// write, so one that cannot finish in reasonable time is refused.
+/// Most work items (camera samples, or emitted photons) in one pass: 1e10. A pass is
+/// the unit the render can stop at and write, so a pass of `pass_spp = u32::MAX` (4e9
+/// samples per pixel) or more photons than this is refused rather than run for ever.
 pub const MAX_PASS_WORK: u64 = 10_000_000_000;
 
 /// What a render asks for.
@@ -314,6 +315,6 @@ mod tests {
         // the estimate's record share is not below the real photon record
         let rec = std::mem::size_of::<crate::integrator::photon::Photon>() as u64;
         let sphere = std::mem::size_of::<crate::index::Sphere>() as u64;
-        assert!(rec + sphere <= MAP_BYTES_PER_ENTRY, "{rec} + {sphere}");
+        assert!(rec + sphere <= 96, "{rec} + {sphere}");
     }
 }

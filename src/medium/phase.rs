@@ -140,8 +140,8 @@ impl Phase {
 /// Henyey-Greenstein as a function of the scattering-angle cosine `mu` (propagation
 /// directions before and after; `mu = 1` is straight on), per steradian. Finite and
 /// positive for every `|g| < 1` and `mu` in `[-1, 1]` (evaluated in `f64` without
-/// cancellation; the peak `(1 + |g|) / (4 pi (1 - |g|)^2)` is at most about `4e13` for
-/// the `f32` values below 1).
+/// cancellation; the peak `(1 + |g|) / (4 pi (1 - |g|)^2)` is at most about `4.5e13`,
+/// at the largest `f32` below 1).
 #[inline]
 pub fn henyey_greenstein(mu: f32, g: f32) -> f32 {
     let mu = (mu as f64).clamp(-1.0, 1.0);
