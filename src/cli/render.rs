@@ -243,7 +243,6 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if scene.lights.is_empty() {
         eprintln!("warning: the scene has no lights (and no emissive shapes): the image is black");
     }
-
     // Ctrl-C: drop the pass under way and write; a second one aborts
     let cancel = Cancel::new();
     {
@@ -613,9 +612,29 @@ fn warn_rejected(rejected: u64, what: &str) {
     }
 }
 
+/// Memory, threads and pass size, before anything large is allocated
+/// ([`hashbeam::resources`]).
+fn check_resources(
+    scene: &Scene,
+    photons_per_pass: u64,
+    pass_spp: u32,
+    stores_camera_points: bool,
+    threads: Option<usize>,
+) -> Result<()> {
+    hashbeam::resources::check(&hashbeam::resources::Request {
+        width: scene.camera.width,
+        height: scene.camera.height,
+        photons_per_pass,
+        pass_spp: pass_spp as u64,
+        stores_camera_points,
+        threads,
+    })
+}
+
 fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = path_options(args, scene, cancel);
     opts.run.validate("--spp", "--spp-range")?;
+    check_resources(scene, 0, 1, false, opts.run.threads)?;
     check_output(output, args.force)?;
     let (record, start) =
         record_and_start(args, Integrator::Path, &opts.run, opts.settings(scene))?;
@@ -644,6 +663,7 @@ fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> 
 fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = photon_options(args, scene, cancel);
     opts.validate()?;
+    check_resources(scene, opts.photons, opts.pass_spp, false, opts.run.threads)?;
     check_output(output, args.force)?;
     let (record, start) =
         record_and_start(args, Integrator::Photon, &opts.run, opts.settings(scene))?;
@@ -697,6 +717,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
 fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = reverse_options(args, scene, cancel);
     opts.validate()?;
+    check_resources(scene, opts.light_paths, opts.pass_spp, true, opts.run.threads)?;
     check_output(output, args.force)?;
     let (record, start) =
         record_and_start(args, Integrator::Reverse, &opts.run, opts.settings(scene))?;
