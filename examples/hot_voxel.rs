@@ -8,15 +8,14 @@
 //! `cargo run --release --example hot_voxel [-- ROUNDS [HOT_VALUE]]`; exits 1 when the
 //! median ratio exceeds 3.
 
-use hashbeam::integrator::{Integrator, IntegratorKind};
+use hashbeam::integrator::path::{PathOptions, render};
+use hashbeam::integrator::progressive::NoSink;
 use hashbeam::math::{Mat4, UVec3};
 use hashbeam::medium::{Medium, Phase};
-use hashbeam::render::{RenderOptions, render};
 use hashbeam::scene::Scene;
 use hashbeam::spectrum::Rgb;
 use hashbeam::volume::DensityGrid;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// Lattice samples per axis of the resampled field.
@@ -89,15 +88,11 @@ fn main() {
     assert_eq!(with_hot.density().unwrap().max_value(), hot);
     let mut time = |m: &Medium| {
         scene.media[0] = m.clone();
-        let opts = RenderOptions {
-            spp: 16,
-            time_limit: None,
-            seed: 1,
-            threads: Some(1),
-            integrator: Integrator::new(IntegratorKind::Path, &scene),
-        };
+        let mut opts = PathOptions::new(&scene, 16);
+        opts.run.seed = 1;
+        opts.run.threads = Some(1);
         let t = Instant::now();
-        let (film, _) = render(&scene, &opts, &|_| {}, &AtomicBool::new(false)).unwrap();
+        let (film, _) = render(&scene, &opts, &mut NoSink).unwrap();
         let s = t.elapsed().as_secs_f64();
         let sum: f64 = (0..48)
             .flat_map(|y| (0..64).map(move |x| (x, y)))

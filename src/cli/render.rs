@@ -717,7 +717,13 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
 fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = reverse_options(args, scene, cancel);
     opts.validate()?;
-    check_resources(scene, opts.light_paths, opts.pass_spp, true, opts.run.threads)?;
+    check_resources(
+        scene,
+        opts.light_paths,
+        opts.pass_spp,
+        true,
+        opts.run.threads,
+    )?;
     check_output(output, args.force)?;
     let (record, start) =
         record_and_start(args, Integrator::Reverse, &opts.run, opts.settings(scene))?;
