@@ -15,7 +15,8 @@ use hashbeam::index::{BuildOptions, IndexKind};
 use hashbeam::integrator::Integrator;
 use hashbeam::integrator::path::{self, PathOptions, PathPass};
 use hashbeam::integrator::photon::{
-    self, Kernel, MapKind, PhotonOptions, PhotonPass, PhotonStats, RadiusMode, SingleScatter,
+    self, Kernel, MapKind, PhotonOptions, PhotonPass, PhotonRender, PhotonStats, RadiusMode,
+    SingleScatter,
 };
 use hashbeam::integrator::progressive::{Cancel, PassDone, PassSink, ProgressiveOptions};
 use hashbeam::integrator::reverse::{self, ReverseOptions, ReversePass, ReverseStats};
@@ -606,12 +607,6 @@ fn record_and_start(
     Ok((record, Some((film, ranges))))
 }
 
-fn warn_rejected(rejected: u64, what: &str) {
-    if rejected > 0 {
-        eprintln!("warning: {rejected} {what} with a non-finite value were dropped");
-    }
-}
-
 /// Memory, threads and pass size, before anything large is allocated
 /// ([`hashbeam::resources`]).
 fn check_resources(
@@ -631,61 +626,162 @@ fn check_resources(
     })
 }
 
+/// What the shared end of a render needs of an integrator's result.
+trait Outcome {
+    /// The image.
+    fn film(&self) -> &Film;
+    /// Passes (or samples) it holds, `elapsed`, `cancelled`, dropped samples.
+    fn held(&self) -> (&[Range<u32>], Duration, bool, u64);
+}
+
+impl Outcome for (Film, path::PathStats) {
+    fn film(&self) -> &Film {
+        &self.0
+    }
+    fn held(&self) -> (&[Range<u32>], Duration, bool, u64) {
+        let s = &self.1;
+        (&s.held, s.elapsed, s.cancelled, s.rejected)
+    }
+}
+
+impl Outcome for PhotonRender {
+    fn film(&self) -> &Film {
+        &self.film
+    }
+    fn held(&self) -> (&[Range<u32>], Duration, bool, u64) {
+        let s = &self.stats;
+        (&s.held, s.elapsed, s.cancelled, s.rejected)
+    }
+}
+
+impl Outcome for reverse::ReverseRender {
+    fn film(&self) -> &Film {
+        &self.film
+    }
+    fn held(&self) -> (&[Range<u32>], Duration, bool, u64) {
+        let s = &self.stats;
+        (&s.held, s.elapsed, s.cancelled, s.rejected)
+    }
+}
+
+/// One integrator's render as the command line runs it.
+struct Job<'a> {
+    args: &'a RenderArgs,
+    scene: &'a Scene,
+    output: &'a Path,
+    which: Integrator,
+    /// Photons (light paths) per pass, camera samples per pass, camera points stored:
+    /// the resource check's request.
+    load: (u64, u32, bool),
+    /// The flag that sets the schedule (`--spp`, `--passes`).
+    units_flag: &'static str,
+    /// What a dropped non-finite value is, for the warning.
+    rejected: &'static str,
+}
+
+impl Job<'_> {
+    /// The flow every integrator shares around its own render call, in order: the
+    /// resource and output checks before any work, the record and the resume start, the
+    /// progress bar and its sink, the render, the final EXR and PNG, then the summary
+    /// line (`summary(result)` and where it wrote) and the dropped-value warning.
+    fn run<T: Outcome>(
+        &self,
+        run: &ProgressiveOptions,
+        settings: Vec<(String, String)>,
+        render: impl FnOnce(Option<(Film, Vec<Range<u32>>)>, &mut Sink) -> Result<T>,
+        summary: impl FnOnce(&T) -> String,
+    ) -> Result<T> {
+        let (photons, pass_spp, points) = self.load;
+        check_resources(self.scene, photons, pass_spp, points, run.threads)?;
+        check_output(self.output, self.args.force)?;
+        let (record, start) = record_and_start(self.args, self.which, run, settings)?;
+        let mut progress = Progress::new(self.args, self.output, self.which, run, record);
+        let result = render(
+            start,
+            &mut Sink {
+                progress: &mut progress,
+            },
+        )?;
+        let (held, elapsed, cancelled, rejected) = result.held();
+        progress.finish(result.film(), held, elapsed, self.units_flag)?;
+        eprintln!(
+            "{}{}; wrote {} and {}",
+            summary(&result),
+            if cancelled { ", interrupted" } else { "" },
+            self.output.display(),
+            self.output.with_extension("png").display()
+        );
+        if rejected > 0 {
+            eprintln!(
+                "warning: {rejected} {} with a non-finite value were dropped",
+                self.rejected
+            );
+        }
+        Ok(result)
+    }
+}
+
 fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = path_options(args, scene, cancel);
     opts.run.validate("--spp", "--spp-range")?;
-    check_resources(scene, 0, 1, false, opts.run.threads)?;
-    check_output(output, args.force)?;
-    let (record, start) =
-        record_and_start(args, Integrator::Path, &opts.run, opts.settings(scene))?;
-    let mut progress = Progress::new(args, output, Integrator::Path, &opts.run, record);
-    let mut sink = Sink {
-        progress: &mut progress,
+    let job = Job {
+        args,
+        scene,
+        output,
+        which: Integrator::Path,
+        load: (0, 1, false),
+        units_flag: "--spp",
+        rejected: "samples",
     };
-    let (film, stats) = path::render_resumed(scene, &opts, start, &mut sink)?;
-    progress.finish(&film, &stats.held, stats.elapsed, "--spp")?;
-    let pixels = film.width() as u64 * film.height() as u64;
-    let rate = (stats.spp * pixels) as f64 / stats.elapsed.as_secs_f64().max(1e-9);
-    eprintln!(
-        "{} spp in {:.2} s ({:.2} M samples/s, {} passes){}; wrote {} and {}",
-        stats.spp,
-        stats.elapsed.as_secs_f64(),
-        rate / 1e6,
-        stats.passes,
-        if stats.cancelled { ", interrupted" } else { "" },
-        output.display(),
-        output.with_extension("png").display()
-    );
-    warn_rejected(stats.rejected, "samples");
+    job.run(
+        &opts.run,
+        opts.settings(scene),
+        |start, sink| path::render_resumed(scene, &opts, start, sink),
+        |(film, stats)| {
+            let pixels = film.width() as u64 * film.height() as u64;
+            let rate = (stats.spp * pixels) as f64 / stats.elapsed.as_secs_f64().max(1e-9);
+            format!(
+                "{} spp in {:.2} s ({:.2} M samples/s, {} passes)",
+                stats.spp,
+                stats.elapsed.as_secs_f64(),
+                rate / 1e6,
+                stats.passes
+            )
+        },
+    )?;
     Ok(())
+}
+
+/// `N passes in T s (t s/pass, P WHAT/pass, S spp)`.
+fn passes_summary(passes: u32, elapsed: Duration, per_pass: u64, what: &str, spp: u64) -> String {
+    format!(
+        "{passes} passes in {:.2} s ({:.3} s/pass, {per_pass} {what}/pass, {spp} spp)",
+        elapsed.as_secs_f64(),
+        elapsed.as_secs_f64() / passes.max(1) as f64,
+    )
 }
 
 fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = photon_options(args, scene, cancel);
     opts.validate()?;
-    check_resources(scene, opts.photons, opts.pass_spp, false, opts.run.threads)?;
-    check_output(output, args.force)?;
-    let (record, start) =
-        record_and_start(args, Integrator::Photon, &opts.run, opts.settings(scene))?;
-    let mut progress = Progress::new(args, output, Integrator::Photon, &opts.run, record);
-    let mut sink = Sink {
-        progress: &mut progress,
+    let job = Job {
+        args,
+        scene,
+        output,
+        which: Integrator::Photon,
+        load: (opts.photons, opts.pass_spp, false),
+        units_flag: "--passes",
+        rejected: "samples",
     };
-    let result = photon::render_resumed(scene, &opts, start, &mut sink)?;
-    let stats = &result.stats;
-    progress.finish(&result.film, &stats.held, stats.elapsed, "--passes")?;
-    eprintln!(
-        "{} passes in {:.2} s ({:.3} s/pass, {} photons/pass, {} spp){}; wrote {} and {}",
-        stats.passes,
-        stats.elapsed.as_secs_f64(),
-        stats.elapsed.as_secs_f64() / stats.passes.max(1) as f64,
-        opts.photons,
-        stats.spp,
-        if stats.cancelled { ", interrupted" } else { "" },
-        output.display(),
-        output.with_extension("png").display()
-    );
-    warn_rejected(stats.rejected, "samples");
+    let result = job.run(
+        &opts.run,
+        opts.settings(scene),
+        |start, sink| photon::render_resumed(scene, &opts, start, sink),
+        |r| {
+            let s = &r.stats;
+            passes_summary(s.passes, s.elapsed, opts.photons, "photons", s.spp)
+        },
+    )?;
     if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
         for kind in MapKind::ALL {
             let mut of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
@@ -709,7 +805,7 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
         }
     }
     if args.stats {
-        print_stats(&opts, stats);
+        print_stats(&opts, &result.stats);
     }
     Ok(())
 }
@@ -717,37 +813,26 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
 fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = reverse_options(args, scene, cancel);
     opts.validate()?;
-    check_resources(
+    let job = Job {
+        args,
         scene,
-        opts.light_paths,
-        opts.pass_spp,
-        true,
-        opts.run.threads,
-    )?;
-    check_output(output, args.force)?;
-    let (record, start) =
-        record_and_start(args, Integrator::Reverse, &opts.run, opts.settings(scene))?;
-    let mut progress = Progress::new(args, output, Integrator::Reverse, &opts.run, record);
-    let mut sink = Sink {
-        progress: &mut progress,
+        output,
+        which: Integrator::Reverse,
+        load: (opts.light_paths, opts.pass_spp, true),
+        units_flag: "--passes",
+        rejected: "samples or deposits",
     };
-    let result = reverse::render_resumed(scene, &opts, start, &mut sink)?;
-    let stats = &result.stats;
-    progress.finish(&result.film, &stats.held, stats.elapsed, "--passes")?;
-    eprintln!(
-        "{} passes in {:.2} s ({:.3} s/pass, {} light paths/pass, {} spp){}; wrote {} and {}",
-        stats.passes,
-        stats.elapsed.as_secs_f64(),
-        stats.elapsed.as_secs_f64() / stats.passes.max(1) as f64,
-        opts.light_paths,
-        stats.spp,
-        if stats.cancelled { ", interrupted" } else { "" },
-        output.display(),
-        output.with_extension("png").display()
-    );
-    warn_rejected(stats.rejected, "samples or deposits");
+    let result = job.run(
+        &opts.run,
+        opts.settings(scene),
+        |start, sink| reverse::render_resumed(scene, &opts, start, sink),
+        |r| {
+            let s = &r.stats;
+            passes_summary(s.passes, s.elapsed, opts.light_paths, "light paths", s.spp)
+        },
+    )?;
     if args.stats {
-        print_reverse_stats(&opts, stats);
+        print_reverse_stats(&opts, &result.stats);
     }
     Ok(())
 }
