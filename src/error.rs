@@ -75,6 +75,18 @@ pub enum Error {
     /// Input handed to a photon-sphere index is unusable.
     #[error(transparent)]
     Index(#[from] crate::index::IndexError),
+    /// A library option is out of range: `field` is the option's path in its struct
+    /// (`photons`, `run.passes`, `radius.r_max`, ...); the command line reports the flag
+    /// that sets it instead ([`Error::Argument`]).
+    #[error("setting `{field}`: expected {expected}, found {found}")]
+    Setting {
+        /// The option's field path.
+        field: String,
+        /// What is allowed.
+        expected: String,
+        /// What was given.
+        found: String,
+    },
     /// A command-line argument is out of range.
     #[error("argument `{arg}`: expected {expected}, found {found}")]
     Argument {

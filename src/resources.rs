@@ -60,7 +60,7 @@ pub struct Request {
     pub pass_spp: u64,
     /// True when camera points are stored in maps (the reverse integrator).
     pub stores_camera_points: bool,
-    /// `--threads`, if given.
+    /// Worker threads asked for (`run.threads`), if any.
     pub threads: Option<usize>,
 }
 
@@ -138,17 +138,17 @@ pub fn check(r: &Request) -> Result<()> {
 /// check) and `cores` hardware threads.
 ///
 /// # Errors
-/// [`Error::Argument`] naming `--threads` when it exceeds [`MAX_THREADS_PER_CORE`] x
-/// `cores`; `--pass-spp` / `--photons` when one pass exceeds [`MAX_PASS_WORK`] work
-/// items; `memory` when the estimate exceeds `available` (the message gives both, and
+/// [`Error::Setting`] naming `run.threads` when it exceeds [`MAX_THREADS_PER_CORE`] x
+/// `cores`; `pass_spp` / `photons` when one pass exceeds [`MAX_PASS_WORK`] work
+/// items; [`Error::Argument`] naming `memory` when the estimate exceeds `available` (the message gives both, and
 /// the parts of the estimate).
 pub fn check_with(r: &Request, available: Option<u64>, cores: usize) -> Result<()> {
     let max_threads = cores.max(1) * MAX_THREADS_PER_CORE;
     if let Some(t) = r.threads
         && t > max_threads
     {
-        return Err(Error::Argument {
-            arg: "--threads".into(),
+        return Err(Error::Setting {
+            field: "run.threads".into(),
             expected: format!(
                 "at most {max_threads} ({MAX_THREADS_PER_CORE} x the {cores} hardware \
                  threads this machine reports)"
@@ -159,8 +159,8 @@ pub fn check_with(r: &Request, available: Option<u64>, cores: usize) -> Result<(
     let pixels = r.width as u64 * r.height as u64;
     let camera = pixels.saturating_mul(r.pass_spp);
     if camera > MAX_PASS_WORK {
-        return Err(Error::Argument {
-            arg: "--pass-spp".into(),
+        return Err(Error::Setting {
+            field: "pass_spp".into(),
             expected: format!(
                 "at most {MAX_PASS_WORK} camera samples per pass ({pixels} pixels x \
                  pass_spp; the render stops and writes only between passes)"
@@ -169,8 +169,8 @@ pub fn check_with(r: &Request, available: Option<u64>, cores: usize) -> Result<(
         });
     }
     if r.photons_per_pass > MAX_PASS_WORK {
-        return Err(Error::Argument {
-            arg: "--photons".into(),
+        return Err(Error::Setting {
+            field: "photons".into(),
             expected: format!(
                 "at most {MAX_PASS_WORK} photons per pass (the render stops and writes only \
                  between passes)"
@@ -273,7 +273,7 @@ mod tests {
         };
         let msg = check_with(&r, None, 8).unwrap_err().to_string();
         assert!(
-            msg.contains("--pass-spp") && msg.contains("4294967295") && msg.contains("192 pixels"),
+            msg.contains("pass_spp") && msg.contains("4294967295") && msg.contains("192 pixels"),
             "{msg}"
         );
         let ok = Request {
@@ -291,7 +291,9 @@ mod tests {
         };
         let msg = check_with(&r, None, 16).unwrap_err().to_string();
         assert!(
-            msg.contains("--threads") && msg.contains("at most 64") && msg.contains("16 hardware"),
+            msg.contains("run.threads")
+                && msg.contains("at most 64")
+                && msg.contains("16 hardware"),
             "{msg}"
         );
         let ok = Request {

@@ -197,3 +197,58 @@ fn scene_render_block_sets_the_integrator_and_the_command_line_overrides_it() {
     let e = run(&["--integrator", "path"]);
     assert!(e.contains("5 spp in"), "{e}");
 }
+
+/// The library names the option's field, the command line the flag that sets it (one
+/// rule per setting, `scene::rules`): an infinite `r_max` is refused by
+/// `PhotonOptions::validate` as `radius.r_max` and by `render` as `--r-max`; a range past
+/// the schedule as `run.range` and `--pass-range`.
+#[test]
+fn library_errors_name_the_field_and_the_cli_the_flag() {
+    use hashbeam::Error;
+    use hashbeam::integrator::photon::{PhotonOptions, RadiusMode};
+    use hashbeam::scene::Scene;
+    let scene = Scene::load(Path::new(&scene_file())).unwrap();
+    let field = |o: &PhotonOptions| match o.validate().unwrap_err() {
+        Error::Setting { field, .. } => field,
+        e => panic!("expected a setting error, found {e}"),
+    };
+    let mut o = PhotonOptions::new(&scene);
+    o.radius = RadiusMode::Density {
+        k: 16,
+        r_max: f32::INFINITY,
+    };
+    assert_eq!(field(&o), "radius.r_max");
+    let mut o = PhotonOptions::new(&scene);
+    o.run.passes = 4;
+    o.run.range = Some(2..9);
+    assert_eq!(field(&o), "run.range");
+    for (args, flag) in [
+        (vec!["--r-max", "inf"], "--r-max"),
+        (
+            vec!["--passes", "4", "--pass-range", "2..9"],
+            "--pass-range",
+        ),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("x.exr");
+        let mut a = vec![
+            "render",
+            &scene_file(),
+            "--integrator",
+            "photon",
+            "-o",
+            out.to_str().unwrap(),
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        a.extend(args.iter().map(|s| s.to_string()));
+        let o = hashbeam(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        assert!(
+            err.contains(&format!("argument `{flag}`")),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -15,7 +15,7 @@
 //! written. Errors (unknown index, unreadable scene, bad numbers) are returned to the
 //! caller, which prints them and exits with 1.
 
-use crate::cli::options::{PassArgs, RunArgs, check_seconds, parse_integrator};
+use crate::cli::options::{PassArgs, RunArgs, check_seconds, flag_error, parse_integrator};
 use clap::Args;
 use hashbeam::index::{BuildOptions, IndexKind};
 use hashbeam::integrator::Integrator;
@@ -109,6 +109,11 @@ fn apply_run(args: &CompareArgs, o: &mut ProgressiveOptions, passes: u32, time: 
 
 /// Runs `hashbeam compare`.
 pub fn run(args: CompareArgs) -> Result<()> {
+    let integrator = args.integrator;
+    run_compare(args).map_err(|e| flag_error(e, integrator))
+}
+
+fn run_compare(args: CompareArgs) -> Result<()> {
     let bad = |arg: &str, expected: &str, found: String| Error::Argument {
         arg: arg.into(),
         expected: expected.into(),

@@ -1,12 +1,59 @@
 //! What `render` and `compare` share on the command line: the argument groups flattened
 //! into both, the one parser of each value type and the one rule of each setting that
-//! only the command line has (the library validates the rest and names the field; its
-//! names are the flags').
+//! only the command line has (the library validates the rest and names the option's
+//! field, [`Error::Setting`]; [`flag_error`] reports the flag that sets it).
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
 use hashbeam::{Error, Result};
 use std::ops::Range;
+
+/// The flag that sets an option field of `integrator`'s options (the fields the library
+/// names in [`Error::Setting`]); `None` for a field no flag sets.
+pub fn flag_of(field: &str, integrator: Integrator) -> Option<&'static str> {
+    let path = integrator == Integrator::Path;
+    Some(match field {
+        "run.passes" if path => "--spp",
+        "run.passes" => "--passes",
+        "run.range" if path => "--spp-range",
+        "run.range" => "--pass-range",
+        "run.time_limit" => "--time",
+        "run.write_every" => "--write-every",
+        "run.threads" => "--threads",
+        "photons" | "light_paths" => "--photons",
+        "pass_spp" => "--pass-spp",
+        "alpha" => "--alpha",
+        "radius.k" => "--k",
+        "radius.r_max" => "--r-max",
+        "radius" => "--radius",
+        "pixel_radius" => "--pixel-radius",
+        _ => return None,
+    })
+}
+
+/// A library error naming an option field, reported as the flag that sets it (the
+/// message is otherwise unchanged); other errors pass through.
+pub fn flag_error(e: Error, integrator: Integrator) -> Error {
+    match e {
+        Error::Setting {
+            field,
+            expected,
+            found,
+        } => match flag_of(&field, integrator) {
+            Some(flag) => Error::Argument {
+                arg: flag.into(),
+                expected,
+                found,
+            },
+            None => Error::Setting {
+                field,
+                expected,
+                found,
+            },
+        },
+        e => e,
+    }
+}
 
 /// The options of every render: threads, seed, resolution.
 #[derive(Clone, Debug, Args)]

@@ -5,7 +5,8 @@
 //! integrators take a flag is one table ([`FLAGS`]).
 
 use crate::cli::options::{
-    PassArgs, RunArgs, check_seconds, parse_exposure, parse_index, parse_integrator, parse_range,
+    PassArgs, RunArgs, check_seconds, flag_error, parse_exposure, parse_index, parse_integrator,
+    parse_range,
 };
 use clap::Args;
 use hashbeam::film::{
@@ -261,6 +262,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         Integrator::Reverse => run_reverse(&args, &scene, &output, cancel),
         Integrator::Path => run_path(&args, &scene, &output, cancel),
     }
+    .map_err(|e| flag_error(e, method))
 }
 
 /// The options every integrator shares, from the command line: the schedule (`units`,
@@ -723,7 +725,7 @@ impl Job<'_> {
 
 fn run_path(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
     let opts = path_options(args, scene, cancel);
-    opts.run.validate("--spp", "--spp-range")?;
+    opts.run.validate()?;
     let job = Job {
         args,
         scene,

@@ -266,7 +266,7 @@ pub fn render_resumed(
     film: Option<(Film, Vec<std::ops::Range<u32>>)>,
     sink: &mut (dyn PassSink<PathPass> + Send),
 ) -> Result<(Film, PathStats)> {
-    opts.run.validate("--spp", "--spp-range")?;
+    opts.run.validate()?;
     with_threads(opts.run.threads, || {
         let cam = &scene.camera;
         let (mut film, held) =

@@ -122,15 +122,15 @@ impl ProgressiveOptions {
         }
     }
 
-    /// Checks the options; `unit` names the schedule's flag (`--passes` or `--spp`) and
-    /// `range_flag` the range's (`--pass-range` or `--spp-range`).
+    /// Checks the options.
     ///
     /// # Errors
-    /// [`Error::Argument`] naming the field (as on the command line).
-    pub fn validate(&self, unit: &str, range_flag: &str) -> Result<()> {
+    /// [`Error::Setting`] naming the field (`run.passes`, `run.time_limit`,
+    /// `run.write_every`, `run.range`).
+    pub fn validate(&self) -> Result<()> {
         if self.passes == 0 {
-            return Err(Error::Argument {
-                arg: unit.into(),
+            return Err(Error::Setting {
+                field: "run.passes".into(),
                 expected: "at least 1".into(),
                 found: "0".into(),
             });
@@ -138,8 +138,8 @@ impl ProgressiveOptions {
         if let Some(t) = self.time_limit
             && t.is_zero()
         {
-            return Err(Error::Argument {
-                arg: "--time".into(),
+            return Err(Error::Setting {
+                field: "run.time_limit".into(),
                 expected: "a positive number of seconds".into(),
                 found: "0".into(),
             });
@@ -147,8 +147,8 @@ impl ProgressiveOptions {
         if let Some(t) = self.write_every
             && t.is_zero()
         {
-            return Err(Error::Argument {
-                arg: "--write-every".into(),
+            return Err(Error::Setting {
+                field: "run.write_every".into(),
                 expected: "a positive number of seconds".into(),
                 found: "0".into(),
             });
@@ -156,9 +156,12 @@ impl ProgressiveOptions {
         if let Some(r) = &self.range
             && (r.start >= r.end || r.end > self.passes)
         {
-            return Err(Error::Argument {
-                arg: range_flag.into(),
-                expected: format!("a range A..B with A < B <= {} ({unit})", self.passes),
+            return Err(Error::Setting {
+                field: "run.range".into(),
+                expected: format!(
+                    "a range A..B with A < B <= {} (the schedule's length)",
+                    self.passes
+                ),
                 found: format!("{}..{}", r.start, r.end),
             });
         }
@@ -380,7 +383,7 @@ pub fn run_passes<R>(
 /// per core), as every integrator does.
 ///
 /// # Errors
-/// [`Error::Argument`] naming `--threads` when the pool cannot be created, or the error
+/// [`Error::Setting`] naming `run.threads` when the pool cannot be created, or the error
 /// of `f`.
 pub fn with_threads<T: Send>(
     threads: Option<usize>,
@@ -391,8 +394,8 @@ pub fn with_threads<T: Send>(
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
-                .map_err(|e| Error::Argument {
-                    arg: "--threads".into(),
+                .map_err(|e| Error::Setting {
+                    field: "run.threads".into(),
                     expected: "a thread count the system can start".into(),
                     found: format!("{n} ({e})"),
                 })?;
@@ -581,12 +584,13 @@ impl CameraWalk {
     }
 }
 
-/// `Err` naming `arg` when `rule` (one of [`crate::scene::rules`]) was broken by `found`.
-pub(crate) fn check(arg: &str, rule: Option<&str>, found: impl fmt::Display) -> Result<()> {
+/// [`Error::Setting`] naming `field` when `rule` (one of [`crate::scene::rules`]) was
+/// broken by `found`.
+pub(crate) fn check(field: &str, rule: Option<&str>, found: impl fmt::Display) -> Result<()> {
     match rule {
         None => Ok(()),
-        Some(expected) => Err(Error::Argument {
-            arg: arg.into(),
+        Some(expected) => Err(Error::Setting {
+            field: field.into(),
             expected: expected.into(),
             found: found.to_string(),
         }),

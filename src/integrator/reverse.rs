@@ -202,24 +202,25 @@ impl ReverseOptions {
     /// Checks the options.
     ///
     /// # Errors
-    /// [`Error::Argument`] naming the option (as on the command line).
+    /// [`Error::Setting`] naming the field (`light_paths`, `pass_spp`, `alpha`,
+    /// `pixel_radius`, `near`, `run.*`).
     pub fn validate(&self) -> Result<()> {
         check(
-            "--photons",
+            "light_paths",
             rules::photons(self.light_paths),
             self.light_paths,
         )?;
-        check("--pass-spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
-        check("--alpha", rules::alpha(self.alpha), self.alpha)?;
+        check("pass_spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
+        check("alpha", rules::alpha(self.alpha), self.alpha)?;
         let footprints = !(self.pixel_radius.is_finite() && self.pixel_radius > 0.0);
         check(
-            "--pixel-radius",
+            "pixel_radius",
             footprints.then_some("a finite number of pixel footprints > 0"),
             self.pixel_radius,
         )?;
         let near = !(self.near.is_finite() && self.near >= 0.0);
         check("near", near.then_some("a finite distance >= 0"), self.near)?;
-        self.run.validate("--passes", "--pass-range")
+        self.run.validate()
     }
 
     /// Every setting that changes the image, as `(name, canonical value)` sorted by

@@ -268,19 +268,20 @@ impl PhotonOptions {
     /// Checks the options.
     ///
     /// # Errors
-    /// [`crate::Error::Argument`] naming the option (as on the command line).
+    /// [`crate::Error::Setting`] naming the field (`photons`, `pass_spp`, `alpha`,
+    /// `radius.k`, `radius.r_max`, `radius`, `run.*`).
     pub fn validate(&self) -> Result<()> {
-        check("--photons", rules::photons(self.photons), self.photons)?;
-        check("--pass-spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
-        check("--alpha", rules::alpha(self.alpha), self.alpha)?;
+        check("photons", rules::photons(self.photons), self.photons)?;
+        check("pass_spp", rules::pass_spp(self.pass_spp), self.pass_spp)?;
+        check("alpha", rules::alpha(self.alpha), self.alpha)?;
         match self.radius {
             RadiusMode::Density { k, r_max } => {
-                check("--k", rules::neighbours(k as u64), k)?;
-                check("--r-max", rules::radius(r_max), r_max)?;
+                check("radius.k", rules::neighbours(k as u64), k)?;
+                check("radius.r_max", rules::radius(r_max), r_max)?;
             }
-            RadiusMode::Fixed(r) => check("--radius", rules::radius(r), r)?,
+            RadiusMode::Fixed(r) => check("radius", rules::radius(r), r)?,
         }
-        self.run.validate("--passes", "--pass-range")
+        self.run.validate()
     }
 
     /// Every setting that changes the image, as `(name, canonical value)` sorted by
