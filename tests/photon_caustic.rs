@@ -16,11 +16,12 @@
 //! `pi L / albedo` from the estimator gives the reference power in the disc (tolerance:
 //! 5 SE plus a kernel allowance, the power within one kernel radius of the disc edge).
 
-mod photon_common;
+mod common;
 
+use common::photon::{mean_se, passes, scratch};
+use common::scene;
 use hashbeam::integrator::photon::{MapKind, PhotonOptions, RadiusMode};
 use hashbeam::math::{Ray, Vec3};
-use photon_common::{mean_se, passes, scene, scratch};
 use std::f64::consts::PI;
 
 const IOR: f64 = 1.5;

@@ -2,7 +2,7 @@
 //! threads, and the same (per-pixel relative difference <= 1e-4, the summation order of
 //! the estimates being the only difference) for every index structure.
 
-mod photon_common;
+mod common;
 
 use hashbeam::film::Film;
 use hashbeam::index::IndexKind;

@@ -15,12 +15,13 @@
 //! last kernel widths see fewer photons; measured here as -0.2 %, -0.3 %, -0.5 % for
 //! k = 4, 16, 64 neighbours in the red channel, linear in the radius as it should be).
 
-mod photon_common;
+mod common;
 
+use common::photon::{mean_se, passes, scratch};
+use common::scene;
 use hashbeam::integrator::photon::{PhotonOptions, SingleScatter};
 use hashbeam::math::{Ray, Vec3};
 use hashbeam::sampling::{Rng, uniform_sphere};
-use photon_common::{mean_se, passes, scene, scratch};
 use rayon::prelude::*;
 
 /// Rays per pass: origins uniform in the inner box `[-0.8, 0.8]^3`, directions uniform

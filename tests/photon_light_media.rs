@@ -2,10 +2,10 @@
 //! point location by default, the sides of an emissive shape with media; and the errors
 //! of a bad `medium` field.
 
-mod photon_common;
+mod common;
 
+use common::scene;
 use hashbeam::scene::{LightMedium, MediumInterface, Scene};
-use photon_common::scene;
 use std::path::Path;
 
 const BASE: &str = r#"

@@ -32,14 +32,14 @@
 //! is exact at its radius).
 
 mod common;
-mod photon_common;
 
+use common::photon::{gauss_legendre, mean_se, passes, scratch};
+use common::scene;
 use hashbeam::integrator::photon::{
     Estimator, PhotonOptions, RadiusMode, SingleScatter, progressive_scale_sq,
 };
 use hashbeam::math::{Frame, Ray, Vec3};
 use hashbeam::sampling::Rng;
-use photon_common::{gauss_legendre, mean_se, passes, scene, scratch};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 

@@ -14,11 +14,12 @@
 //! budget is sized so that the batch standard error is trustworthy (with 16 x 64
 //! samples the VDB scene's largest deviation was 4.0 SE, with 32 x 128 it is 1.3).
 
-mod photon_common;
+mod common;
 
+use common::photon::{PassRegions, compare, cornell_fog, path_batches};
+use common::scene;
 use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
 use hashbeam::scene::Scene;
-use photon_common::{PassRegions, compare, cornell_fog, path_batches, scene};
 use std::time::Instant;
 
 /// Photon batches: region means of every pass's own image.

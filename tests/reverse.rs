@@ -21,15 +21,15 @@
 //! per cent of the in-scattered light, over fog that varies slowly.) The measured
 //! largest relative deviation is printed.
 
-mod photon_common;
+mod common;
 
+use common::photon::{PassRegions, compare, cornell_fog, film_f64, path_batches};
 use hashbeam::camera::Camera;
 use hashbeam::index::IndexKind;
 use hashbeam::integrator::progressive::NoSink;
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::math::Vec3;
 use hashbeam::scene::Scene;
-use photon_common::{PassRegions, compare, cornell_fog, film_f64, path_batches};
 use std::time::Instant;
 
 /// Reverse batches: region means of every pass's own image.

@@ -1,6 +1,8 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests (the one helper module: `photon` for the
+//! photon-mapping tests, `reference` for closed forms and statistics).
 #![allow(dead_code)]
 
+pub mod photon;
 pub mod reference;
 
 use hashbeam::film::Film;
@@ -10,9 +12,11 @@ use hashbeam::integrator::progressive::NoSink;
 use hashbeam::scene::Scene;
 use std::path::Path;
 
-/// A scene from JSON text, reported as `test.json`.
+/// A scene from JSON text, reported as `test.json`; relative paths (meshes, volumes)
+/// resolve against the repository root.
 pub fn scene(json: &str) -> Scene {
-    Scene::from_json(json, Path::new("test.json")).unwrap_or_else(|e| panic!("{e}"))
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("test.json");
+    Scene::from_json(json, &file).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Renders `spp` samples per pixel with the path tracer.

@@ -1,4 +1,4 @@
-//! Helpers shared by the photon-mapping tests: running passes by hand, batch
+//! Helpers of the photon-mapping tests (`common::photon`): running passes by hand, batch
 //! statistics, quadrature.
 #![allow(dead_code)]
 
@@ -9,12 +9,6 @@ use hashbeam::integrator::photon::{Estimator, PhotonMaps, PhotonOptions, Scratch
 use hashbeam::integrator::progressive::{Cancel, NoSink};
 use hashbeam::scene::Scene;
 use std::path::Path;
-
-/// A scene from JSON text; relative paths resolve against the repository root.
-pub fn scene(json: &str) -> Scene {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("test.json");
-    Scene::from_json(json, &file).unwrap_or_else(|e| panic!("{e}"))
-}
 
 /// Runs passes `first..=last` by hand (tracing, maps, then `f(pass, estimator)`).
 pub fn passes(
