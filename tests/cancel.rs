@@ -103,6 +103,27 @@ fn sigint_stops_the_photon_tracing_of_a_long_pass() {
     assert!(!out.exists());
 }
 
+/// The k-NN radius step of the map build: 4 000 000 photons are traced in about 2 s on
+/// two cores (4 s while the other tests of this file still run) and their maps take
+/// about 20 s to build, nearly all of it the neighbour queries, so a signal at 10 s falls
+/// in the build. Before the flag was checked there (before every neighbour query), the
+/// render stopped only when the build ended: 14.4 s after the signal, measured by hand.
+#[test]
+fn sigint_stops_the_map_build_of_a_long_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b.exr");
+    let args = long_pass("photon", out.to_str().unwrap());
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_secs(10));
+    eprintln!("photon, in the map build: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    assert!(
+        stderr.contains("stopped before the first pass ended"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}
+
 #[test]
 fn sigint_stops_the_light_paths_of_a_long_reverse_pass() {
     let dir = tempfile::tempdir().unwrap();

@@ -30,6 +30,7 @@ use crate::math::Vec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use std::num::NonZeroUsize;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Checks the parameters of a [`DensityRadius`].
 ///
@@ -71,6 +72,21 @@ pub fn validate_density(opt: &DensityRadius) -> Result<(), IndexError> {
 /// [`IndexError::NonFinite`] naming the first non-finite centre,
 /// [`IndexError::TooMany`] beyond `u32` addressing.
 pub fn density_radii(centers: &[Vec3], opt: &DensityRadius) -> Result<Vec<f32>, IndexError> {
+    density_radii_until(centers, opt, &AtomicBool::new(false))
+}
+
+/// [`density_radii`], stopping early once `stop` is set (checked before every
+/// neighbour query, so a caller's cancel takes effect within microseconds): the radii of
+/// the centres not queried are then 0, and the caller is expected to drop the result
+/// (the photon integrator drops the pass).
+///
+/// # Errors
+/// As [`density_radii`].
+pub fn density_radii_until(
+    centers: &[Vec3],
+    opt: &DensityRadius,
+    stop: &AtomicBool,
+) -> Result<Vec<f32>, IndexError> {
     validate_density(opt)?;
     let max = u32::MAX as usize - 1;
     if centers.len() > max {
@@ -107,6 +123,9 @@ pub fn density_radii(centers: &[Vec3], opt: &DensityRadius) -> Result<Vec<f32>, 
     let sorted: Vec<f32> = order
         .par_iter()
         .map(|&i| {
+            if stop.load(Ordering::Relaxed) {
+                return 0.0;
+            }
             let found = tree
                 .query(&points[i as usize])
                 .nearest_n::<SquaredEuclidean<f32>>(k)
@@ -328,6 +347,27 @@ mod tests {
         let (_, none) =
             Index::build_with_radii(IndexKind::Grid, &spheres, &BuildOptions::default()).unwrap();
         assert!(none.is_none());
+    }
+
+    #[test]
+    fn a_set_stop_flag_ends_the_neighbour_queries() {
+        let mut r = Rng::keyed(&[7, 4]);
+        let centers: Vec<Vec3> = (0..20_000)
+            .map(|_| Vec3::new(r.uniform(), r.uniform(), r.uniform()))
+            .collect();
+        let opt = DensityRadius {
+            k: 16,
+            r_min: 0.0,
+            r_max: f32::INFINITY,
+        };
+        // not set: the same radii as the plain call
+        let plain = density_radii(&centers, &opt).unwrap();
+        let never = density_radii_until(&centers, &opt, &AtomicBool::new(false)).unwrap();
+        assert_eq!(plain, never);
+        assert!(plain.iter().all(|&x| x > 0.0));
+        // set before the call: no query runs, every radius is 0 (the caller drops them)
+        let stopped = density_radii_until(&centers, &opt, &AtomicBool::new(true)).unwrap();
+        assert!(stopped.iter().all(|&x| x == 0.0));
     }
 
     #[test]

@@ -77,7 +77,7 @@ pub mod split;
 
 pub use brute::BruteForce;
 pub use bvh::Bvh;
-pub use density::density_radii;
+pub use density::{density_radii, density_radii_until};
 pub use geom::{CrossingHit, Segment};
 pub use grid::HashGrid;
 pub use hashtree::{HashTree, HashTreeParams};

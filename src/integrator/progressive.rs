@@ -19,7 +19,8 @@
 //! [`PASS_SECONDS`] for the path tracer, [`PassSize::Timed`]), and owns what every
 //! integrator used to do for itself:
 //! * **cancel** ([`Cancel`]): checked before every pass and, through [`Cancel::is_set`],
-//!   inside a pass (every camera tile row, every chunk of photons or light paths), so
+//!   inside a pass (every camera tile row, every chunk of photons or light paths, every
+//!   neighbour query of the photon maps' radius step), so
 //!   Ctrl-C ends a render within about a second; an interrupted pass is dropped whole
 //!   (it leaves the film untouched), so the film holds exactly the completed units;
 //! * the **time budget** ([`ProgressiveOptions::time_limit`]): no pass starts after it;
@@ -75,6 +76,12 @@ impl Cancel {
     /// Sets the flag; returns whether it was set before.
     pub fn set(&self) -> bool {
         self.0.swap(true, Ordering::SeqCst)
+    }
+
+    /// The flag itself, for the lower layers that check it (the k-NN radius step of the
+    /// photon-map builds, [`crate::index::density_radii_until`]).
+    pub fn flag(&self) -> &AtomicBool {
+        &self.0
     }
 
     /// Whether the flag is set (cheap: one relaxed load; checked inside passes).

@@ -30,13 +30,14 @@
 use super::RadiusMode;
 use crate::error::{Error, Result};
 use crate::index::{
-    BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii,
+    BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii_until,
 };
 use crate::integrator::groups::morton_order;
 use crate::math::Vec3;
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// What a map holds.
@@ -173,7 +174,8 @@ impl PhotonMap {
     }
 
     /// Builds a map over `photons` (all of key `key`): radii from `radius` times the
-    /// progressive factor `scale_sq`, then the index `kind`.
+    /// progressive factor `scale_sq`, then the index `kind`. Once `stop` is set the k-NN
+    /// radius step ends early and the map is not usable (the caller drops the pass).
     ///
     /// # Errors
     /// [`Error::Index`] when the index rejects the data (non-finite photons: a bug).
@@ -184,6 +186,7 @@ impl PhotonMap {
         scale_sq: f64,
         kind: IndexKind,
         opts: &BuildOptions,
+        stop: &AtomicBool,
     ) -> Result<PhotonMap> {
         let t0 = Instant::now();
         // Morton order of the positions (ties by tracing order: deterministic), so that
@@ -204,17 +207,36 @@ impl PhotonMap {
             RadiusMode::Density { k, r_max } if position.len() < k => {
                 vec![r_max; position.len()]
             }
-            RadiusMode::Density { k, r_max } => density_radii(
+            RadiusMode::Density { k, r_max } => density_radii_until(
                 &position,
                 &DensityRadius {
                     k,
                     r_min: 0.0,
                     r_max,
                 },
+                stop,
             )
             .map_err(Error::from)?,
         };
         let radii_time = t0.elapsed();
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        if stop.load(Ordering::Relaxed) {
+            // cancelled: an empty map, without the index build (the caller drops the pass)
+            return Ok(PhotonMap {
+                key,
+                position: Vec::new(),
+                dir: Vec::new(),
+                power: Vec::new(),
+                normal: Vec::new(),
+                radius_sq: Vec::new(),
+                index: Index::build(kind, &[], &plain).map_err(Error::from)?,
+                build_time: t0.elapsed(),
+                radii_time,
+            });
+        }
         let scale = scale_sq.sqrt() as f32;
         let spheres: Vec<Sphere> = position
             .iter()
@@ -222,10 +244,6 @@ impl PhotonMap {
             .map(|(&c, &r)| Sphere::new(c, r * scale))
             .collect();
         let radius_sq = spheres.iter().map(|s| s.radius * s.radius).collect();
-        let plain = BuildOptions {
-            density_radius: None,
-            ..opts.clone()
-        };
         let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
         Ok(PhotonMap {
             key,

@@ -414,7 +414,15 @@ impl PhotonMaps {
             .collect();
         let scale_sq = progressive_scale_sq(pass, opts.alpha);
         let build = |(key, g): &(MapKey, &[Photon])| {
-            PhotonMap::build(*key, g, opts.radius, scale_sq, opts.index, &opts.build)
+            PhotonMap::build(
+                *key,
+                g,
+                opts.radius,
+                scale_sq,
+                opts.index,
+                &opts.build,
+                opts.run.cancel.flag(),
+            )
         };
         let maps = build_largest_first(&groups, |g| g.1.len(), opts.parallel_build, build)?;
         groups.clear();
