@@ -86,14 +86,16 @@ fn long_pass(integrator: &str, out: &str) -> Vec<String> {
     .collect()
 }
 
-#[test]
-fn sigint_stops_the_photon_tracing_of_a_long_pass() {
+/// Interrupts the first long pass of `integrator` (`what` names where the signal lands)
+/// after `after`: the render stops within [`BOUND`], says no pass completed and writes
+/// nothing.
+fn stops_the_first_pass(integrator: &str, what: &str, after: Duration) {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("p.exr");
-    let args = long_pass("photon", out.to_str().unwrap());
+    let out = dir.path().join("first.exr");
+    let args = long_pass(integrator, out.to_str().unwrap());
     let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_millis(1500));
-    eprintln!("photon, in photon tracing: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    let (stderr, dt) = interrupt_long_pass(&args, after);
+    eprintln!("{integrator}, {what}: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
     assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
     // no pass completed: the render says so (and writes nothing)
     assert!(
@@ -103,6 +105,11 @@ fn sigint_stops_the_photon_tracing_of_a_long_pass() {
     assert!(!out.exists());
 }
 
+#[test]
+fn sigint_stops_the_photon_tracing_of_a_long_pass() {
+    stops_the_first_pass("photon", "in photon tracing", Duration::from_millis(1500));
+}
+
 /// The k-NN radius step of the map build: 4 000 000 photons are traced in about 2 s on
 /// two cores (4 s while the other tests of this file still run) and their maps take
 /// about 20 s to build, nearly all of it the neighbour queries, so a signal at 10 s falls
@@ -110,33 +117,12 @@ fn sigint_stops_the_photon_tracing_of_a_long_pass() {
 /// render stopped only when the build ended: 14.4 s after the signal, measured by hand.
 #[test]
 fn sigint_stops_the_map_build_of_a_long_pass() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("b.exr");
-    let args = long_pass("photon", out.to_str().unwrap());
-    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_secs(10));
-    eprintln!("photon, in the map build: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
-    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
-    assert!(
-        stderr.contains("stopped before the first pass ended"),
-        "{stderr}"
-    );
-    assert!(!out.exists());
+    stops_the_first_pass("photon", "in the map build", Duration::from_secs(10));
 }
 
 #[test]
 fn sigint_stops_the_light_paths_of_a_long_reverse_pass() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("r.exr");
-    let args = long_pass("reverse", out.to_str().unwrap());
-    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-    let (stderr, dt) = interrupt_long_pass(&args, Duration::from_millis(1500));
-    eprintln!("reverse, in light paths: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
-    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
-    assert!(
-        stderr.contains("stopped before the first pass ended"),
-        "{stderr}"
-    );
+    stops_the_first_pass("reverse", "in light paths", Duration::from_millis(1500));
 }
 
 /// The path tracer in a dense medium (fog 40 times denser than `cornell_fog.json`'s):
