@@ -140,7 +140,7 @@ pub fn check(r: &Request) -> Result<()> {
 /// # Errors
 /// [`Error::Setting`] naming `run.threads` when it exceeds [`MAX_THREADS_PER_CORE`] x
 /// `cores`; `pass_spp` / `photons` when one pass exceeds [`MAX_PASS_WORK`] work
-/// items; [`Error::Argument`] naming `memory` when the estimate exceeds `available` (the message gives both, and
+/// items; [`Error::Setting`] naming the setting behind the larger part of the estimate (`resolution`, `photons` or `pass_spp`) when it exceeds `available` (the message gives both, and
 /// the parts of the estimate).
 pub fn check_with(r: &Request, available: Option<u64>, cores: usize) -> Result<()> {
     let max_threads = cores.max(1) * MAX_THREADS_PER_CORE;
@@ -182,17 +182,29 @@ pub fn check_with(r: &Request, available: Option<u64>, cores: usize) -> Result<(
     if let Some(avail) = available
         && e.total() > avail
     {
-        return Err(Error::Argument {
-            arg: "memory".into(),
+        // Blame the setting behind the larger part, so that the CLI names its flag.
+        let (field, what) = if e.film >= e.maps {
+            ("resolution", format!("{}x{} pixels", r.width, r.height))
+        } else if r.stores_camera_points {
+            (
+                "pass_spp",
+                format!("{} camera points per pixel and pass", r.pass_spp),
+            )
+        } else {
+            (
+                "photons",
+                format!("{} photons per pass", r.photons_per_pass),
+            )
+        };
+        return Err(Error::Setting {
+            field: field.into(),
             expected: format!(
-                "a render that fits the {} available (MemAvailable in /proc/meminfo)",
+                "a render whose memory fits the {} available (MemAvailable in /proc/meminfo)",
                 gib(avail)
             ),
             found: format!(
-                "an estimated {} for {}x{} ({} film, {} for {} maps)",
+                "{what}: an estimated {} ({} film, {} for {} maps)",
                 gib(e.total()),
-                r.width,
-                r.height,
                 gib(e.film),
                 gib(e.maps),
                 if r.stores_camera_points {
@@ -223,7 +235,10 @@ mod tests {
         assert_eq!(estimate(&r).film, 64 * GIB);
         let msg = check_with(&r, Some(16 * GIB), 8).unwrap_err().to_string();
         assert!(
-            msg.contains("64.0 GiB") && msg.contains("16.0 GiB") && msg.contains("32768x32768"),
+            msg.contains("setting `resolution`")
+                && msg.contains("64.0 GiB")
+                && msg.contains("16.0 GiB")
+                && msg.contains("32768x32768"),
             "{msg}"
         );
         assert!(check_with(&r, Some(128 * GIB), 8).is_ok());
@@ -243,7 +258,9 @@ mod tests {
         assert_eq!(e.maps, u32::MAX as u64 * MAP_BYTES_PER_ENTRY);
         let msg = check_with(&r, Some(64 * GIB), 8).unwrap_err().to_string();
         assert!(
-            msg.contains("memory") && msg.contains("photon maps"),
+            msg.contains("setting `photons`")
+                && msg.contains("memory")
+                && msg.contains("photon maps"),
             "{msg}"
         );
         assert!(msg.contains("448.0 GiB"), "{msg}");

@@ -3,7 +3,7 @@
 //! and volume caustics), its image does not depend on the thread count, and the index
 //! switch changes only the summation order.
 //!
-//! Statistics (as `tests/photon_vs_path.rs`): each estimator gives `K` independent
+//! Statistics (as `tests/integrators_agree.rs`): each estimator gives `K` independent
 //! batches (path tracer: renders with seeds `s0 + k`; reverse: its passes, each an
 //! independent set of camera points and light paths); the batch means of `8 x 8` pixel
 //! regions give standard errors `se_pt`, `se_rev`, and a region passes when

@@ -27,6 +27,7 @@ pub fn flag_of(field: &str, integrator: Integrator) -> Option<&'static str> {
         "radius.r_max" => "--r-max",
         "radius" => "--radius",
         "pixel_radius" => "--pixel-radius",
+        "resolution" => "--resolution",
         _ => return None,
     })
 }

@@ -6,7 +6,7 @@
 //! `hashbeam.spp` (i32), `hashbeam.seed` (text), `hashbeam.renderTime` (f64 seconds).
 //! Text attributes are Latin-1 in the format; other characters become `?`.
 //!
-//! Besides the `exr` crate (tests/output.rs reads every value back bit for bit), the
+//! Besides the `exr` crate (tests/image_output.rs reads every value back bit for bit), the
 //! files open in the reference library: OpenEXR 3.1.5 (Debian's `openexr` tools)
 //! `exrheader` / `exrinfo -v` list every attribute above, and `exrmakepreview` /
 //! `exrmaketiled` decode and rewrite the pixels.

@@ -5,7 +5,7 @@
 //! Formulas and section numbers are those of `/work/shared/REFERENCES.md` (the
 //! conventions of its section 0: phase functions integrate to 1 over the sphere; HG's
 //! `mu` is the cosine between the propagation directions before and after scattering).
-//! `tests/validation_reference.rs` checks every function here against the reference
+//! `tests/references.rs` checks every function here against the reference
 //! numbers printed there, so a test that uses them rests on checked ground.
 //!
 //! | function | what | accuracy |

@@ -56,7 +56,7 @@
 //! * **Single scattering of direct light** ([`SingleScatter`]): either photons include
 //!   first-scatter events (`Photons`, the default) or they do not, and the camera pass
 //!   computes it by next-event estimation along every segment (`Nee`). Both count every
-//!   light path exactly once; `tests/photon_single_scatter.rs` shows they agree.
+//!   light path exactly once; `tests/single_scatter.rs` shows they agree.
 //! * **Light paths counted where**: `L D` (direct at a diffuse camera hit) by NEE;
 //!   `L S+ D` from the caustic map; other paths ending at a diffuse camera hit from the
 //!   global map (or by final gathering); paths whose last vertex before the camera is a

@@ -339,7 +339,10 @@ fn cli_refuses_settings_the_machine_cannot_run() {
     if Path::new("/proc/meminfo").exists() {
         let err = run(&["--integrator", "photon", "--photons", "4294967295"]);
         assert!(
-            err.contains("memory") && err.contains("448.0 GiB") && err.contains("available"),
+            err.contains("--photons")
+                && err.contains("memory")
+                && err.contains("448.0 GiB")
+                && err.contains("available"),
             "{err}"
         );
     }
