@@ -3,6 +3,8 @@
 //! examples, and clear errors for bad arguments.
 
 use hashbeam::datasets::Dataset;
+use hashbeam::index::Sphere;
+use hashbeam::math::Vec3;
 use hashbeam::ply::{SphereSet, write_ply};
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -112,6 +114,42 @@ fn run_on_a_ply_file() {
         "{out}"
     );
     assert!(out.contains("2thr Mq/s") && out.contains("Morton"), "{out}");
+}
+
+/// A PLY file whose spheres no structure accepts (a centre near the `f32` limit, a
+/// radius of 1e-38: issue 13 class 5) is refused before any build, the message naming
+/// the file, the sphere, the value and the supported range.
+#[test]
+fn ply_outside_the_supported_range_is_refused_naming_the_file() {
+    for (name, bad) in [
+        (
+            "far.ply",
+            Sphere {
+                center: Vec3::new(3.3e38, 0.5, 0.5),
+                radius: 0.1,
+            },
+        ),
+        (
+            "tiny.ply",
+            Sphere {
+                center: Vec3::new(0.5, 0.5, 0.5),
+                radius: 1e-38,
+            },
+        ),
+    ] {
+        let path = tmp(name);
+        let mut spheres = Dataset::Uniform.generate(500, 3);
+        spheres[7] = bad;
+        write_ply(&path, &SphereSet::from_spheres(spheres)).unwrap();
+        let o = hashbeam(&["bench", "--spheres", path.to_str().unwrap(), "--verify"]);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(1), "stdout:\n{out}\nstderr:\n{err}");
+        assert!(
+            err.contains(name) && err.contains("sphere 7") && err.contains("supported range"),
+            "{err}"
+        );
+        assert!(!out.contains("Mq/s"), "nothing is benchmarked:\n{out}");
+    }
 }
 
 #[test]

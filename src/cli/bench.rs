@@ -280,6 +280,11 @@ pub fn run(args: BenchArgs) -> Result<i32> {
         Some(path) => {
             progress.say(&format!("reading {}", path.display()));
             let set = ply::read_ply(path)?;
+            // A set no structure accepts is the file's fault: name it, before any build.
+            hashbeam::index::validate(&set.spheres).map_err(|e| Error::Format {
+                file: path.clone(),
+                what: format!("{e}; no index structure accepts it"),
+            })?;
             let n = set.spheres.len();
             (
                 set.spheres,
