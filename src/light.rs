@@ -1,4 +1,6 @@
-//! Light sources (a closed set): point, spot, area (an emissive shape) and directional,
+//! Light sources (a closed set): point, spot, area (an emissive shape), directional and
+//! environment (light from infinitely far away in every direction: a constant or a
+//! lat-long image, see [`Environment`]),
 //! with light sampling for next-event estimation, pdfs for multiple importance sampling,
 //! emission sampling for photon tracing, and selection proportional to power.
 //!
@@ -8,11 +10,14 @@
 //! | spot | `intensity` on the axis, `cone_angle`, `falloff_start` (half angles) | W/sr, degrees |
 //! | area | `radiance` of the emissive shape, one-sided (front) unless `two_sided` | W/(m^2 sr) |
 //! | directional | `irradiance` on a surface perpendicular to `direction` | W/m^2 |
+//! | environment | `radiance` arriving from each direction (constant or per pixel) | W/(m^2 sr) |
 //!
 //! "m" stands for the scene unit. Powers: point `4 pi I`; spot
 //! `2 pi I ((1 - cos_start) + (cos_start - cos_total) / 2)` (pbrt-v4's
 //! approximation of the smooth falloff); area `pi L A` (twice that when two-sided);
-//! directional `pi R^2 E` with `R` the radius of the scene's bounding sphere.
+//! directional `pi R^2 E` with `R` the radius of the scene's bounding sphere;
+//! environment `pi R^2` times the integral of `L` over the sphere of directions (pbrt-v4's
+//! infinite lights: the power that crosses the scene's bounding disk).
 //!
 //! # Contract
 //!
@@ -25,8 +30,11 @@
 //! `Le cos / (pdf_pos pdf_dir)` (divide by the light's selection probability).
 
 use crate::geometry::{Shape, Sphere, gamma, offset_ray_origin};
-use crate::math::{Frame, Ray, Vec2, Vec3};
-use crate::sampling::{concentric_disk, cosine_hemisphere, uniform_cone, uniform_sphere};
+use crate::math::{Frame, Mat3, Ray, Vec2, Vec3};
+use crate::sampling::{
+    Distribution2D, UNIFORM_SPHERE_PDF, concentric_disk, cosine_hemisphere, uniform_cone,
+    uniform_sphere,
+};
 use crate::spectrum::Rgb;
 use std::f32::consts::PI;
 
@@ -119,6 +127,8 @@ pub enum Light {
         /// Radius of the scene's bounding sphere.
         radius: f32,
     },
+    /// Light arriving from infinitely far away (a sky); at most one per scene.
+    Environment(Box<Environment>),
 }
 
 /// `smoothstep` from `a` to `b` (a step at `a` when `a == b`).
@@ -162,7 +172,7 @@ impl Light {
 
     /// True for lights that BSDF sampling cannot hit (point, spot, directional).
     pub fn is_delta(&self) -> bool {
-        !matches!(self, Light::Area { .. })
+        !matches!(self, Light::Area { .. } | Light::Environment(_))
     }
 
     /// Total emitted power (W per channel).
@@ -189,6 +199,7 @@ impl Light {
             Light::Directional {
                 irradiance, radius, ..
             } => *irradiance * (PI * radius * radius),
+            Light::Environment(env) => env.power(),
         }
     }
 
@@ -354,11 +365,7 @@ impl Light {
                 radius,
             } => {
                 let wi = -*direction;
-                // leave the scene's bounding sphere: solve |p + t wi - c| = 2 R (outside)
-                let f = p - *center;
-                let r = 2.0 * radius.max(1e-6) + f.length();
-                let b = f.dot(wi);
-                let t = -b + (b * b - f.length_squared() + r * r).max(0.0).sqrt();
+                let t = escape_distance(*center, *radius, p, wi);
                 Some(LightSample {
                     wi,
                     li: *irradiance,
@@ -368,11 +375,13 @@ impl Light {
                     is_delta: true,
                 })
             }
+            Light::Environment(env) => env.sample_li(p, u),
         }
     }
 
     /// Solid-angle density with which [`Light::sample_li`] from `p_ref` picks the point
-    /// `p_light` (with geometric normal `n_light`) of this area light; 0 for delta lights.
+    /// `p_light` (with geometric normal `n_light`) of this area light; 0 for delta lights
+    /// (and for the environment, whose density is [`Environment::pdf`] of a direction).
     pub fn pdf_li(&self, shapes: &[Shape], p_ref: Vec3, p_light: Vec3, n_light: Vec3) -> f32 {
         match self {
             Light::Area {
@@ -505,7 +514,275 @@ impl Light {
                     pdf_dir: 1.0,
                 })
             }
+            Light::Environment(env) => env.sample_emission(u_pos, u_dir),
         }
+    }
+}
+
+/// The distance along the unit direction `w` from `p` to a point well outside the sphere
+/// `(center, radius)` (at distance `2 radius + |p - center|` from the centre): where a
+/// shadow ray towards a light at infinity ends.
+#[inline]
+fn escape_distance(center: Vec3, radius: f32, p: Vec3, w: Vec3) -> f32 {
+    let f = p - center;
+    let r = 2.0 * radius.max(1e-6) + f.length();
+    let b = f.dot(w);
+    -b + (b * b - f.length_squared() + r * r).max(0.0).sqrt()
+}
+
+/// A lat-long image of an environment light: radiance per pixel (already scaled) and
+/// the sampling density over the image.
+#[derive(Clone, Debug)]
+struct LatLong {
+    width: u32,
+    height: u32,
+    /// Row-major from the top row (`v = 0`, the +y pole).
+    pixels: Vec<Rgb>,
+    /// Density over `(u, v)` proportional to `average(L) sin(theta)` at pixel centres.
+    dist: Distribution2D,
+}
+
+/// Light from infinitely far away in every direction: a constant radiance or a lat-long
+/// image (pbrt-v4's `UniformInfiniteLight` and `ImageInfiniteLight`, Mitsuba's `constant`
+/// and `envmap`).
+///
+/// # The lat-long convention (Mitsuba's `envmap`)
+///
+/// In the light's own frame (the world frame unless rotated), +y is up. The direction
+/// towards the sky `d = (x, y, z)` (an escaping ray's direction) looks up the image at
+///
+/// * `u = atan2(x, -z) / (2 pi)` wrapped into `[0, 1)`: the column from the left edge;
+/// * `v = acos(y) / pi`: the row from the top (the top row is straight up, +y).
+///
+/// So the image's centre (`u = 0.5`, `v = 0.5`) is the direction +z, `u = 0.25` is +x,
+/// `u = 0.75` is -x and the left and right edges are -z. Equivalently
+/// `d = (sin(theta) sin(phi), cos(theta), -sin(theta) cos(phi))` with
+/// `theta = pi v`, `phi = 2 pi u`. Each pixel's radiance is constant over the pixel (no
+/// filtering). The rotation maps light-frame directions to world directions.
+///
+/// Next-event estimation samples the image in proportion to `average(L) sin(theta)`
+/// (a piecewise-constant 2-D density, [`Distribution2D`]) with the solid-angle pdf
+/// `p(u, v) / (2 pi^2 sin(theta))`; a constant environment samples the sphere uniformly.
+/// Photons leave a disk of the scene's bounding radius `R` perpendicular to a sampled
+/// direction, upstream of the scene, with power `L / (pdf_dir / (pi R^2))`.
+///
+/// ```
+/// use hashbeam::light::Environment;
+/// use hashbeam::math::{Mat3, Vec3};
+/// use hashbeam::spectrum::Rgb;
+/// // a 4 x 2 image: the top row (the upper hemisphere) is bright
+/// let px = [vec![Rgb::splat(2.0); 4], vec![Rgb::splat(0.5); 4]].concat();
+/// let env = Environment::image(4, 2, px, Mat3::IDENTITY).unwrap();
+/// assert_eq!(env.le(Vec3::Y), Rgb::splat(2.0));
+/// assert_eq!(env.le(-Vec3::Y), Rgb::splat(0.5));
+/// let s = env.sample_li(Vec3::ZERO, hashbeam::math::Vec2::new(0.3, 0.4)).unwrap();
+/// assert!((env.pdf(s.wi) - s.pdf).abs() < 1e-4 * s.pdf);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Environment {
+    /// Light frame to world (a rotation).
+    to_world: Mat3,
+    /// World to light frame.
+    to_local: Mat3,
+    /// The radiance of a constant environment (black with an image).
+    radiance: Rgb,
+    image: Option<LatLong>,
+    /// Centre of the scene's bounding sphere.
+    center: Vec3,
+    /// Radius of the scene's bounding sphere.
+    radius: f32,
+}
+
+impl Environment {
+    /// A constant environment of radiance `radiance` (W/(m^2 sr)).
+    pub fn constant(radiance: Rgb) -> Self {
+        Self {
+            to_world: Mat3::IDENTITY,
+            to_local: Mat3::IDENTITY,
+            radiance,
+            image: None,
+            center: Vec3::ZERO,
+            radius: 1.0,
+        }
+    }
+
+    /// A lat-long image of `width x height` pixels (row-major from the top), rotated by
+    /// `rotation` (light frame to world). `None` when the size does not match the pixels
+    /// or is zero (the scene checks sizes and values and names the file).
+    pub fn image(width: u32, height: u32, pixels: Vec<Rgb>, rotation: Mat3) -> Option<Self> {
+        let (w, h) = (width as usize, height as usize);
+        if w == 0 || h == 0 || pixels.len() != w * h {
+            return None;
+        }
+        let mut f = Vec::with_capacity(w * h);
+        for y in 0..h {
+            let sin_t = (PI * (y as f32 + 0.5) / h as f32).sin();
+            f.extend(
+                pixels[y * w..(y + 1) * w]
+                    .iter()
+                    .map(|l| l.average() * sin_t),
+            );
+        }
+        let dist = Distribution2D::new(&f, w, h);
+        Some(Self {
+            to_world: rotation,
+            to_local: rotation.transpose(),
+            radiance: Rgb::BLACK,
+            image: Some(LatLong {
+                width,
+                height,
+                pixels,
+                dist,
+            }),
+            center: Vec3::ZERO,
+            radius: 1.0,
+        })
+    }
+
+    /// Sets the scene's bounding sphere (photon emission, shadow-ray ends, power).
+    pub fn set_bounds(&mut self, center: Vec3, radius: f32) {
+        self.center = center;
+        self.radius = radius.max(1e-6);
+    }
+
+    /// The lat-long coordinates `(u, v)` of a light-frame unit direction.
+    #[inline]
+    pub fn direction_to_uv(d: Vec3) -> Vec2 {
+        let mut u = d.x.atan2(-d.z) * (0.5 / PI);
+        if u < 0.0 {
+            u += 1.0;
+        }
+        let v = d.y.clamp(-1.0, 1.0).acos() / PI;
+        Vec2::new(u.min(1.0 - f32::EPSILON / 2.0), v)
+    }
+
+    /// The light-frame unit direction of lat-long coordinates `(u, v)`.
+    #[inline]
+    pub fn uv_to_direction(uv: Vec2) -> Vec3 {
+        let (sin_t, cos_t) = (PI * uv.y).sin_cos();
+        let (sin_p, cos_p) = (2.0 * PI * uv.x).sin_cos();
+        Vec3::new(sin_t * sin_p, cos_t, -sin_t * cos_p)
+    }
+
+    /// Radiance arriving from the world direction `w` (unit; the direction of a ray
+    /// that escapes the scene).
+    #[inline]
+    pub fn le(&self, w: Vec3) -> Rgb {
+        match &self.image {
+            None => self.radiance,
+            Some(img) => img.lookup(Self::direction_to_uv(self.to_local * w)),
+        }
+    }
+
+    /// Solid-angle density with which [`Environment::sample_li`] picks the world
+    /// direction `w` (unit).
+    #[inline]
+    pub fn pdf(&self, w: Vec3) -> f32 {
+        match &self.image {
+            None => UNIFORM_SPHERE_PDF,
+            Some(img) => {
+                let d = self.to_local * w;
+                let sin_t = (1.0 - d.y * d.y).max(0.0).sqrt();
+                if sin_t == 0.0 {
+                    return 0.0;
+                }
+                img.dist.pdf(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_t)
+            }
+        }
+    }
+
+    /// A direction towards the sky from uniform numbers: `(w, L, pdf)`, `None` where the
+    /// density is zero.
+    #[inline]
+    fn sample_dir(&self, u: Vec2) -> Option<(Vec3, Rgb, f32)> {
+        match &self.image {
+            None => Some((uniform_sphere(u), self.radiance, UNIFORM_SPHERE_PDF)),
+            Some(img) => {
+                let (uv, pdf_uv) = img.dist.sample(u);
+                let sin_t = (PI * uv.y).sin();
+                if pdf_uv <= 0.0 || sin_t <= 0.0 {
+                    return None;
+                }
+                let w = (self.to_world * Self::uv_to_direction(uv)).normalize();
+                Some((w, img.lookup(uv), pdf_uv / (2.0 * PI * PI * sin_t)))
+            }
+        }
+    }
+
+    /// Samples a direction towards the sky from `p` (next-event estimation).
+    pub fn sample_li(&self, p: Vec3, u: Vec2) -> Option<LightSample> {
+        let (wi, li, pdf) = self.sample_dir(u)?;
+        let t = escape_distance(self.center, self.radius, p, wi);
+        Some(LightSample {
+            wi,
+            li,
+            pdf,
+            dist: t,
+            p: p + wi * t,
+            is_delta: false,
+        })
+    }
+
+    /// A photon entering the scene: a direction towards the sky, then a point on the
+    /// disk of the scene's bounding radius perpendicular to it, upstream of the scene.
+    pub fn sample_emission(&self, u_pos: Vec2, u_dir: Vec2) -> Option<EmissionSample> {
+        let (wi, li, pdf_dir) = self.sample_dir(u_dir)?;
+        let r = self.radius;
+        let f = Frame::from_normal(wi);
+        let q = concentric_disk(u_pos) * r;
+        let o = self.center + wi * r + f.s * q.x + f.t * q.y;
+        let pdf_pos = 1.0 / (PI * r * r);
+        Some(EmissionSample {
+            ray: Ray::new(o, -wi),
+            n: -wi,
+            ng: Vec3::ZERO,
+            power: li / (pdf_pos * pdf_dir),
+            pdf_pos,
+            pdf_dir,
+        })
+    }
+
+    /// The integral of `L` over the sphere of directions (W/(m^2) per channel): exact
+    /// for the piecewise-constant image (each row's solid angle `2 pi (cos theta_0 -
+    /// cos theta_1) / width` per pixel).
+    pub fn radiant_integral(&self) -> Rgb {
+        match &self.image {
+            None => self.radiance * (4.0 * PI),
+            Some(img) => {
+                let (w, h) = (img.width as usize, img.height as usize);
+                let mut acc = [0.0f64; 3];
+                for y in 0..h {
+                    let c0 = (std::f64::consts::PI * y as f64 / h as f64).cos();
+                    let c1 = (std::f64::consts::PI * (y + 1) as f64 / h as f64).cos();
+                    let dw = 2.0 * std::f64::consts::PI * (c0 - c1) / w as f64;
+                    for l in &img.pixels[y * w..(y + 1) * w] {
+                        for (a, c) in acc.iter_mut().zip(l.to_array()) {
+                            *a += c as f64 * dw;
+                        }
+                    }
+                }
+                Rgb::new(acc[0] as f32, acc[1] as f32, acc[2] as f32)
+            }
+        }
+    }
+
+    /// Power entering the scene: `pi R^2` times [`Environment::radiant_integral`].
+    pub fn power(&self) -> Rgb {
+        self.radiant_integral() * (PI * self.radius * self.radius)
+    }
+
+    /// The image's size, `None` for a constant environment.
+    pub fn size(&self) -> Option<(u32, u32)> {
+        self.image.as_ref().map(|i| (i.width, i.height))
+    }
+}
+
+impl LatLong {
+    #[inline]
+    fn lookup(&self, uv: Vec2) -> Rgb {
+        let x = ((uv.x * self.width as f32) as u32).min(self.width - 1);
+        let y = ((uv.y * self.height as f32).max(0.0) as u32).min(self.height - 1);
+        self.pixels[(y * self.width + x) as usize]
     }
 }
 

@@ -87,6 +87,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
             Light::Spot { .. } => "spot",
             Light::Area { .. } => "area",
             Light::Directional { .. } => "directional",
+            Light::Environment(_) => "environment",
         };
         let p = l.power();
         println!(

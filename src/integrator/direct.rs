@@ -1,8 +1,8 @@
 //! Direct lighting at a scattering vertex (a diffuse surface point or a point in a
 //! medium), shared by the photon integrators: next-event estimation with one light
 //! chosen by power and a shadow ray through null surfaces weighted by the media's
-//! transmittance, and for area lights one BSDF- or phase-sampled ray that finds an
-//! emitter; the two combined by the power heuristic, as the path tracer does. The
+//! transmittance, and for area lights and the environment one BSDF- or phase-sampled
+//! ray that finds an emitter (or leaves the scene); the two combined by the power heuristic, as the path tracer does. The
 //! intersections are timed as geometry intersection.
 
 use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
@@ -30,8 +30,12 @@ pub(crate) fn direct_light(
 ) -> Rgb {
     let p = v.position();
     let l = light_sample(scene, v, wo, skip_positional, rng, probe);
-    // BSDF / phase sampling towards area lights
-    if !scene.lights.iter().any(|x| matches!(x, Light::Area { .. })) {
+    // BSDF / phase sampling towards area lights and the environment
+    if !scene
+        .lights
+        .iter()
+        .any(|x| matches!(x, Light::Area { .. } | Light::Environment(_)))
+    {
         return l;
     }
     let u_lobe = rng.uniform();
@@ -116,6 +120,14 @@ fn emission_mis(
             }
         }
         let Some(hit) = hit else {
+            // the ray leaves the scene: the environment
+            if let Some((li, env)) = scene.environment() {
+                let le = env.le(ray.d);
+                if !le.is_black() {
+                    let pdf_l = scene.light_sampler.pmf(li) * env.pdf(ray.d);
+                    l += tr * le * power_heuristic(pdf_s, pdf_l);
+                }
+            }
             return l;
         };
         if let Some((li, light)) = scene.area_light(&hit) {

@@ -12,7 +12,8 @@
 //! proportion to power) for next-event estimation, with a shadow ray that passes
 //! through null (medium boundary) surfaces and is weighted by the media's transmittance
 //! (exact in homogeneous media, ratio tracking in grids), then samples the BSDF or the
-//! phase function to continue. Area lights are reached both ways and combined by
+//! phase function to continue. Area lights and the environment (seen by rays that leave
+//! the scene) are reached both ways and combined by
 //! multiple importance sampling with the power heuristic; delta lights only by light
 //! sampling, specular surfaces only by BSDF sampling. After `rr_depth` scattering events
 //! the path survives with probability `min(1, max_channel(beta) * eta_scale)` (Russian
@@ -118,6 +119,16 @@ impl PathTracer {
                 }
             }
             let Some(hit) = hit else {
+                // the environment, MIS-weighted against light sampling like area lights
+                if let Some((li, env)) = scene.environment() {
+                    let le = env.le(ray.d);
+                    if specular {
+                        l += walk.beta * le;
+                    } else if !le.is_black() {
+                        let pdf_l = scene.light_sampler.pmf(li) * env.pdf(ray.d);
+                        l += walk.beta * le * power_heuristic(prev_pdf, pdf_l);
+                    }
+                }
                 break;
             };
             let wo = -ray.d;

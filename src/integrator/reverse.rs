@@ -457,6 +457,10 @@ fn camera_path(
             }
         }
         let Some(hit) = hit else {
+            // the environment seen directly or through specular chains
+            if let Some((_, env)) = scene.environment() {
+                l += walk.beta * env.le(ray.d);
+            }
             return l;
         };
         length += hit.t;

@@ -5,8 +5,9 @@ use super::desc::*;
 use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, rules};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
+use crate::film::read_exr;
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
-use crate::light::{Light, LightSampler};
+use crate::light::{Environment, Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Medium, Phase};
@@ -543,6 +544,10 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
         ("cone_angle", l.cone_angle.is_some()),
         ("falloff_start", l.falloff_start.is_some()),
         ("irradiance", l.irradiance.is_some()),
+        ("radiance", l.radiance.is_some()),
+        ("file", l.file.is_some()),
+        ("scale", l.scale.is_some()),
+        ("transform", l.transform.is_some()),
         ("medium", l.medium.is_some()),
     ];
     let f = |name: &str| format!("{field}.{name}");
@@ -669,7 +674,161 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
                 radius: 1.0,
             })
         }
+        LightType::Environment => {
+            ctx.only(
+                field,
+                "environment light",
+                &present,
+                &["radiance", "file", "scale", "transform"],
+            )?;
+            build_environment(ctx, l, field).map(|e| Light::Environment(Box::new(e)))
+        }
     }
+}
+
+/// An environment light: exactly one of `radiance` and `file` (a lat-long EXR or
+/// Radiance HDR image, width twice its height, finite non-negative pixels), `scale`
+/// (finite, >= 0) and a rotation (`transform` without translation or scale).
+fn build_environment(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Environment> {
+    let f = |name: &str| format!("{field}.{name}");
+    let scale = ctx.num(l.scale.unwrap_or(1.0), &f("scale"))?;
+    if scale < 0.0 {
+        return Err(ctx.invalid(f("scale"), "a factor >= 0", scale));
+    }
+    let m = ctx.transform(&l.transform, &f("transform"))?;
+    let rot = Mat3::from_mat4(m);
+    let t = m.w_axis.truncate();
+    if t != Vec3::ZERO {
+        return Err(ctx.invalid(
+            f("transform"),
+            "a rotation only (an environment is infinitely far: no translation)",
+            format!("translation {}", fmt_v(&t.to_array())),
+        ));
+    }
+    let (a, b, c) = (rot.x_axis, rot.y_axis, rot.z_axis);
+    let orthonormal = [a.length(), b.length(), c.length()]
+        .iter()
+        .all(|x| (x - 1.0).abs() <= 1e-4)
+        && a.dot(b).abs() <= 1e-4
+        && b.dot(c).abs() <= 1e-4
+        && a.dot(c).abs() <= 1e-4;
+    if !orthonormal || rot.determinant() <= 0.0 {
+        return Err(ctx.invalid(
+            f("transform"),
+            "a rotation only (no scale, shear or mirroring)",
+            format!(
+                "axis scales {}, {}, {} and determinant {}",
+                a.length(),
+                b.length(),
+                c.length(),
+                rot.determinant()
+            ),
+        ));
+    }
+    match (&l.radiance, &l.file) {
+        (Some(_), Some(_)) => Err(ctx.invalid(f("file"), "either `radiance` or `file`", "both")),
+        (None, None) => Err(ctx.invalid(
+            f("radiance"),
+            "a radiance in W/(m^2 sr) (a number or RGB) or a `file` (a lat-long image)",
+            "nothing (the field is missing)",
+        )),
+        (Some(r), None) => {
+            if l.transform.is_some() {
+                return Err(ctx.invalid(
+                    f("transform"),
+                    "no `transform` for a constant `radiance` (it looks the same every way)",
+                    "a transform",
+                ));
+            }
+            Ok(Environment::constant(
+                ctx.rgb(*r, &f("radiance"), 0.0, None)? * scale,
+            ))
+        }
+        (None, Some(file)) => {
+            let path = ctx.resolve(file);
+            let within = |e: Error| Error::Within {
+                file: ctx.file.to_path_buf(),
+                field: f("file"),
+                source: Box::new(e),
+            };
+            let (w, h, px) = read_lat_long(&path).map_err(within)?;
+            let px = px.into_iter().map(|p| p * scale).collect();
+            Environment::image(w, h, px, rot).ok_or_else(|| {
+                within(Error::format(
+                    &path,
+                    format!("expected {w} x {h} pixels, found another count"),
+                ))
+            })
+        }
+    }
+}
+
+/// Reads a lat-long environment image by its extension (`.exr`: OpenEXR, `.hdr` /
+/// `.pic`: Radiance RGBE): `(width, height, pixels)` row-major from the top, checked to
+/// be 2:1 with finite non-negative pixels.
+fn read_lat_long(path: &Path) -> Result<(u32, u32, Vec<Rgb>)> {
+    std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let (w, h, px) = match ext.as_deref() {
+        Some("exr") => read_exr(path)?,
+        #[cfg(feature = "hdr")]
+        Some("hdr" | "pic") => {
+            let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+            let img = image::ImageReader::with_format(
+                std::io::BufReader::new(file),
+                image::ImageFormat::Hdr,
+            )
+            .decode()
+            .map_err(|e| Error::format(path, format!("Radiance HDR: {e}")))?
+            .into_rgb32f();
+            let (w, h) = img.dimensions();
+            let px = img.pixels().map(|p| Rgb::new(p[0], p[1], p[2])).collect();
+            (w, h, px)
+        }
+        #[cfg(not(feature = "hdr"))]
+        Some("hdr" | "pic") => {
+            return Err(Error::format(
+                path,
+                "expected an EXR environment image (this build has no Radiance HDR \
+                 support: build with the `hdr` feature), found a `.hdr` file",
+            ));
+        }
+        _ => {
+            return Err(Error::format(
+                path,
+                "expected an environment image with the extension `.exr` (OpenEXR) or `.hdr` \
+                 (Radiance HDR), found another extension",
+            ));
+        }
+    };
+    if w == 0 || h == 0 || w as u64 != 2 * h as u64 {
+        return Err(Error::format(
+            path,
+            format!(
+                "expected a lat-long image whose width is twice its height, found {w} x {h} pixels"
+            ),
+        ));
+    }
+    if let Some(i) = px
+        .iter()
+        .position(|p| !p.to_array().iter().all(|c| c.is_finite() && *c >= 0.0))
+    {
+        let p = px[i].to_array();
+        return Err(Error::format(
+            path,
+            format!(
+                "expected finite radiance >= 0 in every pixel, found {} at pixel ({}, {}) \
+                 (column, row from the top left)",
+                fmt_v(&p),
+                i % w as usize,
+                i / w as usize
+            ),
+        ));
+    }
+    Ok((w, h, px))
 }
 
 fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
@@ -890,8 +1049,19 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
     // lights, and the media named for them
     let mut lights = Vec::new();
     let mut named_media = Vec::new();
+    let mut environment: Option<(u32, String)> = None;
     for (i, l) in desc.lights.iter().enumerate() {
         let field = format!("lights[{i}]");
+        if l.kind == LightType::Environment {
+            if let Some((_, first)) = &environment {
+                return Err(ctx.invalid(
+                    format!("{field}.type"),
+                    format!("at most one environment light per scene (`{first}` is one)"),
+                    "a second `environment`",
+                ));
+            }
+            environment = Some((lights.len() as u32, field.clone()));
+        }
         lights.push(build_light(ctx, l, &field)?);
         named_media.push(match &l.medium {
             Some(n) => Some(media.lookup(ctx, n, &format!("{field}.medium"))?),
@@ -921,7 +1091,6 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
             *r = radius;
         }
     }
-    let light_sampler = LightSampler::new(&lights);
     let mut camera = build_camera(ctx, &desc.camera)?;
     camera.medium = match &desc.camera.medium {
         Some(n) => media.lookup(ctx, n, "camera.medium")?,
@@ -945,6 +1114,23 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         min: world.min - Vec3::splat(pad),
         max: world.max + Vec3::splat(pad),
     };
+    // the environment's disk covers the shapes, and the global medium's box when there
+    // is a global medium (photons cross all of it)
+    if let Some((i, _)) = &environment
+        && let Light::Environment(env) = &mut lights[*i as usize]
+    {
+        let b = if global_medium.is_some() {
+            world_bounds.union(&bounds)
+        } else {
+            bounds
+        };
+        if b.is_empty() {
+            env.set_bounds(Vec3::ZERO, 1.0);
+        } else {
+            env.set_bounds(b.center(), (b.extent().length() * 0.5).max(1e-3));
+        }
+    }
+    let light_sampler = LightSampler::new(&lights);
     let settings = RenderSettings {
         spp: match desc.render.spp {
             Some(n) if let Some(e) = rules::spp(n) => {
@@ -1004,6 +1190,7 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         material_names: mats.names,
         lights,
         light_sampler,
+        environment: environment.map(|(i, _)| i),
         camera,
         settings,
         light_media: Vec::new(),
@@ -1031,7 +1218,9 @@ fn light_media(scene: &Scene, named: &[Option<Option<u32>>]) -> Vec<LightMedium>
                 Light::Point { position, .. } | Light::Spot { position, .. } => {
                     LightMedium::Fixed(scene.medium_at(*position, probe))
                 }
-                Light::Directional { .. } => LightMedium::Fixed(scene.global_medium),
+                Light::Directional { .. } | Light::Environment(_) => {
+                    LightMedium::Fixed(scene.global_medium)
+                }
                 Light::Area { shape, .. } => {
                     if let Some(mi) = scene.shapes[*shape as usize].media {
                         return LightMedium::Sides(mi);

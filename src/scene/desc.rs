@@ -25,7 +25,8 @@ pub struct SceneDesc {
     /// Shapes.
     #[serde(default)]
     pub shapes: Vec<ShapeDesc>,
-    /// Point, spot and directional lights (area lights are shapes with `emission`).
+    /// Point, spot, directional and environment lights (area lights are shapes with
+    /// `emission`).
     #[serde(default)]
     pub lights: Vec<LightDesc>,
     /// Named participating media.
@@ -350,6 +351,8 @@ pub enum LightType {
     Spot,
     /// Directional light.
     Directional,
+    /// Environment light (a constant or a lat-long image; at most one).
+    Environment,
 }
 
 /// A light.
@@ -375,6 +378,14 @@ pub struct LightDesc {
     pub falloff_start: Option<f32>,
     /// Directional: irradiance (W/m^2).
     pub irradiance: Option<Triple>,
+    /// Environment: constant radiance (W/(m^2 sr)), instead of `file`.
+    pub radiance: Option<Triple>,
+    /// Environment: a lat-long image (EXR or Radiance HDR), relative to the scene file.
+    pub file: Option<String>,
+    /// Environment: factor on the radiance.
+    pub scale: Option<f32>,
+    /// Environment: a rotation of the sky (light frame to world).
+    pub transform: Option<TransformDesc>,
     /// The medium the light sits in (default: found by point location).
     pub medium: Option<String>,
 }

@@ -19,7 +19,8 @@ pub struct ReferencedFile {
 }
 
 /// The files the scene file `path` references (OBJ meshes of `shapes[i].file`, OpenVDB
-/// volumes of `media[i].file`), in the order of the file, each written path once. Only
+/// volumes of `media[i].file`, environment images of `lights[i].file`), in the order of
+/// the file, each written path once. Only
 /// the JSON is read (not the meshes or volumes, nor is the scene validated).
 ///
 /// ```
@@ -44,6 +45,12 @@ pub fn referenced_files(path: &Path) -> Result<Vec<ReferencedFile>> {
                 .iter()
                 .enumerate()
                 .filter_map(|(i, m)| Some((format!("media[{i}].file"), m.file.clone()?))),
+        )
+        .chain(
+            desc.lights
+                .iter()
+                .enumerate()
+                .filter_map(|(i, l)| Some((format!("lights[{i}].file"), l.file.clone()?))),
         );
     let mut out: Vec<ReferencedFile> = Vec::new();
     for (field, written) in named {

@@ -36,7 +36,7 @@ pub use build::{
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Geometry, SurfaceHit};
-use crate::light::{Light, LightSampler};
+use crate::light::{Environment, Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
@@ -130,6 +130,8 @@ pub struct Scene {
     pub lights: Vec<Light>,
     /// Selection of lights proportional to power.
     pub light_sampler: LightSampler,
+    /// The environment light (index into `lights`), if any: at most one per scene.
+    pub environment: Option<u32>,
     /// The camera.
     pub camera: Camera,
     /// Render settings from the file.
@@ -215,6 +217,17 @@ impl Scene {
         self.shapes[hit.shape as usize]
             .light
             .map(|i| (i as usize, &self.lights[i as usize]))
+    }
+
+    /// The environment light, with its index in `lights`: what a ray that leaves the
+    /// scene sees ([`Environment::le`]).
+    #[inline]
+    pub fn environment(&self) -> Option<(usize, &Environment)> {
+        let i = self.environment? as usize;
+        match &self.lights[i] {
+            Light::Environment(env) => Some((i, env)),
+            _ => None,
+        }
     }
 
     /// Bounds of all shapes.

@@ -119,6 +119,11 @@ impl Estimator<'_> {
                 }
             }
             let Some(hit) = hit else {
+                // the environment seen directly or through specular chains (after a
+                // diffuse vertex its light is in the direct estimate and the maps)
+                if specular && let Some((_, env)) = scene.environment() {
+                    l += walk.beta * env.le(ray.d);
+                }
                 break;
             };
             let wo = -ray.d;
