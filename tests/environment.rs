@@ -10,7 +10,7 @@ mod common;
 use common::photon::{PassRegions, compare, film_f64, mean_se, path_batches};
 use common::{check_residuals, render_path, scene};
 use hashbeam::film::{ExrMetadata, write_exr};
-use hashbeam::integrator::photon::{self, PhotonOptions};
+use hashbeam::integrator::photon::{self, PhotonOptions, SingleScatter};
 use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::light::{Environment, Light};
 use hashbeam::math::{Mat3, Vec2, Vec3};
@@ -97,7 +97,10 @@ fn check_furnace(name: &str, batches: &[Vec<[f64; 3]>], b: f64, power: f64) {
                 (m - want).abs() <= 5.0 * se + b * want,
                 "{name}: region {r} channel {c}: {m} vs {want} (se {se})"
             );
-            assert!(5.0 * se < power * want, "{name}: noise too large for the bound");
+            assert!(
+                5.0 * se < power * want,
+                "{name}: noise too large for the bound"
+            );
         }
     }
     eprintln!(
@@ -108,6 +111,8 @@ fn check_furnace(name: &str, batches: &[Vec<[f64; 3]>], b: f64, power: f64) {
     );
 }
 
+/// The path tracer: 8 renders of 16 spp, 8 x 8-pixel regions, within 5 standard errors
+/// (5 se below 5 % of `L`).
 #[test]
 fn white_furnace_path() {
     let s = scene(FURNACE);
@@ -116,16 +121,17 @@ fn white_furnace_path() {
 }
 
 /// The photon integrator: direct light by next-event estimation, the interreflections
-/// between the ball and the floor from the global map. Its kernel bias (the density
-/// estimate near the contact point, where the irradiance changes over a kernel width)
-/// is allowed 2 % of `L` per 4 x 4-pixel region; measured below 1 %.
+/// between the ball and the floor from the global map (32 passes of 200 000 photons, 16
+/// camera samples per pixel per pass). Its kernel bias (the density estimate near the
+/// contact point, where the irradiance changes over a kernel width) is allowed 2 % of `L`
+/// per 8 x 8-pixel region on top of 5 standard errors (5 se itself must stay below 5 %).
 #[test]
 fn white_furnace_photon() {
     let s = scene(FURNACE);
     let mut opts = PhotonOptions::new(&s);
     opts.photons = 200_000;
-    opts.run.passes = 16;
-    opts.pass_spp = 4;
+    opts.run.passes = 32;
+    opts.pass_spp = 16;
     opts.run.seed = 4;
     let mut passes = PassRegions::new(16, 16, 8);
     let mut on_pass = |r: &photon::PassReport| {
@@ -273,14 +279,15 @@ fn lat_long_convention() {
     }
 }
 
-/// A small scene lit only by an environment map with a sun: a floor, a box and a ball.
-fn map_scene(dir: &Path) -> Scene {
+/// A small scene lit only by an environment map with a sun: a floor, a box and a ball;
+/// in a global haze when `haze`.
+fn map_scene(dir: &Path, haze: bool) -> Scene {
     let (w, h) = (32u32, 16u32);
     let map = write_map(dir, "sky.exr", w, h, &sky(w, h, 11, 4, 400.0));
     let json = format!(
         r#"{{
   "camera": {{"position": [0, 2.2, 5], "look_at": [0, 0.5, 0], "fov": 40, "resolution": [16, 16]}},
-  "render": {{"max_depth": 16}},
+  "render": {{"max_depth": 16}},{}
   "lights": [{{"type": "environment", "file": "{}", "scale": 0.5,
                "transform": {{"rotate": [0, 30, 0]}}}}],
   "materials": [
@@ -293,6 +300,14 @@ fn map_scene(dir: &Path) -> Scene {
     {{"type": "sphere", "center": [0.8, 0.6, 0.3], "radius": 0.6, "material": "floor"}}
   ]
 }}"#,
+        if haze {
+            r#"
+  "medium": "haze",
+  "media": [{"name": "haze", "type": "homogeneous", "sigma_a": 0.02, "sigma_s": [0.1, 0.12, 0.15],
+             "phase": {"type": "hg", "g": 0.5}}],"#
+        } else {
+            ""
+        },
         map.display()
     );
     Scene::from_json(&json, &dir.join("env.json")).unwrap_or_else(|e| panic!("{e}"))
@@ -300,21 +315,22 @@ fn map_scene(dir: &Path) -> Scene {
 
 /// The path tracer and the photon integrator agree on the map-lit scene: region means
 /// (4 x 4 pixels) within 5 combined standard errors plus 3 % of the path mean for the
-/// photon estimate's kernel bias (the comparison helper of tests/photon_vs_path.rs).
-#[test]
-fn path_and_photon_agree_under_an_environment_map() {
+/// photon estimate's kernel bias (the comparison helper of tests/photon_vs_path.rs);
+/// path 16 renders x 32 spp, photon 16 passes x 100 000 photons x 8 spp.
+fn path_and_photon_agree(name: &str, haze: bool, single: SingleScatter) {
     let dir = tempfile::tempdir().unwrap();
-    let s = map_scene(dir.path());
+    let s = map_scene(dir.path(), haze);
     assert!(matches!(
         s.lights[s.environment.unwrap() as usize],
         Light::Environment(_)
     ));
-    let pt = path_batches(&s, 12, 32, 4);
+    let pt = path_batches(&s, 16, 32, 4);
     let mut opts = PhotonOptions::new(&s);
-    opts.photons = 50_000;
-    opts.run.passes = 12;
-    opts.pass_spp = 4;
+    opts.photons = 100_000;
+    opts.run.passes = 16;
+    opts.pass_spp = 8;
     opts.run.seed = 8;
+    opts.single_scatter = single;
     let mut passes = PassRegions::new(16, 16, 4);
     let mut on_pass = |r: &photon::PassReport| {
         passes.push(r.film, r.pass);
@@ -322,7 +338,30 @@ fn path_and_photon_agree_under_an_environment_map() {
     };
     let res = photon::render(&s, &opts, &mut on_pass).unwrap();
     assert_eq!(res.stats.rejected, 0);
-    compare("environment map", "photon", &pt, &passes.out, 5.0, 0.03);
+    compare(name, "photon", &pt, &passes.out, 5.0, 0.03);
+}
+
+#[test]
+fn path_and_photon_agree_under_an_environment_map() {
+    path_and_photon_agree("environment map", false, SingleScatter::Photons);
+}
+
+/// The same in a global haze: the sky's photons cross the haze (the bounding disk covers
+/// the medium's box), single scattering from the volume map, escaping rays attenuated.
+/// The photon estimate is about 2 % low here (mean over the regions), the beam estimate's
+/// truncation where the haze's box ends: the camera sits on its face, so the first
+/// kernel width of every camera ray sees photons on one side only (with single scattering
+/// by NEE, below, the mean difference is -0.4 %); inside the 3 % allowance.
+#[test]
+fn path_and_photon_agree_in_haze_under_an_environment_map() {
+    path_and_photon_agree("environment map, haze", true, SingleScatter::Photons);
+}
+
+/// The same with single scattering by next-event estimation along the camera segments
+/// (the sky's light sampled from points in the haze, through its shadow rays).
+#[test]
+fn path_and_photon_agree_in_haze_with_nee() {
+    path_and_photon_agree("environment map, haze, nee", true, SingleScatter::Nee);
 }
 
 /// Same seed, same image at 1 and 2 threads, for the path tracer and the photon
@@ -330,7 +369,7 @@ fn path_and_photon_agree_under_an_environment_map() {
 #[test]
 fn environment_render_is_thread_count_independent() {
     let dir = tempfile::tempdir().unwrap();
-    let s = map_scene(dir.path());
+    let s = map_scene(dir.path(), false);
     let a = render_path(&s, 4, 9, Some(1));
     let b = render_path(&s, 4, 9, Some(2));
     assert_eq!(a.image(), b.image(), "path tracer");
