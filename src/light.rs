@@ -558,6 +558,7 @@ struct LatLong {
 /// `u = 0.75` is -x and the left and right edges are -z. Equivalently
 /// `d = (sin(theta) sin(phi), cos(theta), -sin(theta) cos(phi))` with
 /// `theta = pi v`, `phi = 2 pi u`. Each pixel's radiance is constant over the pixel (no
+/// filtering; Mitsuba interpolates bilinearly, so the two agree up to sub-pixel
 /// filtering). The rotation maps light-frame directions to world directions.
 ///
 /// Next-event estimation samples the image in proportion to `average(L) sin(theta)`

@@ -364,6 +364,30 @@ fn path_and_photon_agree_in_haze_with_nee() {
     path_and_photon_agree("environment map, haze, nee", true, SingleScatter::Nee);
 }
 
+/// The reverse integrator against the path tracer on the same scene (no haze): its
+/// camera points gather the sky's light paths; region means within 5 combined standard
+/// errors plus 6 % (the kernel allowance of tests/reverse.rs).
+#[test]
+fn path_and_reverse_agree_under_an_environment_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = map_scene(dir.path(), false);
+    let pt = path_batches(&s, 16, 32, 4);
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 100_000;
+    opts.run.passes = 16;
+    opts.pass_spp = 8;
+    opts.pixel_radius = 1.0;
+    opts.run.seed = 10;
+    let mut passes = PassRegions::new(16, 16, 4);
+    let mut on_pass = |r: &reverse::PassReport| {
+        passes.push(r.film, r.pass);
+        Ok(())
+    };
+    let res = reverse::render(&s, &opts, &mut on_pass).unwrap();
+    assert_eq!(res.stats.rejected, 0);
+    compare("environment map", "reverse", &pt, &passes.out, 5.0, 0.06);
+}
+
 /// Same seed, same image at 1 and 2 threads, for the path tracer and the photon
 /// integrator on the map-lit scene (bit for bit).
 #[test]
