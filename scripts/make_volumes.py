@@ -5,7 +5,8 @@ Run from the repository root, with Debian's python (pyopenvdb is a Debian packag
 pip one):
 
     bash scripts/install-deps.sh --volumes
-    /usr/bin/python3 scripts/make_volumes.py
+    /usr/bin/python3 scripts/make_volumes.py              # every volume
+    /usr/bin/python3 scripts/make_volumes.py --emission   # only fire.vdb, emission_cube.vdb
 
 It writes
   volumes/smoke.vdb    grid "density" (float): a noise-displaced sphere of
@@ -26,6 +27,16 @@ It writes
                        its edge and interior broken up by fractal value noise (an integer
                        hash on a lattice, smoothly interpolated), thinning with height;
                        index-to-world puts the column's foot at the origin.
+  volumes/fire.vdb     a small fire (scenes/fire.json), 40 x 64 x 40 voxels of 2.5 cm, three
+                       float grids on the same transform: "density" (soot and smoke, rising
+                       and thickening above the flame), "temperature" (kelvin: about 3000 K
+                       in the flame's core falling to 1000 K at its tips, 0 in the cold smoke
+                       above) and "flame" (the flame's heat normalised to [0, 1]).
+  volumes/emission_cube.vdb  constant grids on 24^3 voxels of 0.05 (index [0, 23]^3):
+                       "density" 1, "temperature" 6500 K, "flame" 0.5: inside the active box
+                       every field is exactly constant, so a grid medium on it must render
+                       like the homogeneous medium with the same coefficients
+                       (tests/emission.rs).
   volumes/expected.json what OpenVDB itself reads back from those files: transforms, active
                        voxel counts, bounding boxes, value ranges, tiles and sample voxels,
                        so the Rust tests compare vdb-rs against OpenVDB, not against
@@ -175,6 +186,72 @@ def ramp_grid():
     return g
 
 
+FIRE_N = (40, 64, 40)
+FIRE_VOXEL = 0.025
+
+
+def fire_grids():
+    """A flame: a hot core narrowing upwards with flickering tongues (fractal value noise),
+    soot in the flame and smoke rising above it. Returns (density, temperature, flame)."""
+    nx, ny, nz = FIRE_N
+    i, j, k = np.meshgrid(
+        np.arange(nx, dtype=np.float64),
+        np.arange(ny, dtype=np.float64),
+        np.arange(nz, dtype=np.float64),
+        indexing="ij",
+    )
+    t = j / (ny - 1)  # 0 at the base, 1 at the top
+    warp = fbm(i / 6.0, j / 9.0, k / 6.0, 3, 31)
+    cx = nx / 2 + 2.5 * warp
+    cz = nz / 2 - 2.0 * warp
+    r = np.sqrt((i - cx) ** 2 + (k - cz) ** 2)
+    # flame: a cone of radius 11 voxels at the base to 0 at 70 % height, ragged tongues
+    tongues = fbm(i / 4.0, j / 5.0 - 0.5 * t, k / 4.0, 4, 37)
+    flame_r = 11.0 * np.clip(1.0 - t / 0.7, 0.0, 1.0) ** 0.8 * (1.0 + 0.45 * tongues)
+    heat = np.clip(1.0 - r / np.maximum(flame_r, 1e-6), 0.0, 1.0) ** 0.7
+    heat *= np.clip(t / 0.03, 0.0, 1.0)
+    heat[flame_r < 0.5] = 0.0
+    temperature = np.where(heat > 0.02, 1000.0 + 2000.0 * heat, 0.0)
+    # soot in the flame, smoke above it (widening, puffy)
+    smoke_r = 4.0 + 14.0 * t
+    puffs = np.clip(0.5 + 0.9 * fbm(i / 5.0, j / 5.0, k / 5.0, 3, 41), 0.0, 1.0)
+    smoke = np.clip(1.0 - r / smoke_r + 0.4 * tongues, 0.0, 1.0) * puffs * np.clip((t - 0.35) / 0.3, 0.0, 1.0)
+    smoke *= (1.0 - t) ** 0.8
+    density = 0.6 * np.clip(heat / 0.15, 0.0, 1.0) + 0.8 * smoke
+    density[density < 2e-3] = 0.0
+    temperature[density == 0.0] = 0.0
+    heat[density == 0.0] = 0.0
+    out = []
+    for name, arr in (("density", density), ("temperature", temperature), ("flame", heat)):
+        g = vdb.FloatGrid()
+        g.name = name
+        g.copyFromArray(arr.astype(np.float32), ijk=(0, 0, 0), tolerance=0.0)
+        tr = vdb.createLinearTransform(voxelSize=FIRE_VOXEL)
+        tr.translate((-nx / 2 * FIRE_VOXEL, 0.0, -nz / 2 * FIRE_VOXEL))
+        g.transform = tr
+        g.gridClass = vdb.GridClass.FOG_VOLUME
+        out.append(g)
+    return out
+
+
+CUBE_N = 24
+CUBE_VOXEL = 0.05
+CUBE_VALUES = (("density", 1.0), ("temperature", 6500.0), ("flame", 0.5))
+
+
+def cube_grids():
+    """Constant grids on [0, CUBE_N - 1]^3 (OpenVDB stores them as tiles)."""
+    out = []
+    for name, value in CUBE_VALUES:
+        g = vdb.FloatGrid()
+        g.name = name
+        g.fill((0, 0, 0), (CUBE_N - 1,) * 3, value, True)
+        g.transform = vdb.createLinearTransform(voxelSize=CUBE_VOXEL)
+        g.gridClass = vdb.GridClass.FOG_VOLUME
+        out.append(g)
+    return out
+
+
 def tiles_grid():
     g = vdb.FloatGrid()
     g.name = "tiles"
@@ -245,9 +322,36 @@ def sample_coords(lo, hi, count, salt):
     return out
 
 
+def write_emission(expected):
+    """fire.vdb and emission_cube.vdb, and their entries in `expected`."""
+    vdb.write(os.path.join(OUT, "fire.vdb"), grids=fire_grids())
+    vdb.write(os.path.join(OUT, "emission_cube.vdb"), grids=cube_grids())
+    expected["fire.vdb"] = {}
+    for g in vdb.readAll(os.path.join(OUT, "fire.vdb"))[0]:
+        samples = sample_coords(0, max(FIRE_N) - 1, 100, 5) + [(20, 5, 20), (20, 30, 20)]
+        expected["fire.vdb"][g.name] = describe(g, samples)
+    expected["emission_cube.vdb"] = {}
+    for g in vdb.readAll(os.path.join(OUT, "emission_cube.vdb"))[0]:
+        samples = [(0, 0, 0), (23, 23, 23), (24, 0, 0), (11, 12, 13)]
+        expected["emission_cube.vdb"][g.name] = describe(g, samples)
+
+
 def main():
     if not os.path.isdir(OUT):
         sys.exit(f"run from the repository root (no {OUT}/ here)")
+    if sys.argv[1:] == ["--emission"]:
+        # only the emissive volumes (the others keep their bytes: OpenVDB writes a fresh
+        # UUID per run)
+        path = os.path.join(OUT, "expected.json")
+        with open(path) as f:
+            expected = json.load(f)
+        write_emission(expected)
+        with open(path, "w") as f:
+            json.dump(expected, f, indent=1, sort_keys=True)
+            f.write("\n")
+        for name in ("fire.vdb", "emission_cube.vdb", "expected.json"):
+            print(name, os.path.getsize(os.path.join(OUT, name)), "bytes")
+        return
     smoke = smoke_grid()
     smoke_half = smoke_grid()
     smoke_half.name = "density_half"
@@ -276,6 +380,7 @@ def main():
         n = PLUME_N
         samples = sample_coords(0, max(n) - 1, 300, 3) + [(24, 10, 24), (24, 40, 24), (30, 70, 26)]
         expected["plume.vdb"][g.name] = describe(g, samples)
+    write_emission(expected)
     expected["ramp.vdb"]["density"]["field"] = {
         "alpha": RAMP_ALPHA,
         "beta": list(RAMP_BETA),
@@ -290,7 +395,7 @@ def main():
     with open(os.path.join(OUT, "expected.json"), "w") as f:
         json.dump(expected, f, indent=1, sort_keys=True)
         f.write("\n")
-    for name in ("smoke.vdb", "ramp.vdb", "plume.vdb", "expected.json"):
+    for name in ("smoke.vdb", "ramp.vdb", "plume.vdb", "fire.vdb", "emission_cube.vdb", "expected.json"):
         print(name, os.path.getsize(os.path.join(OUT, name)), "bytes")
 
 

@@ -579,18 +579,24 @@ pub struct LightSampler {
 impl LightSampler {
     /// A sampler over `lights`.
     pub fn new(lights: &[Light]) -> Self {
-        let w: Vec<f64> = lights
-            .iter()
-            .map(|l| {
-                let p = l.power().average() as f64;
+        Self::from_powers(lights.iter().map(Light::power))
+    }
+
+    /// A sampler over sources of the given powers (e.g. the lights, then emissive media
+    /// for photon emission): each chosen in proportion to its mean-channel power.
+    pub fn from_powers(powers: impl IntoIterator<Item = Rgb>) -> Self {
+        let w: Vec<f64> = powers
+            .into_iter()
+            .map(|power| {
+                let p = power.average() as f64;
                 if p.is_finite() && p > 0.0 { p } else { 0.0 }
             })
             .collect();
         let total: f64 = w.iter().sum();
         if total <= 0.0 {
             return Self {
-                cdf: vec![0.0; lights.len()],
-                pmf: vec![0.0; lights.len()],
+                cdf: vec![0.0; w.len()],
+                pmf: vec![0.0; w.len()],
             };
         }
         let mut acc = 0.0;

@@ -1,6 +1,6 @@
 //! The shipped scenes (scenes/*.json, documented in scenes/README.md): each loads,
 //! renders a small image with finite, non-black pixels and no rejected samples, the
-//! same bit for bit on 1 and 2 threads, with the path tracer and (the four that ask for
+//! same bit for bit on 1 and 2 threads, with the path tracer and (the five that ask for
 //! it in their `render` block) with the photon integrator and the block's settings;
 //! the light guide's mesh is closed and its grooves reflect totally (the physics the
 //! scene is built on).
@@ -16,7 +16,8 @@ use hashbeam::scene::{Integrator, Scene, SingleScatterName};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-const SCENES: [&str; 5] = [
+const SCENES: [&str; 6] = [
+    "fire.json",
     "cornell.json",
     "cornell_fog.json",
     "room.json",

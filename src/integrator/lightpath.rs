@@ -12,8 +12,10 @@
 //! # The walk
 //!
 //! A path starts at a light chosen in proportion to power (the scene's
-//! `LightSampler`), with power `Le cos / (pdf_pos pdf_dir) / (pmf N)` for `N` paths per
-//! pass, in the medium the light emits into (`Scene::light_media`). Then, with
+//! `photon_sampler`), with power `Le cos / (pdf_pos pdf_dir) / (pmf N)` for `N` paths per
+//! pass, in the medium the light emits into (`Scene::light_media`), or at a point of an
+//! emissive medium (`Scene::volume_emitters`) with power `4 pi sigma_a Le / (pdf_pos pmf
+//! N)` and an isotropic direction ([`start_light_path`]). Then, with
 //! `TransportMode::Importance` at surfaces:
 //! * in a medium, the part of the ray up to the next surface (the global medium clipped
 //!   to `Scene::world_bounds`) is reported as a segment ([`LightVisitor::segment`], with
@@ -33,7 +35,11 @@
 //! fewer than `max_depth` events happened.
 //!
 //! Every callback gets the path's [`History`] before the event: `Direct` (no event
-//! since the light), `Caustic` (only specular events, at least one), `Other`.
+//! since the light), `Caustic` (only specular events, at least one), `Other`. Paths from
+//! emissive media start as `Other`: the camera side reaches them by collecting emission
+//! along its segments, never by next-event estimation, so the photons of every later
+//! event must be stored (light scattered at least once; emission seen directly is the
+//! camera's).
 
 use crate::geometry::SurfaceHit;
 use crate::light::EmissionSample;
@@ -41,7 +47,7 @@ use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
 use crate::profile::Probe;
-use crate::sampling::{Rng, stream};
+use crate::sampling::{Rng, stream, uniform_sphere};
 use crate::scene::{LightMedium, MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 
@@ -141,6 +147,58 @@ fn start_medium(scene: &Scene, li: usize, e: &EmissionSample) -> Option<u32> {
     }
 }
 
+/// Where a light path starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathStart {
+    /// The first ray (unit direction).
+    pub ray: Ray,
+    /// The photon power (the emitted power estimate divided by the source's selection
+    /// probability and the paths per pass).
+    pub power: Rgb,
+    /// The medium the ray starts in.
+    pub medium: Option<u32>,
+    /// `Direct` for lights; `Other` for emissive media (next-event estimation does not
+    /// reach them, so every event of their paths is counted from the maps).
+    pub history: History,
+}
+
+/// Emits a light path: a source chosen by [`Scene::photon_sampler`] (a light, or an
+/// emissive medium: a point of its emission, [`crate::medium::Medium::sample_emission_point`],
+/// kept when point location puts it in that medium, with an isotropic direction and
+/// power `4 pi sigma_a Le / pdf`); `None` when the source gives nothing. Without
+/// emissive media it draws the same numbers as before they existed.
+pub fn start_light_path(scene: &Scene, paths: &LightPaths, rng: &mut Rng) -> Option<PathStart> {
+    let (li, pmf) = scene.photon_sampler.sample(rng.uniform())?;
+    let n = scene.lights.len();
+    let start = if li < n {
+        let light = &scene.lights[li];
+        let u_pos = rng.uniform2();
+        let u_dir = rng.uniform2();
+        let e = light.sample_emission(scene.geometry.shapes(), u_pos, u_dir)?;
+        PathStart {
+            ray: e.ray,
+            power: e.power / (pmf * paths.count as f32),
+            medium: start_medium(scene, li, &e),
+            history: History::Direct,
+        }
+    } else {
+        let em = scene.volume_emitters.get(li - n)?;
+        let med = &scene.media[em.medium as usize];
+        let (p, source) = med.sample_emission_point(em.bounds, rng)?;
+        let d = uniform_sphere(rng.uniform2());
+        if scene.medium_at(p, d) != Some(em.medium) {
+            return None;
+        }
+        PathStart {
+            ray: Ray::new(p, d),
+            power: source * (4.0 * std::f32::consts::PI / (pmf * paths.count as f32)),
+            medium: Some(em.medium),
+            history: History::Other,
+        }
+    };
+    (!start.power.is_black() && start.power.is_finite()).then_some(start)
+}
+
 /// Traces light path `i` of pass `pass` (1-based), reporting its events to `v`; the
 /// path's intersections are timed as geometry intersection in `probe`.
 pub fn trace_light_path<V: LightVisitor>(
@@ -152,23 +210,14 @@ pub fn trace_light_path<V: LightVisitor>(
     probe: &mut Probe,
 ) {
     let mut rng = Rng::keyed(&[paths.seed, stream::PHOTON, pass as u64, i]);
-    let Some((li, pmf)) = scene.light_sampler.sample(rng.uniform()) else {
+    let Some(start) = start_light_path(scene, paths, &mut rng) else {
         return;
     };
-    let light = &scene.lights[li];
-    let u_pos = rng.uniform2();
-    let u_dir = rng.uniform2();
-    let Some(e) = light.sample_emission(scene.geometry.shapes(), u_pos, u_dir) else {
-        return;
-    };
-    let mut beta = e.power / (pmf * paths.count as f32);
-    if beta.is_black() || !beta.is_finite() {
-        return;
-    }
     let max_depth = paths.max_depth;
-    let mut ray = e.ray;
-    let mut medium = start_medium(scene, li, &e);
-    let mut history = History::Direct;
+    let mut beta = start.power;
+    let mut ray = start.ray;
+    let mut medium = start.medium;
+    let mut history = start.history;
     let mut depth = 0u32;
     let mut nulls = 0u32;
     loop {

@@ -6,7 +6,10 @@
 //! free-flight sampling (analytic for homogeneous media, delta tracking for grids)
 //! either scatters (a real event: light sampling with the phase function, then phase
 //! sampling), absorbs (the path ends) or reaches the surface with its weight. The global
-//! medium ends at the scene's box (`Scene::world_bounds`).
+//! medium ends at the scene's box (`Scene::world_bounds`). Emissive media add their
+//! emission along every segment (`Medium::sample_interaction_emitting`: the closed form in
+//! homogeneous media, `beta sigma_a Le / m` at every tentative collision in grids); there
+//! is no next-event estimation towards them.
 //!
 //! At every non-specular surface and real medium event it samples one light (chosen in
 //! proportion to power) for next-event estimation, with a shadow ray that passes
@@ -79,7 +82,10 @@ impl PathTracer {
             // the medium up to the surface (or the end of the global medium)
             if let Some(m) = walk.medium {
                 let t_end = scene.medium_end(m, &ray, hit.map_or(f32::INFINITY, |h| h.t));
-                match scene.media[m as usize].sample_interaction(&ray, t_end, rng) {
+                let (event, emitted) =
+                    scene.media[m as usize].sample_interaction_emitting(&ray, t_end, rng);
+                l += walk.beta * emitted;
+                match event {
                     MediumEvent::Scatter { p, weight, .. } => {
                         walk.beta *= weight;
                         if walk.depth >= self.max_depth || walk.beta.is_black() {

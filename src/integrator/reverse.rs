@@ -704,6 +704,15 @@ pub fn render_resumed(
     sink: &mut (dyn PassSink<ReversePass> + Send),
 ) -> Result<ReverseRender> {
     opts.validate()?;
+    if let Some(m) = scene.media.iter().position(|m| m.emits()) {
+        return Err(crate::error::Error::invalid(
+            &scene.file,
+            format!("media[{m}].emission"),
+            "no emissive medium with the reverse photon integrator (it does not collect \
+             volume emission; use `path` or `photon`)",
+            format!("medium `{}` emits", scene.medium_names[m]),
+        ));
+    }
     with_threads(opts.run.threads, || {
         render_in_pool(scene, opts, start, sink)
     })

@@ -18,6 +18,18 @@
 //! and for a grid, `max density * max_c (sigma_a + sigma_s) <= 1e30`
 //! ([`MAX_COEFFICIENT`]: beyond it `f32` weights would overflow).
 //! | both | `phase` | - | see [`Phase`] | phase function |
+//! | both | emission ([`Emission`], optional) | radiance | `[0, 1e30]` | emitted radiance `Le(p)`; the source term is `sigma_a(p) Le(p)` |
+//!
+//! # Emission (pbrt-v4's convention)
+//! An emissive medium adds the source term `sigma_a(p) Le(p)` to the radiative transfer
+//! equation, `dL/dt = -sigma_t L + sigma_a Le + sigma_s L_in`: `Le` is the radiance the
+//! medium would have in thermal equilibrium, so a purely absorbing-emitting medium seen
+//! along a chord of length `d` gives `L = Le (1 - exp(-sigma_a d))`, and an emitting,
+//! absorbing and scattering medium inside walls of radiance `Le` has radiance `Le`
+//! everywhere (Kirchhoff). Emission needs `sigma_a > 0` somewhere: it is proportional to
+//! absorption. [`Emission`] gives `Le` as a constant, a grid times an RGB scale (e.g. a
+//! `flame` grid), or a temperature grid through the normalised blackbody colour
+//! ([`crate::spectrum::blackbody`]) times an RGB scale.
 //!
 //! # Rays
 //! Every method takes a ray with a **unit** direction and works on `t` in `[0, t_max]`,
@@ -38,8 +50,7 @@
 //!   stay non-negative. At a tentative collision the event (absorb / scatter / null) is
 //!   chosen with probability proportional to `mean_c(beta_c sigma_x,c)` where `beta` is the
 //!   walk's running weight (history-aware), and `beta` is multiplied by
-//!   `sigma_x / (m P_x)`. Absorption ends the walk (`Absorb`, contributing nothing, as the
-//!   media have no emission); scattering returns `Scatter` with weight
+//!   `sigma_x / (m P_x)`. Absorption ends the walk (`Absorb`); scattering returns `Scatter` with weight
 //!   `beta * sigma_s / (m P_s)`; passing `t_max` returns `Escape` with weight `beta`. For a
 //!   grey medium `beta` stays 1 and this is exactly Woodcock tracking: `P(Escape) = T`,
 //!   scatter weight 1.
@@ -57,6 +68,22 @@
 //! In every case `E[Escape.weight] L(t_max) + E[Scatter.weight L_in(t)]` equals the
 //! RTE's surface and in-scattering terms, with `L_in` the phase-weighted incident
 //! radiance (the phase function is *not* in the weight).
+//!
+//! * **Emission** along a walk ([`Medium::sample_interaction_emitting`]): the estimate of
+//!   `int_0^t_max T(t) sigma_a Le dt` that completes the RTE, added by the caller with the
+//!   throughput before the walk. Homogeneous media: the closed form
+//!   `sigma_a Le (1 - exp(-sigma_t t_max)) / sigma_t` (no noise, independent of the
+//!   sampled event). Grids: at every tentative collision the walk reaches, before the
+//!   event is chosen, `beta sigma_a(x) Le(x) / m` (pbrt-v4's volpath): unbiased because
+//!   `E[beta 1{alive at t}] = T(t)` (the property that makes the escape weight
+//!   unbiased). The transmittance track ([`Transmittance::emitted`]) estimates the same
+//!   integral with ratio tracking's `T^(t)` before each collision, `T^ sigma_a Le / m`.
+//!   Media without emission take the old code paths (a const generic): no cost.
+//! * **Emission sampling** for photons ([`Medium::sample_emission_point`]): a point with
+//!   probability proportional to (a bound of) the source, returning `sigma_a Le / pdf`:
+//!   uniform in a given box for homogeneous media; for grids, a majorant cell with
+//!   probability proportional to `density majorant * max Le * volume`, then uniform in
+//!   it. Unbiased wherever the source is positive.
 //!
 //! # Cost and memory
 //! Homogeneous: O(1). Grid: O(DDA cells crossed + tentative collisions), each collision
@@ -77,7 +104,9 @@ use crate::error::{Error, Result};
 use crate::math::{Aabb, Ray, Vec3};
 use crate::sampling::Rng;
 use crate::spectrum::Rgb;
+use crate::spectrum::blackbody::blackbody_rgb;
 use crate::volume::{DEFAULT_MAJORANT_CELL, DensityGrid, MajorantGrid};
+use std::sync::Arc;
 
 /// Expected tentative collisions above which a majorant segment is refined into the
 /// ray's per-lattice-cell majorants (see [`DensityGrid::ray_majorants`]). Below it the
@@ -123,6 +152,8 @@ pub struct HomogeneousMedium {
     sigma_s: Rgb,
     sigma_t: Rgb,
     phase: Phase,
+    /// Constant emitted radiance `Le` (black: none).
+    le: Rgb,
 }
 
 /// A heterogeneous medium: `sigma_x(p) = density(p) * sigma_x` for a density grid.
@@ -136,6 +167,105 @@ pub struct GridMedium {
     sigma_t_max: f32,
     phase: Phase,
     majorant: MajorantGrid,
+    /// Emitted radiance and the photon emission cells (`None`: no emission).
+    emission: Option<Arc<GridEmission>>,
+}
+
+/// Volume emission: the emitted radiance `Le(p)` of a medium (the source term is
+/// `sigma_a(p) Le(p)`, see the module documentation).
+///
+/// ```
+/// use hashbeam::medium::{Emission, Medium, Phase};
+/// use hashbeam::math::Vec3;
+/// use hashbeam::spectrum::Rgb;
+/// let m = Medium::homogeneous(Rgb::splat(0.5), Rgb::BLACK, Phase::Isotropic)
+///     .unwrap()
+///     .with_emission(Emission::Constant(Rgb::splat(2.0)))
+///     .unwrap();
+/// assert_eq!(m.source(Vec3::ZERO), Rgb::splat(1.0)); // sigma_a * Le
+/// ```
+#[derive(Clone, Debug)]
+pub enum Emission {
+    /// `Le(p) = le` wherever the medium is.
+    Constant(Rgb),
+    /// `Le(p) = scale * g(p)` for a grid `g` (e.g. a `flame` grid).
+    Scaled {
+        /// The grid (placed in the world like the density).
+        grid: DensityGrid,
+        /// RGB factor.
+        scale: Rgb,
+    },
+    /// `Le(p) = scale * blackbody_rgb(g(p))` for a temperature grid `g` in kelvin
+    /// ([`crate::spectrum::blackbody::blackbody_rgb`], black at or below 100 K).
+    Blackbody {
+        /// The temperature grid (kelvin).
+        grid: DensityGrid,
+        /// RGB factor.
+        scale: Rgb,
+    },
+}
+
+impl Emission {
+    /// Emitted radiance at a world point.
+    #[inline]
+    pub fn le(&self, p: Vec3) -> Rgb {
+        match self {
+            Emission::Constant(le) => *le,
+            Emission::Scaled { grid, scale } => *scale * grid.density(p),
+            Emission::Blackbody { grid, scale } => *scale * blackbody_rgb(grid.density(p)),
+        }
+    }
+
+    fn scale(&self) -> Rgb {
+        match self {
+            Emission::Constant(s) | Emission::Scaled { scale: s, .. } => *s,
+            Emission::Blackbody { scale, .. } => *scale,
+        }
+    }
+
+    /// A value `> 0` wherever `Le` may be positive in the world box `b`, 0 where it is
+    /// zero (a proposal weight, not a bound for blackbody emission).
+    fn weight_over(&self, b: Aabb) -> f32 {
+        let grid_max = |grid: &DensityGrid| {
+            let m = grid.world_to_index();
+            let mut ib = Aabb::EMPTY;
+            for c in 0..8 {
+                let p = Vec3::new(
+                    if c & 4 != 0 { b.max.x } else { b.min.x },
+                    if c & 2 != 0 { b.max.y } else { b.min.y },
+                    if c & 1 != 0 { b.max.z } else { b.min.z },
+                );
+                ib.grow(m.transform_point3(p));
+            }
+            grid.max_over(
+                ib.min.floor().as_ivec3(),
+                ib.max.floor().as_ivec3() + crate::math::IVec3::ONE,
+            )
+        };
+        match self {
+            Emission::Constant(le) => le.max_channel(),
+            Emission::Scaled { grid, scale } => scale.max_channel() * grid_max(grid),
+            Emission::Blackbody { grid, scale } => {
+                let t = grid_max(grid);
+                if t > crate::spectrum::blackbody::MIN_TEMPERATURE {
+                    scale.max_channel() * blackbody_rgb(t).max_channel().max(1e-3)
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+/// A grid medium's emission with its photon emission cells: the majorant cells with a
+/// positive proposal weight and their cumulative weights.
+#[derive(Debug)]
+struct GridEmission {
+    emission: Emission,
+    /// `(cell, cumulative weight)`, the weight of a cell being
+    /// `density majorant * Emission::weight_over * sigma_a max * world volume`.
+    cells: Vec<(crate::math::IVec3, f64)>,
+    total: f64,
 }
 
 /// A participating medium (closed set; dispatched by `match`).
@@ -187,6 +317,7 @@ impl Medium {
             sigma_s,
             sigma_t: sigma_a + sigma_s,
             phase,
+            le: Rgb::BLACK,
         }))
     }
 
@@ -243,7 +374,64 @@ impl Medium {
             sigma_t_max: sigma_t.max_channel(),
             phase,
             majorant,
+            emission: None,
         })))
+    }
+
+    /// The medium emitting `emission` (source term `sigma_a Le`).
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] (no file) with field `emission` when its RGB scale is negative,
+    /// not finite or above [`MAX_COEFFICIENT`], or when the medium has no absorption
+    /// (`sigma_a` black: it could not emit); with field `emission_grid` when a grid
+    /// emission is given to a homogeneous medium (it has no grid to carry it).
+    pub fn with_emission(self, emission: Emission) -> Result<Medium> {
+        let scale = emission.scale();
+        let ok = |c: f32| (0.0..=MAX_COEFFICIENT).contains(&c);
+        if !(ok(scale.r) && ok(scale.g) && ok(scale.b)) {
+            return Err(Error::invalid(
+                "",
+                "emission",
+                format!("emitted radiance >= 0 and <= {MAX_COEFFICIENT:e} in every channel"),
+                format!("[{}, {}, {}]", scale.r, scale.g, scale.b),
+            ));
+        }
+        let sigma_a = match &self {
+            Medium::Homogeneous(h) => h.sigma_a,
+            Medium::Grid(g) => g.sigma_a,
+        };
+        if sigma_a.is_black() {
+            return Err(Error::invalid(
+                "",
+                "emission",
+                "a medium with `sigma_a` above 0 in some channel (the source term is \
+                 sigma_a * Le)",
+                "`sigma_a` zero",
+            ));
+        }
+        match self {
+            Medium::Homogeneous(mut h) => match emission {
+                Emission::Constant(le) => {
+                    h.le = le;
+                    Ok(Medium::Homogeneous(h))
+                }
+                _ => Err(Error::invalid(
+                    "",
+                    "emission_grid",
+                    "no emission grid on a homogeneous medium (only a constant `emission`; \
+                     use a grid medium)",
+                    "an emission grid",
+                )),
+            },
+            Medium::Grid(mut g) => {
+                g.emission = if scale.is_black() {
+                    None
+                } else {
+                    Some(Arc::new(g.emission_cells(emission)))
+                };
+                Ok(Medium::Grid(g))
+            }
+        }
     }
 
     /// Absorption coefficient at a world point (1 / scene unit).
@@ -307,6 +495,80 @@ impl Medium {
         }
     }
 
+    /// True when the medium emits light.
+    #[inline]
+    pub fn emits(&self) -> bool {
+        match self {
+            Medium::Homogeneous(h) => !h.le.is_black(),
+            Medium::Grid(g) => g.emission.is_some(),
+        }
+    }
+
+    /// Emitted radiance `Le` at a world point (black for a medium without emission).
+    #[inline]
+    pub fn le(&self, p: Vec3) -> Rgb {
+        match self {
+            Medium::Homogeneous(h) => h.le,
+            Medium::Grid(g) => g.emission.as_ref().map_or(Rgb::BLACK, |e| e.emission.le(p)),
+        }
+    }
+
+    /// The source term `sigma_a(p) Le(p)` at a world point.
+    #[inline]
+    pub fn source(&self, p: Vec3) -> Rgb {
+        if !self.emits() {
+            return Rgb::BLACK;
+        }
+        self.sigma_a(p) * self.le(p)
+    }
+
+    /// A point of the medium's emission inside the world box `bounds` with probability
+    /// proportional to (a bound of) the source term, as `(p, sigma_a(p) Le(p) / pdf(p))`:
+    /// uniform in `bounds` for a homogeneous medium; for a grid, from its emission cells
+    /// (then clipped to `bounds`: a point outside gives `None`). `None` also when the
+    /// medium does not emit or the point's source is zero. `E[value] = int_bounds
+    /// sigma_a Le dV`; photon power is `4 pi` times it (isotropic emission).
+    pub fn sample_emission_point(&self, bounds: Aabb, rng: &mut Rng) -> Option<(Vec3, Rgb)> {
+        let u = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+        let (p, inv_pdf) = match self {
+            Medium::Homogeneous(h) => {
+                if h.le.is_black() || bounds.is_empty() {
+                    return None;
+                }
+                let e = bounds.extent();
+                (bounds.min + e * u, e.x * e.y * e.z)
+            }
+            Medium::Grid(g) => {
+                let em = g.emission.as_ref()?;
+                g.sample_emission_cell(em, rng.uniform_f64(), u)?
+            }
+        };
+        if !bounds.contains(p) {
+            return None;
+        }
+        let s = self.source(p) * inv_pdf;
+        (!s.is_black() && s.is_finite()).then_some((p, s))
+    }
+
+    /// A rough emitted power inside `bounds` (watts, `4 pi int sigma_a Le dV` up to the
+    /// proposal's bound), for choosing between light sources; black without emission.
+    pub fn emission_power_estimate(&self, bounds: Aabb) -> Rgb {
+        let four_pi = 4.0 * std::f32::consts::PI;
+        match self {
+            Medium::Homogeneous(h) => {
+                if bounds.is_empty() {
+                    return Rgb::BLACK;
+                }
+                let e = bounds.extent();
+                h.sigma_a * h.le * (four_pi * e.x * e.y * e.z)
+            }
+            Medium::Grid(g) => g
+                .emission
+                .as_ref()
+                .map_or(Rgb::BLACK, |em| Rgb::splat(four_pi * em.total as f32)),
+        }
+    }
+
     /// Samples the first real interaction along `ray` (unit direction) in `[0, t_max]`;
     /// see the module documentation for the estimator and the weights.
     pub fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
@@ -316,7 +578,29 @@ impl Medium {
         );
         match self {
             Medium::Homogeneous(h) => h.sample_interaction(ray, t_max, rng),
-            Medium::Grid(g) => g.sample_interaction(ray, t_max, rng),
+            Medium::Grid(g) => g.sample_interaction::<false>(ray, t_max, rng).0,
+        }
+    }
+
+    /// [`Medium::sample_interaction`] together with the emission estimate of the walk:
+    /// `int_0^t_event T sigma_a Le dt` in the estimator's weights (see the module
+    /// documentation); multiply it by the throughput before the walk. Black, and the
+    /// same cost and event as `sample_interaction`, for a medium without emission.
+    pub fn sample_interaction_emitting(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Rng,
+    ) -> (MediumEvent, Rgb) {
+        match self {
+            Medium::Homogeneous(h) => {
+                let emitted = h.emitted(t_max);
+                (h.sample_interaction(ray, t_max, rng), emitted)
+            }
+            Medium::Grid(g) if g.emission.is_some() => {
+                g.sample_interaction::<true>(ray, t_max, rng)
+            }
+            Medium::Grid(g) => (g.sample_interaction::<false>(ray, t_max, rng).0, Rgb::BLACK),
         }
     }
 
@@ -325,14 +609,15 @@ impl Medium {
     pub fn transmittance(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> Rgb {
         match self {
             Medium::Homogeneous(h) => beer_lambert(h.sigma_t, t_max),
-            Medium::Grid(g) => g.ratio_track(ray, t_max, rng, |_, _| {}),
+            Medium::Grid(g) => g.ratio_track::<false>(ray, t_max, rng, |_, _| {}).0,
         }
     }
 
     /// One ratio-tracking walk along `ray` over `[0, t_max]`, stored in `out` (its buffer
     /// is reused): afterwards `out.eval(t)` is an unbiased estimate of `T(0, t)` for every
     /// `t` in `[0, t_max]`, all from the same walk (exact for homogeneous media, where
-    /// nothing is recorded).
+    /// nothing is recorded); for an emissive medium `out.emitted()` is then an unbiased
+    /// estimate of `int_0^t_max T sigma_a Le dt` (exact for homogeneous media).
     pub fn transmittance_track(
         &self,
         ray: &Ray,
@@ -343,11 +628,19 @@ impl Medium {
         out.steps.clear();
         out.t_max = t_max;
         match self {
-            Medium::Homogeneous(h) => out.sigma_t = Some(h.sigma_t),
+            Medium::Homogeneous(h) => {
+                out.sigma_t = Some(h.sigma_t);
+                out.emitted = h.emitted(t_max);
+            }
             Medium::Grid(g) => {
                 out.sigma_t = None;
                 let steps = &mut out.steps;
-                g.ratio_track(ray, t_max, rng, |t, tr| steps.push((t, tr)));
+                let record = |t, tr| steps.push((t, tr));
+                out.emitted = if g.emission.is_some() {
+                    g.ratio_track::<true>(ray, t_max, rng, record).1
+                } else {
+                    g.ratio_track::<false>(ray, t_max, rng, record).1
+                };
             }
         }
     }
@@ -368,6 +661,24 @@ impl Medium {
 }
 
 impl HomogeneousMedium {
+    /// `int_0^t_max exp(-sigma_t t) sigma_a Le dt`, per channel (`t_max` may be infinite).
+    #[inline]
+    fn emitted(&self, t_max: f32) -> Rgb {
+        if self.le.is_black() {
+            return Rgb::BLACK;
+        }
+        let t = t_max.max(0.0);
+        let f = |sa: f32, st: f32, le: f32| {
+            if st == 0.0 || sa == 0.0 || le == 0.0 {
+                0.0
+            } else {
+                sa * le * -(-st * t).exp_m1() / st
+            }
+        };
+        let (a, s, l) = (self.sigma_a, self.sigma_t, self.le);
+        Rgb::new(f(a.r, s.r, l.r), f(a.g, s.g, l.g), f(a.b, s.b, l.b))
+    }
+
     fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
         let st = self.sigma_t;
         let channel = rng.below(3) as usize;
@@ -473,19 +784,26 @@ impl GridMedium {
     /// with probability [`RR_SURVIVAL`] (dividing `T^` by it) or ends it with `T^ = 0`:
     /// unbiased, and the walk ends a few collisions after the transmittance becomes
     /// negligible instead of running until `T^` underflows.
+    ///
+    /// With `EMIT` it also returns the emission estimate
+    /// `sum_i T^(t_i-) sigma_a(x_i) Le(x_i) / m` (black without).
     #[inline]
-    fn ratio_track(
+    fn ratio_track<const EMIT: bool>(
         &self,
         ray: &Ray,
         t_max: f32,
         rng: &mut Rng,
         mut record: impl FnMut(f32, Rgb),
-    ) -> Rgb {
+    ) -> (Rgb, Rgb) {
         let st = self.sigma_t;
         let mut tr = Rgb::WHITE;
+        let mut emitted = Rgb::BLACK;
         self.tentative_collisions(ray, t_max, rng, |t, m, density, rng| {
             if density == 0.0 {
                 return true;
+            }
+            if EMIT && let Some(em) = &self.emission {
+                emitted += tr * self.sigma_a * em.emission.le(ray.at(t)) * (density / m);
             }
             // 1 - sigma_t / m, negative only for a non-conservative majorant
             tr *= Rgb::WHITE - st * (density / m);
@@ -499,11 +817,19 @@ impl GridMedium {
             record(t, tr);
             !tr.is_black()
         });
-        tr
+        (tr, emitted)
     }
 
-    fn sample_interaction(&self, ray: &Ray, t_max: f32, rng: &mut Rng) -> MediumEvent {
+    /// Spectral delta tracking; with `EMIT` also the emission estimate
+    /// `sum_i beta(t_i-) sigma_a(x_i) Le(x_i) / m` over the tentative collisions reached.
+    fn sample_interaction<const EMIT: bool>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        rng: &mut Rng,
+    ) -> (MediumEvent, Rgb) {
         let mut beta = Rgb::WHITE;
+        let mut emitted = Rgb::BLACK;
         let mut event = None;
         let (sa, ss) = (self.sigma_a, self.sigma_s);
         self.tentative_collisions(ray, t_max, rng, |t, m, density, rng| {
@@ -512,6 +838,9 @@ impl GridMedium {
             }
             let sigma_a = sa * density;
             let sigma_s = ss * density;
+            if EMIT && let Some(em) = &self.emission {
+                emitted += beta * sigma_a * em.emission.le(ray.at(t)) / m;
+            }
             let sigma_n = (Rgb::splat(m) - sigma_a - sigma_s).map(|v| v.max(0.0));
             let wa = (beta * sigma_a).average();
             let ws = (beta * sigma_s).average();
@@ -537,7 +866,94 @@ impl GridMedium {
                 true
             }
         });
-        event.unwrap_or(MediumEvent::Escape { weight: beta })
+        (
+            event.unwrap_or(MediumEvent::Escape { weight: beta }),
+            emitted,
+        )
+    }
+
+    /// The photon emission cells of `emission` over this grid (see [`GridEmission`]).
+    fn emission_cells(&self, emission: Emission) -> GridEmission {
+        let dims = self.majorant.dims();
+        let k = self.majorant.cell_voxels();
+        let (lo, hi) = self.density.support();
+        let det = self.density.index_to_world().determinant().abs() as f64;
+        let sa = self.sigma_a.max_channel() as f64;
+        let mut cells = Vec::new();
+        let mut total = 0.0f64;
+        for x in 0..dims.x {
+            for y in 0..dims.y {
+                for z in 0..dims.z {
+                    let c = crate::math::IVec3::new(x, y, z);
+                    let (a, b) = self.cell_box(c, lo, hi, k);
+                    let maj = self.majorant.cell_max(c) as f64;
+                    if maj <= 0.0 {
+                        continue;
+                    }
+                    let world = self.index_box_to_world(a, b);
+                    let w = maj
+                        * emission.weight_over(world) as f64
+                        * sa
+                        * (b - a).as_dvec3().element_product()
+                        * det;
+                    if w > 0.0 && w.is_finite() {
+                        total += w;
+                        cells.push((c, total));
+                    }
+                }
+            }
+        }
+        GridEmission {
+            emission,
+            cells,
+            total,
+        }
+    }
+
+    /// Index box of majorant cell `c`, clipped to the support `[lo, hi]`.
+    fn cell_box(&self, c: crate::math::IVec3, lo: Vec3, hi: Vec3, k: f32) -> (Vec3, Vec3) {
+        let a = lo + c.as_vec3() * k;
+        (a, (a + Vec3::splat(k)).min(hi))
+    }
+
+    /// World box around an index box.
+    fn index_box_to_world(&self, a: Vec3, b: Vec3) -> Aabb {
+        let m = self.density.index_to_world();
+        let mut w = Aabb::EMPTY;
+        for c in 0..8 {
+            let p = Vec3::new(
+                if c & 4 != 0 { b.x } else { a.x },
+                if c & 2 != 0 { b.y } else { a.y },
+                if c & 1 != 0 { b.z } else { a.z },
+            );
+            w.grow(m.transform_point3(p));
+        }
+        w
+    }
+
+    /// A point from the emission cells (`u_cell` picks the cell, `u` the point in it):
+    /// `(world point, 1 / pdf)`.
+    fn sample_emission_cell(&self, em: &GridEmission, u_cell: f64, u: Vec3) -> Option<(Vec3, f32)> {
+        if em.cells.is_empty() || em.total <= 0.0 {
+            return None;
+        }
+        let target = u_cell * em.total;
+        let i = em
+            .cells
+            .partition_point(|c| c.1 <= target)
+            .min(em.cells.len() - 1);
+        let prev = if i == 0 { 0.0 } else { em.cells[i - 1].1 };
+        let w = em.cells[i].1 - prev;
+        let (lo, hi) = self.density.support();
+        let (a, b) = self.cell_box(em.cells[i].0, lo, hi, self.majorant.cell_voxels());
+        let pi = a + (b - a) * u;
+        let det = self.density.index_to_world().determinant().abs() as f64;
+        let volume = (b - a).as_dvec3().element_product() * det;
+        let inv_pdf = em.total / w * volume;
+        Some((
+            self.density.index_to_world().transform_point3(pi),
+            inv_pdf as f32,
+        ))
     }
 }
 
@@ -550,6 +966,8 @@ pub struct Transmittance {
     /// `(t_i, T^ after collision i)`, `t_i` increasing.
     steps: Vec<(f32, Rgb)>,
     t_max: f32,
+    /// Emission estimate of the walk (black for a medium without emission).
+    emitted: Rgb,
 }
 
 impl Transmittance {
@@ -579,6 +997,12 @@ impl Transmittance {
     /// The `t_max` of the walk.
     pub fn t_max(&self) -> f32 {
         self.t_max
+    }
+
+    /// The walk's estimate of the emitted radiance arriving at its start,
+    /// `int_0^t_max T(t) sigma_a Le dt` (black for a medium without emission).
+    pub fn emitted(&self) -> Rgb {
+        self.emitted
     }
 }
 

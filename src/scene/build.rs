@@ -2,14 +2,14 @@
 //! file, the field path (`shapes[3].radius`), what is allowed and what was found.
 
 use super::desc::*;
-use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, rules};
+use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, VolumeEmitter, rules};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
-use crate::medium::{Medium, Phase};
+use crate::medium::{Emission, Medium, Phase};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
 use std::fmt::Display;
@@ -495,19 +495,47 @@ fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
         ("grid", m.grid.is_some()),
         ("density_scale", m.density_scale.is_some()),
         ("transform", m.transform.is_some()),
+        ("emission_grid", m.emission_grid.is_some()),
+        ("emission_mode", m.emission_mode.is_some()),
     ];
+    let le = match m.emission {
+        Some(t) => Some(ctx.rgb(t, &f("emission"), 0.0, Some(crate::medium::MAX_COEFFICIENT))?),
+        None => None,
+    };
+    let emitting = |medium: Medium, emission: Option<Emission>| match emission {
+        Some(e) => medium
+            .with_emission(e)
+            .map_err(|e| e.in_field(ctx.file, field)),
+        None => Ok(medium),
+    };
     match m.kind {
         MediumType::Homogeneous => {
             ctx.only(field, "homogeneous medium", &present, &[])?;
-            Medium::homogeneous(sigma_a, sigma_s, phase).map_err(|e| e.in_field(ctx.file, field))
+            let medium = Medium::homogeneous(sigma_a, sigma_s, phase)
+                .map_err(|e| e.in_field(ctx.file, field))?;
+            emitting(medium, le.map(Emission::Constant))
         }
         MediumType::Grid => {
             ctx.only(
                 field,
                 "grid medium",
                 &present,
-                &["file", "grid", "density_scale", "transform"],
+                &[
+                    "file",
+                    "grid",
+                    "density_scale",
+                    "transform",
+                    "emission_grid",
+                    "emission_mode",
+                ],
             )?;
+            if m.emission_mode.is_some() && m.emission_grid.is_none() {
+                return Err(ctx.invalid(
+                    f("emission_mode"),
+                    "`emission_mode` only together with `emission_grid`",
+                    "no `emission_grid`",
+                ));
+            }
             let file = m.file.as_deref().ok_or_else(|| {
                 ctx.invalid(
                     f("file"),
@@ -528,8 +556,26 @@ fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
                     field: f("file"),
                     source: Box::new(e),
                 })?;
-            Medium::grid(density, sigma_a * scale, sigma_s * scale, phase)
-                .map_err(|e| e.in_field(ctx.file, field))
+            let emission = match &m.emission_grid {
+                None => le.map(Emission::Constant),
+                Some(name) => {
+                    let grid = DensityGrid::from_vdb(&path, name, transform).map_err(|e| {
+                        Error::Within {
+                            file: ctx.file.to_path_buf(),
+                            field: f("emission_grid"),
+                            source: Box::new(e),
+                        }
+                    })?;
+                    let scale = le.unwrap_or(Rgb::WHITE);
+                    Some(match m.emission_mode.unwrap_or(EmissionMode::Scale) {
+                        EmissionMode::Scale => Emission::Scaled { grid, scale },
+                        EmissionMode::Blackbody => Emission::Blackbody { grid, scale },
+                    })
+                }
+            };
+            let medium = Medium::grid(density, sigma_a * scale, sigma_s * scale, phase)
+                .map_err(|e| e.in_field(ctx.file, field))?;
+            emitting(medium, emission)
         }
     }
 }
@@ -988,6 +1034,14 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
             r => r,
         },
     };
+    let (volume_emitters, photon_sampler) = volume_emitters(
+        &media.list,
+        &infos,
+        &geometry,
+        global_medium,
+        world_bounds,
+        &lights,
+    );
     let has_null_surfaces = infos
         .iter()
         .any(|i| mats.list[i.material as usize].is_null());
@@ -1004,12 +1058,70 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         material_names: mats.names,
         lights,
         light_sampler,
+        volume_emitters,
+        photon_sampler,
         camera,
         settings,
         light_media: Vec::new(),
     };
     scene.light_media = light_media(&scene, &named_media);
     Ok(scene)
+}
+
+/// The emissive media as photon sources ([`VolumeEmitter`]) and the photon source
+/// sampler over the lights, then these.
+fn volume_emitters(
+    media: &[Medium],
+    infos: &[ShapeInfo],
+    geometry: &Geometry,
+    global: Option<u32>,
+    world: Aabb,
+    lights: &[Light],
+) -> (Vec<VolumeEmitter>, LightSampler) {
+    let mut out = Vec::new();
+    for (m, med) in media.iter().enumerate() {
+        if !med.emits() {
+            continue;
+        }
+        let m = m as u32;
+        let mut b = world;
+        if Some(m) != global {
+            let sides = |f: fn(&MediumInterface) -> Option<u32>| {
+                infos
+                    .iter()
+                    .enumerate()
+                    .filter(move |(_, i)| i.media.as_ref().and_then(f) == Some(m))
+                    .map(|(s, _)| s)
+            };
+            let outside = sides(|mi| mi.exterior).next().is_some();
+            let mut inside = Aabb::EMPTY;
+            for s in sides(|mi| mi.interior) {
+                inside = inside.union(&geometry.shapes()[s].bounds());
+            }
+            if !outside && !inside.is_empty() {
+                b = inside;
+            }
+        }
+        if let Some(g) = med.bounds() {
+            b = Aabb {
+                min: b.min.max(g.min),
+                max: b.max.min(g.max),
+            };
+        }
+        if !b.is_empty() && b.extent().cmpgt(Vec3::ZERO).all() {
+            out.push(VolumeEmitter {
+                medium: m,
+                bounds: b,
+            });
+        }
+    }
+    let sampler = LightSampler::from_powers(
+        lights.iter().map(Light::power).chain(
+            out.iter()
+                .map(|e| media[e.medium as usize].emission_power_estimate(e.bounds)),
+        ),
+    );
+    (out, sampler)
 }
 
 /// The medium each light emits into: the one named in the file, else the interface of

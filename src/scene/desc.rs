@@ -68,6 +68,24 @@ pub struct MediumDesc {
     pub density_scale: Option<f32>,
     /// Grid: placement in the scene, after the file's own index-to-world map.
     pub transform: Option<TransformDesc>,
+    /// Emitted radiance `Le` (source term `sigma_a * Le`), or the RGB factor on an
+    /// emission grid (default 1 with a grid).
+    pub emission: Option<Triple>,
+    /// Grid: name of the float grid in `file` that gives the emission (e.g.
+    /// `temperature`, `flame`).
+    pub emission_grid: Option<String>,
+    /// Grid: how the emission grid maps to `Le` (default `scale`).
+    pub emission_mode: Option<EmissionMode>,
+}
+
+/// How an emission grid's values become emitted radiance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EmissionMode {
+    /// `Le = value * emission`.
+    Scale,
+    /// `Le = blackbody_rgb(value in kelvin) * emission`.
+    Blackbody,
 }
 
 /// Phase function kinds.

@@ -105,6 +105,19 @@ pub enum LightMedium {
     Sides(MediumInterface),
 }
 
+/// An emissive medium as a photon source: photons start at points of the medium's
+/// emission inside `bounds` that point location ([`Scene::medium_at`]) puts in the
+/// medium (others are discarded: an unbiased rejection), isotropically.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VolumeEmitter {
+    /// Index into [`Scene::media`].
+    pub medium: u32,
+    /// World box containing the medium's emitting region: the scene's box for the
+    /// global medium, else the box of the shapes that have the medium inside (the
+    /// scene's box when some shape has it outside), clipped to a grid's bounds.
+    pub bounds: Aabb,
+}
+
 /// Most surfaces a point-location ray passes before giving up ([`Scene::medium_at`]).
 pub const MAX_LOCATE_CROSSINGS: u32 = 256;
 
@@ -145,6 +158,13 @@ pub struct Scene {
     /// The box the global medium fills: shapes, camera, point and spot lights and grid
     /// media, padded by 0.1 %. Outside it is vacuum.
     pub world_bounds: Aabb,
+    /// Emissive media as photon sources (after the lights in
+    /// [`Scene::photon_sampler`]).
+    pub volume_emitters: Vec<VolumeEmitter>,
+    /// Photon sources chosen in proportion to power: index `i < lights.len()` is light
+    /// `i`, the rest are `volume_emitters`. Without emissive media it makes the same
+    /// choices as `light_sampler` (the same weights).
+    pub photon_sampler: LightSampler,
     /// The medium each light emits into, parallel to `lights`: the light's `medium`
     /// field, else the media on an emissive shape's sides, else point location
     /// ([`Scene::medium_at`]) at the light; directional lights default to the global

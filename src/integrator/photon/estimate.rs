@@ -11,7 +11,10 @@
 //!   `SingleScatter::Nee` it also adds single scattering of direct light by next-event
 //!   estimation along the segment (equiangular sampling towards point and spot lights;
 //!   free-flight sampling and MIS direct lighting for area and directional lights).
-//!   Then
+//!   An emissive medium adds its emission seen directly, the track's estimate of
+//!   `int T sigma_a Le dt` (`Transmittance::emitted`; on gather rays too: next-event
+//!   estimation never reaches emissive media, and their photons are stored from the
+//!   first event on). Then
 //!   `beta *= T^(end)`.
 //! * **Area light hit** while the path has only specular (and null) events: its
 //!   emission.
@@ -112,6 +115,9 @@ impl Estimator<'_> {
                     let sub = Ray::new(ray.at(t0), ray.d);
                     let len = t1 - t0;
                     l += walk.beta * self.inscatter(&sub, m, len, rng, scratch);
+                    // volume emission seen directly (photons carry only light that
+                    // scattered at least once)
+                    l += walk.beta * scratch.track.emitted();
                     walk.beta *= scratch.track.eval(len);
                     if walk.beta.is_black() {
                         break;
