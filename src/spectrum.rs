@@ -317,12 +317,14 @@ pub mod blackbody {
             assert_eq!(blackbody_rgb(f32::NAN), Rgb::BLACK);
         }
 
-        /// Normalisation: the normalised spectrum peaks at 1 (brute-force maximum).
+        /// Normalisation: the normalised spectrum peaks at 1 (brute-force maximum over
+        /// 100 nm to 20 um in 0.05 nm steps: the grid misses the peak by at most
+        /// 0.025 nm; Wien's constant agrees with Planck's law's peak to about 1e-9).
         #[test]
         fn normalised_peak_is_one() {
             for t in [800.0, 2856.0, 6500.0] {
-                let peak = (1000..200_000)
-                    .map(|l| normalized(l as f64 * 0.01, t))
+                let peak = (2000..400_000)
+                    .map(|l| normalized(l as f64 * 0.05, t))
                     .fold(0.0f64, f64::max);
                 assert!((peak - 1.0).abs() < 1e-6, "{t}: {peak}");
             }
