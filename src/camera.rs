@@ -12,8 +12,128 @@
 //! | `fov` | degrees | full vertical field of view, in `(0, 180)` |
 //! | `resolution` | pixels | `width x height` |
 //! | `medium` | - | index of the medium the camera sits in (`None`: vacuum) |
+//! | `filter` | pixels | the pixel reconstruction filter ([`PixelFilter`], default box) |
 
-use crate::math::{Mat3, Mat4, Ray, Vec3};
+use crate::math::{Mat3, Mat4, Ray, Vec2, Vec3};
+use crate::sampling::Rng;
+
+/// Most proposals [`PixelFilter::sample`] draws for a Gaussian before it takes the pixel
+/// centre (each is accepted with probability above 0.99: the fallback never happens in
+/// practice).
+const MAX_GAUSSIAN_TRIES: u32 = 64;
+
+/// The pixel reconstruction filter, applied by *filter importance sampling* (as pbrt-v4
+/// does): each camera sample's position in the image is drawn from the filter's
+/// distribution around the pixel centre and carries weight 1, so a pixel's expected
+/// value is the filter-weighted average of the image around it, and the estimate of a
+/// pixel depends only on its own samples (images do not depend on the thread count).
+/// Filters are separable: `f(x, y) = f(x) f(y)` with the 1D profiles of
+/// [`PixelFilter::profile`].
+///
+/// ```
+/// use hashbeam::camera::PixelFilter;
+/// use hashbeam::sampling::Rng;
+/// let tent = PixelFilter::Tent { radius: 1.0 };
+/// let mut rng = Rng::keyed(&[7]);
+/// let p = tent.sample(&mut rng);
+/// // within the filter's support around the pixel centre (0.5, 0.5)
+/// assert!((p.x - 0.5).abs() < 1.0 && (p.y - 0.5).abs() < 1.0);
+/// assert_eq!(tent.profile(0.5), 0.5);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PixelFilter {
+    /// Uniform over `[-radius, radius]^2` around the pixel centre; radius 0.5 (the
+    /// default) is the pixel itself.
+    Box {
+        /// Half width in pixels.
+        radius: f32,
+    },
+    /// `max(0, 1 - |x| / radius)` per axis.
+    Tent {
+        /// Half width in pixels.
+        radius: f32,
+    },
+    /// `max(0, exp(-x^2 / (2 stddev^2)) - exp(-radius^2 / (2 stddev^2)))` per axis: a
+    /// Gaussian shifted down to reach 0 at `radius` (Mitsuba's and pbrt's form).
+    Gaussian {
+        /// Standard deviation in pixels.
+        stddev: f32,
+        /// Half width in pixels.
+        radius: f32,
+    },
+}
+
+impl Default for PixelFilter {
+    fn default() -> Self {
+        PixelFilter::Box { radius: 0.5 }
+    }
+}
+
+impl PixelFilter {
+    /// The 1D profile at offset `x` (pixels) from the centre, unnormalised (1 at the
+    /// centre), 0 outside the radius.
+    pub fn profile(&self, x: f32) -> f32 {
+        match *self {
+            PixelFilter::Box { radius } => (x.abs() <= radius) as u8 as f32,
+            PixelFilter::Tent { radius } => (1.0 - x.abs() / radius).max(0.0),
+            PixelFilter::Gaussian { stddev, radius } => {
+                let g = |x: f32| (-x * x / (2.0 * stddev * stddev)).exp();
+                if x.abs() >= radius {
+                    0.0
+                } else {
+                    ((g(x) - g(radius)) / (1.0 - g(radius))).max(0.0)
+                }
+            }
+        }
+    }
+
+    /// A sample position within a pixel's footprint, relative to the pixel's top-left
+    /// corner (the centre is `(0.5, 0.5)`), drawn from the filter's distribution. The
+    /// default box of radius 0.5 draws exactly one `rng.uniform2()` and returns it
+    /// unchanged (the images of scenes without a filter are those of a plain uniform
+    /// jitter).
+    pub fn sample(&self, rng: &mut Rng) -> Vec2 {
+        match *self {
+            PixelFilter::Box { radius } => {
+                let u = rng.uniform2();
+                Vec2::splat(0.5 - radius) + (2.0 * radius) * u
+            }
+            PixelFilter::Tent { radius } => {
+                let u = rng.uniform2();
+                Vec2::new(tent_inverse(u.x, radius), tent_inverse(u.y, radius)) + 0.5
+            }
+            PixelFilter::Gaussian { stddev, radius } => {
+                let x = gaussian_sample(rng, stddev, radius);
+                Vec2::new(x, gaussian_sample(rng, stddev, radius)) + 0.5
+            }
+        }
+    }
+}
+
+/// The inverse CDF of the tent `1 - |x| / r` on `[-r, r]` at `u` in `[0, 1)`.
+fn tent_inverse(u: f32, r: f32) -> f32 {
+    if u < 0.5 {
+        r * ((2.0 * u).sqrt() - 1.0)
+    } else {
+        r * (1.0 - (2.0 - 2.0 * u).sqrt())
+    }
+}
+
+/// One draw from the shifted, truncated Gaussian of [`PixelFilter::Gaussian`]: a
+/// Box-Muller normal proposal, kept inside the radius and thinned by
+/// `(g(x) - g(r)) / g(x)` (exact rejection sampling of the shifted profile).
+fn gaussian_sample(rng: &mut Rng, stddev: f32, radius: f32) -> f32 {
+    let g = |x: f32| (-x * x / (2.0 * stddev * stddev)).exp();
+    let floor = g(radius);
+    for _ in 0..MAX_GAUSSIAN_TRIES {
+        let (u1, u2, u3) = (rng.uniform(), rng.uniform(), rng.uniform());
+        let x = stddev * (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+        if x.abs() < radius && u3 * g(x) < g(x) - floor {
+            return x;
+        }
+    }
+    0.0
+}
 
 /// A pinhole camera with its image resolution.
 #[derive(Clone, Debug)]
@@ -30,6 +150,8 @@ pub struct Camera {
     pub fov_y: f32,
     /// Medium the camera sits in (index into the scene's media), `None` for vacuum.
     pub medium: Option<u32>,
+    /// The pixel reconstruction filter (default: the box of the pixel).
+    pub filter: PixelFilter,
     tan_half: f32,
 }
 
@@ -77,6 +199,7 @@ impl Camera {
             height,
             fov_y,
             medium: None,
+            filter: PixelFilter::default(),
             tan_half: (fov_y.to_radians() * 0.5).tan(),
         }
     }
@@ -85,6 +208,12 @@ impl Camera {
     pub fn with_resolution(mut self, width: u32, height: u32) -> Self {
         self.width = width;
         self.height = height;
+        self
+    }
+
+    /// The same camera with another pixel filter.
+    pub fn with_filter(mut self, filter: PixelFilter) -> Self {
+        self.filter = filter;
         self
     }
 

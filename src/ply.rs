@@ -1,4 +1,5 @@
-//! Photon-sphere sets as PLY files (the only user of `ply-rs-bw`).
+//! Photon-sphere sets as PLY files (with `geometry::mesh`'s PLY mesh reader, the only
+//! users of `ply-rs-bw`).
 //!
 //! A sphere set is one `vertex` element with these properties (any order; other
 //! properties and the values of other elements are ignored, so files written by MeshLab,

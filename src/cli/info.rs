@@ -14,13 +14,16 @@ use std::path::PathBuf;
 #[derive(Debug, Args)]
 #[command(after_help = "Example:\n  hashbeam info scenes/cornell.json")]
 pub struct InfoArgs {
-    /// The scene file.
+    /// The scene file (JSON or Mitsuba 3 XML).
     pub scene: PathBuf,
+    /// How the scene is read (Mitsuba XML).
+    #[command(flatten)]
+    pub scene_args: crate::cli::options::SceneArgs,
 }
 
 /// Runs `hashbeam info`.
 pub fn run(args: InfoArgs) -> Result<()> {
-    let scene = Scene::load(&args.scene)?;
+    let scene = args.scene_args.load(&args.scene)?;
     let b = scene.bounds();
     let st = scene.geometry.bvh().stats();
     println!("scene      {}", args.scene.display());

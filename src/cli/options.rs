@@ -5,6 +5,7 @@
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
+use hashbeam::scene::{LoadOptions, Scene};
 use hashbeam::{Error, Result};
 use std::ops::Range;
 
@@ -52,6 +53,57 @@ pub fn flag_error(e: Error, integrator: Integrator) -> Error {
             },
         },
         e => e,
+    }
+}
+
+/// How the scene file is read, for `render` and `info`: Mitsuba XML's `-D` parameters
+/// and `--lenient`.
+#[derive(Clone, Debug, Default, Args)]
+pub struct SceneArgs {
+    /// Mitsuba XML: set the scene's `<default>` parameter NAME to VALUE (repeatable; as
+    /// Mitsuba's own `-D`), e.g. `-D spp=16 -D res=128`.
+    #[arg(short = 'D', value_name = "NAME=VALUE", value_parser = parse_define)]
+    pub define: Vec<(String, String)>,
+    /// Mitsuba XML: use the nearest supported element in place of an unsupported one
+    /// (a rough BSDF, an unknown plugin, a textured colour), with one warning for each
+    /// substitution, instead of failing.
+    #[arg(long)]
+    pub lenient: bool,
+}
+
+impl SceneArgs {
+    /// The library's load options.
+    pub fn options(&self) -> LoadOptions {
+        LoadOptions {
+            defines: self.define.clone(),
+            lenient: self.lenient,
+        }
+    }
+
+    /// Loads the scene, printing the import's warnings to stderr.
+    pub fn load(&self, path: &std::path::Path) -> Result<Scene> {
+        let (scene, warnings) = Scene::load_with(path, &self.options())?;
+        for w in warnings {
+            eprintln!("{w}");
+        }
+        Ok(scene)
+    }
+
+    /// The `-D` parameters as render settings (recorded in checkpoints, so that a
+    /// `--resume` with other parameters is refused).
+    pub fn settings(&self) -> Vec<(String, String)> {
+        self.define
+            .iter()
+            .map(|(k, v)| (format!("-D {k}"), v.clone()))
+            .collect()
+    }
+}
+
+/// Parses `-D NAME=VALUE`.
+pub fn parse_define(s: &str) -> std::result::Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.is_empty() => Ok((k.to_string(), v.to_string())),
+        _ => Err(format!("expected NAME=VALUE, found `{s}`")),
     }
 }
 

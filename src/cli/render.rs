@@ -5,8 +5,8 @@
 //! integrators take a flag is one table ([`FLAGS`]).
 
 use crate::cli::options::{
-    PassArgs, RunArgs, check_seconds, flag_error, parse_exposure, parse_index, parse_integrator,
-    parse_range,
+    PassArgs, RunArgs, SceneArgs, check_seconds, flag_error, parse_exposure, parse_index,
+    parse_integrator, parse_range,
 };
 use clap::Args;
 use hashbeam::film::{
@@ -34,8 +34,11 @@ use std::time::{Duration, Instant};
     after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o /tmp/c.exr --spp 16 --resolution 256x256\n  hashbeam render scenes/cornell.json --time 30 --threads 4\n  hashbeam render scenes/cornell_fog.json --integrator photon --passes 32 --stats\n  hashbeam render scenes/cornell_fog.json --integrator photon --time 60 --write-every 10 --index grid\n  hashbeam render scenes/cornell_fog.json --integrator reverse --passes 16 --pixel-radius 3 --stats\n  hashbeam render scenes/cornell_fog.json --passes 16 --pass-range 0..8 -o part0.exr\n\nCtrl-C stops within about a second: the pass under way is dropped and the image of the completed passes is written; a second Ctrl-C aborts."
 )]
 pub struct RenderArgs {
-    /// The scene file (JSON, see scenes/README.md).
+    /// The scene file (JSON, or Mitsuba 3 XML: see scenes/README.md).
     pub scene: PathBuf,
+    /// How the scene is read (Mitsuba XML).
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
     /// Output EXR (default: the scene's name with .exr, in the current directory); a PNG
     /// preview is written beside it.
     #[arg(short, long)]
@@ -218,7 +221,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         });
     }
     let t_load = Instant::now();
-    let mut scene = Scene::load(&args.scene)?;
+    let mut scene = args.scene_args.load(&args.scene)?;
     let method = args.integrator.unwrap_or(scene.settings.integrator);
     let chosen_by = if args.integrator.is_none() {
         format!("the scene's render.integrator `{method}` (choose with --integrator)")
@@ -581,7 +584,7 @@ fn record_and_start(
     settings: Vec<(String, String)>,
 ) -> Result<(RenderRecord, Start)> {
     let record = RenderRecord {
-        digest: hashbeam::scene::scene_digest(&args.scene)?,
+        digest: hashbeam::scene::scene_digest_with(&args.scene, &args.scene_args.options())?,
         integrator: integrator.name().into(),
         settings,
         seed: run.seed,
@@ -696,6 +699,8 @@ impl Job<'_> {
         let (photons, pass_spp, points) = self.load;
         check_resources(self.scene, photons, pass_spp, points, run.threads)?;
         check_output(self.output, self.args.force)?;
+        let mut settings = settings;
+        settings.extend(self.args.scene_args.settings());
         let (record, start) = record_and_start(self.args, self.which, run, settings)?;
         let mut progress = Progress::new(self.args, self.output, self.which, run, record);
         let result = render(

@@ -1,5 +1,7 @@
 //! Indexed triangle meshes: loaded from Wavefront OBJ (this file is the only user of
-//! `tobj`) or built for scene-level quads and boxes.
+//! `tobj`) or Stanford PLY ([`TriangleMesh::load_ply`], ASCII or binary: `vertex` with
+//! `x y z` and optional `nx ny nz`, `face` with a `vertex_indices` or `vertex_index`
+//! list; polygons are triangulated as fans), or built for scene-level quads and boxes.
 //!
 //! Meshes are stored in world space (the scene's transform is applied once, at load).
 //! Vertex normals and texture coordinates are kept when the OBJ has them for every
@@ -233,6 +235,168 @@ impl TriangleMesh {
             ));
         }
         Ok(mesh)
+    }
+}
+
+impl TriangleMesh {
+    /// Loads a Stanford PLY mesh (ASCII or binary; other elements and properties are
+    /// ignored). Vertex normals are kept when the file has `nx ny nz`.
+    ///
+    /// # Errors
+    /// [`Error::Io`] when the file cannot be read; [`Error::Format`] naming the file for
+    /// a malformed header or payload, a missing `x y z` or face list, a face of fewer
+    /// than 3 vertices, an index out of range, non-finite coordinates, element counts
+    /// the file is too short to hold, or a file without triangles.
+    pub fn load_ply(path: &Path) -> Result<Self> {
+        use ply_rs_bw::parser::{Parser, Reader};
+        use ply_rs_bw::ply::{DefaultElement, Property};
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let fmt = |what: String| Error::format(path, what);
+        let parser = Parser::<DefaultElement>::new();
+        let mut reader = Reader::new(std::io::BufReader::new(&bytes[..]));
+        let header = parser
+            .read_header(&mut reader)
+            .map_err(|e| fmt(format!("expected a PLY header, found an error: {e}")))?;
+        // every element row takes at least one byte: refuse counts the file cannot hold
+        // before the reader allocates for them
+        let rows: u64 = header.elements.values().map(|e| e.count as u64).sum();
+        if rows > bytes.len() as u64 {
+            return Err(fmt(format!(
+                "expected element counts a file of {} bytes can hold, found {rows} rows",
+                bytes.len()
+            )));
+        }
+        let payload = parser
+            .read_payload(&mut reader, &header)
+            .map_err(|e| fmt(format!("expected a valid PLY payload, found an error: {e}")))?;
+        let num = |e: &DefaultElement, k: &str| -> Option<f32> {
+            Some(match e.get(k)? {
+                Property::Float(v) => *v,
+                Property::Double(v) => *v as f32,
+                Property::Char(v) => *v as f32,
+                Property::UChar(v) => *v as f32,
+                Property::Short(v) => *v as f32,
+                Property::UShort(v) => *v as f32,
+                Property::Int(v) => *v as f32,
+                Property::UInt(v) => *v as f32,
+                _ => return None,
+            })
+        };
+        let index_list = |e: &DefaultElement| -> Option<Vec<i64>> {
+            let p = e.get("vertex_indices").or_else(|| e.get("vertex_index"))?;
+            Some(match p {
+                Property::ListChar(v) => v.iter().map(|&i| i as i64).collect(),
+                Property::ListUChar(v) => v.iter().map(|&i| i as i64).collect(),
+                Property::ListShort(v) => v.iter().map(|&i| i as i64).collect(),
+                Property::ListUShort(v) => v.iter().map(|&i| i as i64).collect(),
+                Property::ListInt(v) => v.iter().map(|&i| i as i64).collect(),
+                Property::ListUInt(v) => v.iter().map(|&i| i as i64).collect(),
+                _ => return None,
+            })
+        };
+        let empty = Vec::new();
+        let verts = payload.get("vertex").unwrap_or(&empty);
+        let faces = payload.get("face").unwrap_or(&empty);
+        let mut mesh = TriangleMesh::default();
+        let mut normals = true;
+        for (i, v) in verts.iter().enumerate() {
+            let (Some(x), Some(y), Some(z)) = (num(v, "x"), num(v, "y"), num(v, "z")) else {
+                return Err(fmt(format!(
+                    "vertex {i}: expected numeric properties `x`, `y`, `z`, found {:?}",
+                    v.keys().collect::<Vec<_>>()
+                )));
+            };
+            let p = Vec3::new(x, y, z);
+            if !p.is_finite() {
+                return Err(fmt(format!(
+                    "vertex {i}: expected finite coordinates, found {p}"
+                )));
+            }
+            mesh.positions.push(p);
+            match (num(v, "nx"), num(v, "ny"), num(v, "nz")) {
+                (Some(a), Some(b), Some(c)) if normals => {
+                    mesh.normals.push(Vec3::new(a, b, c).normalize_or_zero())
+                }
+                _ => normals = false,
+            }
+        }
+        if !normals || mesh.normals.contains(&Vec3::ZERO) {
+            mesh.normals.clear();
+        }
+        let nv = mesh.positions.len() as i64;
+        for (i, f) in faces.iter().enumerate() {
+            let Some(idx) = index_list(f) else {
+                return Err(fmt(format!(
+                    "face {i}: expected an integer list `vertex_indices`, found {:?}",
+                    f.keys().collect::<Vec<_>>()
+                )));
+            };
+            if idx.len() < 3 {
+                return Err(fmt(format!(
+                    "face {i}: expected at least 3 vertices, found {}",
+                    idx.len()
+                )));
+            }
+            if let Some(bad) = idx.iter().find(|&&k| k < 0 || k >= nv) {
+                return Err(fmt(format!(
+                    "face {i}: expected vertex indices in 0..{nv}, found {bad}"
+                )));
+            }
+            for k in 1..idx.len() - 1 {
+                mesh.indices
+                    .push([idx[0] as u32, idx[k] as u32, idx[k + 1] as u32]);
+            }
+        }
+        if mesh.indices.is_empty() {
+            return Err(fmt(
+                "expected at least one face (a `face` element), found none".to_string(),
+            ));
+        }
+        Ok(mesh)
+    }
+
+    /// Computes smooth vertex normals when the mesh has none: each vertex gets the sum
+    /// of the unit normals of the triangles around it, each weighted by the triangle's
+    /// angle at the vertex, normalised (degenerate triangles add nothing; a vertex whose
+    /// sum vanishes leaves the mesh flat-shaded). Meshes with normals are unchanged.
+    pub fn compute_vertex_normals(&mut self) {
+        if !self.normals.is_empty() {
+            return;
+        }
+        let mut acc = vec![Vec3::ZERO; self.positions.len()];
+        for t in &self.indices {
+            let p = t.map(|i| self.positions[i as usize]);
+            let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+            if n == Vec3::ZERO {
+                continue;
+            }
+            for k in 0..3 {
+                let a = (p[(k + 1) % 3] - p[k]).normalize_or_zero();
+                let b = (p[(k + 2) % 3] - p[k]).normalize_or_zero();
+                let angle = a.dot(b).clamp(-1.0, 1.0).acos();
+                acc[t[k] as usize] += n * angle;
+            }
+        }
+        let normals: Vec<Vec3> = acc.iter().map(|n| n.normalize_or_zero()).collect();
+        if !normals.contains(&Vec3::ZERO) {
+            self.normals = normals;
+        }
+    }
+
+    /// Drops the vertex normals (flat shading by the geometric normal).
+    pub fn drop_normals(&mut self) {
+        self.normals.clear();
+    }
+
+    /// Turns the mesh inside out: reverses every triangle's winding and negates the
+    /// vertex normals, so that the front side (and the exterior) is the other side.
+    pub fn flip(&mut self) {
+        for t in &mut self.indices {
+            t.swap(1, 2);
+        }
+        for n in &mut self.normals {
+            *n = -*n;
+        }
     }
 }
 

@@ -470,7 +470,7 @@ pub fn camera_tiles<S: Send>(
                     let pixel = y as u64 * cam.width as u64 + x as u64;
                     for s in samples.clone() {
                         let mut rng = Rng::keyed(&[seed, stream::CAMERA, pixel, s]);
-                        let u = rng.uniform2();
+                        let u = cam.filter.sample(&mut rng);
                         let ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
                         let l = li(&mut st, &ray, &mut rng, x, y);
                         if l.is_finite() {

@@ -3,7 +3,7 @@
 
 use super::desc::*;
 use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, rules};
-use crate::camera::Camera;
+use crate::camera::{Camera, PixelFilter};
 use crate::error::{Error, Result};
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightSampler};
@@ -12,6 +12,7 @@ use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Medium, Phase};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
+use crate::volume::vol::VolPlacement;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 
@@ -315,30 +316,76 @@ fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
         ("center", s.center.is_some()),
         ("radius", s.radius.is_some()),
         ("normal", s.normal.is_some()),
+        ("face_normals", s.face_normals.is_some()),
     ];
     let f = |name: &str| format!("{field}.{name}");
     let m = ctx.transform(&s.transform, &f("transform"))?;
+    let flip = s.flip_normals.unwrap_or(false);
+    let shape = build_shape_kind(ctx, s, field, &present, &m)?;
+    Ok(match shape {
+        Shape::Mesh(mut mesh) if flip => {
+            mesh.flip();
+            Shape::Mesh(mesh)
+        }
+        Shape::Disk(d) if flip => Shape::Disk(Disk {
+            normal: -d.normal,
+            ..d
+        }),
+        Shape::Sphere(_) if flip => {
+            return Err(ctx.invalid(
+                f("flip_normals"),
+                "no `flip_normals` on a sphere (its normal points outwards; swap \
+                 `interior` and `exterior` instead)",
+                "true",
+            ));
+        }
+        other => other,
+    })
+}
+
+fn build_shape_kind(
+    ctx: &Ctx,
+    s: &ShapeDesc,
+    field: &str,
+    present: &[(&str, bool)],
+    m: &Mat4,
+) -> Result<Shape> {
+    let f = |name: &str| format!("{field}.{name}");
+    let m = *m;
     match s.kind {
         ShapeType::Mesh => {
-            ctx.only(field, "mesh", &present, &["file"])?;
+            ctx.only(field, "mesh", present, &["file", "face_normals"])?;
             let file = s.file.as_deref().ok_or_else(|| {
                 ctx.invalid(
                     f("file"),
-                    "the path of an OBJ file",
+                    "the path of an OBJ or PLY file",
                     "nothing (the field is missing)",
                 )
             })?;
             let path = ctx.resolve(file);
-            let mut mesh = TriangleMesh::load_obj(&path).map_err(|e| Error::Within {
+            let is_ply = path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("ply"));
+            let loaded = if is_ply {
+                TriangleMesh::load_ply(&path)
+            } else {
+                TriangleMesh::load_obj(&path)
+            };
+            let mut mesh = loaded.map_err(|e| Error::Within {
                 file: ctx.file.to_path_buf(),
                 field: f("file"),
                 source: Box::new(e),
             })?;
+            match s.face_normals {
+                Some(true) => mesh.drop_normals(),
+                Some(false) => mesh.compute_vertex_normals(),
+                None => {}
+            }
             mesh.transform(&m);
             Ok(Shape::Mesh(mesh))
         }
         ShapeType::Quad => {
-            ctx.only(field, "quad", &present, &["corner", "edge_u", "edge_v"])?;
+            ctx.only(field, "quad", present, &["corner", "edge_u", "edge_v"])?;
             let corner = ctx.vec3(
                 ctx.require(s.corner, &f("corner"), "a corner [x, y, z]")?,
                 &f("corner"),
@@ -364,7 +411,7 @@ fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
             Ok(Shape::Mesh(mesh))
         }
         ShapeType::Box => {
-            ctx.only(field, "box", &present, &["min", "max"])?;
+            ctx.only(field, "box", present, &["min", "max"])?;
             let lo = ctx.vec3(
                 ctx.require(s.min, &f("min"), "a lower corner [x, y, z]")?,
                 &f("min"),
@@ -388,7 +435,7 @@ fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
             Ok(Shape::Mesh(mesh))
         }
         ShapeType::Sphere => {
-            ctx.only(field, "sphere", &present, &["center", "radius"])?;
+            ctx.only(field, "sphere", present, &["center", "radius"])?;
             let c = ctx.vec3(s.center.unwrap_or([0.0; 3]), &f("center"))?;
             let r = ctx.num(s.radius.unwrap_or(1.0), &f("radius"))?;
             if r <= 0.0 {
@@ -401,7 +448,7 @@ fn build_shape(ctx: &Ctx, s: &ShapeDesc, field: &str) -> Result<Shape> {
             }))
         }
         ShapeType::Disk => {
-            ctx.only(field, "disk", &present, &["center", "radius", "normal"])?;
+            ctx.only(field, "disk", present, &["center", "radius", "normal"])?;
             let c = ctx.vec3(s.center.unwrap_or([0.0; 3]), &f("center"))?;
             let n = ctx.dir3(s.normal.unwrap_or([0.0, 1.0, 0.0]), &f("normal"))?;
             let r = ctx.num(s.radius.unwrap_or(1.0), &f("radius"))?;
@@ -495,6 +542,7 @@ fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
         ("grid", m.grid.is_some()),
         ("density_scale", m.density_scale.is_some()),
         ("transform", m.transform.is_some()),
+        ("unit_cube", m.unit_cube.is_some()),
     ];
     match m.kind {
         MediumType::Homogeneous => {
@@ -506,12 +554,12 @@ fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
                 field,
                 "grid medium",
                 &present,
-                &["file", "grid", "density_scale", "transform"],
+                &["file", "grid", "density_scale", "transform", "unit_cube"],
             )?;
             let file = m.file.as_deref().ok_or_else(|| {
                 ctx.invalid(
                     f("file"),
-                    "the path of an OpenVDB file",
+                    "the path of an OpenVDB (.vdb) or Mitsuba (.vol) file",
                     "nothing (the field is missing)",
                 )
             })?;
@@ -521,13 +569,37 @@ fn build_medium(ctx: &Ctx, m: &MediumDesc, field: &str) -> Result<Medium> {
             }
             let transform = ctx.transform(&m.transform, &f("transform"))?;
             let path = ctx.resolve(file);
-            let grid_name = m.grid.as_deref().unwrap_or("density");
-            let density =
-                DensityGrid::from_vdb(&path, grid_name, transform).map_err(|e| Error::Within {
-                    file: ctx.file.to_path_buf(),
-                    field: f("file"),
-                    source: Box::new(e),
-                })?;
+            let is_vol = path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("vol"));
+            let loaded = if is_vol {
+                if m.grid.is_some() {
+                    return Err(ctx.invalid(
+                        f("grid"),
+                        "no `grid` for a .vol file (it holds one unnamed grid)",
+                        "a grid name",
+                    ));
+                }
+                let placement = if m.unit_cube == Some(true) {
+                    VolPlacement::UnitCube
+                } else {
+                    VolPlacement::FileBounds
+                };
+                DensityGrid::from_vol(&path, placement, transform)
+            } else if m.unit_cube.is_some() {
+                return Err(ctx.invalid(
+                    f("unit_cube"),
+                    "no `unit_cube` for an OpenVDB file (only .vol files take it)",
+                    "a value",
+                ));
+            } else {
+                DensityGrid::from_vdb(&path, m.grid.as_deref().unwrap_or("density"), transform)
+            };
+            let density = loaded.map_err(|e| Error::Within {
+                file: ctx.file.to_path_buf(),
+                field: f("file"),
+                source: Box::new(e),
+            })?;
             Medium::grid(density, sigma_a * scale, sigma_s * scale, phase)
                 .map_err(|e| e.in_field(ctx.file, field))
         }
@@ -672,7 +744,57 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
     }
 }
 
+fn build_filter(ctx: &Ctx, f: &Option<FilterDesc>) -> Result<PixelFilter> {
+    let Some(f) = f else {
+        return Ok(PixelFilter::default());
+    };
+    let positive = |v: Option<f32>, default: f32, field: &str| -> Result<f32> {
+        let v = ctx.num(v.unwrap_or(default), field)?;
+        if v > 0.0 && v <= MAX_FILTER_RADIUS {
+            Ok(v)
+        } else {
+            Err(ctx.invalid(
+                field,
+                format!("a width in (0, {MAX_FILTER_RADIUS}] pixels"),
+                v,
+            ))
+        }
+    };
+    let radius = "camera.filter.radius";
+    Ok(match f.kind {
+        FilterType::Box | FilterType::Tent => {
+            if f.stddev.is_some() {
+                return Err(ctx.invalid(
+                    "camera.filter.stddev",
+                    "no `stddev` (only a gaussian filter takes one)",
+                    "a value",
+                ));
+            }
+            if f.kind == FilterType::Box {
+                PixelFilter::Box {
+                    radius: positive(f.radius, 0.5, radius)?,
+                }
+            } else {
+                PixelFilter::Tent {
+                    radius: positive(f.radius, 1.0, radius)?,
+                }
+            }
+        }
+        FilterType::Gaussian => {
+            let stddev = positive(f.stddev, 0.5, "camera.filter.stddev")?;
+            PixelFilter::Gaussian {
+                stddev,
+                radius: positive(f.radius, (4.0 * stddev).min(MAX_FILTER_RADIUS), radius)?,
+            }
+        }
+    })
+}
+
+/// Largest pixel filter radius (pixels).
+pub const MAX_FILTER_RADIUS: f32 = 16.0;
+
 fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
+    let filter = build_filter(ctx, &c.filter)?;
     let fov = ctx.num(c.fov.unwrap_or(DEFAULT_FOV), "camera.fov")?;
     if !(fov > 0.0 && fov < 180.0) {
         return Err(ctx.invalid(
@@ -700,13 +822,15 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             ));
         }
         let m = ctx.matrix(m, "camera.matrix")?;
-        return Camera::from_matrix(&m, fov, w, h).ok_or_else(|| {
-            ctx.invalid(
-                "camera.matrix",
-                "a rotation and translation (invertible)",
-                "a singular matrix",
-            )
-        });
+        return Camera::from_matrix(&m, fov, w, h)
+            .map(|c| c.with_filter(filter))
+            .ok_or_else(|| {
+                ctx.invalid(
+                    "camera.matrix",
+                    "a rotation and translation (invertible)",
+                    "a singular matrix",
+                )
+            });
     }
     let eye = ctx.vec3(
         ctx.require(
@@ -743,13 +867,15 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             fmt_v(&v.to_array()),
         ));
     }
-    Camera::look_at(eye, target, up, fov, w, h).ok_or_else(|| {
-        ctx.invalid(
-            "camera.up",
-            "a direction not parallel to the view direction",
-            fmt_v(&up.to_array()),
-        )
-    })
+    Camera::look_at(eye, target, up, fov, w, h)
+        .map(|c| c.with_filter(filter))
+        .ok_or_else(|| {
+            ctx.invalid(
+                "camera.up",
+                "a direction not parallel to the view direction",
+                fmt_v(&up.to_array()),
+            )
+        })
 }
 
 /// Validates a description and builds the runtime scene.

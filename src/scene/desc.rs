@@ -41,7 +41,7 @@ pub struct SceneDesc {
 pub enum MediumType {
     /// Constant coefficients.
     Homogeneous,
-    /// An OpenVDB density grid times the coefficients.
+    /// An OpenVDB or Mitsuba `.vol` density grid times the coefficients.
     Grid,
 }
 
@@ -60,7 +60,8 @@ pub struct MediumDesc {
     pub sigma_s: Option<Triple>,
     /// Phase function.
     pub phase: Option<PhaseDesc>,
-    /// Grid: OpenVDB file, relative to the scene file.
+    /// Grid: OpenVDB file, or Mitsuba `.vol` file (by extension), relative to the scene
+    /// file.
     pub file: Option<String>,
     /// Grid: name of the float grid in the file.
     pub grid: Option<String>,
@@ -68,6 +69,9 @@ pub struct MediumDesc {
     pub density_scale: Option<f32>,
     /// Grid: placement in the scene, after the file's own index-to-world map.
     pub transform: Option<TransformDesc>,
+    /// Grid from a `.vol` file: place the cells in the unit cube before `transform`
+    /// (Mitsuba's convention) instead of in the box stored in the file (default false).
+    pub unit_cube: Option<bool>,
 }
 
 /// Phase function kinds.
@@ -81,7 +85,7 @@ pub enum PhaseType {
 }
 
 /// A phase function.
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhaseDesc {
     /// Kind.
@@ -205,6 +209,33 @@ pub struct CameraDesc {
     pub resolution: Option<[u32; 2]>,
     /// The medium the camera sits in (default: the global medium).
     pub medium: Option<String>,
+    /// The pixel reconstruction filter (default: box of radius 0.5, the pixel).
+    pub filter: Option<FilterDesc>,
+}
+
+/// Pixel filter kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FilterType {
+    /// Uniform.
+    Box,
+    /// Triangle.
+    Tent,
+    /// Truncated Gaussian.
+    Gaussian,
+}
+
+/// A pixel reconstruction filter (`camera.filter`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterDesc {
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: FilterType,
+    /// Half width in pixels (default: box 0.5, tent 1, gaussian 4 stddev).
+    pub radius: Option<f32>,
+    /// Gaussian: standard deviation in pixels (default 0.5).
+    pub stddev: Option<f32>,
 }
 
 /// Material kinds.
@@ -273,7 +304,7 @@ impl<'de> Deserialize<'de> for MaterialRef {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ShapeType {
-    /// Triangle mesh from an OBJ file.
+    /// Triangle mesh from an OBJ or PLY file.
     Mesh,
     /// Parallelogram.
     Quad,
@@ -294,8 +325,15 @@ pub struct ShapeDesc {
     /// Kind.
     #[serde(rename = "type")]
     pub kind: ShapeType,
-    /// Mesh: OBJ file, relative to the scene file.
+    /// Mesh: OBJ or PLY file (by extension `.ply`), relative to the scene file.
     pub file: Option<String>,
+    /// Mesh: `true`: flat shading (the file's vertex normals dropped); `false`: smooth
+    /// shading (the file's normals, else angle-weighted vertex normals computed);
+    /// absent: the file's normals if it has them (else flat).
+    pub face_normals: Option<bool>,
+    /// Mesh, quad, box, disk: turn the shape inside out (front side, emission and
+    /// interior / exterior swap sides).
+    pub flip_normals: Option<bool>,
     /// Quad: a corner.
     pub corner: Option<[f32; 3]>,
     /// Quad: first edge from the corner.

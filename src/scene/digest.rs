@@ -2,6 +2,7 @@
 //! ([`crate::film::checkpoint`]): a continuation or merge must come from the same scene
 //! file and the same meshes and volumes, byte for byte.
 
+use super::LoadOptions;
 use super::build::Ctx;
 use crate::error::{Error, Result};
 use crate::film::checkpoint::{SceneDigest, file_digest};
@@ -30,7 +31,31 @@ pub struct ReferencedFile {
 /// # Errors
 /// As [`super::Scene::load`] for reading and parsing the JSON.
 pub fn referenced_files(path: &Path) -> Result<Vec<ReferencedFile>> {
+    referenced_files_with(path, &LoadOptions::default())
+}
+
+/// [`referenced_files`] for a scene read with `opts`: for a Mitsuba XML scene, the
+/// files its elements name (meshes, volumes; `<include>`d scenes are part of the
+/// digest through their elements), with the `-D` parameters applied.
+///
+/// # Errors
+/// As [`referenced_files`]; for Mitsuba XML, as the import.
+pub fn referenced_files_with(path: &Path, opts: &LoadOptions) -> Result<Vec<ReferencedFile>> {
     let text = super::read_text(path)?;
+    if super::mitsuba::is_mitsuba(path, &text) {
+        let imp = super::mitsuba::import(path, opts)?;
+        let mut out: Vec<ReferencedFile> = Vec::new();
+        for (field, written, resolved) in imp.files {
+            if !out.iter().any(|f| f.path == resolved) {
+                out.push(ReferencedFile {
+                    field,
+                    written,
+                    path: resolved,
+                });
+            }
+        }
+        return Ok(out);
+    }
     let desc = super::parse(&text, path)?;
     let dir = path.parent().unwrap_or(Path::new(""));
     let ctx = Ctx { file: path, dir };
@@ -73,7 +98,15 @@ pub fn referenced_files(path: &Path) -> Result<Vec<ReferencedFile>> {
 /// As [`referenced_files`]; [`Error::Within`] naming the scene and the field when a
 /// referenced file cannot be read.
 pub fn scene_digest(path: &Path) -> Result<SceneDigest> {
-    let files = referenced_files(path)?;
+    scene_digest_with(path, &LoadOptions::default())
+}
+
+/// [`scene_digest`] for a scene read with `opts` ([`referenced_files_with`]).
+///
+/// # Errors
+/// As [`scene_digest`].
+pub fn scene_digest_with(path: &Path, opts: &LoadOptions) -> Result<SceneDigest> {
+    let files = referenced_files_with(path, opts)?;
     let scene = (path.display().to_string(), file_digest(path)?);
     let mut inputs = Vec::with_capacity(files.len());
     for f in files {

@@ -23,14 +23,20 @@
 mod build;
 pub mod desc;
 mod digest;
+pub mod mitsuba;
 pub mod rules;
 
-pub use digest::{ReferencedFile, referenced_files, scene_digest};
+pub use mitsuba::LoadOptions;
+
+pub use digest::{
+    ReferencedFile, referenced_files, referenced_files_with, scene_digest, scene_digest_with,
+};
 
 pub use desc::{Integrator, SingleScatterName};
 
 pub use build::{
-    DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_RESOLUTION, VACUUM,
+    DEFAULT_FOV, DEFAULT_MAX_DEPTH, DEFAULT_RESOLUTION, DEFAULT_SPP, MAX_FILTER_RADIUS,
+    MAX_RESOLUTION, VACUUM,
 };
 
 use crate::camera::Camera;
@@ -159,8 +165,39 @@ impl Scene {
     /// See the module docs: [`Error::Io`] when the file cannot be read,
     /// [`Error::Syntax`] with line and column, [`Error::Invalid`] with the field path,
     /// [`Error::Within`] for errors in the files it references.
+    ///
+    /// A Mitsuba 3 XML file (extension `.xml`, or a first character `<`:
+    /// [`mitsuba::is_mitsuba`]) is imported ([`mitsuba`]) with the defaults of
+    /// [`LoadOptions`]; [`Scene::load_with`] takes `-D` parameters and leniency and
+    /// returns the import's warnings.
     pub fn load(path: &Path) -> Result<Scene> {
-        Self::from_json(&read_text(path)?, path)
+        Self::load_with(path, &LoadOptions::default()).map(|(s, _)| s)
+    }
+
+    /// Reads and validates a scene file, JSON or Mitsuba 3 XML, with `opts`; returns the
+    /// scene and the warnings of a Mitsuba import (each substitution of `--lenient`,
+    /// each ignored element), for the caller to show.
+    ///
+    /// # Errors
+    /// As [`Scene::load`]; for Mitsuba XML, [`Error::Syntax`] naming the file, line,
+    /// column and element; [`Error::Argument`] (`-D`) when `opts.defines` is given for a
+    /// JSON scene or names an invalid parameter.
+    pub fn load_with(path: &Path, opts: &LoadOptions) -> Result<(Scene, Vec<String>)> {
+        let text = read_text(path)?;
+        if mitsuba::is_mitsuba(path, &text) {
+            let imp = mitsuba::import(path, opts)?;
+            let dir = path.parent().unwrap_or(Path::new(""));
+            let ctx = build::Ctx { file: path, dir };
+            return Ok((build::build(&ctx, imp.desc)?, imp.warnings));
+        }
+        if let Some((k, v)) = opts.defines.first() {
+            return Err(Error::Argument {
+                arg: "-D".into(),
+                expected: "a Mitsuba XML scene (-D sets its <default> parameters)".into(),
+                found: format!("{k}={v} for the JSON scene {}", path.display()),
+            });
+        }
+        Ok((Self::from_json(&text, path)?, Vec::new()))
     }
 
     /// Validates scene JSON `text` reported as `file` (relative paths in it resolve

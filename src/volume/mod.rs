@@ -34,6 +34,7 @@
 mod dda;
 mod majorant;
 mod vdb;
+pub mod vol;
 
 pub use dda::Dda;
 pub use majorant::{DEFAULT_MAJORANT_CELL, MajorantGrid};
@@ -47,6 +48,21 @@ use std::path::Path;
 
 /// Voxels per brick side (OpenVDB's leaf size).
 const BRICK: i32 = 8;
+/// The number of 8^3 bricks a dense `dims` lattice needs, or the error naming the limit.
+fn check_brick_count(dims: UVec3) -> Result<u64> {
+    let b = (dims.as_u64vec3() + glam::U64Vec3::splat(BRICK as u64 - 1)) / BRICK as u64;
+    let count = b.x.saturating_mul(b.y).saturating_mul(b.z);
+    if count > MAX_BRICKS {
+        return Err(Error::invalid(
+            "",
+            "dims",
+            format!("at most {MAX_BRICKS} bricks of 8^3 voxels"),
+            format!("{dims}"),
+        ));
+    }
+    Ok(count)
+}
+
 /// Voxels per brick.
 const BRICK_VOXELS: usize = 512;
 /// Slot flag: the low bits index [`DensityGrid::consts`], not a data brick.
@@ -248,21 +264,67 @@ impl DensityGrid {
                 format!("{:?}..{:?}", bounds.min, bounds.max),
             ));
         }
-        let n = dims.as_ivec3();
-        let brick_dims = (n + IVec3::splat(BRICK - 1)) / BRICK;
-        let count = brick_dims.as_i64vec3();
-        let count = (count.x * count.y * count.z) as u64;
-        if count > MAX_BRICKS {
+        let step = ext / (dims - UVec3::ONE).as_vec3();
+        let lattice = Mat4::from_translation(bounds.min) * Mat4::from_scale(step);
+        let n = dims;
+        let mut values = Vec::with_capacity(n.as_u64vec3().element_product().min(1 << 27) as usize);
+        // refuse an oversized lattice before sampling it
+        check_brick_count(dims)?;
+        for k in 0..n.z {
+            for j in 0..n.y {
+                for i in 0..n.x {
+                    let ijk = UVec3::new(i, j, k).as_vec3();
+                    values.push(f(lattice.transform_point3(ijk)));
+                }
+            }
+        }
+        Self::from_dense("function", dims, &values, lattice)
+    }
+
+    /// A grid from dense voxel values, `values[(k * dims.y + j) * dims.x + i]` the
+    /// density at index `(i, j, k)`, placed by `index_to_world`; the support is the
+    /// lattice `[0, dims - 1]`. The one dense constructor ([`DensityGrid::from_fn`] and
+    /// the `.vol` reader use it).
+    ///
+    /// ```
+    /// use hashbeam::math::{Mat4, UVec3, Vec3};
+    /// use hashbeam::volume::DensityGrid;
+    /// let g = DensityGrid::from_dense("d", UVec3::new(2, 2, 2), &[1.0; 8], Mat4::IDENTITY)
+    ///     .unwrap();
+    /// assert_eq!(g.density(Vec3::splat(0.5)), 1.0);
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] (field `dims`, `density` or `transform`) when a dimension is
+    /// below 2, `values` has another length, the grid would be too large, a value is
+    /// negative or not finite, or the transform is not invertible and affine.
+    pub fn from_dense(
+        name: &str,
+        dims: UVec3,
+        values: &[f32],
+        index_to_world: Mat4,
+    ) -> Result<DensityGrid> {
+        if dims.cmplt(UVec3::splat(2)).any() {
             return Err(Error::invalid(
                 "",
                 "dims",
-                format!("at most {MAX_BRICKS} bricks of 8^3 voxels"),
+                "at least 2 samples per axis",
                 format!("{dims}"),
             ));
         }
-        let step = ext / (dims - UVec3::ONE).as_vec3();
+        let count = check_brick_count(dims)?;
+        if values.len() as u64 != dims.as_u64vec3().element_product() {
+            return Err(Error::invalid(
+                "",
+                "density",
+                format!("{} values ({dims})", dims.as_u64vec3().element_product()),
+                format!("{} values", values.len()),
+            ));
+        }
+        let n = dims.as_ivec3();
+        let brick_dims = (n + IVec3::splat(BRICK - 1)) / BRICK;
         let mut grid = DensityGrid {
-            name: "function".to_string(),
+            name: name.to_string(),
             index_to_world: Mat4::IDENTITY,
             world_to_index: Mat4::IDENTITY,
             support_lo: Vec3::ZERO,
@@ -278,12 +340,12 @@ impl DensityGrid {
             active_bbox: (IVec3::ZERO, n - IVec3::ONE),
             clamped_negative: 0,
         };
-        grid.set_transform(Mat4::from_translation(bounds.min) * Mat4::from_scale(step))?;
-        for i in 0..n.x {
+        grid.set_transform(index_to_world)?;
+        let mut it = values.iter();
+        for k in 0..n.z {
             for j in 0..n.y {
-                for k in 0..n.z {
-                    let ijk = IVec3::new(i, j, k);
-                    let v = f(grid.index_to_world.transform_point3(ijk.as_vec3()));
+                for i in 0..n.x {
+                    let v = *it.next().unwrap_or(&0.0);
                     if !(v.is_finite() && v >= 0.0) {
                         return Err(Error::invalid(
                             "",
@@ -292,6 +354,7 @@ impl DensityGrid {
                             format!("{v} at voxel ({i}, {j}, {k})"),
                         ));
                     }
+                    let ijk = IVec3::new(i, j, k);
                     grid.widen_active(v);
                     let s = grid.slots[grid.slot_index(ijk / BRICK)] as usize;
                     grid.bricks[s * BRICK_VOXELS + local_offset(ijk)] = v;
