@@ -17,7 +17,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n\nScene files are documented in scenes/README.md."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam render scenes/mitsuba/cbox.xml -D spp=64 --integrator photon\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n\nScene files (JSON, or Mitsuba 3 XML) are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.

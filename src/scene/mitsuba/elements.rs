@@ -373,13 +373,12 @@ fn collect_ids<'a>(n: &'a Node, ids: &mut HashMap<String, &'a Node>) -> Result<(
     for c in &n.children {
         if let Some(id) = c.attr("id")
             && c.tag != "ref"
+            && let Some(first) = ids.insert(id.to_string(), c)
         {
-            if let Some(first) = ids.insert(id.to_string(), c) {
-                return Err(c.error(format!(
-                    "expected unique ids, found `{id}` again (first at line {})",
-                    first.line
-                )));
-            }
+            return Err(c.error(format!(
+                "expected unique ids, found `{id}` again (first at line {})",
+                first.line
+            )));
         }
         collect_ids(c, ids)?;
     }
@@ -1314,7 +1313,7 @@ fn shape(ctx: &Ctx, n: &Node) -> Result<Option<ShapeDesc>> {
             let (c, r) = if what == "sphere" {
                 let c = o.point("center")?.unwrap_or(Vec3::ZERO);
                 let r = o.float("radius")?.unwrap_or(1.0);
-                if !(r > 0.0) {
+                if r.is_nan() || r <= 0.0 {
                     return Err(o
                         .find("radius")
                         .unwrap_or(n)

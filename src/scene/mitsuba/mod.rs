@@ -2,11 +2,11 @@
 //! scene description ([`super::desc::SceneDesc`]), which then goes through the normal
 //! validation and build (there is one scene builder).
 //!
-//! * [`parse`]: the XML (with `roxmltree`), `<default>` parameters and `-D` overrides,
+//! * `parse`: the XML (with `roxmltree`), `<default>` parameters and `-D` overrides,
 //!   `$name` substitution, `<include>`;
-//! * [`transform`]: `<transform>` (`translate`, `rotate`, `scale`, `matrix`, `lookat`)
+//! * `transform`: `<transform>` (`translate`, `rotate`, `scale`, `matrix`, `lookat`)
 //!   in Mitsuba's order;
-//! * [`elements`]: integrators, sensor, film, filter, sampler, shapes, BSDFs, emitters,
+//! * `elements`: integrators, sensor, film, filter, sampler, shapes, BSDFs, emitters,
 //!   media and phase functions.
 //!
 //! The mapping, element by element, with the conventions that differ, is the table in
