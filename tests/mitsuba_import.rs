@@ -705,3 +705,57 @@ fn lenient_substitutes_with_one_warning_each() {
         s.materials[1]
     );
 }
+
+#[test]
+fn cli_takes_dash_d_lenient_and_the_integrator_flag() {
+    let bin = env!("CARGO_BIN_EXE_hashbeam");
+    let cbox = repo("scenes/mitsuba/cbox.xml");
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(bin).args(args).output().unwrap();
+        let text =
+            String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+        (o.status.success(), text)
+    };
+    let (ok, text) = run(&[
+        "info",
+        cbox.to_str().unwrap(),
+        "-D",
+        "res=24",
+        "-D",
+        "spp=3",
+    ]);
+    assert!(
+        ok && text.contains("24x24") && text.contains("3 spp"),
+        "{text}"
+    );
+    let out = dir.path().join("c.exr");
+    for integrator in ["photon", "reverse", "path"] {
+        let mut args = vec!["render", cbox.to_str().unwrap(), "-D", "res=16", "-o"];
+        args.push(out.to_str().unwrap());
+        args.extend(["--force", "--integrator", integrator]);
+        if integrator != "path" {
+            args.extend(["--passes", "1", "--photons", "2000"]);
+        } else {
+            args.extend(["--spp", "2"]);
+        }
+        let (ok, text) = run(&args);
+        assert!(
+            ok && text.contains("16x16") && out.exists(),
+            "{integrator}: {text}"
+        );
+    }
+    let bad = dir.path().join("bad.xml");
+    std::fs::write(
+        &bad,
+        with_sensor(r#"<shape type="sphere"><bsdf type="roughplastic"/></shape>"#),
+    )
+    .unwrap();
+    let (ok, text) = run(&["info", bad.to_str().unwrap()]);
+    assert!(
+        !ok && text.contains("bad.xml:") && text.contains("--lenient"),
+        "{text}"
+    );
+    let (ok, text) = run(&["info", bad.to_str().unwrap(), "--lenient"]);
+    assert!(ok && text.matches("warning").count() == 1, "{text}");
+}
