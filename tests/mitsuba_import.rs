@@ -118,7 +118,8 @@ fn simple_photon_matches_path() {
 }
 
 /// `fog.xml` by hand: Mitsuba's cube, rectangles and transforms written out as hashbeam
-/// shapes, `sigma_s = albedo sigma_t`, `sigma_a = (1 - albedo) sigma_t`, max_depth 8 -> 7.
+/// shapes, `sigma_s = albedo sigma_t`, `sigma_a = (1 - albedo) sigma_t`, max_depth 8 -> 7;
+/// the emitter without a BSDF is black diffuse (Mitsuba's default for emitters).
 const FOG_JSON: &str = r#"{
   "camera": {"position": [0, 1, 5], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov": 45, "resolution": [32, 32]},
   "render": {"max_depth": 7},
@@ -130,7 +131,7 @@ const FOG_JSON: &str = r#"{
     {"type": "quad", "corner": [-3, -1, 3], "edge_u": [6, 0, 0], "edge_v": [0, 0, -6],
      "material": {"type": "diffuse", "albedo": 0.6}},
     {"type": "quad", "corner": [-0.6, 2.5, -0.6], "edge_u": [1.2, 0, 0], "edge_v": [0, 0, 1.2],
-     "material": {"type": "diffuse", "albedo": 0.5}, "emission": 8}
+     "material": {"type": "diffuse", "albedo": 0}, "emission": 8}
   ],
   "lights": [{"type": "point", "position": [2, 1.5, 2], "intensity": [6, 5, 4]}]
 }"#;

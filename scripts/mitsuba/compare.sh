@@ -7,7 +7,8 @@
 #   scripts/mitsuba/compare.sh --fast     # 32x32, 32 spp, 6 seeds (the CI step)
 #
 # The virtual environment lives in target/mitsuba-venv (MITSUBA_VENV overrides it);
-# the images and the report go to target/mitsuba-compare (--out).
+# the images and the report go to target/mitsuba-compare (--out). Mitsuba is pinned
+# (3.9.1): with the fixed seeds the outcome is then the same on every run.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 venv="${MITSUBA_VENV:-target/mitsuba-venv}"
@@ -15,7 +16,7 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 if ! "$venv/bin/python" -c "import mitsuba, numpy" 2>/dev/null; then
-    "$venv/bin/pip" install --quiet "mitsuba>=3.5,<4" numpy
+    "$venv/bin/pip" install --quiet mitsuba==3.9.1 numpy
 fi
 cargo build --release --quiet
 exec "$venv/bin/python" scripts/mitsuba/compare.py --hashbeam target/release/hashbeam "$@"

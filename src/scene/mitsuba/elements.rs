@@ -1188,7 +1188,9 @@ fn shape(ctx: &Ctx, n: &Node) -> Result<Option<ShapeDesc>> {
     let o = Obj::new(n)?;
     let m = o.transform("to_world")?;
     let flip = o.boolean("flip_normals")?;
-    let material = match o.object(ctx, "bsdf")? {
+    let bsdf_node = o.object(ctx, "bsdf")?;
+    let has_bsdf = bsdf_node.is_some();
+    let material = match bsdf_node {
         Some(b) => Some(match (b.attr("id"), b.tag.as_str()) {
             // a top-level BSDF is a named material
             (Some(id), _) if ctx.top.iter().any(|t| std::ptr::eq(*t, b)) => {
@@ -1196,7 +1198,7 @@ fn shape(ctx: &Ctx, n: &Node) -> Result<Option<ShapeDesc>> {
             }
             _ => MaterialRef::Inline(Box::new(bsdf(ctx, b)?)),
         }),
-        // Mitsuba's default BSDF
+        // Mitsuba's default BSDF: diffuse 0.5, black on an emitter (set below)
         None => Some(MaterialRef::Inline(Box::new(MaterialDesc {
             name: None,
             kind: MaterialType::Diffuse,
@@ -1218,6 +1220,13 @@ fn shape(ctx: &Ctx, n: &Node) -> Result<Option<ShapeDesc>> {
         emission = Some(triple(eo.color(ctx, "radiance")?.unwrap_or([1.0; 3])));
         eo.finish(ctx, &["radiance"])?;
     }
+    let material = match material {
+        Some(MaterialRef::Inline(mut m)) if emission.is_some() && !has_bsdf => {
+            m.albedo = Some(Triple([0.0; 3]));
+            Some(MaterialRef::Inline(m))
+        }
+        other => other,
+    };
     let side = |name: &str| -> Result<Option<String>> {
         match o.find(name) {
             Some(p) => {
