@@ -760,3 +760,21 @@ fn cli_takes_dash_d_lenient_and_the_integrator_flag() {
     let (ok, text) = run(&["info", bad.to_str().unwrap(), "--lenient"]);
     assert!(ok && text.matches("warning").count() == 1, "{text}");
 }
+
+#[test]
+fn referenced_files_of_a_mitsuba_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("inc.xml"), r#"<scene version="3.0.0"/>"#).unwrap();
+    let main = dir.path().join("main.xml");
+    std::fs::write(
+        &main,
+        with_sensor(r#"<include filename="inc.xml"/><shape type="ply"><string name="filename" value="$m"/></shape>"#),
+    )
+    .unwrap();
+    let teapot = repo("scenes/mitsuba/meshes/teapot.ply");
+    let opts = defines(&[("m", teapot.to_str().unwrap())]);
+    let files = hashbeam::scene::referenced_files_with(&main, &opts).unwrap();
+    let written: Vec<&str> = files.iter().map(|f| f.written.as_str()).collect();
+    assert_eq!(written, ["inc.xml", teapot.to_str().unwrap()]);
+    assert!(hashbeam::scene::scene_digest_with(&main, &opts).is_ok());
+}

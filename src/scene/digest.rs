@@ -35,8 +35,8 @@ pub fn referenced_files(path: &Path) -> Result<Vec<ReferencedFile>> {
 }
 
 /// [`referenced_files`] for a scene read with `opts`: for a Mitsuba XML scene, the
-/// files its elements name (meshes, volumes; `<include>`d scenes are part of the
-/// digest through their elements), with the `-D` parameters applied.
+/// files it names (`<include>`d scenes, meshes, volumes), with the `-D` parameters
+/// applied.
 ///
 /// # Errors
 /// As [`referenced_files`]; for Mitsuba XML, as the import.

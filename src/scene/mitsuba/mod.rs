@@ -47,7 +47,8 @@ pub struct LoadOptions {
 pub(crate) struct Imported {
     pub desc: SceneDesc,
     pub warnings: Vec<String>,
-    /// Files the scene reads (includes, meshes, volumes), as written and resolved.
+    /// Files the scene reads (included scenes, meshes, volumes): the element that names
+    /// it, the path as written and resolved.
     pub files: Vec<(String, String, std::path::PathBuf)>,
 }
 
@@ -67,6 +68,11 @@ pub fn is_mitsuba(path: &Path, text: &str) -> bool {
 
 /// Reads a Mitsuba XML scene into a scene description.
 pub(crate) fn import(path: &Path, opts: &LoadOptions) -> Result<Imported> {
-    let root = parse::load(path, opts)?;
-    elements::scene(&root, opts.lenient)
+    let (root, includes) = parse::load(path, opts)?;
+    let mut imported = elements::scene(&root, opts.lenient)?;
+    let included = includes
+        .into_iter()
+        .map(|(written, p)| ("<include filename>".to_string(), written, p));
+    imported.files.splice(0..0, included);
+    Ok(imported)
 }

@@ -64,8 +64,9 @@ impl Node {
     }
 }
 
-/// Reads the scene file `path` and everything it includes into one `<scene>` node.
-pub(crate) fn load(path: &Path, opts: &LoadOptions) -> Result<Node> {
+/// Reads the scene file `path` and everything it includes into one `<scene>` node; also
+/// returns the included files (as written, and resolved).
+pub(crate) fn load(path: &Path, opts: &LoadOptions) -> Result<(Node, Vec<(String, PathBuf)>)> {
     let mut params: Vec<(String, String)> = Vec::new();
     for (k, v) in &opts.defines {
         if !is_param_name(k) {
@@ -78,7 +79,9 @@ pub(crate) fn load(path: &Path, opts: &LoadOptions) -> Result<Node> {
         params.retain(|(n, _)| n != k);
         params.push((k.clone(), v.clone()));
     }
-    load_file(path, &mut params, 0, None)
+    let mut includes = Vec::new();
+    let root = load_file(path, &mut params, 0, None, &mut includes)?;
+    Ok((root, includes))
 }
 
 fn is_param_name(k: &str) -> bool {
@@ -91,6 +94,7 @@ fn load_file(
     params: &mut Vec<(String, String)>,
     depth: usize,
     from: Option<&Node>,
+    includes: &mut Vec<(String, PathBuf)>,
 ) -> Result<Node> {
     let text = std::fs::read_to_string(path).map_err(|e| match from {
         Some(inc) => inc.error(format!("cannot read the included file: {e}")),
@@ -167,7 +171,8 @@ fn load_file(
                     return Err(c.error("expected a `filename` attribute, found none"));
                 };
                 let inc = c.dir().join(f);
-                let sub = load_file(&inc, params, depth + 1, Some(&c))?;
+                includes.push((f.to_string(), inc.clone()));
+                let sub = load_file(&inc, params, depth + 1, Some(&c), includes)?;
                 children.extend(sub.children);
             }
             _ => children.push(c),
