@@ -1,4 +1,4 @@
-//! Pinhole camera.
+//! Cameras: pinhole (perspective) and orthographic.
 //!
 //! Camera space follows the OpenGL / Blender convention: the camera looks along `-z`,
 //! `+y` is up and `+x` right. A camera is placed either by `look_at` (eye, target, up)
@@ -9,13 +9,60 @@
 //!
 //! | parameter | unit | meaning |
 //! |---|---|---|
-//! | `fov` | degrees | full vertical field of view, in `(0, 180)` |
+//! | `fov` | degrees | perspective: full vertical field of view, in `(0, 180)` |
+//! | `width` | scene units | orthographic: the view's extent across the image's horizontal side |
 //! | `resolution` | pixels | `width x height` |
 //! | `medium` | - | index of the medium the camera sits in (`None`: vacuum) |
+//!
+//! # Projections
+//!
+//! * **Perspective** ([`Projection::Perspective`]): every ray starts at the camera
+//!   position; raster `(x, y)` maps to the direction
+//!   `R (sx tan(fov/2) aspect, sy tan(fov/2), -1)` with `sx = 2 x / W - 1`,
+//!   `sy = 1 - 2 y / H` and `aspect = W / H`.
+//! * **Orthographic** ([`Projection::Orthographic`]): every ray has the view direction
+//!   `R (0, 0, -1)`; raster `(x, y)` maps to the origin
+//!   `position + R (sx w / 2, sy w / (2 aspect), 0)`, `w` the view width: the image
+//!   covers a `w x w / aspect` rectangle (scene units) centred on the position,
+//!   perpendicular to the view direction, and a pixel a `w / W` square. Rays start on
+//!   that plane (nothing behind it is seen).
+//!
+//! Importers: Mitsuba 3's `orthographic` sensor maps the film's horizontal extent to
+//! `[-1, 1]` in camera space and then through `to_world`, whose scale sets the size, so
+//! `width = 2 * (the to_world scale along the camera's x axis)` (Mitsuba looks along
+//! `+z`: flip as for its perspective sensor). pbrt-v4's `orthographic` camera maps its
+//! `screenwindow` (default `[-aspect, aspect] x [-1, 1]` for a landscape film,
+//! `[-1, 1] x [-1/aspect, 1/aspect]` otherwise) through the camera transform, so
+//! `width = (screenwindow x-max - x-min) * (the transform's scale along x)`.
+//!
+//! ```
+//! use hashbeam::camera::Camera;
+//! use hashbeam::math::Vec3;
+//! let c = Camera::look_at(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, 40.0, 200, 100)
+//!     .unwrap()
+//!     .with_orthographic(4.0);
+//! // the right edge of the image is 2 units right of the axis, the top edge 1 unit up
+//! let r = c.generate_ray(200.0, 0.0);
+//! assert!((r.o - Vec3::new(2.0, 1.0, 5.0)).length() < 1e-5);
+//! assert!((r.d - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6);
+//! ```
 
 use crate::math::{Mat3, Mat4, Ray, Vec3};
 
-/// A pinhole camera with its image resolution.
+/// How raster positions map to rays (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Projection {
+    /// A pinhole: rays from the position, the vertical field of view in `Camera::fov_y`.
+    Perspective,
+    /// Parallel rays along the view direction from a plane through the position; the
+    /// view's horizontal extent in scene units.
+    Orthographic {
+        /// View width (scene units) across the image's horizontal side.
+        width: f32,
+    },
+}
+
+/// A camera (perspective or orthographic) with its image resolution.
 #[derive(Clone, Debug)]
 pub struct Camera {
     /// Camera position (world space).
@@ -26,8 +73,10 @@ pub struct Camera {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
-    /// Full vertical field of view (degrees).
+    /// Full vertical field of view (degrees) of a perspective camera.
     pub fov_y: f32,
+    /// The projection.
+    pub projection: Projection,
     /// Medium the camera sits in (index into the scene's media), `None` for vacuum.
     pub medium: Option<u32>,
     tan_half: f32,
@@ -76,6 +125,7 @@ impl Camera {
             width,
             height,
             fov_y,
+            projection: Projection::Perspective,
             medium: None,
             tan_half: (fov_y.to_radians() * 0.5).tan(),
         }
@@ -88,6 +138,22 @@ impl Camera {
         self
     }
 
+    /// The same camera with an orthographic projection of view width `width` (scene
+    /// units, across the image's horizontal side; see the module docs).
+    pub fn with_orthographic(mut self, width: f32) -> Self {
+        self.projection = Projection::Orthographic { width };
+        self
+    }
+
+    /// The corners of the plane the rays start on (all four at the position for a
+    /// perspective camera), for the bounds of the scene.
+    pub fn origin_corners(&self) -> [Vec3; 4] {
+        [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].map(|(x, y)| {
+            self.generate_ray(x * self.width as f32, y * self.height as f32)
+                .o
+        })
+    }
+
     /// Unit view direction (world space).
     pub fn forward(&self) -> Vec3 {
         -self.rotation.z_axis
@@ -97,10 +163,21 @@ impl Camera {
     #[inline]
     pub fn generate_ray(&self, x: f32, y: f32) -> Ray {
         let aspect = self.width as f32 / self.height as f32;
-        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half * aspect;
-        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half;
-        let d = self.rotation * Vec3::new(sx, sy, -1.0);
-        Ray::new(self.position, d.normalize())
+        let sx = 2.0 * x / self.width as f32 - 1.0;
+        let sy = 1.0 - 2.0 * y / self.height as f32;
+        match self.projection {
+            Projection::Perspective => {
+                let d = self.rotation
+                    * Vec3::new(sx * self.tan_half * aspect, sy * self.tan_half, -1.0);
+                Ray::new(self.position, d.normalize())
+            }
+            Projection::Orthographic { width } => {
+                let half = 0.5 * width;
+                let o =
+                    self.position + self.rotation * Vec3::new(sx * half, sy * half / aspect, 0.0);
+                Ray::new(o, self.forward())
+            }
+        }
     }
 }
 
@@ -136,5 +213,34 @@ mod tests {
         let c2 = Camera::from_matrix(&m, 60.0, 200, 100).unwrap();
         assert!((c2.generate_ray(13.0, 77.0).d - c.generate_ray(13.0, 77.0).d).length() < 1e-5);
         assert!(Camera::look_at(Vec3::ZERO, Vec3::Y, Vec3::Y, 60.0, 1, 1).is_none());
+    }
+
+    /// Orthographic rays are parallel to the view direction and their origins span
+    /// `width x width / aspect` around the position, right and up as in camera space.
+    #[test]
+    fn orthographic_rays_are_parallel_and_span_the_width() {
+        let c = Camera::look_at(
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(1.0, 2.0, 0.0),
+            Vec3::Y,
+            60.0,
+            300,
+            100,
+        )
+        .unwrap()
+        .with_orthographic(6.0);
+        for (x, y) in [(0.0, 0.0), (150.0, 50.0), (300.0, 100.0), (17.0, 83.0)] {
+            let r = c.generate_ray(x, y);
+            assert!((r.d - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-6);
+            let want = Vec3::new(
+                1.0 + (x / 300.0 * 2.0 - 1.0) * 3.0,
+                2.0 + (1.0 - y / 100.0 * 2.0),
+                3.0,
+            );
+            assert!((r.o - want).length() < 1e-5, "{:?} vs {want:?}", r.o);
+        }
+        let k = c.origin_corners();
+        assert!((k[0] - Vec3::new(-2.0, 3.0, 3.0)).length() < 1e-5);
+        assert!((k[3] - Vec3::new(4.0, 1.0, 3.0)).length() < 1e-5);
     }
 }

@@ -9,7 +9,7 @@
 //! |---|---|
 //! | 0 | [`math`], [`spectrum`], [`error`] (its `Index` variant wraps [`index::IndexError`]: the one reference upwards, a type only), [`profile`] (stage profile) |
 //! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
-//! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
+//! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`sensor`] (measuring instruments), [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene), [`bench`](mod@bench) (query benchmarks over every photon-sphere structure) |
 //! | 4 | [`integrator`] (the progressive engine, the path tracer, progressive photon mapping), [`resources`] (memory, thread and pass-size checks before a render allocates) |
 //!
@@ -34,6 +34,7 @@ pub mod profile;
 pub mod resources;
 pub mod sampling;
 pub mod scene;
+pub mod sensor;
 pub mod spectrum;
 pub mod volume;
 

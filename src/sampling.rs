@@ -20,6 +20,8 @@ pub mod stream {
     pub const QUERY: u64 = 4;
     /// Tests.
     pub const TEST: u64 = 5;
+    /// Sensor samples (`hashbeam measure`).
+    pub const SENSOR: u64 = 6;
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.

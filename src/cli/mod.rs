@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod compare;
 pub mod info;
+pub mod measure;
 pub mod merge;
 pub mod options;
 pub mod render;
@@ -17,7 +18,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n\nScene files are documented in scenes/README.md."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n  hashbeam measure scenes/meters.json --integrator photon\n\nScene files are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.
@@ -43,6 +44,9 @@ pub enum Commands {
     /// Sum checkpoints of the same render (disjoint pass or sample ranges) into one EXR
     /// (a checkpoint too) and its PNG preview.
     Merge(merge::MergeArgs),
+    /// Read the scene's sensors (radiance, irradiance and fluence meters) with the path
+    /// tracer or the photon integrator: estimates with standard errors, as JSON.
+    Measure(measure::MeasureArgs),
 }
 
 /// Runs a parsed command line; `Ok` holds the exit code (`bench --verify` returns 1 on a
@@ -54,5 +58,6 @@ pub fn run(cli: Cli) -> hashbeam::Result<i32> {
         Commands::Bench(a) => bench::run(a),
         Commands::Compare(a) => compare::run(a).map(|()| 0),
         Commands::Merge(a) => merge::run(a).map(|()| 0),
+        Commands::Measure(a) => measure::run(a).map(|()| 0),
     }
 }

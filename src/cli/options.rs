@@ -5,6 +5,7 @@
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
+use hashbeam::integrator::progressive::Cancel;
 use hashbeam::{Error, Result};
 use std::ops::Range;
 
@@ -169,4 +170,19 @@ pub fn parse_exposure(s: &str) -> std::result::Result<f32, String> {
         return Err(bad());
     }
     Ok(v)
+}
+
+/// The cancel flag of a command, set by Ctrl-C (which prints `message`); a second
+/// Ctrl-C aborts the process (exit code 130).
+pub fn ctrl_c_cancel(message: &'static str) -> Cancel {
+    let cancel = Cancel::new();
+    let c = cancel.clone();
+    let _ = ctrlc::set_handler(move || {
+        if c.set() {
+            eprintln!("\naborted");
+            std::process::exit(130);
+        }
+        eprintln!("\n{message}");
+    });
+    cancel
 }

@@ -5,8 +5,8 @@
 //! integrators take a flag is one table ([`FLAGS`]).
 
 use crate::cli::options::{
-    PassArgs, RunArgs, check_seconds, flag_error, parse_exposure, parse_index, parse_integrator,
-    parse_range,
+    PassArgs, RunArgs, check_seconds, ctrl_c_cancel, flag_error, parse_exposure, parse_index,
+    parse_integrator, parse_range,
 };
 use clap::Args;
 use hashbeam::film::{
@@ -246,17 +246,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
         eprintln!("warning: the scene has no lights (and no emissive shapes): the image is black");
     }
     // Ctrl-C: drop the pass under way and write; a second one aborts
-    let cancel = Cancel::new();
-    {
-        let cancel = cancel.clone();
-        let _ = ctrlc::set_handler(move || {
-            if cancel.set() {
-                eprintln!("\naborted");
-                std::process::exit(130);
-            }
-            eprintln!("\ninterrupted: dropping the pass under way, writing the completed passes");
-        });
-    }
+    let cancel =
+        ctrl_c_cancel("interrupted: dropping the pass under way, writing the completed passes");
     match method {
         Integrator::Photon => run_photon(&args, &scene, &output, cancel),
         Integrator::Reverse => run_reverse(&args, &scene, &output, cancel),

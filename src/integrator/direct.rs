@@ -8,10 +8,12 @@
 use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
-use crate::math::{Ray, Vec2, Vec3};
+use crate::math::{Frame, Ray, Vec2, Vec3};
 use crate::medium::Phase;
 use crate::profile::{Probe, Stage};
-use crate::sampling::{Rng, power_heuristic};
+use crate::sampling::{
+    Rng, UNIFORM_SPHERE_PDF, cosine_hemisphere, power_heuristic, uniform_sphere,
+};
 use crate::scene::{MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 
@@ -145,6 +147,50 @@ pub(crate) enum Vertex<'a> {
     },
     /// A point in medium `medium`.
     Medium { p: Vec3, phase: Phase, medium: u32 },
+    /// The virtual vertex of a sensor at `p` in `medium` (`None`: vacuum), weighting
+    /// directions by its lobe ([`SensorLobe`]); nothing in the scene is there.
+    Sensor {
+        p: Vec3,
+        lobe: SensorLobe,
+        medium: Option<u32>,
+    },
+}
+
+/// The weight of the directions at a sensor's virtual vertex: the integral of the
+/// incident radiance times the lobe, times [`SensorLobe::norm`], is what the sensor
+/// measures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum SensorLobe {
+    /// `max(0, n . w) / pi` (a white Lambertian reflector of normal `n`): irradiance on a
+    /// patch, `norm = pi`; sampled by the cosine.
+    Cosine(Vec3),
+    /// `1 / (4 pi)` (an isotropic phase function): fluence, `norm = 4 pi`; sampled
+    /// uniformly.
+    Sphere,
+}
+
+impl SensorLobe {
+    /// The factor from the lobe-weighted radiance to the measured quantity.
+    pub(crate) fn norm(&self) -> f32 {
+        match self {
+            SensorLobe::Cosine(_) => std::f32::consts::PI,
+            SensorLobe::Sphere => 4.0 * std::f32::consts::PI,
+        }
+    }
+
+    fn eval(&self, wi: Vec3) -> f32 {
+        match self {
+            SensorLobe::Cosine(n) => n.dot(wi).max(0.0) * std::f32::consts::FRAC_1_PI,
+            SensorLobe::Sphere => UNIFORM_SPHERE_PDF,
+        }
+    }
+
+    fn sample(&self, u: Vec2) -> Vec3 {
+        match self {
+            SensorLobe::Cosine(n) => Frame::from_normal(*n).to_world(cosine_hemisphere(u)),
+            SensorLobe::Sphere => uniform_sphere(u),
+        }
+    }
 }
 
 impl Vertex<'_> {
@@ -152,7 +198,7 @@ impl Vertex<'_> {
     pub(crate) fn position(&self) -> Vec3 {
         match self {
             Vertex::Surface { hit, .. } => hit.p,
-            Vertex::Medium { p, .. } => *p,
+            Vertex::Medium { p, .. } | Vertex::Sensor { p, .. } => *p,
         }
     }
 
@@ -165,6 +211,10 @@ impl Vertex<'_> {
                 mat.pdf(wo, wi, hit),
             ),
             Vertex::Medium { phase, .. } => (Rgb::splat(phase.eval(wo, wi)), phase.pdf(wo, wi)),
+            Vertex::Sensor { lobe, .. } => {
+                let f = lobe.eval(wi);
+                (Rgb::splat(f), f)
+            }
         }
     }
 
@@ -184,6 +234,11 @@ impl Vertex<'_> {
                 let ps = phase.sample(wo, u)?;
                 Some((ps.wi, Rgb::splat(ps.value / ps.pdf), ps.pdf))
             }
+            Vertex::Sensor { lobe, .. } => {
+                let wi = lobe.sample(u);
+                let pdf = lobe.eval(wi);
+                (pdf > 0.0).then_some((wi, Rgb::WHITE, pdf))
+            }
         }
     }
 
@@ -196,6 +251,7 @@ impl Vertex<'_> {
                 scene.medium_after(hit, wi, *medium),
             ),
             Vertex::Medium { p, medium, .. } => (*p, Some(*medium)),
+            Vertex::Sensor { p, medium, .. } => (*p, *medium),
         }
     }
 
@@ -207,6 +263,7 @@ impl Vertex<'_> {
                 (hit.spawn(wi), scene.medium_after(hit, wi, *medium))
             }
             Vertex::Medium { p, medium, .. } => (Ray::new(*p, wi), Some(*medium)),
+            Vertex::Sensor { p, medium, .. } => (Ray::new(*p, wi), *medium),
         }
     }
 }

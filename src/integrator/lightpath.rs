@@ -36,14 +36,16 @@
 //! since the light), `Caustic` (only specular events, at least one), `Other`.
 
 use crate::geometry::SurfaceHit;
+use crate::integrator::progressive::Cancel;
 use crate::light::EmissionSample;
 use crate::material::{Material, TransportMode};
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
-use crate::profile::Probe;
+use crate::profile::{Probe, Stage};
 use crate::sampling::{Rng, stream};
 use crate::scene::{LightMedium, MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
+use rayon::prelude::*;
 
 /// What a light path did before an event.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +71,31 @@ pub struct LightPaths {
 
 /// Receives the events of a light path (every method defaults to doing nothing).
 pub trait LightVisitor {
+    /// Every free flight of the path, before its medium is sampled: `ray` (unit
+    /// direction) up to the next surface at `t_hit` (infinite when none), starting in
+    /// `medium` (`None`: vacuum) with power `beta` at `t = 0`. The sensors' tallies use
+    /// it (a flux or track length along the flight weighted by the transmittance); a
+    /// visitor may draw random numbers from `rng` as in [`LightVisitor::segment`].
+    #[inline(always)]
+    fn flight(
+        &mut self,
+        _ray: &Ray,
+        _t_hit: f32,
+        _medium: Option<u32>,
+        _beta: Rgb,
+        _rng: &mut Rng,
+    ) {
+    }
+
+    /// The path ends absorbed in medium `m` at `p`, with power `beta` arriving there:
+    /// an `Absorb` event of the free flight (`roulette` false; media without
+    /// scattering) or a real scattering event, already reported by
+    /// [`LightVisitor::scatter`], after which Russian roulette ended the path
+    /// (`roulette` true: the absorption the scattering weight holds; for a grey medium
+    /// of albedo `a` the roulette survives with probability `a`, as analog absorption).
+    #[inline(always)]
+    fn absorb(&mut self, _m: u32, _p: Vec3, _beta: Rgb, _roulette: bool) {}
+
     /// The path crosses medium `m` along `sub` (unit direction) over `[0, len]` with
     /// power `beta` at `t = 0`, before the free-flight sampling of the segment. A
     /// visitor may draw random numbers from `rng` (the path then continues with other
@@ -103,6 +130,42 @@ pub trait LightVisitor {
         _probe: &mut Probe,
     ) {
     }
+}
+
+/// Light paths per parallel work item of [`trace_chunks`].
+pub const CHUNK: u64 = 1024;
+
+/// Traces the `paths.count` light paths of pass `pass` (1-based) in chunks of [`CHUNK`]
+/// on the rayon pool, each chunk with its own visitor (made by `make`) and probe (its
+/// tracing time as the photon-tracing stage); returns them in chunk order, so a result
+/// folded in that order does not depend on the thread count. `None` when `cancel` is set
+/// during the tracing (checked before every path).
+pub fn trace_chunks<V: LightVisitor + Send>(
+    scene: &Scene,
+    paths: &LightPaths,
+    pass: u32,
+    profile: bool,
+    cancel: &Cancel,
+    make: impl Fn() -> V + Sync,
+) -> Option<Vec<(V, Probe)>> {
+    let n = paths.count;
+    (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut probe = Probe::new(profile);
+            let t0 = probe.start();
+            let snap = probe.snapshot();
+            let mut v = make();
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                if cancel.is_set() {
+                    return None;
+                }
+                trace_light_path(scene, paths, pass, i, &mut v, &mut probe);
+            }
+            probe.exclusive(Stage::PhotonTracing, t0, snap);
+            Some((v, probe))
+        })
+        .collect()
 }
 
 /// Russian roulette from weight `beta` to `next`: survive with probability
@@ -173,41 +236,47 @@ pub fn trace_light_path<V: LightVisitor>(
     let mut nulls = 0u32;
     loop {
         let hit = scene.intersect_timed(&ray, probe);
+        let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
+        v.flight(&ray, t_hit, medium, beta, &mut rng);
         // the medium up to the surface
-        if let Some(m) = medium {
-            let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
-            if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
-                let sub = Ray::new(ray.at(t0), ray.d);
-                v.segment(m, &sub, t1 - t0, beta, history, &mut rng, probe);
-                let med = &scene.media[m as usize];
-                match med.sample_interaction(&sub, t1 - t0, &mut rng) {
-                    MediumEvent::Scatter { p, weight, .. } => {
-                        if depth >= max_depth {
-                            return;
-                        }
-                        let power = beta * weight;
-                        v.scatter(m, p, ray.d, power, history);
-                        depth += 1;
-                        if depth >= max_depth {
-                            return;
-                        }
-                        let Some(ps) = med.phase().sample(-ray.d, rng.uniform2()) else {
-                            return;
-                        };
-                        if !roulette(&mut beta, power * (ps.value / ps.pdf), &mut rng) {
-                            return;
-                        }
-                        history = History::Other;
-                        ray = Ray::new(p, ps.wi);
-                        nulls = 0;
-                        continue;
+        if let Some(m) = medium
+            && let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit)
+        {
+            let sub = Ray::new(ray.at(t0), ray.d);
+            v.segment(m, &sub, t1 - t0, beta, history, &mut rng, probe);
+            let med = &scene.media[m as usize];
+            match med.sample_interaction(&sub, t1 - t0, &mut rng) {
+                MediumEvent::Scatter { p, weight, .. } => {
+                    if depth >= max_depth {
+                        return;
                     }
-                    MediumEvent::Absorb { .. } => return,
-                    MediumEvent::Escape { weight } => {
-                        beta *= weight;
-                        if beta.is_black() || !beta.is_finite() {
-                            return;
-                        }
+                    let power = beta * weight;
+                    v.scatter(m, p, ray.d, power, history);
+                    depth += 1;
+                    if depth >= max_depth {
+                        return;
+                    }
+                    let Some(ps) = med.phase().sample(-ray.d, rng.uniform2()) else {
+                        return;
+                    };
+                    let arriving = beta;
+                    if !roulette(&mut beta, power * (ps.value / ps.pdf), &mut rng) {
+                        v.absorb(m, p, arriving, true);
+                        return;
+                    }
+                    history = History::Other;
+                    ray = Ray::new(p, ps.wi);
+                    nulls = 0;
+                    continue;
+                }
+                MediumEvent::Absorb { t } => {
+                    v.absorb(m, sub.at(t), beta, false);
+                    return;
+                }
+                MediumEvent::Escape { weight } => {
+                    beta *= weight;
+                    if beta.is_black() || !beta.is_finite() {
+                        return;
                     }
                 }
             }

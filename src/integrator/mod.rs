@@ -20,17 +20,21 @@
 //! so images do not depend on the thread count.
 //!
 //! Imports inside the layer go one way: `progressive`, `kernel`, `groups` and `direct`
-//! use only lower layers; `lightpath` uses none of the integrators; `path`, `photon`
-//! and `reverse` use those and not each other.
+//! use only lower layers; `lightpath` uses none of the integrators (only the engine's
+//! cancel flag), nor does `tally` (photon tallies, a light-path visitor); `path`,
+//! `photon` and `reverse` use those and not each other; `measure` (the sensors read by
+//! `path` or `photon`) sits above them.
 
 pub mod direct;
 pub mod groups;
 pub mod kernel;
 pub mod lightpath;
+pub mod measure;
 pub mod path;
 pub mod photon;
 pub mod progressive;
 pub mod reverse;
+pub mod tally;
 
 pub use crate::scene::Integrator;
 pub use path::{PathOptions, PathTracer};

@@ -65,11 +65,28 @@ impl PathTracer {
 
     /// Radiance along the camera ray `ray` (unit direction), one sample.
     pub fn li(&self, scene: &Scene, ray: &Ray, rng: &mut Rng) -> Rgb {
+        self.li_from(scene, ray, scene.camera.medium, None, rng)
+    }
+
+    /// Radiance arriving at `ray.o` from direction `ray.d` (unit) for a path that
+    /// starts in `medium`, one sample. `sampled`: `Some(pdf)` when `ray.d` was sampled
+    /// with solid-angle density `pdf` at a non-specular vertex at `ray.o` that did its
+    /// own light sampling (a sensor's virtual vertex): emitters the ray reaches are then
+    /// weighted by MIS against that, as after any scattering event; `None` for a camera
+    /// or radiance-meter ray (emitters count fully).
+    pub fn li_from(
+        &self,
+        scene: &Scene,
+        ray: &Ray,
+        medium: Option<u32>,
+        sampled: Option<f32>,
+        rng: &mut Rng,
+    ) -> Rgb {
         let mut l = Rgb::BLACK;
-        let mut walk = CameraWalk::new(*ray, scene.camera.medium);
+        let mut walk = CameraWalk::new(*ray, medium);
         // state of the last scattering event, for MIS on emitters hit afterwards
-        let mut specular = true;
-        let mut prev_pdf = 0.0f32;
+        let mut specular = sampled.is_none();
+        let mut prev_pdf = sampled.unwrap_or(0.0);
         let mut prev_p = ray.o;
         let mut eta_scale = 1.0f32;
         let mut probe = Probe::new(false);

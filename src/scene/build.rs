@@ -10,6 +10,7 @@ use crate::light::{Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Medium, Phase};
+use crate::sensor::{Sensor, SensorKind};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
 use std::fmt::Display;
@@ -673,6 +674,46 @@ fn build_light(ctx: &Ctx, l: &LightDesc, field: &str) -> Result<Light> {
 }
 
 fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
+    let camera = build_pinhole(ctx, c)?;
+    match c.kind.unwrap_or_default() {
+        CameraType::Perspective => {
+            if let Some(w) = c.width {
+                return Err(ctx.invalid(
+                    "camera.width",
+                    "no `width` on a perspective camera (it takes `fov`; `width` is the view \
+                     width of `\"type\": \"orthographic\"`)",
+                    w,
+                ));
+            }
+            Ok(camera)
+        }
+        CameraType::Orthographic => {
+            if let Some(f) = c.fov {
+                return Err(ctx.invalid(
+                    "camera.fov",
+                    "no `fov` on an orthographic camera (it takes `width`, the view width in \
+                     scene units)",
+                    f,
+                ));
+            }
+            let w = ctx.num(
+                ctx.require(
+                    c.width,
+                    "camera.width",
+                    "the view width in scene units across the image's horizontal side",
+                )?,
+                "camera.width",
+            )?;
+            if w.is_nan() || w <= 0.0 {
+                return Err(ctx.invalid("camera.width", "a view width > 0 (scene units)", w));
+            }
+            Ok(camera.with_orthographic(w))
+        }
+    }
+}
+
+/// The camera's placement and resolution, as a perspective camera.
+fn build_pinhole(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
     let fov = ctx.num(c.fov.unwrap_or(DEFAULT_FOV), "camera.fov")?;
     if !(fov > 0.0 && fov < 180.0) {
         return Err(ctx.invalid(
@@ -749,6 +790,81 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             "a direction not parallel to the view direction",
             fmt_v(&up.to_array()),
         )
+    })
+}
+
+/// A sensor of `sensors[i]` (its medium is set by the caller).
+fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
+    let f = |n: &str| format!("{field}.{n}");
+    let present = [
+        ("position", d.position.is_some()),
+        ("direction", d.direction.is_some()),
+        ("center", d.center.is_some()),
+        ("normal", d.normal.is_some()),
+        ("radius", d.radius.is_some()),
+    ];
+    let radius = |ctx: &Ctx| -> Result<f32> {
+        let r = ctx.num(
+            ctx.require(d.radius, &f("radius"), "a radius in scene units")?,
+            &f("radius"),
+        )?;
+        if r.is_nan() || r <= 0.0 {
+            return Err(ctx.invalid(f("radius"), "a radius > 0 (scene units)", r));
+        }
+        Ok(r)
+    };
+    let center = |ctx: &Ctx| -> Result<Vec3> {
+        ctx.vec3(
+            ctx.require(d.center, &f("center"), "a centre [x, y, z]")?,
+            &f("center"),
+        )
+    };
+    Ok(match d.kind {
+        SensorType::Radiance => {
+            ctx.only(
+                field,
+                "radiance sensor",
+                &present,
+                &["position", "direction"],
+            )?;
+            SensorKind::Radiance {
+                position: ctx.vec3(
+                    ctx.require(d.position, &f("position"), "a position [x, y, z]")?,
+                    &f("position"),
+                )?,
+                direction: ctx.dir3(
+                    ctx.require(
+                        d.direction,
+                        &f("direction"),
+                        "the direction the meter looks in [x, y, z]",
+                    )?,
+                    &f("direction"),
+                )?,
+            }
+        }
+        SensorType::Irradiance => {
+            ctx.only(
+                field,
+                "irradiance sensor",
+                &present,
+                &["center", "normal", "radius"],
+            )?;
+            SensorKind::Irradiance {
+                center: center(ctx)?,
+                normal: ctx.dir3(
+                    ctx.require(d.normal, &f("normal"), "the patch's front normal [x, y, z]")?,
+                    &f("normal"),
+                )?,
+                radius: radius(ctx)?,
+            }
+        }
+        SensorType::Fluence => {
+            ctx.only(field, "fluence sensor", &present, &["center", "radius"])?;
+            SensorKind::Fluence {
+                center: center(ctx)?,
+                radius: radius(ctx)?,
+            }
+        }
     })
 }
 
@@ -927,9 +1043,31 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         Some(n) => media.lookup(ctx, n, "camera.medium")?,
         None => global_medium,
     };
-    // the global medium's box: shapes, camera, point and spot lights, grid media
+    // sensors: their medium is set after the scene is built (point location)
+    let mut sensors = Vec::with_capacity(desc.sensors.len());
+    let mut sensor_media = Vec::with_capacity(desc.sensors.len());
+    for (i, d) in desc.sensors.iter().enumerate() {
+        let field = format!("sensors[{i}]");
+        let kind = build_sensor(ctx, d, &field)?;
+        sensor_media.push(match &d.medium {
+            Some(n) => Some(media.lookup(ctx, n, &format!("{field}.medium"))?),
+            None => None,
+        });
+        let name = d.name.clone().unwrap_or(field);
+        sensors.push(Sensor::new(name, kind, None));
+    }
+    // the global medium's box: shapes, camera (the plane of orthographic rays), point
+    // and spot lights, sensors, grid media
     let mut world = bounds;
     world.grow(camera.position);
+    for c in camera.origin_corners() {
+        world.grow(c);
+    }
+    for s in &sensors {
+        let (c, r) = (s.kind.center(), s.kind.radius());
+        world.grow(c - Vec3::splat(r));
+        world.grow(c + Vec3::splat(r));
+    }
     for l in &lights {
         if let Light::Point { position, .. } | Light::Spot { position, .. } = l {
             world.grow(*position);
@@ -1007,8 +1145,22 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         camera,
         settings,
         light_media: Vec::new(),
+        sensors,
     };
     scene.light_media = light_media(&scene, &named_media);
+    // an arbitrary direction, unlikely to graze edges of axis-aligned geometry
+    let probe = Vec3::new(0.267_261_24, 0.801_783_7, 0.534_522_5);
+    for (i, named) in sensor_media.into_iter().enumerate() {
+        let s = &scene.sensors[i];
+        let m = match (named, s.kind) {
+            (Some(m), _) => m,
+            (None, SensorKind::Irradiance { center, normal, .. }) => {
+                scene.medium_at(center, normal)
+            }
+            (None, k) => scene.medium_at(k.center(), probe),
+        };
+        scene.sensors[i].medium = m;
+    }
     Ok(scene)
 }
 

@@ -33,6 +33,55 @@ pub struct SceneDesc {
     pub media: Vec<MediumDesc>,
     /// The global medium: fills the scene's box wherever no shape says otherwise.
     pub medium: Option<String>,
+    /// Measuring instruments (`hashbeam measure`).
+    #[serde(default)]
+    pub sensors: Vec<SensorDesc>,
+}
+
+/// Camera projections.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraType {
+    /// Pinhole camera (`fov`).
+    #[default]
+    Perspective,
+    /// Parallel projection (`width`).
+    Orthographic,
+}
+
+/// Sensor kinds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorType {
+    /// Radiance along one ray.
+    Radiance,
+    /// Irradiance on a disk patch.
+    Irradiance,
+    /// Fluence in a probe sphere.
+    Fluence,
+}
+
+/// A measuring instrument.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorDesc {
+    /// Optional name (for the result).
+    pub name: Option<String>,
+    /// Kind.
+    #[serde(rename = "type")]
+    pub kind: SensorType,
+    /// Radiance: the point the radiance arrives at.
+    pub position: Option<[f32; 3]>,
+    /// Radiance: the direction the meter looks in (towards the light it measures).
+    pub direction: Option<[f32; 3]>,
+    /// Irradiance, fluence: centre of the patch or probe.
+    pub center: Option<[f32; 3]>,
+    /// Irradiance: the patch's front normal (light arriving from that side counts).
+    pub normal: Option<[f32; 3]>,
+    /// Irradiance, fluence: radius of the disk patch or probe sphere.
+    pub radius: Option<f32>,
+    /// The medium the sensor is in (default: found by point location).
+    pub medium: Option<String>,
 }
 
 /// Medium kinds.
@@ -191,6 +240,11 @@ impl SingleScatterName {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDesc {
+    /// Projection (default perspective).
+    #[serde(rename = "type")]
+    pub kind: Option<CameraType>,
+    /// Orthographic: view width in scene units across the image's horizontal side.
+    pub width: Option<f32>,
     /// Eye position.
     pub position: Option<[f32; 3]>,
     /// Point looked at.
@@ -199,7 +253,7 @@ pub struct CameraDesc {
     pub up: Option<[f32; 3]>,
     /// Camera-to-world 4x4 matrix, row-major.
     pub matrix: Option<Vec<f32>>,
-    /// Vertical field of view (degrees).
+    /// Perspective: vertical field of view (degrees).
     pub fov: Option<f32>,
     /// `[width, height]` in pixels.
     pub resolution: Option<[u32; 2]>,

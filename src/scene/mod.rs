@@ -1,6 +1,6 @@
 //! Scene files: JSON descriptions ([`desc`]) validated into a runtime [`Scene`]
 //! (shapes with their BVH, materials, lights, participating media with the media on the
-//! two sides of every shape, camera, render settings).
+//! two sides of every shape, camera, render settings, measuring instruments).
 //!
 //! # Contract
 //!
@@ -41,6 +41,7 @@ use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
 use crate::profile::{Probe, Stage};
+use crate::sensor::Sensor;
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
@@ -142,14 +143,17 @@ pub struct Scene {
     pub medium_names: Vec<String>,
     /// The global medium (index into `media`), filling [`Scene::world_bounds`].
     pub global_medium: Option<u32>,
-    /// The box the global medium fills: shapes, camera, point and spot lights and grid
-    /// media, padded by 0.1 %. Outside it is vacuum.
+    /// The box the global medium fills: shapes, camera (the plane of orthographic rays),
+    /// point and spot lights, sensors and grid media, padded by 0.1 %. Outside it is
+    /// vacuum.
     pub world_bounds: Aabb,
     /// The medium each light emits into, parallel to `lights`: the light's `medium`
     /// field, else the media on an emissive shape's sides, else point location
     /// ([`Scene::medium_at`]) at the light; directional lights default to the global
     /// medium.
     pub light_media: Vec<LightMedium>,
+    /// The measuring instruments of `sensors` (`hashbeam measure`), with their media.
+    pub sensors: Vec<Sensor>,
 }
 
 impl Scene {

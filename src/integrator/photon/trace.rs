@@ -25,16 +25,17 @@
 use super::SingleScatter;
 use super::map::{MapKey, MapKind, Photon};
 use crate::geometry::SurfaceHit;
-use crate::integrator::lightpath::{History, LightPaths, LightVisitor, trace_light_path};
+use crate::integrator::lightpath::{
+    self, History, LightPaths, LightVisitor, trace_chunks, trace_light_path,
+};
 use crate::integrator::progressive::Cancel;
 use crate::math::Vec3;
-use crate::profile::{Probe, Stage};
+use crate::profile::Probe;
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
-use rayon::prelude::*;
 
-/// Photons per parallel work item.
-pub const CHUNK: u64 = 1024;
+/// Photons per parallel work item (the light paths' [`lightpath::CHUNK`]).
+pub const CHUNK: u64 = lightpath::CHUNK;
 
 /// What photon tracing needs to know.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,33 +62,20 @@ pub fn trace_pass(
     profile: bool,
     cancel: &Cancel,
 ) -> Option<(Vec<Photon>, Probe)> {
-    let n = settings.photons;
-    let chunks = n.div_ceil(CHUNK);
-    let parts: Vec<(Vec<Photon>, Probe)> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            if cancel.is_set() {
-                return None;
-            }
-            let mut probe = Probe::new(profile);
-            let t0 = probe.start();
-            let snap = probe.snapshot();
-            let mut out = Vec::with_capacity(CHUNK as usize);
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                if cancel.is_set() {
-                    return None;
-                }
-                trace_photon(scene, settings, pass, i, &mut out, &mut probe);
-            }
-            probe.exclusive(Stage::PhotonTracing, t0, snap);
-            Some((out, probe))
-        })
-        .collect::<Option<_>>()?;
-    let total: usize = parts.iter().map(|p| p.0.len()).sum();
+    let paths = LightPaths {
+        count: settings.photons,
+        seed: settings.seed,
+        max_depth: settings.max_depth,
+    };
+    let parts = trace_chunks(scene, &paths, pass, profile, cancel, || Store {
+        out: Vec::with_capacity(CHUNK as usize),
+        settings,
+    })?;
+    let total: usize = parts.iter().map(|p| p.0.out.len()).sum();
     let mut photons = Vec::with_capacity(total);
     let mut probe = Probe::new(profile);
     for (p, pr) in parts {
-        photons.extend_from_slice(&p);
+        photons.extend_from_slice(&p.out);
         probe.merge(&pr);
     }
     Some((photons, probe))
@@ -95,7 +83,7 @@ pub fn trace_pass(
 
 /// Stores the photons of one light path.
 struct Store<'a> {
-    out: &'a mut Vec<Photon>,
+    out: Vec<Photon>,
     settings: &'a TraceSettings,
 }
 
@@ -160,6 +148,10 @@ pub fn trace_photon(
         seed: s.seed,
         max_depth: s.max_depth,
     };
-    let mut store = Store { out, settings: s };
+    let mut store = Store {
+        out: std::mem::take(out),
+        settings: s,
+    };
     trace_light_path(scene, &paths, pass, i, &mut store, probe);
+    *out = store.out;
 }
