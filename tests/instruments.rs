@@ -506,3 +506,57 @@ fn shipped_meters_scene_measures() {
         }
     }
 }
+
+/// `hashbeam measure` end to end: the table on stdout, the JSON written by `-o` (one
+/// reading per sensor with estimate and standard error), and the flags of the other
+/// integrator refused, naming the flag.
+#[test]
+fn measure_cli_prints_and_writes_the_readings() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.json");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/instruments/meters.json");
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+            .arg("measure")
+            .arg(&scene)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "--samples",
+        "50",
+        "--seed",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for name in ["eye", "floor", "probe", "50 batches (path), seed 3"] {
+        assert!(stdout.contains(name), "{stdout}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let r = v["readings"].as_array().unwrap();
+    assert_eq!(r.len(), 3);
+    assert_eq!(r[1]["kind"], "irradiance");
+    assert_eq!(r[2]["batches"], 50);
+    assert!(r[0]["std_error"][0].as_f64().unwrap() > 0.0);
+    let o = run(&["--integrator", "photon", "--samples", "8"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--samples"), "{e}");
+    let o = run(&[
+        "--passes",
+        "1",
+        "--integrator",
+        "photon",
+        "--photons",
+        "100",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("--passes") && e.contains("at least 2"),
+        "{e}"
+    );
+}
