@@ -249,6 +249,11 @@ fn fluence_meter_of_a_point_source_in_an_absorbing_medium() {
             "lights": [{"type": "point", "position": [0, 0, 0], "intensity": 2}],
             "sensors": [{"name": "probe", "type": "fluence", "center": [1.5, 0, 0], "radius": 0.25}]}"#,
     );
+    assert_eq!(
+        s.sensors[0].medium,
+        Some(0),
+        "the probe is in the global medium"
+    );
     let (i, sig, r, rho) = (2.0f64, 0.5f64, 1.5f64, 0.25f64);
     let v = 4.0 / 3.0 * std::f64::consts::PI * rho.powi(3);
     let f = |x: f64| i * (-sig * x).exp() / (x * x);

@@ -25,14 +25,31 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let st = scene.geometry.bvh().stats();
     println!("scene      {}", args.scene.display());
     let c = &scene.camera;
+    let projection = match c.projection {
+        hashbeam::camera::Projection::Perspective => format!("fov {} deg", c.fov_y),
+        hashbeam::camera::Projection::Orthographic { width } => {
+            format!("orthographic, width {width}")
+        }
+    };
     println!(
-        "camera     {}x{}, fov {} deg, at {} looking {}",
+        "camera     {}x{}, {projection}, at {} looking {}",
         c.width,
         c.height,
-        c.fov_y,
         v3(c.position),
         v3(c.forward())
     );
+    for s in &scene.sensors {
+        let k = s.kind;
+        println!(
+            "sensor     {} ({}) at {}, medium {}",
+            s.name,
+            k.name(),
+            v3(k.center()),
+            s.medium
+                .map_or("vacuum".to_string(), |m| scene.medium_names[m as usize]
+                    .clone())
+        );
+    }
     println!(
         "shapes     {} ({} triangles)",
         scene.shapes.len(),
