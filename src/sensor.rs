@@ -4,7 +4,7 @@
 //! | kind | geometry | quantity | unit |
 //! |---|---|---|---|
 //! | [`SensorKind::Radiance`] | a point `position` and a unit `direction` | the radiance arriving at `position` from `direction` (travelling along `-direction`) | W / (m^2 sr) |
-//! | [`SensorKind::Irradiance`] | a disk patch: `center`, unit front `normal`, `radius` | the irradiance on the patch's front, averaged over the patch: `1/A int_A int_{n.w > 0} L(x, w) (n.w) dw dA` | W / m^2 |
+//! | [`SensorKind::Irradiance`] | a [`Patch`]: a disk (`center`, unit front `normal`, `radius`) or a parallelogram (`corner`, `edge_u`, `edge_v`, front along `edge_u x edge_v`) | the irradiance on the patch's front, averaged over the patch: `1/A int_A int_{n.w > 0} L(x, w) (n.w) dw dA` | W / m^2 |
 //! | [`SensorKind::Fluence`] | a probe sphere: `center`, `radius` | the fluence averaged over the ball: `1/V int_V int_{S^2} L(x, w) dw dV` | W / m^2 |
 //!
 //! Sensors are not part of the geometry: they block no light and scatter none. Each
@@ -24,6 +24,123 @@ use crate::math::{Frame, Vec2, Vec3};
 use crate::sampling::{concentric_disk, uniform_sphere};
 use std::f32::consts::PI;
 
+/// The surface patch of an irradiance meter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Patch {
+    /// A disk.
+    Disk {
+        /// Centre.
+        center: Vec3,
+        /// Unit front normal.
+        normal: Vec3,
+        /// Radius (scene units, `> 0`).
+        radius: f32,
+    },
+    /// A parallelogram `corner + s edge_u + t edge_v`, `s, t` in `[0, 1]`, front normal
+    /// along `edge_u x edge_v`.
+    Quad {
+        /// A corner.
+        corner: Vec3,
+        /// First edge.
+        edge_u: Vec3,
+        /// Second edge (not parallel to the first).
+        edge_v: Vec3,
+    },
+}
+
+impl Patch {
+    /// The centre.
+    pub fn center(&self) -> Vec3 {
+        match *self {
+            Patch::Disk { center, .. } => center,
+            Patch::Quad {
+                corner,
+                edge_u,
+                edge_v,
+            } => corner + 0.5 * (edge_u + edge_v),
+        }
+    }
+
+    /// The unit front normal.
+    pub fn normal(&self) -> Vec3 {
+        match *self {
+            Patch::Disk { normal, .. } => normal,
+            Patch::Quad { edge_u, edge_v, .. } => edge_u.cross(edge_v).normalize_or_zero(),
+        }
+    }
+
+    /// The area.
+    pub fn area(&self) -> f32 {
+        match *self {
+            Patch::Disk { radius, .. } => PI * radius * radius,
+            Patch::Quad { edge_u, edge_v, .. } => edge_u.cross(edge_v).length(),
+        }
+    }
+
+    /// The largest distance of a point of the patch from its centre.
+    pub fn extent(&self) -> f32 {
+        match *self {
+            Patch::Disk { radius, .. } => radius,
+            Patch::Quad { edge_u, edge_v, .. } => {
+                0.5 * (edge_u + edge_v).length().max((edge_u - edge_v).length())
+            }
+        }
+    }
+
+    /// A uniform point of the patch.
+    pub fn sample(&self, u: Vec2) -> Vec3 {
+        match *self {
+            Patch::Disk {
+                center,
+                normal,
+                radius,
+            } => {
+                let d = concentric_disk(u) * radius;
+                let f = Frame::from_normal(normal);
+                center + f.s * d.x + f.t * d.y
+            }
+            Patch::Quad {
+                corner,
+                edge_u,
+                edge_v,
+            } => corner + edge_u * u.x + edge_v * u.y,
+        }
+    }
+
+    /// Where `ray` (origin `o`, unit direction `d`) crosses the patch with `t` in
+    /// `(0, t_max)`, from either side.
+    pub fn crossing(&self, o: Vec3, d: Vec3, t_max: f32) -> Option<f32> {
+        let n = self.normal();
+        let cos = d.dot(n);
+        if cos.is_nan() || cos == 0.0 {
+            return None;
+        }
+        let t = (self.center() - o).dot(n) / cos;
+        if !(t > 0.0 && t < t_max) {
+            return None;
+        }
+        let x = o + d * t;
+        let inside = match *self {
+            Patch::Disk { center, radius, .. } => (x - center).length_squared() <= radius * radius,
+            Patch::Quad {
+                corner,
+                edge_u,
+                edge_v,
+            } => {
+                // coordinates of x - corner in the (edge_u, edge_v) basis of the plane
+                let w = x - corner;
+                let (uu, uv, vv) = (edge_u.dot(edge_u), edge_u.dot(edge_v), edge_v.dot(edge_v));
+                let (wu, wv) = (w.dot(edge_u), w.dot(edge_v));
+                let det = uu * vv - uv * uv;
+                let s = (vv * wu - uv * wv) / det;
+                let r = (uu * wv - uv * wu) / det;
+                (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&r)
+            }
+        };
+        inside.then_some(t)
+    }
+}
+
 /// Where a sensor is and what it measures (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorKind {
@@ -34,14 +151,10 @@ pub enum SensorKind {
         /// Unit direction the meter looks in.
         direction: Vec3,
     },
-    /// Irradiance on a disk patch (front side).
+    /// Irradiance on a patch (front side).
     Irradiance {
-        /// Centre of the disk.
-        center: Vec3,
-        /// Unit front normal.
-        normal: Vec3,
-        /// Radius (scene units, `> 0`).
-        radius: f32,
+        /// The patch.
+        patch: Patch,
     },
     /// Fluence in a probe sphere.
     Fluence {
@@ -66,7 +179,8 @@ impl SensorKind {
     pub fn center(&self) -> Vec3 {
         match *self {
             SensorKind::Radiance { position, .. } => position,
-            SensorKind::Irradiance { center, .. } | SensorKind::Fluence { center, .. } => center,
+            SensorKind::Irradiance { patch } => patch.center(),
+            SensorKind::Fluence { center, .. } => center,
         }
     }
 
@@ -74,7 +188,8 @@ impl SensorKind {
     pub fn radius(&self) -> f32 {
         match *self {
             SensorKind::Radiance { .. } => 0.0,
-            SensorKind::Irradiance { radius, .. } | SensorKind::Fluence { radius, .. } => radius,
+            SensorKind::Irradiance { patch } => patch.extent(),
+            SensorKind::Fluence { radius, .. } => radius,
         }
     }
 
@@ -82,7 +197,7 @@ impl SensorKind {
     pub fn measure(&self) -> f32 {
         match *self {
             SensorKind::Radiance { .. } => 1.0,
-            SensorKind::Irradiance { radius, .. } => PI * radius * radius,
+            SensorKind::Irradiance { patch } => patch.area(),
             SensorKind::Fluence { radius, .. } => 4.0 / 3.0 * PI * radius.powi(3),
         }
     }
@@ -92,15 +207,7 @@ impl SensorKind {
     pub fn sample_point(&self, u: Vec2, w: f32) -> Vec3 {
         match *self {
             SensorKind::Radiance { position, .. } => position,
-            SensorKind::Irradiance {
-                center,
-                normal,
-                radius,
-            } => {
-                let d = concentric_disk(u) * radius;
-                let f = Frame::from_normal(normal);
-                center + f.s * d.x + f.t * d.y
-            }
+            SensorKind::Irradiance { patch } => patch.sample(u),
             SensorKind::Fluence { center, radius } => {
                 center + uniform_sphere(u) * (radius * w.cbrt())
             }

@@ -234,6 +234,31 @@ fn irradiance_meter_from_a_point_light() {
     }
 }
 
+/// The same light above a square patch of side `2a = 1` (a parallelogram sensor, its
+/// edges in the order that puts the front normal up): `int I cos / r^2 dA = I Omega`, the
+/// square's solid angle from the light `Omega = 4 asin(a^2 / (a^2 + h^2))`, so the mean
+/// irradiance is `I Omega / (2a)^2`; a sheared parallelogram of the same corners' plane
+/// with its edges swapped faces away and reads 0.
+#[test]
+fn irradiance_meter_on_a_parallelogram_patch() {
+    let s = scene(
+        r#"{"camera": {"position": [0, -3, 1], "look_at": [0, 0, 0]},
+            "lights": [{"type": "point", "position": [0, 0, 1], "intensity": 3}],
+            "sensors": [
+              {"type": "irradiance", "corner": [-0.5, -0.5, 0], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0]},
+              {"type": "irradiance", "corner": [-0.5, -0.5, 0], "edge_u": [0.2, 1, 0], "edge_v": [1, 0, 0]}
+            ]}"#,
+    );
+    let (i, h, a) = (3.0f64, 1.0f64, 0.5f64);
+    let omega = 4.0 * (a * a / (a * a + h * h)).asin();
+    let want = i * omega / (4.0 * a * a);
+    for (integrator, units) in [(Integrator::Path, 4000), (Integrator::Photon, 16)] {
+        let m = read(&s, integrator, units, 20_000, 13);
+        check(&m.readings[0], want, 4.5, 1e-5, 0.02);
+        assert_eq!(m.readings[1].estimate, [0.0; 3], "{integrator}: back side");
+    }
+}
+
 /// An isotropic point source of power `Phi = 4 pi I` (`I = 2`) in a purely absorbing
 /// medium (`sigma_a = 0.5`, filling the scene): the fluence is
 /// `Phi exp(-sigma_t s) / (4 pi s^2)`; a probe ball of radius `rho = 0.25` at `r = 1.5`

@@ -9,7 +9,7 @@
 //! j, k])`; every sample is an independent batch.
 //! * **Radiance**: the path tracer's radiance along the meter's ray
 //!   ([`PathTracer::li_from`], starting in the sensor's medium).
-//! * **Irradiance**: a uniform point `x` of the patch and a *virtual vertex* there whose
+//! * **Irradiance**: a uniform point `x` of the patch (disk or parallelogram) and a *virtual vertex* there whose
 //!   lobe is `max(0, n . w) / pi` (a white Lambertian reflector): next-event estimation
 //!   (one light by power, a shadow ray, MIS for area lights) plus one cosine-sampled
 //!   continuation traced by the path tracer (emitters it reaches MIS-weighted against
@@ -338,7 +338,10 @@ fn path_sample(scene: &Scene, tracer: &PathTracer, s: &Sensor, rng: &mut Rng) ->
             position,
             direction,
         } => return tracer.li_from(scene, &Ray::new(position, direction), s.medium, None, rng),
-        SensorKind::Irradiance { normal, .. } => (SensorLobe::Cosine(normal), normal),
+        SensorKind::Irradiance { patch } => {
+            let n = patch.normal();
+            (SensorLobe::Cosine(n), n)
+        }
         SensorKind::Fluence { .. } => (SensorLobe::Sphere, Vec3::Z),
     };
     let u = rng.uniform2();
@@ -515,21 +518,15 @@ impl LightVisitor for Meters<'_> {
         for j in 0..scene.sensors.len() {
             match scene.sensors[j].kind {
                 SensorKind::Radiance { .. } => {}
-                SensorKind::Irradiance {
-                    center,
-                    normal,
-                    radius,
-                } => {
-                    let cos = ray.d.dot(normal);
+                SensorKind::Irradiance { patch } => {
+                    // arriving at the front: travelling against the normal
+                    let cos = ray.d.dot(patch.normal());
                     if cos.is_nan() || cos >= 0.0 {
                         continue;
                     }
-                    let t = (center - ray.o).dot(normal) / cos;
-                    if !(t > 0.0 && t < t_hit)
-                        || (ray.at(t) - center).length_squared() > radius * radius
-                    {
+                    let Some(t) = patch.crossing(ray.o, ray.d, t_hit) else {
                         continue;
-                    }
+                    };
                     let tr = flight.tr(t, rng);
                     self.add(j, beta * tr);
                 }

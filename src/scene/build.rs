@@ -10,7 +10,7 @@ use crate::light::{Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Medium, Phase};
-use crate::sensor::{Sensor, SensorKind};
+use crate::sensor::{Patch, Sensor, SensorKind};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
 use std::fmt::Display;
@@ -802,6 +802,9 @@ fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
         ("center", d.center.is_some()),
         ("normal", d.normal.is_some()),
         ("radius", d.radius.is_some()),
+        ("corner", d.corner.is_some()),
+        ("edge_u", d.edge_u.is_some()),
+        ("edge_v", d.edge_v.is_some()),
     ];
     let radius = |ctx: &Ctx| -> Result<f32> {
         let r = ctx.num(
@@ -842,20 +845,58 @@ fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
                 )?,
             }
         }
+        SensorType::Irradiance if d.corner.is_some() => {
+            ctx.only(
+                field,
+                "parallelogram irradiance sensor",
+                &present,
+                &["corner", "edge_u", "edge_v"],
+            )?;
+            let corner = ctx.vec3(d.corner.unwrap_or_default(), &f("corner"))?;
+            let edge = |name: &str| -> Result<Vec3> {
+                let v = match name {
+                    "edge_u" => d.edge_u,
+                    _ => d.edge_v,
+                };
+                ctx.vec3(
+                    ctx.require(v, &f(name), "an edge vector [x, y, z] from the corner")?,
+                    &f(name),
+                )
+            };
+            let (edge_u, edge_v) = (edge("edge_u")?, edge("edge_v")?);
+            let n = edge_u.cross(edge_v);
+            if !(n.length() > 0.0 && n.is_finite()) {
+                return Err(ctx.invalid(
+                    f("edge_v"),
+                    "an edge not parallel to `edge_u` (a patch of non-zero area)",
+                    fmt_v(&edge_v.to_array()),
+                ));
+            }
+            SensorKind::Irradiance {
+                patch: Patch::Quad {
+                    corner,
+                    edge_u,
+                    edge_v,
+                },
+            }
+        }
         SensorType::Irradiance => {
             ctx.only(
                 field,
-                "irradiance sensor",
+                "disk irradiance sensor (or give `corner`, `edge_u`, `edge_v` for a \
+                 parallelogram)",
                 &present,
                 &["center", "normal", "radius"],
             )?;
             SensorKind::Irradiance {
-                center: center(ctx)?,
-                normal: ctx.dir3(
-                    ctx.require(d.normal, &f("normal"), "the patch's front normal [x, y, z]")?,
-                    &f("normal"),
-                )?,
-                radius: radius(ctx)?,
+                patch: Patch::Disk {
+                    center: center(ctx)?,
+                    normal: ctx.dir3(
+                        ctx.require(d.normal, &f("normal"), "the patch's front normal [x, y, z]")?,
+                        &f("normal"),
+                    )?,
+                    radius: radius(ctx)?,
+                },
             }
         }
         SensorType::Fluence => {
@@ -1154,8 +1195,8 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         let s = &scene.sensors[i];
         let m = match (named, s.kind) {
             (Some(m), _) => m,
-            (None, SensorKind::Irradiance { center, normal, .. }) => {
-                scene.medium_at(center, normal)
+            (None, SensorKind::Irradiance { patch }) => {
+                scene.medium_at(patch.center(), patch.normal())
             }
             (None, k) => scene.medium_at(k.center(), probe),
         };

@@ -55,7 +55,7 @@ pub enum CameraType {
 pub enum SensorType {
     /// Radiance along one ray.
     Radiance,
-    /// Irradiance on a disk patch.
+    /// Irradiance on a disk or parallelogram patch.
     Irradiance,
     /// Fluence in a probe sphere.
     Fluence,
@@ -80,6 +80,13 @@ pub struct SensorDesc {
     pub normal: Option<[f32; 3]>,
     /// Irradiance, fluence: radius of the disk patch or probe sphere.
     pub radius: Option<f32>,
+    /// Irradiance (parallelogram patch): a corner.
+    pub corner: Option<[f32; 3]>,
+    /// Irradiance (parallelogram patch): first edge from the corner.
+    pub edge_u: Option<[f32; 3]>,
+    /// Irradiance (parallelogram patch): second edge; the front normal is along
+    /// `edge_u x edge_v`.
+    pub edge_v: Option<[f32; 3]>,
     /// The medium the sensor is in (default: found by point location).
     pub medium: Option<String>,
 }
