@@ -13,6 +13,7 @@ use crate::light::{Environment, Light, LightSampler};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Emission, Medium, Phase};
+use crate::sensor::{Patch, Sensor, SensorKind};
 use crate::spectrum::Rgb;
 use crate::volume::DensityGrid;
 use crate::volume::vol::VolPlacement;
@@ -1011,6 +1012,46 @@ pub const MAX_FILTER_RADIUS: f32 = 16.0;
 
 fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
     let filter = build_filter(ctx, &c.filter)?;
+    let camera = build_pinhole(ctx, c)?.with_filter(filter);
+    match c.kind.unwrap_or_default() {
+        CameraType::Perspective => {
+            if let Some(w) = c.width {
+                return Err(ctx.invalid(
+                    "camera.width",
+                    "no `width` on a perspective camera (it takes `fov`; `width` is the view \
+                     width of `\"type\": \"orthographic\"`)",
+                    w,
+                ));
+            }
+            Ok(camera)
+        }
+        CameraType::Orthographic => {
+            if let Some(f) = c.fov {
+                return Err(ctx.invalid(
+                    "camera.fov",
+                    "no `fov` on an orthographic camera (it takes `width`, the view width in \
+                     scene units)",
+                    f,
+                ));
+            }
+            let w = ctx.num(
+                ctx.require(
+                    c.width,
+                    "camera.width",
+                    "the view width in scene units across the image's horizontal side",
+                )?,
+                "camera.width",
+            )?;
+            if w.is_nan() || w <= 0.0 {
+                return Err(ctx.invalid("camera.width", "a view width > 0 (scene units)", w));
+            }
+            Ok(camera.with_orthographic(w))
+        }
+    }
+}
+
+/// The camera's placement and resolution, as a perspective camera.
+fn build_pinhole(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
     let fov = ctx.num(c.fov.unwrap_or(DEFAULT_FOV), "camera.fov")?;
     if !(fov > 0.0 && fov < 180.0) {
         return Err(ctx.invalid(
@@ -1038,9 +1079,7 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             ));
         }
         let m = ctx.matrix(m, "camera.matrix")?;
-        return Camera::from_matrix(&m, fov, w, h)
-            .map(|c| c.with_filter(filter))
-            .ok_or_else(|| {
+        return Camera::from_matrix(&m, fov, w, h).ok_or_else(|| {
                 ctx.invalid(
                     "camera.matrix",
                     "a rotation and translation (invertible)",
@@ -1083,15 +1122,129 @@ fn build_camera(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
             fmt_v(&v.to_array()),
         ));
     }
-    Camera::look_at(eye, target, up, fov, w, h)
-        .map(|c| c.with_filter(filter))
-        .ok_or_else(|| {
+    Camera::look_at(eye, target, up, fov, w, h).ok_or_else(|| {
             ctx.invalid(
                 "camera.up",
                 "a direction not parallel to the view direction",
                 fmt_v(&up.to_array()),
             )
         })
+}
+
+/// A sensor of `sensors[i]` (its medium is set by the caller).
+fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
+    let f = |n: &str| format!("{field}.{n}");
+    let present = [
+        ("position", d.position.is_some()),
+        ("direction", d.direction.is_some()),
+        ("center", d.center.is_some()),
+        ("normal", d.normal.is_some()),
+        ("radius", d.radius.is_some()),
+        ("corner", d.corner.is_some()),
+        ("edge_u", d.edge_u.is_some()),
+        ("edge_v", d.edge_v.is_some()),
+    ];
+    let radius = |ctx: &Ctx| -> Result<f32> {
+        let r = ctx.num(
+            ctx.require(d.radius, &f("radius"), "a radius in scene units")?,
+            &f("radius"),
+        )?;
+        if r.is_nan() || r <= 0.0 {
+            return Err(ctx.invalid(f("radius"), "a radius > 0 (scene units)", r));
+        }
+        Ok(r)
+    };
+    let center = |ctx: &Ctx| -> Result<Vec3> {
+        ctx.vec3(
+            ctx.require(d.center, &f("center"), "a centre [x, y, z]")?,
+            &f("center"),
+        )
+    };
+    Ok(match d.kind {
+        SensorType::Radiance => {
+            ctx.only(
+                field,
+                "radiance sensor",
+                &present,
+                &["position", "direction"],
+            )?;
+            SensorKind::Radiance {
+                position: ctx.vec3(
+                    ctx.require(d.position, &f("position"), "a position [x, y, z]")?,
+                    &f("position"),
+                )?,
+                direction: ctx.dir3(
+                    ctx.require(
+                        d.direction,
+                        &f("direction"),
+                        "the direction the meter looks in [x, y, z]",
+                    )?,
+                    &f("direction"),
+                )?,
+            }
+        }
+        SensorType::Irradiance if d.corner.is_some() => {
+            ctx.only(
+                field,
+                "parallelogram irradiance sensor",
+                &present,
+                &["corner", "edge_u", "edge_v"],
+            )?;
+            let corner = ctx.vec3(d.corner.unwrap_or_default(), &f("corner"))?;
+            let edge = |name: &str| -> Result<Vec3> {
+                let v = match name {
+                    "edge_u" => d.edge_u,
+                    _ => d.edge_v,
+                };
+                ctx.vec3(
+                    ctx.require(v, &f(name), "an edge vector [x, y, z] from the corner")?,
+                    &f(name),
+                )
+            };
+            let (edge_u, edge_v) = (edge("edge_u")?, edge("edge_v")?);
+            let n = edge_u.cross(edge_v);
+            if !(n.length() > 0.0 && n.is_finite()) {
+                return Err(ctx.invalid(
+                    f("edge_v"),
+                    "an edge not parallel to `edge_u` (a patch of non-zero area)",
+                    fmt_v(&edge_v.to_array()),
+                ));
+            }
+            SensorKind::Irradiance {
+                patch: Patch::Quad {
+                    corner,
+                    edge_u,
+                    edge_v,
+                },
+            }
+        }
+        SensorType::Irradiance => {
+            ctx.only(
+                field,
+                "disk irradiance sensor (or give `corner`, `edge_u`, `edge_v` for a \
+                 parallelogram)",
+                &present,
+                &["center", "normal", "radius"],
+            )?;
+            SensorKind::Irradiance {
+                patch: Patch::Disk {
+                    center: center(ctx)?,
+                    normal: ctx.dir3(
+                        ctx.require(d.normal, &f("normal"), "the patch's front normal [x, y, z]")?,
+                        &f("normal"),
+                    )?,
+                    radius: radius(ctx)?,
+                },
+            }
+        }
+        SensorType::Fluence => {
+            ctx.only(field, "fluence sensor", &present, &["center", "radius"])?;
+            SensorKind::Fluence {
+                center: center(ctx)?,
+                radius: radius(ctx)?,
+            }
+        }
+    })
 }
 
 /// Validates a description and builds the runtime scene.
@@ -1279,9 +1432,31 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         Some(n) => media.lookup(ctx, n, "camera.medium")?,
         None => global_medium,
     };
-    // the global medium's box: shapes, camera, point and spot lights, grid media
+    // sensors: their medium is set after the scene is built (point location)
+    let mut sensors = Vec::with_capacity(desc.sensors.len());
+    let mut sensor_media = Vec::with_capacity(desc.sensors.len());
+    for (i, d) in desc.sensors.iter().enumerate() {
+        let field = format!("sensors[{i}]");
+        let kind = build_sensor(ctx, d, &field)?;
+        sensor_media.push(match &d.medium {
+            Some(n) => Some(media.lookup(ctx, n, &format!("{field}.medium"))?),
+            None => None,
+        });
+        let name = d.name.clone().unwrap_or(field);
+        sensors.push(Sensor::new(name, kind, None));
+    }
+    // the global medium's box: shapes, camera (the plane of orthographic rays), point
+    // and spot lights, sensors, grid media
     let mut world = bounds;
     world.grow(camera.position);
+    for c in camera.origin_corners() {
+        world.grow(c);
+    }
+    for s in &sensors {
+        let (c, r) = (s.kind.center(), s.kind.radius());
+        world.grow(c - Vec3::splat(r));
+        world.grow(c + Vec3::splat(r));
+    }
     for l in &lights {
         if let Light::Point { position, .. } | Light::Spot { position, .. } = l {
             world.grow(*position);
@@ -1387,8 +1562,22 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         camera,
         settings,
         light_media: Vec::new(),
+        sensors,
     };
     scene.light_media = light_media(&scene, &named_media);
+    // an arbitrary direction, unlikely to graze edges of axis-aligned geometry
+    let probe = Vec3::new(0.267_261_24, 0.801_783_7, 0.534_522_5);
+    for (i, named) in sensor_media.into_iter().enumerate() {
+        let s = &scene.sensors[i];
+        let m = match (named, s.kind) {
+            (Some(m), _) => m,
+            (None, SensorKind::Irradiance { patch }) => {
+                scene.medium_at(patch.center(), patch.normal())
+            }
+            (None, k) => scene.medium_at(k.center(), probe),
+        };
+        scene.sensors[i].medium = m;
+    }
     Ok(scene)
 }
 

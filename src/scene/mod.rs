@@ -1,6 +1,6 @@
 //! Scene files: JSON descriptions ([`desc`]) validated into a runtime [`Scene`]
 //! (shapes with their BVH, materials, lights, participating media with the media on the
-//! two sides of every shape, camera, render settings).
+//! two sides of every shape, camera, render settings, measuring instruments).
 //!
 //! # Contract
 //!
@@ -47,6 +47,7 @@ use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
 use crate::profile::{Probe, Stage};
+use crate::sensor::Sensor;
 use std::path::{Path, PathBuf};
 
 /// What the scene says about rendering (command-line options override it).
@@ -163,8 +164,9 @@ pub struct Scene {
     pub medium_names: Vec<String>,
     /// The global medium (index into `media`), filling [`Scene::world_bounds`].
     pub global_medium: Option<u32>,
-    /// The box the global medium fills: shapes, camera, point and spot lights and grid
-    /// media, padded by 0.1 %. Outside it is vacuum.
+    /// The box the global medium fills: shapes, camera (the plane of orthographic rays),
+    /// point and spot lights, sensors and grid media, padded by 0.1 %. Outside it is
+    /// vacuum.
     pub world_bounds: Aabb,
     /// Emissive media as photon sources (after the lights in
     /// [`Scene::photon_sampler`]).
@@ -178,6 +180,8 @@ pub struct Scene {
     /// ([`Scene::medium_at`]) at the light; directional lights default to the global
     /// medium.
     pub light_media: Vec<LightMedium>,
+    /// The measuring instruments of `sensors` (`hashbeam measure`), with their media.
+    pub sensors: Vec<Sensor>,
 }
 
 impl Scene {
