@@ -590,3 +590,28 @@ fn measure_cli_prints_and_writes_the_readings() {
         "{e}"
     );
 }
+
+/// The reverse photon integrator's radius rule follows a pixel's angular size, which an
+/// orthographic camera does not have: such a scene is refused naming `camera.type`.
+#[test]
+fn reverse_refuses_an_orthographic_camera() {
+    use hashbeam::integrator::reverse::{self, ReverseOptions};
+    let s = scene(
+        r#"{
+        "camera": {"type": "orthographic", "width": 2, "position": [0, 0, 5],
+                   "look_at": [0, 0, 0], "resolution": [8, 8]},
+        "shapes": [{"type": "quad", "corner": [-0.5, -0.5, 0], "edge_u": [1, 0, 0],
+                    "edge_v": [0, 1, 0], "material": {"type": "diffuse", "albedo": 0.5}}],
+        "lights": [{"type": "point", "position": [0, 0, 2], "intensity": 1}]
+    }"#,
+    );
+    let opts = ReverseOptions::new(&s);
+    let Err(e) = reverse::render(&s, &opts, &mut NoSink) else {
+        panic!("an orthographic camera was accepted by the reverse integrator");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("camera.type") && e.contains("orthographic"),
+        "{e}"
+    );
+}

@@ -10,17 +10,17 @@ mod common;
 use common::photon::{PassRegions, compare, film_f64, regions};
 use common::render_path;
 use hashbeam::camera::PixelFilter;
+use hashbeam::film::{ExrMetadata, write_exr};
 use hashbeam::geometry::Shape;
 use hashbeam::integrator::PathOptions;
 use hashbeam::integrator::path::render;
 use hashbeam::integrator::photon::{self, PhotonOptions};
 use hashbeam::integrator::progressive::NoSink;
-use hashbeam::film::{ExrMetadata, write_exr};
 use hashbeam::light::{Environment, Light};
 use hashbeam::material::Material;
 use hashbeam::math::{Aabb, UVec3, Vec2, Vec3};
-use hashbeam::spectrum::Rgb;
 use hashbeam::scene::{LoadOptions, Scene};
+use hashbeam::spectrum::Rgb;
 use hashbeam::volume::vol::{VolGrid, write_vol};
 use std::path::{Path, PathBuf};
 
@@ -659,18 +659,26 @@ fn unsupported_inputs_name_file_line_and_element() {
         let (e, p) = import_err(body);
         assert_names(&e, &p, element, alt);
     }
-    // orthographic: refused for now
-    let (_d, p) = write_xml(
-        "o.xml",
-        r#"<scene version="3.0.0"><sensor type="orthographic"/></scene>"#,
-    );
-    let e = Scene::load(&p).map(|_| ()).unwrap_err().to_string();
-    assert_names(
-        &e,
-        &p,
-        r#"<sensor type="orthographic">"#,
-        "not yet supported",
-    );
+    // orthographic: `fov` is refused, and so is a to_world scaled differently along x and y
+    for (sensor, element, alt) in [
+        (
+            r#"<sensor type="orthographic"><float name="fov" value="40"/></sensor>"#,
+            r#"<sensor type="orthographic">"#,
+            "fov",
+        ),
+        (
+            r#"<sensor type="orthographic"><transform name="to_world"><scale x="2" y="1" z="1"/></transform></sensor>"#,
+            r#"<transform name="to_world">"#,
+            "same scale along x and y",
+        ),
+    ] {
+        let (_d, p) = write_xml(
+            "o.xml",
+            &format!(r#"<scene version="3.0.0">{sensor}</scene>"#),
+        );
+        let e = Scene::load(&p).map(|_| ()).unwrap_err().to_string();
+        assert_names(&e, &p, element, alt);
+    }
     // XML syntax errors carry the parser's position
     let (_d, p) = write_xml(
         "s.xml",
@@ -795,7 +803,9 @@ fn referenced_files_of_a_mitsuba_scene() {
 fn environment_emitters_map_onto_the_environment_light() {
     let (_d, p) = write_xml(
         "c.xml",
-        &with_sensor(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#),
+        &with_sensor(
+            r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#,
+        ),
     );
     let s = Scene::load(&p).unwrap();
     let (_, env) = s.environment().expect("an environment light");
@@ -808,7 +818,14 @@ fn environment_emitters_map_onto_the_environment_light() {
     let (w, h, col, row) = (8u32, 4u32, 5u32, 1u32);
     let mut px = vec![Rgb::new(0.0, 0.0, 0.0); (w * h) as usize];
     px[(row * w + col) as usize] = Rgb::new(3.0, 2.0, 1.0);
-    write_exr(&dir.path().join("sky.exr"), w, h, &px, &ExrMetadata::default()).unwrap();
+    write_exr(
+        &dir.path().join("sky.exr"),
+        w,
+        h,
+        &px,
+        &ExrMetadata::default(),
+    )
+    .unwrap();
     let local = Environment::uv_to_direction(Vec2::new(
         (col as f32 + 0.5) / w as f32,
         (row as f32 + 0.5) / h as f32,
@@ -839,4 +856,50 @@ fn environment_emitters_map_onto_the_environment_light() {
         // the opposite direction is black
         assert_eq!(env.le(-world), Rgb::new(0.0, 0.0, 0.0));
     }
+}
+
+/// Mitsuba's `orthographic` sensor becomes hashbeam's orthographic camera: film x in
+/// [-1, 1] of camera space, so the view width is twice to_world's scale; every ray has
+/// the view direction, and the right edge of the image starts `width / 2` to the right
+/// of the axis (Mitsuba's camera x points to the image's left: the same flip as for
+/// its perspective sensor).
+#[test]
+fn orthographic_sensor_maps_onto_the_orthographic_camera() {
+    let (_d, p) = write_xml(
+        "o.xml",
+        r#"<scene version="3.0.0">
+    <sensor type="orthographic">
+        <transform name="to_world">
+            <scale value="1.5"/>
+            <lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/>
+        </transform>
+        <film type="hdrfilm"><integer name="width" value="40"/><integer name="height" value="20"/></film>
+    </sensor>
+</scene>"#,
+    );
+    let s = Scene::load(&p).unwrap();
+    let c = &s.camera;
+    // width 3: the right edge 1.5 to the right (+x seen looking down -z), the top 0.75 up
+    let r = c.generate_ray(40.0, 0.0);
+    assert!(
+        (r.o - Vec3::new(1.5, 0.75, 5.0)).length() < 1e-4,
+        "{:?}",
+        r.o
+    );
+    assert!(
+        (r.d - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-5,
+        "{:?}",
+        r.d
+    );
+    let r = c.generate_ray(0.0, 20.0);
+    assert!(
+        (r.o - Vec3::new(-1.5, -0.75, 5.0)).length() < 1e-4,
+        "{:?}",
+        r.o
+    );
+    assert!(
+        (r.d - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-5,
+        "{:?}",
+        r.d
+    );
 }

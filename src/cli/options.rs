@@ -5,8 +5,8 @@
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
-use hashbeam::scene::{LoadOptions, Scene};
 use hashbeam::integrator::progressive::Cancel;
+use hashbeam::scene::{LoadOptions, Scene};
 use hashbeam::{Error, Result};
 use std::ops::Range;
 

@@ -6,8 +6,7 @@
 
 use crate::cli::options::{
     PassArgs, RunArgs, SceneArgs, check_seconds, ctrl_c_cancel, flag_error, parse_exposure,
-    parse_index,
-    parse_integrator, parse_range,
+    parse_index, parse_integrator, parse_range,
 };
 use clap::Args;
 use hashbeam::film::{

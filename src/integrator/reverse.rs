@@ -717,6 +717,16 @@ pub fn render_resumed(
             format!("medium `{}` emits", scene.medium_names[m]),
         ));
     }
+    if let crate::camera::Projection::Orthographic { .. } = scene.camera.projection {
+        // the radius rule scales a pixel's angle by the path length: a perspective rule
+        return Err(crate::error::Error::invalid(
+            &scene.file,
+            "camera.type",
+            "a perspective camera with the reverse photon integrator (its radius rule \
+             follows a pixel's angular size; use `path` or `photon`)",
+            "`orthographic`",
+        ));
+    }
     with_threads(opts.run.threads, || {
         render_in_pool(scene, opts, start, sink)
     })

@@ -2,9 +2,7 @@
 //! file, the field path (`shapes[3].radius`), what is allowed and what was found.
 
 use super::desc::*;
-use super::{
-    LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, VolumeEmitter, rules,
-};
+use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, VolumeEmitter, rules};
 use crate::camera::{Camera, PixelFilter};
 use crate::error::{Error, Result};
 use crate::film::read_exr;
@@ -1080,12 +1078,12 @@ fn build_pinhole(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
         }
         let m = ctx.matrix(m, "camera.matrix")?;
         return Camera::from_matrix(&m, fov, w, h).ok_or_else(|| {
-                ctx.invalid(
-                    "camera.matrix",
-                    "a rotation and translation (invertible)",
-                    "a singular matrix",
-                )
-            });
+            ctx.invalid(
+                "camera.matrix",
+                "a rotation and translation (invertible)",
+                "a singular matrix",
+            )
+        });
     }
     let eye = ctx.vec3(
         ctx.require(
@@ -1123,12 +1121,12 @@ fn build_pinhole(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
         ));
     }
     Camera::look_at(eye, target, up, fov, w, h).ok_or_else(|| {
-            ctx.invalid(
-                "camera.up",
-                "a direction not parallel to the view direction",
-                fmt_v(&up.to_array()),
-            )
-        })
+        ctx.invalid(
+            "camera.up",
+            "a direction not parallel to the view direction",
+            fmt_v(&up.to_array()),
+        )
+    })
 }
 
 /// A sensor of `sensors[i]` (its medium is set by the caller).

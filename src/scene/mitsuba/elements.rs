@@ -475,6 +475,7 @@ pub(crate) fn scene(root: &Node, lenient: bool) -> Result<Imported> {
         render.max_depth = Some(UNBOUNDED_MAX_DEPTH);
     }
     let desc = SceneDesc {
+        sensors: Vec::new(),
         camera,
         render,
         materials,
@@ -553,22 +554,17 @@ fn sensor(ctx: &Ctx, n: &Node, render: &mut RenderDesc) -> Result<CameraDesc> {
     let o = Obj::new(n)?;
     match o.ty {
         "perspective" => {}
-        "orthographic" => {
-            return Err(n.error(
-                "expected <sensor type=\"perspective\">, found an orthographic camera: not \
-                 yet supported by the importer (an orthographic camera is being added to \
-                 hashbeam)",
-            ));
-        }
+        "orthographic" => {}
         other => {
             ctx.unsupported(
                 n,
                 &format!("the sensor `{other}`"),
-                "<sensor type=\"perspective\">",
+                "<sensor type=\"perspective\"> or \"orthographic\"",
             )?;
         }
     }
-    let supported = o.ty == "perspective";
+    let orthographic = o.ty == "orthographic";
+    let supported = o.ty == "perspective" || orthographic;
     // film first: the fov axis needs the aspect ratio
     let (mut w, mut h) = (768u32, 576u32);
     let mut filter = Some(FilterDesc {
@@ -648,6 +644,12 @@ fn sensor(ctx: &Ctx, n: &Node, render: &mut RenderDesc) -> Result<CameraDesc> {
     // field of view
     let fov = o.float("fov")?;
     let focal = o.string("focal_length")?;
+    if orthographic && (fov.is_some() || focal.is_some()) {
+        return Err(n.error(
+            "expected no `fov` or `focal_length` on an orthographic sensor (its to_world's \
+             scale sets the view size)",
+        ));
+    }
     let axis_node = o.find("fov_axis");
     let (full, axis) = match (fov, focal) {
         (Some(_), Some(_)) => {
@@ -725,6 +727,32 @@ fn sensor(ctx: &Ctx, n: &Node, render: &mut RenderDesc) -> Result<CameraDesc> {
              (no mirroring or shear)",
         ));
     }
+    // orthographic: camera-space x in [-1, 1] spans the film's width, so the view
+    // width is twice to_world's scale along x; square pixels need the same scale along y
+    let width = if orthographic {
+        if (a.length() - b.length()).abs() > 1e-4 * a.length().max(b.length()) {
+            let p = o.find("to_world").unwrap_or(n);
+            return Err(p.error(format!(
+                "expected an orthographic to_world with the same scale along x and y \
+                 (square pixels), found {} and {}",
+                a.length(),
+                b.length()
+            )));
+        }
+        Some(2.0 * a.length())
+    } else {
+        None
+    };
+    let m = if orthographic {
+        Mat4::from_cols(
+            a.normalize().extend(0.0),
+            b.normalize().extend(0.0),
+            c.normalize().extend(0.0),
+            m.w_axis,
+        )
+    } else {
+        m
+    };
     let cam = m * Mat4::from_scale(Vec3::new(-1.0, 1.0, -1.0));
     let medium = match o.object(ctx, "medium")? {
         Some(md) => Some(medium_name(ctx, md)?),
@@ -753,10 +781,12 @@ fn sensor(ctx: &Ctx, n: &Node, render: &mut RenderDesc) -> Result<CameraDesc> {
         look_at: None,
         up: None,
         matrix: Some(row_major(&cam)),
-        fov: Some(fov_y),
+        fov: (!orthographic).then_some(fov_y),
         resolution: Some([w, h]),
         medium,
         filter,
+        kind: orthographic.then_some(CameraType::Orthographic),
+        width,
     })
 }
 
@@ -1473,7 +1503,13 @@ fn emitter(ctx: &Ctx, n: &Node) -> Result<Option<LightDesc>> {
             });
             o.finish(
                 ctx,
-                &["filename", "scale", "to_world", "filter_type", "mis_compensation"],
+                &[
+                    "filename",
+                    "scale",
+                    "to_world",
+                    "filter_type",
+                    "mis_compensation",
+                ],
             )?;
         }
         "area" => {
@@ -1492,4 +1528,3 @@ fn emitter(ctx: &Ctx, n: &Node) -> Result<Option<LightDesc>> {
     }
     Ok(Some(l))
 }
-
