@@ -644,9 +644,9 @@ fn unsupported_inputs_name_file_line_and_element() {
             "to_world",
         ),
         (
-            r#"<emitter type="envmap"><string name="filename" value="sky.exr"/><string name="filter_type" value="cubic"/></emitter>"#,
-            r#"<emitter type="envmap">"#,
-            "bilinear",
+            r#"<emitter type="envmap"><string name="filename" value="sky.exr"/><string name="filter_type" value="nearest"/></emitter>"#,
+            r#"<string name="filter_type">"#,
+            "mis_compensation",
         ),
         // an unknown reference
         (

@@ -27,6 +27,9 @@ mi.set_variant("scalar_rgb")
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 SCENES = ["cbox.xml", "simple.xml", "fog.xml", "smoke.xml"]
+# `--scenes sky.xml` (an envmap) is not in the default list: it shows a known difference
+# of conventions (README.md, "Mitsuba 3 scenes": Mitsuba samples the image rows at
+# v = i / (h - 1), hashbeam treats them as cells), which makes it fail.
 MEAN_Z = 4.0
 BLOCK_Z = 3.0
 BLOCK_FRACTION = 0.06
@@ -44,6 +47,24 @@ def write_vol(path, n=16):
     head += struct.pack("<6f", 0, 0, 0, 1, 1, 1)
     with open(path, "wb") as f:
         f.write(head + d.astype("<f4").tobytes())
+
+
+def write_sky(path, w=64, h=32):
+    """A lat-long sky for sky.xml, smooth and periodic in u (so that hashbeam's pixel
+    lookup and Mitsuba's bilinear one integrate to nearly the same light): red follows
+    the azimuth, blue the height, so a wrong orientation or rotation shows on the lit
+    sphere and floor; a Gaussian sun (peak 4, 2 pixels wide)."""
+    u = (np.arange(w) + 0.5) / w
+    v = (np.arange(h) + 0.5) / h
+    uu, vv = np.meshgrid(u, v)
+    sun = 4.0 * np.exp(-(((uu - 0.3) * w) ** 2 + ((vv - 0.25) * h) ** 2) / (2 * 2.0**2))
+    img = np.stack(
+        [0.6 + 0.4 * np.sin(2 * np.pi * uu) + sun,
+         0.5 + 0.0 * uu + sun,
+         0.3 + 0.5 * np.cos(0.5 * np.pi * vv) ** 2 + sun],
+        axis=-1,
+    )
+    mi.Bitmap(img.astype(np.float32)).write(path)
 
 
 def blocks(img, nb=8):
@@ -67,6 +88,8 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     vol = os.path.join(a.out, "smoke.vol")
     write_vol(vol)
+    sky = os.path.join(a.out, "sky.exr")
+    write_sky(sky)
     lines = [f"res {a.res}x{a.res}, {a.spp} spp, {a.seeds} seeds per renderer; "
              f"mitsuba {mi.__version__} scalar_rgb; uptime: "
              + subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()]
@@ -76,6 +99,8 @@ def main():
         params = {"res": str(a.res), "spp": str(a.spp)}
         if name == "smoke.xml":
             params["volfile"] = vol
+        if name == "sky.xml":
+            params["envfile"] = sky
         t0 = time.time()
         scene = mi.load_file(path, **params)
         mit = np.stack([np.array(mi.render(scene, seed=s, spp=a.spp))[:, :, :3]

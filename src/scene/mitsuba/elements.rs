@@ -1485,14 +1485,6 @@ fn emitter(ctx: &Ctx, n: &Node) -> Result<Option<LightDesc>> {
             })?;
             l.file = Some(ctx.path(n, "filename", file));
             l.scale = o.float("scale")?;
-            match o.string("filter_type")? {
-                None | Some("bilinear" | "nearest") => {}
-                Some(other) => {
-                    return Err(n.error(format!(
-                        "expected `filter_type` `bilinear` or `nearest`, found `{other}`"
-                    )));
-                }
-            }
             // changes the noise of Mitsuba's sampling only, not the expectation
             let _ = o.boolean("mis_compensation")?;
             l.transform = m.map(|m| TransformDesc {
