@@ -607,3 +607,28 @@ fn reverse_refuses_emissive_media() {
         "{e}"
     );
 }
+
+/// `hashbeam info` on the shipped fire scene names the medium's emission (the grid, the
+/// mode, the scale) and lists the emissive medium among the photon sources with its
+/// selection probability; the lights show both their next-event and photon
+/// probabilities.
+#[test]
+fn info_reports_the_emission_and_the_photon_sources() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+        .args(["info", root.join("scenes/fire.json").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    assert!(
+        out.contains("emits Le = blackbody of grid `temperature` (kelvin)"),
+        "{out}"
+    );
+    assert!(out.contains("volume emitters 1"), "{out}");
+    assert!(
+        out.contains("medium `fire`") && out.contains("(photons)"),
+        "{out}"
+    );
+    assert!(out.contains("(next-event)"), "{out}");
+}

@@ -6,8 +6,9 @@ use hashbeam::geometry::Shape;
 use hashbeam::light::Light;
 use hashbeam::material::Material;
 use hashbeam::math::Vec3;
-use hashbeam::medium::Phase;
+use hashbeam::medium::{Emission, Phase};
 use hashbeam::scene::Scene;
+use hashbeam::spectrum::Rgb;
 use std::path::PathBuf;
 
 /// Arguments of `hashbeam info`.
@@ -111,12 +112,31 @@ pub fn run(args: InfoArgs) -> Result<()> {
         };
         let p = l.power();
         println!(
-            "  [{i}] {kind}, power [{:.4}, {:.4}, {:.4}] W, picked with p = {:.4}",
+            "  [{i}] {kind}, power [{:.4}, {:.4}, {:.4}] W, picked with p = {:.4} (next-event), {:.4} (photons)",
             p.r + 0.0,
             p.g + 0.0,
             p.b + 0.0,
-            scene.light_sampler.pmf(i)
+            scene.light_sampler.pmf(i),
+            scene.photon_sampler.pmf(i)
         );
+    }
+    if !scene.volume_emitters.is_empty() {
+        println!(
+            "volume emitters {} (photon sources; the path tracer collects their emission along paths)",
+            scene.volume_emitters.len()
+        );
+        for (k, e) in scene.volume_emitters.iter().enumerate() {
+            let m = e.medium as usize;
+            let p = scene.media[m].emission_power_estimate(e.bounds);
+            println!(
+                "  [{k}] medium `{}`, selection power (a bound) [{:.4}, {:.4}, {:.4}] W, picked with p = {:.4} (photons)",
+                scene.medium_names[m],
+                p.r + 0.0,
+                p.g + 0.0,
+                p.b + 0.0,
+                scene.photon_sampler.pmf(scene.lights.len() + k)
+            );
+        }
     }
     // `scene.materials` also holds one entry per inline material and per emitter
     // without a material: count what the scene declares, and say what else there is
@@ -141,11 +161,28 @@ pub fn run(args: InfoArgs) -> Result<()> {
             Phase::Isotropic => "isotropic".to_string(),
             Phase::HenyeyGreenstein { g } => format!("hg g = {g}"),
         };
+        let rgb = |c: Rgb| format!("[{}, {}, {}]", c.r + 0.0, c.g + 0.0, c.b + 0.0);
+        let emits = match m.grid_emission() {
+            _ if !m.emits() => String::new(),
+            None | Some(Emission::Constant(_)) => {
+                format!(", emits Le {} (source sigma_a Le)", rgb(m.le(Vec3::ZERO)))
+            }
+            Some(Emission::Scaled { grid, scale }) => format!(
+                ", emits Le = grid `{}` x {} (source sigma_a Le)",
+                grid.info().name,
+                rgb(*scale)
+            ),
+            Some(Emission::Blackbody { grid, scale }) => format!(
+                ", emits Le = blackbody of grid `{}` (kelvin) x {} (source sigma_a Le)",
+                grid.info().name,
+                rgb(*scale)
+            ),
+        };
         match m.density() {
             None => {
                 let (sa, ss) = (m.sigma_a(Vec3::ZERO), m.sigma_s(Vec3::ZERO));
                 println!(
-                    "  [{i}] `{name}`: homogeneous, sigma_a [{}, {}, {}], sigma_s [{}, {}, {}] per unit, {phase}",
+                    "  [{i}] `{name}`: homogeneous, sigma_a [{}, {}, {}], sigma_s [{}, {}, {}] per unit, {phase}{emits}",
                     sa.r + 0.0,
                     sa.g + 0.0,
                     sa.b + 0.0,
@@ -157,7 +194,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
             Some(d) => {
                 let gi = d.info();
                 println!(
-                    "  [{i}] `{name}`: grid `{}`, {}x{}x{} voxels ({} active, density {}..{}), voxel {}, bounds {} .. {}, {:.2} MiB, {phase}",
+                    "  [{i}] `{name}`: grid `{}`, {}x{}x{} voxels ({} active, density {}..{}), voxel {}, bounds {} .. {}, {:.2} MiB, {phase}{emits}",
                     gi.name,
                     gi.dims.x,
                     gi.dims.y,

@@ -495,6 +495,15 @@ impl Medium {
         }
     }
 
+    /// A grid medium's emission (`None` for a grid that does not emit, and for a
+    /// homogeneous medium, whose constant `Le` is [`Medium::le`]).
+    pub fn grid_emission(&self) -> Option<&Emission> {
+        match self {
+            Medium::Homogeneous(_) => None,
+            Medium::Grid(g) => g.emission.as_ref().map(|e| &e.emission),
+        }
+    }
+
     /// True when the medium emits light.
     #[inline]
     pub fn emits(&self) -> bool {
