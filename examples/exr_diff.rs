@@ -13,18 +13,15 @@ use std::process::ExitCode;
 
 type Image = (usize, usize, Vec<[f32; 3]>);
 
+/// The library's EXR reader (`film::read_exr`), as `[f32; 3]` pixels.
 fn read(path: &str) -> Result<Image, String> {
-    let image = exr::prelude::read_first_rgba_layer_from_file(
-        path,
-        |res, _| (res.width(), vec![[0f32; 3]; res.width() * res.height()]),
-        |(w, v): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            v[pos.y() * *w + pos.x()] = [r, g, b]
-        },
-    )
-    .map_err(|e| format!("{path}: {e}"))?;
-    let size = image.layer_data.size;
-    let (_, px) = image.layer_data.channel_data.pixels;
-    Ok((size.width(), size.height(), px))
+    let (w, h, px) =
+        hashbeam::film::read_exr(std::path::Path::new(path)).map_err(|e| e.to_string())?;
+    Ok((
+        w as usize,
+        h as usize,
+        px.into_iter().map(|p| [p.r, p.g, p.b]).collect(),
+    ))
 }
 
 /// The largest difference found, with where it is: (value, x, y, channel).
