@@ -368,6 +368,16 @@ fn row_major(m: &Mat4) -> Vec<f32> {
     m.transpose().to_cols_array().to_vec()
 }
 
+/// A scene-description transform holding the matrix `m` alone.
+fn matrix_transform(m: &Mat4) -> TransformDesc {
+    TransformDesc {
+        translate: None,
+        rotate: None,
+        scale: None,
+        matrix: Some(row_major(m)),
+    }
+}
+
 /// Collects every element with an `id`, refusing duplicates.
 fn collect_ids<'a>(n: &'a Node, ids: &mut HashMap<String, &'a Node>) -> Result<()> {
     for c in &n.children {
@@ -990,12 +1000,7 @@ fn medium(ctx: &Ctx, n: &Node) -> Result<MediumDesc> {
                 file: Some(ctx.path(v, "filename", file)),
                 grid: None,
                 density_scale: Some(scale),
-                transform: Some(TransformDesc {
-                    translate: None,
-                    rotate: None,
-                    scale: None,
-                    matrix: Some(row_major(&m)),
-                }),
+                transform: Some(matrix_transform(&m)),
                 unit_cube: is_vol.then_some(!use_bbox),
                 emission: None,
                 emission_grid: None,
@@ -1304,12 +1309,7 @@ fn shape(ctx: &Ctx, n: &Node) -> Result<Option<ShapeDesc>> {
         material,
         emission,
         two_sided: None,
-        transform: m.map(|m| TransformDesc {
-            translate: None,
-            rotate: None,
-            scale: None,
-            matrix: Some(row_major(&m)),
-        }),
+        transform: m.map(|m| matrix_transform(&m)),
         interior,
         exterior,
     };
@@ -1487,12 +1487,7 @@ fn emitter(ctx: &Ctx, n: &Node) -> Result<Option<LightDesc>> {
             l.scale = o.float("scale")?;
             // changes the noise of Mitsuba's sampling only, not the expectation
             let _ = o.boolean("mis_compensation")?;
-            l.transform = m.map(|m| TransformDesc {
-                translate: None,
-                rotate: None,
-                scale: None,
-                matrix: Some(row_major(&m)),
-            });
+            l.transform = m.map(|m| matrix_transform(&m));
             o.finish(
                 ctx,
                 &[
