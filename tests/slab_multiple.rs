@@ -17,7 +17,7 @@
 //! in vacuum just above the top face, a scene in JSON.
 //!
 //! The fast tests here resolve about 0.4 %; `slab_resolves_five_hundredths_of_a_percent`
-//! (ignored: about 10 minutes of 2 cores) resolves 0.05 %:
+//! (ignored: 15 minutes of 2 cores at load 5) resolves 0.05 %:
 //! `cargo test --release --test slab_multiple -- --ignored`.
 
 mod common;
@@ -354,7 +354,7 @@ fn albedo_09_half_space_up_welling_radiance() {
 }
 
 /// The slow test that resolves 0.05 %: combined SE about 0.011 % on the slab and 0.015 %
-/// on the half-space (about 10 minutes of 2 cores in all).
+/// on the half-space (15 minutes of 2 cores at load 5, in all).
 #[test]
 #[ignore]
 fn slab_resolves_five_hundredths_of_a_percent() {
