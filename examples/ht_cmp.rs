@@ -12,13 +12,16 @@
 //! `SPECS` (default `kdtree;hashtree`): `;`-separated `kind[,key=value...]` with keys
 //! leaf, load, cell (grid cell scale), tuned (1 = start from
 //! `BuildOptions::tuned(kind)`, the default; 0 = `BuildOptions::default()`) and the
-//! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share). `ONLY=k` runs the
+//! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share). `packet=1` answers the segment sets in packets of 8
+//! consecutive (coherent: tile-ordered) queries with `crossing_packet` (ns/q stays per
+//! segment). `ONLY=k` runs the
 //! `k`-th row alone (for profilers: one build, one counted pass, `ROUNDS` timed passes).
 //! `ORDER=shuffled` uses the streams' shuffled order (the bench's `shuf` columns).
 use hashbeam::bench::streams::{QueryStreams, SegmentLength, SegmentQuery};
 use hashbeam::datasets::Dataset;
 use hashbeam::index::{
-    BuildOptions, HashTree, HashTreeParams, Index, IndexKind, QueryCounts, Sphere, SphereIndex,
+    BuildOptions, HashTree, HashTreeParams, Index, IndexKind, PACKET, PacketRay, QueryCounts,
+    Sphere, SphereIndex,
 };
 use hashbeam::math::Vec3;
 use std::time::Instant;
@@ -28,6 +31,8 @@ struct Spec {
     kind: IndexKind,
     opts: BuildOptions,
     params: Option<HashTreeParams>,
+    /// Segments answered as packets of 8 consecutive queries (`packet=1`).
+    packet: bool,
 }
 
 fn parse_spec(s: &str) -> Spec {
@@ -46,10 +51,12 @@ fn parse_spec(s: &str) -> Spec {
         BuildOptions::default()
     };
     let mut params: Option<HashTreeParams> = None;
+    let mut packet = false;
     for (k, v) in &kv {
         let p = || -> HashTreeParams { HashTreeParams::default() };
         match k.as_str() {
             "tuned" => {}
+            "packet" => packet = v != "0",
             "leaf" => opts.max_leaf = v.parse().unwrap(),
             "load" => opts.table_load = v.parse().unwrap(),
             "cell" => opts.grid_cell_scale = v.parse().unwrap(),
@@ -72,6 +79,7 @@ fn parse_spec(s: &str) -> Spec {
         kind,
         opts,
         params,
+        packet,
     }
 }
 
@@ -87,7 +95,7 @@ enum Set<'a> {
     Segs(&'a [SegmentQuery]),
 }
 
-fn pass(ix: &Index, set: &Set, c: Option<&mut QueryCounts>) -> (f64, u64) {
+fn pass(ix: &Index, packet: bool, set: &Set, c: Option<&mut QueryCounts>) -> (f64, u64) {
     let t = Instant::now();
     let mut sum = 0u64;
     let mut cc = QueryCounts::default();
@@ -99,6 +107,25 @@ fn pass(ix: &Index, set: &Set, c: Option<&mut QueryCounts>) -> (f64, u64) {
                     ix.covering_counted(p, &mut cc, |i| sum = sum.wrapping_add(i as u64))
                 } else {
                     ix.covering(p, |i| sum = sum.wrapping_add(i as u64))
+                }
+            }
+        }
+        Set::Segs(qs) if packet => {
+            for ch in qs.chunks(PACKET) {
+                let mut rays = [PacketRay::new(Vec3::ZERO, Vec3::ZERO, 0.0, 0.0); PACKET];
+                for (r, q) in rays.iter_mut().zip(ch) {
+                    *r = PacketRay::new(q.origin, q.dir, q.t_min, q.t_max);
+                }
+                let rays = &rays[..ch.len()];
+                let f = |_: usize, h: hashbeam::index::CrossingHit| {
+                    sum = sum
+                        .wrapping_add(h.index as u64)
+                        .wrapping_add((h.t_proj.to_bits() ^ h.dist_sq.to_bits()) as u64)
+                };
+                if counted {
+                    ix.crossing_packet_counted(rays, &mut cc, f)
+                } else {
+                    ix.crossing_packet(rays, f)
                 }
             }
         }
@@ -245,14 +272,18 @@ fn main() {
         let mut counts = Vec::new();
         for ix in &idx {
             let mut c = QueryCounts::default();
-            let (_, sum) = pass(ix, &set, Some(&mut c));
+            let (_, sum) = pass(ix, specs[rows[sums.len()]].packet, &set, Some(&mut c));
             sums.push(sum);
             counts.push(c);
         }
         let mut times = vec![Vec::new(); idx.len()];
         let mut ratios = vec![Vec::new(); idx.len()];
         for _ in 0..rounds {
-            let t: Vec<f64> = idx.iter().map(|ix| pass(ix, &set, None).0).collect();
+            let t: Vec<f64> = idx
+                .iter()
+                .zip(&rows)
+                .map(|(ix, &k)| pass(ix, specs[k].packet, &set, None).0)
+                .collect();
             for k in 0..t.len() {
                 times[k].push(t[k]);
                 ratios[k].push(t[0] / t[k]);

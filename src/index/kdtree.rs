@@ -41,10 +41,14 @@ use super::blocks::{Blocks, W};
 use super::geom::{CrossingHit, Segment};
 use super::simd::Segment8;
 use super::split::{NONE, SplitTree};
-use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex, vec_bytes};
+use super::{
+    BuildOptions, IndexError, IndexStats, PACKET, PacketRay, QueryCounter, Sphere, SphereIndex,
+    vec_bytes,
+};
 use crate::math::Vec3;
 use rayon::prelude::*;
 use std::time::Instant;
+use wide::f32x8;
 
 /// One node: ball bounds and either two children or a leaf range.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -484,7 +488,227 @@ impl KdTree {
     }
 }
 
+/// Per-packet terms of the 8-lane slab test (lane `k`: ray `k` of the packet).
+struct Slab8 {
+    o: [f32x8; 3],
+    inv: [f32x8; 3],
+    pad: [f32x8; 3],
+    t0: f32x8,
+    t1: f32x8,
+}
+
+impl Slab8 {
+    /// Lanes whose ray meets `nd`'s bounds within its `[t0, t1]`: per lane the same IEEE
+    /// operations as [`KdTree::slab`] with `FAR = true` (a pad of 0 gives the near path's
+    /// values exactly; `fast_min` / `fast_max` are the same compare-and-select), 8-wide or
+    /// one lane at a time.
+    #[inline(always)]
+    fn meets<const SIMD: bool>(&self, nd: &Node) -> u32 {
+        if SIMD {
+            let mut lo = self.t0;
+            let mut hi = self.t1;
+            for a in 0..3 {
+                let ta = (f32x8::splat(nd.min[a]) - self.o[a]) * self.inv[a];
+                let tb = (f32x8::splat(nd.max[a]) - self.o[a]) * self.inv[a];
+                lo = lo.fast_max(ta.fast_min(tb) - self.pad[a]);
+                hi = hi.fast_min(ta.fast_max(tb) + self.pad[a]);
+            }
+            return lo.simd_le(hi).to_bitmask();
+        }
+        let (o, inv, pad) = (
+            self.o.map(|v| v.to_array()),
+            self.inv.map(|v| v.to_array()),
+            self.pad.map(|v| v.to_array()),
+        );
+        let (t0, t1) = (self.t0.to_array(), self.t1.to_array());
+        let mut m = 0;
+        for k in 0..PACKET {
+            let s = Slab {
+                o: std::array::from_fn(|a| o[a][k]),
+                inv: std::array::from_fn(|a| inv[a][k]),
+                pad: std::array::from_fn(|a| pad[a][k]),
+            };
+            let (lo, hi) = KdTree::slab::<true>(nd, &s, t0[k], t1[k]);
+            if lo <= hi {
+                m |= 1 << k;
+            }
+        }
+        m
+    }
+}
+
+impl KdTree {
+    /// [`SphereIndex::crossing_packet_counted`] on the 8-wide (`SIMD = true`) or the scalar
+    /// path; both report the same hits in the same order.
+    ///
+    /// Rays are taken [`PACKET`] at a time. One depth-first traversal serves the packet:
+    /// a node's two children are slab-tested against the 8 rays at once (one ray per
+    /// lane, each with its own far-origin pad) and a child is entered with the mask of
+    /// the active rays that meet it, so every ray enters exactly the nodes its single
+    /// query enters, in the same order; a leaf's blocks are then tested for each ray of
+    /// the mask with the canonical 8-sphere test. Per ray the hits, and their order, are
+    /// those of [`SphereIndex::crossing`]. Rays whose segment is a point (zero
+    /// direction) take the single query's point walk.
+    pub fn crossing_packet_with<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        mut f: F,
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        for (pi, packet) in rays.chunks(PACKET).enumerate() {
+            self.packet8::<SIMD, C, F>(packet, pi * PACKET, counter, &mut f);
+        }
+    }
+
+    /// One packet of at most [`PACKET`] rays; lane `k` is reported as `base + k`.
+    #[inline(always)]
+    fn packet8<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        base: usize,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let mut segs: [Option<(Segment, Segment8)>; PACKET] = [None; PACKET];
+        let mut o = [[0.0f32; PACKET]; 3];
+        let mut inv = [[0.0f32; PACKET]; 3];
+        let mut pad = [[0.0f32; PACKET]; 3];
+        let mut t0 = [1.0f32; PACKET];
+        let mut t1 = [0.0f32; PACKET];
+        for (k, r) in rays.iter().enumerate() {
+            let Some(seg) = Segment::new(r.origin, r.dir, r.t_min, r.t_max) else {
+                continue;
+            };
+            if seg.is_point() {
+                self.crossing_with::<SIMD, C, _>(r.origin, r.dir, r.t_min, r.t_max, counter, |h| {
+                    f(base + k, h)
+                });
+                continue;
+            }
+            let i = [1.0 / r.dir.x, 1.0 / r.dir.y, 1.0 / r.dir.z];
+            let err = slab_error(r.origin, self.lo, self.ext, self.scale_len);
+            let p = if err <= 0.5 * self.margin {
+                [0.0; 3]
+            } else {
+                let pd = (16.0 / 6.0 * err) as f32;
+                i.map(|x| pd * x.abs())
+            };
+            for a in 0..3 {
+                o[a][k] = r.origin[a];
+                inv[a][k] = i[a];
+                pad[a][k] = p[a];
+            }
+            t0[k] = seg.t_min;
+            t1[k] = seg.t_max;
+            segs[k] = Some((seg, Segment8::new(&seg)));
+        }
+        let mut s = Slab8 {
+            o: o.map(f32x8::from),
+            inv: inv.map(f32x8::from),
+            pad: pad.map(f32x8::from),
+            t0: f32x8::from(t0),
+            t1: f32x8::from(t1),
+        };
+        let live = segs
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (k, x)| if x.is_some() { m | 1 << k } else { m });
+        if live == 0 {
+            return;
+        }
+        let nodes = &self.nodes[..];
+        counter.visit(1);
+        // the root clip, per lane (as the single query's first slab test)
+        let root = &nodes[0];
+        let (mut c0, mut c1) = ([1.0f32; PACKET], [0.0f32; PACKET]);
+        let mut active = 0u32;
+        for k in 0..PACKET {
+            if live >> k & 1 == 0 {
+                continue;
+            }
+            let sl = Slab {
+                o: std::array::from_fn(|a| o[a][k]),
+                inv: std::array::from_fn(|a| inv[a][k]),
+                pad: std::array::from_fn(|a| pad[a][k]),
+            };
+            let (lo, hi) = if pad[0][k] == 0.0 && pad[1][k] == 0.0 && pad[2][k] == 0.0 {
+                Self::slab::<false>(root, &sl, t0[k], t1[k])
+            } else {
+                Self::slab::<true>(root, &sl, t0[k], t1[k])
+            };
+            if lo <= hi {
+                active |= 1 << k;
+                (c0[k], c1[k]) = (lo, hi);
+            }
+        }
+        if active == 0 {
+            return;
+        }
+        s.t0 = f32x8::from(c0);
+        s.t1 = f32x8::from(c1);
+        let mut stack = [(0u32, 0u32); STACK];
+        let mut sp = 0usize;
+        let (mut cur, mut mask) = (0usize, active);
+        loop {
+            let nd = &nodes[cur];
+            if nd.b != 0 {
+                let (b0, count) = (nd.a as usize, nd.b as usize);
+                let mut m = mask;
+                while m != 0 {
+                    let k = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if let Some((seg, seg8)) = &segs[k & (PACKET - 1)] {
+                        self.blocks.crossing::<SIMD, C, _>(
+                            b0,
+                            count.div_ceil(W),
+                            count as u32,
+                            seg,
+                            seg8,
+                            counter,
+                            &mut |h| f(base + k, h),
+                        );
+                    }
+                }
+            } else {
+                let c = nd.a as usize;
+                counter.visit(2);
+                let m0 = mask & s.meets::<SIMD>(&nodes[c]);
+                let m1 = mask & s.meets::<SIMD>(&nodes[c + 1]);
+                if m0 != 0 {
+                    if m1 != 0 && sp < STACK {
+                        stack[sp] = ((c + 1) as u32, m1);
+                        sp += 1;
+                    }
+                    (cur, mask) = (c, m0);
+                    continue;
+                } else if m1 != 0 {
+                    (cur, mask) = (c + 1, m1);
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            (cur, mask) = (stack[sp].0 as usize, stack[sp].1);
+        }
+    }
+}
+
 impl SphereIndex for KdTree {
+    #[inline]
+    fn crossing_packet_counted<C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        f: F,
+    ) {
+        self.crossing_packet_with::<true, C, F>(rays, counter, f)
+    }
+
     #[inline]
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
         self.covering_with::<true, C, F>(p, counter, f)

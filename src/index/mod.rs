@@ -435,6 +435,37 @@ impl std::ops::AddAssign for QueryCounts {
     }
 }
 
+/// Rays per packet of the specialised packet queries ([`SphereIndex::crossing_packet`]).
+pub const PACKET: usize = 8;
+
+/// One segment of a packet query: `{origin + t dir : t in [t_min, t_max]}`, with the
+/// same meaning (and the same rules for degenerate input) as the arguments of
+/// [`SphereIndex::crossing`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PacketRay {
+    /// Origin.
+    pub origin: Vec3,
+    /// Direction (any length; `t` is in units of `|dir|`).
+    pub dir: Vec3,
+    /// Start parameter.
+    pub t_min: f32,
+    /// End parameter.
+    pub t_max: f32,
+}
+
+impl PacketRay {
+    /// A packet ray from the four arguments of [`SphereIndex::crossing`].
+    #[inline]
+    pub fn new(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Self {
+        Self {
+            origin,
+            dir,
+            t_min,
+            t_max,
+        }
+    }
+}
+
 /// The two exact queries every structure answers.
 pub trait SphereIndex: Send + Sync {
     /// [`SphereIndex::covering`] with counters.
@@ -472,6 +503,52 @@ pub trait SphereIndex: Send + Sync {
         f: F,
     ) {
         self.crossing_counted(origin, dir, t_min, t_max, &mut NoCount, f)
+    }
+
+    /// [`SphereIndex::crossing_packet`] with counters. The default answers the rays one
+    /// at a time with [`SphereIndex::crossing_counted`] (brute, grid and bvh keep it); the
+    /// kd-tree and the hashtree answer [`PACKET`] rays with one traversal.
+    fn crossing_packet_counted<C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        mut f: F,
+    ) {
+        for (lane, r) in rays.iter().enumerate() {
+            self.crossing_counted(r.origin, r.dir, r.t_min, r.t_max, counter, |h| f(lane, h));
+        }
+    }
+
+    /// A packet of segment queries answered together: calls `f(lane, hit)` once for every
+    /// sphere whose closed ball meets the segment `rays[lane]`, so that for every `lane`
+    /// the hits are exactly those of `crossing` on `rays[lane]` (the same spheres with
+    /// bit-identical `t_proj` and `dist_sq`). Any number of rays may be given (the
+    /// specialised structures take them [`PACKET`] at a time); they need not be
+    /// coherent, only coherent packets are faster. The order of the calls is
+    /// deterministic; hits of different lanes interleave, and the order of one lane's
+    /// hits is that of `crossing` for the kd-tree and the default implementation, and
+    /// may differ for the hashtree (which groups cells across rays; see its docs).
+    ///
+    /// ```
+    /// use hashbeam::index::{BuildOptions, Index, IndexKind, PacketRay, SphereIndex, Sphere};
+    /// use hashbeam::math::Vec3;
+    ///
+    /// let spheres = vec![
+    ///     Sphere::new(Vec3::new(0.0, 0.0, 0.0), 1.0),
+    ///     Sphere::new(Vec3::new(3.0, 0.0, 0.0), 0.5),
+    /// ];
+    /// let index = Index::build(IndexKind::Kdtree, &spheres, &BuildOptions::default()).unwrap();
+    /// let rays = [
+    ///     PacketRay::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, 10.0),
+    ///     PacketRay::new(Vec3::new(-5.0, 0.8, 0.0), Vec3::X, 0.0, 10.0),
+    /// ];
+    /// let mut hits = [0; 2];
+    /// index.crossing_packet(&rays, |lane, _hit| hits[lane] += 1);
+    /// assert_eq!(hits, [2, 1]);
+    /// ```
+    #[inline]
+    fn crossing_packet<F: FnMut(usize, CrossingHit)>(&self, rays: &[PacketRay], f: F) {
+        self.crossing_packet_counted(rays, &mut NoCount, f)
     }
 
     /// Sorted indices of the spheres covering `p` (allocates: for tests and tools).
@@ -674,6 +751,22 @@ impl SphereIndex for Index {
             Index::Grid(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
             Index::Bvh(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
             Index::Hashtree(x) => x.crossing_counted(origin, dir, t_min, t_max, counter, f),
+        }
+    }
+
+    #[inline]
+    fn crossing_packet_counted<C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        f: F,
+    ) {
+        match self {
+            Index::Brute(x) => x.crossing_packet_counted(rays, counter, f),
+            Index::Kdtree(x) => x.crossing_packet_counted(rays, counter, f),
+            Index::Grid(x) => x.crossing_packet_counted(rays, counter, f),
+            Index::Bvh(x) => x.crossing_packet_counted(rays, counter, f),
+            Index::Hashtree(x) => x.crossing_packet_counted(rays, counter, f),
         }
     }
 

@@ -80,7 +80,7 @@ mod query;
 
 use super::blocks::Blocks;
 use super::geom::CrossingHit;
-use super::{BuildOptions, IndexError, IndexStats, QueryCounter, Sphere, SphereIndex};
+use super::{BuildOptions, IndexError, IndexStats, PacketRay, QueryCounter, Sphere, SphereIndex};
 use crate::math::Vec3;
 
 /// References per chunk.
@@ -232,6 +232,16 @@ impl HashTree {
 }
 
 impl SphereIndex for HashTree {
+    #[inline]
+    fn crossing_packet_counted<C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        f: F,
+    ) {
+        self.crossing_packet_with::<true, C, F>(rays, counter, f)
+    }
+
     #[inline]
     fn covering_counted<C: QueryCounter, F: FnMut(u32)>(&self, p: Vec3, counter: &mut C, f: F) {
         self.covering_with::<true, C, F>(p, counter, f)

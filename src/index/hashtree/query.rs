@@ -2,11 +2,11 @@
 
 use super::build::{coarse_key, dir_cell, hash, key, quant};
 use super::{CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Q_LIMIT, SUB_BITS, Slot};
-use crate::index::QueryCounter;
 use crate::index::blocks::W;
 use crate::index::geom::{CrossingHit, Segment, clip64};
 use crate::index::kdtree::slab_error;
 use crate::index::simd::Segment8;
+use crate::index::{PACKET, PacketRay, QueryCounter};
 use crate::math::Vec3;
 use wide::{f32x8, u8x16};
 
@@ -99,11 +99,38 @@ fn need_mask<const SIMD: bool>(ch: &Chunk, bit: u32) -> u32 {
 
 /// A segment in one cell's byte frame: position at the cell's entry, direction, and the
 /// parameter range relative to the entry.
+#[derive(Clone, Copy)]
 struct Local {
     o: [f32; 3],
     inv: [f32; 3],
     u0: f32,
     u1: f32,
+}
+
+/// A level's DDA frame for one segment: its origin and direction in the level's quantised
+/// space and its clipped parameter range.
+struct Frame {
+    go: [f64; 3],
+    dq: [f64; 3],
+    linv: [f32; 3],
+    t0: f64,
+    t1: f64,
+}
+
+impl Frame {
+    /// The segment in the byte frame of cell `c`, entered at `t_in`.
+    #[inline(always)]
+    fn local(&self, c: [u64; 3], t_in: f64) -> Local {
+        let cw = (1u64 << SUB_BITS) as f64;
+        Local {
+            o: std::array::from_fn(|a| {
+                (self.go[a] + t_in * self.dq[a] - (c[a] as f64 - 1.0) * cw) as f32
+            }),
+            inv: self.linv,
+            u0: (self.t0 - t_in) as f32,
+            u1: (self.t1 - t_in) as f32,
+        }
+    }
 }
 
 #[inline(always)]
@@ -180,7 +207,232 @@ impl Batch {
     }
 }
 
+/// Cell visits a packet collects before it probes them (32 bytes each).
+const VISITS: usize = 256;
+
+/// One ray's visit of one cell in a packet query: the cell's key, the ray's lane, the
+/// face it entered through and its byte frame there.
+#[derive(Clone, Copy)]
+struct Visit {
+    key: u64,
+    lane: u8,
+    entry: u8,
+    l: Local,
+}
+
+/// Candidate blocks of a packet, with the mask of the rays each is tested for.
+struct PacketBatch {
+    b: [(u32, u32); BATCH],
+    n: usize,
+}
+
 impl HashTree {
+    /// [`crate::index::SphereIndex::crossing_packet_counted`] on the SIMD (`SIMD = true`)
+    /// or the scalar path; both report the same hits in the same order.
+    ///
+    /// Rays are taken [`PACKET`] at a time. Each ray's level DDA is the single query's
+    /// (the same cells, the same entry faces, so the same per-ray face-bit rule); the
+    /// visits of all rays of a packet on a level are collected, sorted by cell, and each
+    /// cell is probed once. For each of its chunks the byte boxes are slab-tested (16
+    /// references at a time) against every ray visiting it, giving per reference the
+    /// mask of the rays it passes for; each such block is then tested once per ray of
+    /// its mask with the canonical 8-sphere test. Per ray the hits are exactly those of
+    /// [`crate::index::SphereIndex::crossing`]; their order within a ray is by level,
+    /// then cell key, then reference (deterministic, not the single query's DDA order).
+    /// Rays whose segment is a point or whose origin is too far for the margin take the
+    /// single query.
+    pub fn crossing_packet_with<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        counter: &mut C,
+        mut f: F,
+    ) {
+        if self.levels.is_empty() {
+            return;
+        }
+        for (pi, packet) in rays.chunks(PACKET).enumerate() {
+            self.packet8::<SIMD, C, F>(packet, pi * PACKET, counter, &mut f);
+        }
+    }
+
+    /// One packet of at most [`PACKET`] rays; lane `k` is reported as `base + k`.
+    #[inline(always)]
+    fn packet8<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
+        &self,
+        rays: &[PacketRay],
+        base: usize,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let mut segs: [Option<(Segment, Segment8)>; PACKET] = [None; PACKET];
+        // per live lane: origin, direction and clipped range in f64
+        let mut geo = [([0.0f64; 3], [0.0f64; 3], 0.0f64, 0.0f64); PACKET];
+        for (k, r) in rays.iter().enumerate() {
+            let Some(seg) = Segment::new(r.origin, r.dir, r.t_min, r.t_max) else {
+                continue;
+            };
+            if seg.is_point()
+                || slab_error(r.origin, self.c_lo, self.c_ext, self.scale_len) > 0.5 * self.margin
+            {
+                self.crossing_with::<SIMD, C, _>(r.origin, r.dir, r.t_min, r.t_max, counter, |h| {
+                    f(base + k, h)
+                });
+                continue;
+            }
+            let o = [r.origin.x as f64, r.origin.y as f64, r.origin.z as f64];
+            let d = [r.dir.x as f64, r.dir.y as f64, r.dir.z as f64];
+            let Some((t0, t1)) = clip64(
+                o,
+                d,
+                self.clip_lo,
+                self.clip_hi,
+                seg.t_min as f64,
+                seg.t_max as f64,
+            ) else {
+                continue;
+            };
+            geo[k] = (o, d, t0, t1);
+            segs[k] = Some((seg, Segment8::new(&seg)));
+        }
+        if segs.iter().all(|x| x.is_none()) {
+            return;
+        }
+        let mut test = |b: usize, mut m: u32, counter: &mut C| {
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if let Some((seg, seg8)) = &segs[k & (PACKET - 1)] {
+                    self.blocks.crossing::<SIMD, C, _>(
+                        b,
+                        1,
+                        W as u32,
+                        seg,
+                        seg8,
+                        counter,
+                        &mut |h| f(base + k, h),
+                    );
+                }
+            }
+        };
+        let mut batch = PacketBatch {
+            b: [(0, 0); BATCH],
+            n: 0,
+        };
+        let empty = Visit {
+            key: 0,
+            lane: 0,
+            entry: 0,
+            l: Local {
+                o: [0.0; 3],
+                inv: [0.0; 3],
+                u0: 0.0,
+                u1: 0.0,
+            },
+        };
+        let mut visits = [empty; VISITS];
+        for lv in &self.levels {
+            let mut n = 0usize;
+            for k in 0..PACKET {
+                if segs[k].is_none() {
+                    continue;
+                }
+                let (o, d, t0, t1) = geo[k];
+                self.level_walk(
+                    lv,
+                    o,
+                    d,
+                    t0,
+                    t1,
+                    counter,
+                    |key, entry, fr, c, t_in, counter| {
+                        if n == VISITS {
+                            self.probe_visits::<SIMD, C>(
+                                &mut visits,
+                                &mut batch,
+                                counter,
+                                &mut test,
+                            );
+                            n = 0;
+                        }
+                        visits[n] = Visit {
+                            key,
+                            lane: k as u8,
+                            entry: entry as u8,
+                            l: fr.local(c, t_in),
+                        };
+                        n += 1;
+                    },
+                );
+            }
+            self.probe_visits::<SIMD, C>(&mut visits[..n], &mut batch, counter, &mut test);
+        }
+        for &(b, m) in &batch.b[..batch.n] {
+            test(b as usize, m, counter);
+        }
+    }
+
+    /// Probes the cells of `visits` (sorted here by cell, then lane), each once, and adds
+    /// every reference that starts a run and meets the segment of some visiting ray to
+    /// the batch, with the mask of those rays.
+    #[inline(always)]
+    fn probe_visits<const SIMD: bool, C: QueryCounter>(
+        &self,
+        visits: &mut [Visit],
+        batch: &mut PacketBatch,
+        counter: &mut C,
+        test: &mut impl FnMut(usize, u32, &mut C),
+    ) {
+        visits.sort_unstable_by_key(|v| (v.key, v.lane));
+        let mut i = 0;
+        while i < visits.len() {
+            let key = visits[i].key;
+            let mut j = i + 1;
+            while j < visits.len() && visits[j].key == key {
+                j += 1;
+            }
+            let group = &visits[i..j];
+            i = j;
+            counter.visit(1);
+            let Some(slot) = self.find(key) else {
+                continue;
+            };
+            let (c0, count) = (slot.chunk as usize, slot.count as usize);
+            for q in 0..count.div_ceil(CH) {
+                let ch = &self.chunks[c0 + q];
+                let valid = valid_mask(count - q * CH);
+                let mut rays = [0u32; CH];
+                let mut any = 0u32;
+                for v in group {
+                    let mut m = need_mask::<SIMD>(ch, v.entry as u32) & valid;
+                    if m != 0 {
+                        m &= slab_mask::<SIMD>(ch, &v.l);
+                    }
+                    any |= m;
+                    while m != 0 {
+                        let r = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        rays[r & (CH - 1)] |= 1 << v.lane;
+                    }
+                }
+                while any != 0 {
+                    let r = any.trailing_zeros() as usize;
+                    any &= any - 1;
+                    let b = ch.block[r & (CH - 1)];
+                    prefetch_lines(&self.blocks.blocks[b as usize], 2);
+                    prefetch_lines(&self.blocks.index[b as usize * W], 1);
+                    batch.b[batch.n] = (b, rays[r & (CH - 1)]);
+                    batch.n += 1;
+                    if batch.n == BATCH {
+                        for &(b, m) in &batch.b[..batch.n] {
+                            test(b as usize, m, counter);
+                        }
+                        batch.n = 0;
+                    }
+                }
+            }
+        }
+    }
+
     /// The slot of `key`, if the cell is stored.
     #[inline(always)]
     fn find(&self, key: u64) -> Option<&Slot> {
@@ -342,25 +594,53 @@ impl HashTree {
         };
         let mut batch = Batch::new();
         for lv in &self.levels {
-            self.level_pass::<SIMD, C>(lv, o, d, t0, t1, &mut batch, counter, &mut test);
+            self.level_walk(
+                lv,
+                o,
+                d,
+                t0,
+                t1,
+                counter,
+                |k, entry, fr, c, t_in, counter| {
+                    counter.visit(1);
+                    let Some(slot) = self.find(k) else {
+                        return;
+                    };
+                    let l = fr.local(c, t_in);
+                    let (c0, count) = (slot.chunk as usize, slot.count as usize);
+                    for j in 0..count.div_ceil(CH) {
+                        let ch = &self.chunks[c0 + j];
+                        let mut m = need_mask::<SIMD>(ch, entry) & valid_mask(count - j * CH);
+                        if m != 0 {
+                            m &= slab_mask::<SIMD>(ch, &l);
+                        }
+                        while m != 0 {
+                            let k = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            self.push(&mut batch, ch.block[k], counter, &mut test);
+                        }
+                    }
+                },
+            );
         }
         self.flush(&mut batch, counter, &mut test);
     }
 
-    /// One level's DDA over `[t0, t1]`: each stored cell's references that start a run
-    /// (entered through a face they are not listed across) and meet the segment.
+    /// One level's DDA over `[t0, t1]`: calls `cell(key, entry, frame, c, t_in)` for every
+    /// cell it visits in an occupied coarse cell (`entry`: the face it entered through,
+    /// `NO_FACE` for the first cell of a run), in DDA order. The one walk of both the
+    /// single and the packet segment query.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn level_pass<const SIMD: bool, C: QueryCounter>(
+    fn level_walk<C: QueryCounter>(
         &self,
         lv: &Level,
         o: [f64; 3],
         d: [f64; 3],
         t0: f64,
         t1: f64,
-        batch: &mut Batch,
         counter: &mut C,
-        test: &mut impl FnMut(usize, &mut C),
+        mut cell: impl FnMut(u64, u32, &Frame, [u64; 3], f64, &mut C),
     ) {
         let Some((t0, t1)) = clip64(o, d, lv.lo, lv.hi, t0, t1) else {
             return;
@@ -392,7 +672,13 @@ impl HashTree {
         };
         let mut next: [f64; 3] = std::array::from_fn(|a| wall(a, c[a], 1));
         let dl = dq.map(|x| x as f32);
-        let linv = dl.map(|x| 1.0 / x);
+        let frame = Frame {
+            go,
+            dq,
+            linv: dl.map(|x| 1.0 / x),
+            t0,
+            t1,
+        };
         let mut t_in = t0;
         let mut entry = NO_FACE;
         let mut cur_coarse = EMPTY_KEY;
@@ -449,30 +735,7 @@ impl HashTree {
                 entry = NO_FACE;
                 continue;
             }
-            counter.visit(1);
-            if let Some(slot) = self.find(key(lv.id, c)) {
-                let l = Local {
-                    o: std::array::from_fn(|a| {
-                        (go[a] + t_in * dq[a] - (c[a] as f64 - 1.0) * cw) as f32
-                    }),
-                    inv: linv,
-                    u0: (t0 - t_in) as f32,
-                    u1: (t1 - t_in) as f32,
-                };
-                let (c0, count) = (slot.chunk as usize, slot.count as usize);
-                for j in 0..count.div_ceil(CH) {
-                    let ch = &self.chunks[c0 + j];
-                    let mut m = need_mask::<SIMD>(ch, entry) & valid_mask(count - j * CH);
-                    if m != 0 {
-                        m &= slab_mask::<SIMD>(ch, &l);
-                    }
-                    while m != 0 {
-                        let k = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.push(batch, ch.block[k], counter, test);
-                    }
-                }
-            }
+            cell(key(lv.id, c), entry, &frame, c, t_in, counter);
             // the next wall
             let mut a = 0;
             if next[1] < next[a] {
