@@ -57,7 +57,7 @@ fn verified_run_with_json() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let tables = v["tables"].as_array().unwrap();
-    assert_eq!(tables.len(), 4);
+    assert_eq!(tables.len(), 7);
     // the point table has brute and kiddo at least; every row reports the same hits
     let point = &tables[0]["rows"].as_array().unwrap();
     let names: Vec<&str> = point
@@ -180,9 +180,9 @@ fn interleaved_rounds_report_their_spread() {
         assert!(out.contains(col), "no `{col}` column:\n{out}");
     }
     // every row has its spreads: three in the point table, two (no kiddo) in each of
-    // the three segment tables
+    // the three segment tables and in each of the three packet tables
     let spreads = out.lines().filter(|l| l.contains('±')).count();
-    assert_eq!(spreads, 3 + 3 * 2, "{out}");
+    assert_eq!(spreads, 3 + 6 * 2, "{out}");
     if std::path::Path::new("/proc/loadavg").exists() {
         assert!(out.contains("load average"), "{out}");
     }

@@ -2,7 +2,7 @@
 //! they answer, their builds and the per-query callbacks the measurement times.
 
 use super::kiddo::KiddoPoints;
-use super::streams::{SegmentLength, SegmentQuery};
+use super::streams::{SegmentLength, SegmentPacket, SegmentQuery};
 use crate::error::{Error, Result};
 use crate::index::BuildOptions;
 use crate::index::{Index, IndexError, IndexKind, IndexStats, QueryCounts, Sphere, SphereIndex};
@@ -97,7 +97,13 @@ impl Contender {
 
     /// True when the contender answers queries of type `q` (`kiddo`: points only).
     pub fn answers(self, q: QueryType) -> bool {
-        !matches!((self, q), (Contender::Kiddo, QueryType::Segment(_)))
+        !matches!(
+            (self, q),
+            (
+                Contender::Kiddo,
+                QueryType::Segment(_) | QueryType::Packet(_)
+            )
+        )
     }
 }
 
@@ -109,6 +115,9 @@ pub enum QueryType {
     Point,
     /// `crossing` on the camera segments of one length.
     Segment(SegmentLength),
+    /// `crossing_packet` on the same segments, 8 consecutive ones (tile order) per packet;
+    /// one query is one packet.
+    Packet(SegmentLength),
 }
 
 impl From<QueryType> for String {
@@ -122,6 +131,7 @@ impl fmt::Display for QueryType {
         match self {
             QueryType::Point => f.write_str("point"),
             QueryType::Segment(l) => write!(f, "segment-{}", l.name()),
+            QueryType::Packet(l) => write!(f, "packet-{}", l.name()),
         }
     }
 }
@@ -134,6 +144,26 @@ impl QueryType {
         QueryType::Segment(SegmentLength::Quarter),
         QueryType::Segment(SegmentLength::Whole),
     ];
+
+    /// The packet queries of the three segment lengths.
+    pub const PACKETS: [QueryType; 3] = [
+        QueryType::Packet(SegmentLength::Short),
+        QueryType::Packet(SegmentLength::Quarter),
+        QueryType::Packet(SegmentLength::Whole),
+    ];
+
+    /// Every table of `hashbeam bench`: [`QueryType::ALL`], then [`QueryType::PACKETS`].
+    pub fn tables() -> impl Iterator<Item = QueryType> {
+        Self::ALL.into_iter().chain(Self::PACKETS)
+    }
+
+    /// The segment length of a segment or packet query.
+    pub fn length(self) -> Option<SegmentLength> {
+        match self {
+            QueryType::Point => None,
+            QueryType::Segment(l) | QueryType::Packet(l) => Some(l),
+        }
+    }
 }
 
 /// A built contender.
@@ -253,6 +283,33 @@ pub fn count_points(b: &Built, qs: &[Vec3]) -> QueryCounts {
         match b {
             Built::Index(ix) => ix.covering_counted(*p, &mut c, |_| {}),
             Built::Kiddo(k) => k.covering_counted(*p, &mut c, |_| {}),
+        }
+    }
+    c
+}
+
+/// One packet query (nothing for `kiddo`): `(spheres reported, checksum)`, the checksum
+/// as [`segment_query`]'s.
+#[inline(always)]
+pub fn packet_query(b: &Built, q: &SegmentPacket) -> (u64, u64) {
+    let (mut n, mut s) = (0u64, 0u64);
+    if let Built::Index(ix) = b {
+        ix.crossing_packet(q.rays(), |_, h| {
+            n += 1;
+            s = s
+                .wrapping_add(h.index as u64)
+                .wrapping_add((h.t_proj.to_bits() ^ h.dist_sq.to_bits()) as u64);
+        });
+    }
+    (n, s)
+}
+
+/// The counters of a counting pass over packet queries.
+pub fn count_packets(b: &Built, qs: &[SegmentPacket]) -> QueryCounts {
+    let mut c = QueryCounts::default();
+    if let Built::Index(ix) = b {
+        for p in qs {
+            ix.crossing_packet_counted(p.rays(), &mut c, |_, _| {});
         }
     }
     c

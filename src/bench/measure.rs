@@ -19,11 +19,11 @@
 //! `t_proj`, `dist_sq`) into a checksum so that no work is optimised away.
 
 use super::contenders::{
-    Built, Contender, QueryType, build, count_points, count_segments, point_query, segment_query,
-    stats_info,
+    Built, Contender, QueryType, build, count_packets, count_points, count_segments, packet_query,
+    point_query, segment_query, stats_info,
 };
 use super::report::{BenchReport, Counts, Machine, Measured, Settings, Timing, assemble_table};
-use super::streams::{QueryStreams, Stream};
+use super::streams::{QueryStreams, SegmentPacket, Stream};
 use super::verify::{OracleAnswers, VerifyReport, subset, verify_against};
 use crate::error::{Error, Result};
 use crate::index::{BuildOptions, Index, IndexKind, QueryCounts, Sphere};
@@ -412,6 +412,24 @@ pub fn measure_query(
             &count_points,
             &mut say,
         ),
+        QueryType::Packet(len) => {
+            // coherent: 8 consecutive tile-ordered segments per packet; shuffled: packets
+            // of 8 shuffled (incoherent) segments
+            let st = streams.segments(len);
+            let packets = Stream {
+                coherent: SegmentPacket::chunk(&st.coherent),
+                shuffled: SegmentPacket::chunk(&st.shuffled),
+            };
+            interleaved(
+                pools,
+                &members,
+                &packets,
+                plan,
+                &packet_query,
+                &count_packets,
+                &mut say,
+            )
+        }
         QueryType::Segment(len) => {
             let st = streams.segments(len);
             interleaved(
@@ -486,8 +504,7 @@ pub fn run_bench(
         budget_s: cfg.pass_budget_s,
         shuffled: true,
     };
-    let tables = QueryType::ALL
-        .into_iter()
+    let tables = QueryType::tables()
         .map(|q| {
             let measured = measure_query(q, &built, &streams, &pools, &plan, progress);
             assemble_table(q, &streams, &infos, measured, spheres.len(), &mut notes)

@@ -375,7 +375,10 @@ pub fn assemble_table(
     n_spheres: usize,
     notes: &mut Vec<String>,
 ) -> QueryTable {
-    let queries = streams.points.coherent.len();
+    let queries = match q {
+        QueryType::Packet(_) => streams.points.coherent.len().div_ceil(crate::index::PACKET),
+        _ => streams.points.coherent.len(),
+    };
     let mut rows: Vec<Row> = Vec::new();
     for (c, m) in measured {
         let Some(info) = infos.iter().find(|i| i.structure == c) else {
@@ -446,10 +449,7 @@ pub fn assemble_table(
     }
     QueryTable {
         query: q,
-        length: match q {
-            QueryType::Point => None,
-            QueryType::Segment(l) => Some(streams.info.lengths[l as usize]),
-        },
+        length: q.length().map(|l| streams.info.lengths[l as usize]),
         queries,
         rows,
     }

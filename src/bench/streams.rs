@@ -26,10 +26,10 @@
 //!
 //! Cost: O(queries log queries) time and 16 (point) or 32 (segment) bytes per query.
 
-use crate::index::Sphere;
 /// Morton code of a point in a box (the index layer's [`crate::index::morton`]).
 pub use crate::index::morton::morton;
 use crate::index::morton::morton_order;
+use crate::index::{PACKET, PacketRay, Sphere};
 use crate::math::{Aabb, Vec3};
 use crate::sampling::{Rng, stream};
 use serde::Serialize;
@@ -51,6 +51,36 @@ impl SegmentQuery {
     /// Length of the segment in world units (`dir` is unit length).
     pub fn length(&self) -> f32 {
         self.t_max - self.t_min
+    }
+}
+
+/// Up to [`PACKET`] consecutive segments of a stream, answered by one
+/// [`crate::index::SphereIndex::crossing_packet`] query (the bench's packet tables).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentPacket {
+    rays: [PacketRay; PACKET],
+    len: usize,
+}
+
+impl SegmentPacket {
+    /// The rays of the packet.
+    #[inline(always)]
+    pub fn rays(&self) -> &[PacketRay] {
+        &self.rays[..self.len]
+    }
+
+    /// Packets of 8 consecutive queries of `qs` (the last one may hold fewer): from a
+    /// tile-ordered stream, 8 neighbouring pixels of a row of a tile.
+    pub fn chunk(qs: &[SegmentQuery]) -> Vec<SegmentPacket> {
+        qs.chunks(PACKET)
+            .map(|c| {
+                let mut rays = [PacketRay::new(Vec3::ZERO, Vec3::ZERO, 0.0, 0.0); PACKET];
+                for (r, q) in rays.iter_mut().zip(c) {
+                    *r = PacketRay::new(q.origin, q.dir, q.t_min, q.t_max);
+                }
+                SegmentPacket { rays, len: c.len() }
+            })
+            .collect()
     }
 }
 

@@ -135,6 +135,14 @@ fn title(q: QueryType, length: Option<f32>, mean: f32, queries: usize) -> String
             },
             sig3(mean as f64)
         ),
+        QueryType::Packet(l) => format!(
+            "packet queries (crossing_packet), {}: {queries} packets of 8 consecutive segments \
+             of the segment-{} stream (8 neighbouring pixels of a tile row; shuffled column: \
+             packets of 8 shuffled segments); one query = one packet; mean length {}",
+            l.name(),
+            l.name(),
+            sig3(mean as f64)
+        ),
     }
 }
 
@@ -185,10 +193,10 @@ pub fn render(report: &BenchReport) -> String {
     let threads = s.threads;
     for t in &report.tables {
         out.push('\n');
-        let mean = match t.query {
-            QueryType::Point => 0.0,
-            QueryType::Segment(l) => report.streams.mean_lengths[l as usize],
-        };
+        let mean = t
+            .query
+            .length()
+            .map_or(0.0, |l| report.streams.mean_lengths[l as usize]);
         let _ = writeln!(out, "== {}", title(t.query, t.length, mean, t.queries));
         let mut header = vec![
             "structure",

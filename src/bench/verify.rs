@@ -8,7 +8,7 @@
 
 use super::contenders::{Built, Contender, QueryType};
 use super::streams::{QueryStreams, SegmentLength};
-use crate::index::{CrossingHit, Index, SphereIndex};
+use crate::index::{CrossingHit, Index, PACKET, PacketRay, SphereIndex};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -211,7 +211,7 @@ pub fn verify_against(
     streams: &QueryStreams,
     report: &mut VerifyReport,
 ) {
-    for q in QueryType::ALL {
+    for q in QueryType::tables() {
         let mut bad = 0;
         let mut note = |report: &mut VerifyReport, i: usize, detail: String| {
             bad += 1;
@@ -247,6 +247,29 @@ pub fn verify_against(
                 for (i, want) in answers {
                     let s = segs[*i];
                     let got = ix.crossing_vec(s.origin, s.dir, s.t_min, s.t_max);
+                    if let Err(d) = compare_crossing(want, &got) {
+                        note(report, *i, d);
+                    }
+                }
+                answers.len()
+            }
+            QueryType::Packet(len) => {
+                let Built::Index(ix) = b else { continue };
+                let segs = &streams.segments(len).coherent;
+                let answers = &oracle.segments[len as usize];
+                for (i, want) in answers {
+                    // the packet of 8 consecutive segments holding query `i`, lane `i % 8`
+                    let (p0, lane) = (i - i % PACKET, i % PACKET);
+                    let rays: Vec<PacketRay> = segs[p0..(p0 + PACKET).min(segs.len())]
+                        .iter()
+                        .map(|s| PacketRay::new(s.origin, s.dir, s.t_min, s.t_max))
+                        .collect();
+                    let mut got = Vec::new();
+                    ix.crossing_packet(&rays, |k, h| {
+                        if k == lane {
+                            got.push(h)
+                        }
+                    });
                     if let Err(d) = compare_crossing(want, &got) {
                         note(report, *i, d);
                     }
@@ -333,9 +356,9 @@ mod tests {
         let kiddo = Built::Kiddo(KiddoPoints::build(&spheres).unwrap());
         verify_against(Contender::Kiddo, &kiddo, &oracle, &streams, &mut r);
         assert!(r.passed(), "{:?}", r.examples);
-        // brute: 4 query types of 100 queries; kiddo: points only
+        // brute: 7 query types (point, 3 segment, 3 packet) of 100 queries; kiddo: points
         let total: usize = r.checked.iter().map(|c| c.2).sum();
-        assert_eq!(total, 5 * 100);
+        assert_eq!(total, 8 * 100);
 
         // an index over slightly smaller radii is a structure that misses spheres
         let shrunk: Vec<Sphere> = spheres
@@ -348,9 +371,9 @@ mod tests {
         assert!(!r.passed());
         assert!(r.mismatches > 50, "only {} mismatches", r.mismatches);
         assert!(r.examples.iter().all(|m| m.detail.contains("missing")));
-        assert!(r.examples.len() <= 40);
+        assert!(r.examples.len() <= 70);
         // every query type is caught
-        for q in QueryType::ALL {
+        for q in QueryType::tables() {
             assert!(r.examples.iter().any(|m| m.query == q), "{q} not caught");
         }
     }

@@ -207,7 +207,8 @@ impl Batch {
     }
 }
 
-/// Cell visits a packet collects before it probes them (32 bytes each).
+/// Cell visits a packet collects before it probes them (32 bytes each; a full buffer is
+/// probed and refilled, so a cell may be probed again, never a ray tested twice).
 const VISITS: usize = 256;
 
 /// One ray's visit of one cell in a packet query: the cell's key, the ray's lane, the
