@@ -241,6 +241,12 @@ pub fn run(args: InfoArgs) -> Result<()> {
     if let Some(fg) = set.final_gather {
         photon.push(format!("final gather {}", if fg { "on" } else { "off" }));
     }
+    if let Some(bc) = set.boundary_correction {
+        photon.push(format!(
+            "boundary correction {}",
+            if bc { "on" } else { "off" }
+        ));
+    }
     if let Some(s) = set.single_scatter {
         photon.push(format!("single scatter {}", s.name()));
     }

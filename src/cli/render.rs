@@ -133,6 +133,11 @@ pub struct RenderArgs {
     /// photon: no final gathering, whatever the scene's `render.final_gather` says.
     #[arg(long, conflicts_with = "final_gather")]
     pub no_final_gather: bool,
+    /// photon: no kernel renormalisation at boundaries (segment ends in media, edges of
+    /// quad and box faces), whatever the scene's `render.boundary_correction` says: the
+    /// estimate before the issue 15 correction, for comparisons.
+    #[arg(long)]
+    pub no_boundary_correction: bool,
     /// photon, reverse: build the maps of a pass one after the other instead of
     /// concurrently (largest first).
     #[arg(long)]
@@ -172,6 +177,9 @@ const FLAGS: &[Flag] = &[
     ("--single-scatter", PHOTON, |a| a.single_scatter.is_some()),
     ("--final-gather", PHOTON, |a| a.final_gather),
     ("--no-final-gather", PHOTON, |a| a.no_final_gather),
+    ("--no-boundary-correction", PHOTON, |a| {
+        a.no_boundary_correction
+    }),
     ("--sequential-build", PROGRESSIVE, |a| a.sequential_build),
     ("--pixel-radius", REVERSE, |a| a.pixel_radius.is_some()),
 ];
@@ -344,6 +352,9 @@ fn photon_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PhotonOpt
         o.final_gather = true;
     } else if args.no_final_gather {
         o.final_gather = false;
+    }
+    if args.no_boundary_correction {
+        o.boundary_correction = false;
     }
     o
 }

@@ -25,9 +25,44 @@ pub struct TriangleMesh {
     /// Triangles as three indices into `positions`, counter-clockwise seen from the
     /// front (outside).
     pub indices: Vec<[u32; 3]>,
+    /// Triangles `2i` and `2i + 1` make the planar parallelogram face `i` (the meshes of
+    /// [`TriangleMesh::quad`] and [`TriangleMesh::cuboid`], also after an affine
+    /// [`TriangleMesh::transform`] or a [`TriangleMesh::flip`]): the face's edges are
+    /// known ([`TriangleMesh::quad_face`]), which the photon estimates use to
+    /// renormalise their kernels there. False for loaded meshes.
+    pub quad_faces: bool,
 }
 
 impl TriangleMesh {
+    /// The parallelogram face of triangle `prim` as `(corner, edge, edge)` when the mesh
+    /// has [`TriangleMesh::quad_faces`]: the two triangles' unshared vertices and their
+    /// shared diagonal.
+    ///
+    /// ```
+    /// use hashbeam::geometry::TriangleMesh;
+    /// use hashbeam::math::Vec3;
+    /// let m = TriangleMesh::quad(Vec3::ZERO, Vec3::X, Vec3::Z);
+    /// let (c, e1, e2) = m.quad_face(1).unwrap();
+    /// // the same parallelogram: its area and its four corners
+    /// assert_eq!(e1.cross(e2).length(), 1.0);
+    /// assert!([c, c + e1, c + e2, c + e1 + e2].contains(&Vec3::new(1.0, 0.0, 1.0)));
+    /// ```
+    pub fn quad_face(&self, prim: u32) -> Option<(Vec3, Vec3, Vec3)> {
+        if !self.quad_faces {
+            return None;
+        }
+        let first = (prim & !1) as usize;
+        let [t0, t1] = [*self.indices.get(first)?, *self.indices.get(first + 1)?];
+        // rotate t0 so that its vertex missing from t1 comes first
+        let k = t0.iter().position(|i| !t1.contains(i))?;
+        let (x, s1, s2) = (t0[k], t0[(k + 1) % 3], t0[(k + 2) % 3]);
+        if !(t1.contains(&s1) && t1.contains(&s2)) {
+            return None;
+        }
+        let p = |i: u32| self.positions[i as usize];
+        Some((p(x), p(s1) - p(x), p(s2) - p(x)))
+    }
+
     /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.indices.len()
@@ -78,6 +113,7 @@ impl TriangleMesh {
                 Vec2::new(0.0, 1.0),
             ],
             indices: vec![[0, 1, 2], [0, 2, 3]],
+            quad_faces: true,
         }
     }
 
@@ -110,6 +146,7 @@ impl TriangleMesh {
             normals: Vec::new(),
             uvs: Vec::new(),
             indices,
+            quad_faces: true,
         }
     }
 

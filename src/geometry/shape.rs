@@ -104,7 +104,47 @@ impl Disk {
     }
 }
 
+/// A planar face of a shape whose boundary is known ([`Shape::face`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Face {
+    /// The parallelogram `corner + a e1 + b e2`, `a, b in [0, 1]`.
+    Parallelogram {
+        /// A corner.
+        corner: Vec3,
+        /// One edge from `corner`.
+        e1: Vec3,
+        /// The other edge from `corner`.
+        e2: Vec3,
+    },
+    /// A disk.
+    Disk {
+        /// Centre.
+        center: Vec3,
+        /// Unit normal.
+        normal: Vec3,
+        /// Radius.
+        radius: f32,
+    },
+}
+
 impl Shape {
+    /// The planar face that primitive `prim` lies on, when its boundary is known: the
+    /// parallelogram of a quad or box face ([`TriangleMesh::quad_face`]), a disk; `None`
+    /// for spheres (no boundary) and loaded meshes.
+    pub fn face(&self, prim: u32) -> Option<Face> {
+        match self {
+            Shape::Mesh(m) => m
+                .quad_face(prim)
+                .map(|(corner, e1, e2)| Face::Parallelogram { corner, e1, e2 }),
+            Shape::Sphere(_) => None,
+            Shape::Disk(d) => Some(Face::Disk {
+                center: d.center,
+                normal: d.normal,
+                radius: d.radius,
+            }),
+        }
+    }
+
     /// Number of BVH primitives (triangles of a mesh; 1 otherwise).
     pub fn prim_count(&self) -> usize {
         match self {

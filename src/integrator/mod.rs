@@ -19,12 +19,13 @@
 //! pixel, sample)` (camera) or `(seed, pass, path)` (light); it holds no other state,
 //! so images do not depend on the thread count.
 //!
-//! Imports inside the layer go one way: `progressive`, `kernel`, `groups` and `direct`
+//! Imports inside the layer go one way: `progressive`, `kernel`, `boundary`, `groups` and `direct`
 //! use only lower layers; `lightpath` uses none of the integrators (only the engine's
 //! cancel flag), nor does `tally` (photon tallies, a light-path visitor); `path`,
 //! `photon` and `reverse` use those and not each other; `measure` (the sensors read by
 //! `path` or `photon`) sits above them.
 
+pub mod boundary;
 pub mod direct;
 pub mod groups;
 pub mod kernel;

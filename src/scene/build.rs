@@ -1516,6 +1516,7 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
             p => p,
         },
         final_gather: desc.render.final_gather,
+        boundary_correction: desc.render.boundary_correction,
         single_scatter: desc.render.single_scatter,
         k: match desc.render.k {
             Some(k) if let Some(e) = rules::neighbours(k as u64) => {

@@ -188,6 +188,8 @@ pub struct RenderDesc {
     pub pass_spp: Option<u32>,
     /// Photon mapping: one final-gather ray at the first diffuse hit.
     pub final_gather: Option<bool>,
+    /// Photon mapping: renormalise the kernels at boundaries (segment ends, face edges).
+    pub boundary_correction: Option<bool>,
     /// Photon mapping: how single scattering of direct light is counted.
     pub single_scatter: Option<SingleScatterName>,
     /// Photon mapping: neighbours for the density radius.

@@ -69,6 +69,9 @@ pub struct RenderSettings {
     pub pass_spp: Option<u32>,
     /// Photon mapping: final gathering (`None`: the integrator's default).
     pub final_gather: Option<bool>,
+    /// Photon mapping: kernel renormalisation at boundaries (`None`: the integrator's
+    /// default, on).
+    pub boundary_correction: Option<bool>,
     /// Photon mapping: single scattering of direct light (`None`: the integrator's
     /// default).
     pub single_scatter: Option<SingleScatterName>,

@@ -37,16 +37,17 @@
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
 
 use super::map::PhotonMap;
-use super::{PhotonMaps, PhotonOptions, SingleScatter};
+use super::{Kernel, PhotonMaps, PhotonOptions, SingleScatter};
 use crate::geometry::SurfaceHit;
 use crate::index::{CrossingHit, SphereIndex};
+use crate::integrator::boundary::{BeamCuts, FaceCuts};
 pub use crate::integrator::direct::shadow_transmittance;
 use crate::integrator::direct::{Vertex, direct_light};
-use crate::integrator::kernel::{NORMAL_COS, kernel_weight};
+use crate::integrator::kernel::NORMAL_COS;
 use crate::integrator::progressive::{CameraWalk, SurfaceStep};
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
-use crate::math::{Ray, Vec3};
+use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::{MediumEvent, Phase, Transmittance};
 use crate::profile::{Probe, Stage};
 use crate::sampling::Rng;
@@ -106,6 +107,8 @@ impl Estimator<'_> {
         let mut walk = CameraWalk::new(*ray, medium);
         let mut specular = true;
         let mut gathered = false;
+        // the plane of the surface the walk's ray leaves (None: its start is no boundary)
+        let mut from: Option<(Vec3, Vec3)> = None;
         loop {
             let ray = walk.ray;
             let hit = scene.intersect_timed(&ray, &mut scratch.probe);
@@ -114,7 +117,23 @@ impl Estimator<'_> {
                 if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
                     let sub = Ray::new(ray.at(t0), ray.d);
                     let len = t1 - t0;
-                    l += walk.beta * self.inscatter(&sub, m, len, rng, scratch);
+                    let cuts = if opts.boundary_correction {
+                        let bounds = &scene.world_bounds;
+                        let start = if t0 > 0.0 {
+                            Some(box_face(bounds, sub.o))
+                        } else {
+                            from
+                        };
+                        let end = if t1 < t_hit {
+                            Some(box_face(bounds, ray.at(t1)))
+                        } else {
+                            hit.map(|h| (h.p, h.ng))
+                        };
+                        BeamCuts::new(sub.o, sub.d, start, end)
+                    } else {
+                        BeamCuts::NONE
+                    };
+                    l += walk.beta * self.inscatter_cut(&sub, m, len, &cuts, rng, scratch);
                     // volume emission seen directly (photons carry only light that
                     // scattered at least once)
                     l += walk.beta * scratch.track.emitted();
@@ -138,6 +157,7 @@ impl Estimator<'_> {
             }
             let mat = scene.material(&hit);
             let medium = walk.medium;
+            from = Some((hit.p, hit.ng));
             match walk.at_surface(scene, &hit, mat, opts.max_depth) {
                 SurfaceStep::Crossed => continue,
                 SurfaceStep::End => break,
@@ -176,7 +196,9 @@ impl Estimator<'_> {
     /// (unit direction) in medium `m`: the beam radiance estimate of `m`'s volume map
     /// weighted by one transmittance track (left in `scratch` for the caller), plus
     /// single scattering by next-event estimation with `SingleScatter::Nee`. This is
-    /// what [`Estimator::li`] adds for every medium segment (before its `beta`).
+    /// what [`Estimator::li`] adds for every medium segment (before its `beta`), here
+    /// without boundary correction ([`Estimator::inscatter_cut`] with
+    /// [`BeamCuts::NONE`]).
     pub fn inscatter(
         &self,
         ray: &Ray,
@@ -185,11 +207,25 @@ impl Estimator<'_> {
         rng: &mut Rng,
         scratch: &mut Scratch,
     ) -> Rgb {
+        self.inscatter_cut(ray, m, len, &BeamCuts::NONE, rng, scratch)
+    }
+
+    /// [`Estimator::inscatter`] with the beam estimate's kernels renormalised at the
+    /// segment's ends by `cuts` ([`crate::integrator::boundary`]).
+    pub fn inscatter_cut(
+        &self,
+        ray: &Ray,
+        m: u32,
+        len: f32,
+        cuts: &BeamCuts,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
         let med = &self.scene.media[m as usize];
         med.transmittance_track(ray, len, rng, &mut scratch.track);
         let mut l = Rgb::BLACK;
         if let Some(map) = self.maps.volume(m) {
-            l += self.beam(map, med.phase(), ray, len, scratch);
+            l += self.beam(map, med.phase(), ray, len, cuts, scratch);
         }
         if self.opts.single_scatter == SingleScatter::Nee {
             l += self.single_scatter(m, ray, len, rng, scratch);
@@ -198,13 +234,14 @@ impl Estimator<'_> {
     }
 
     /// The beam radiance estimate of `map` along `sub` over `[0, len]`, weighted by the
-    /// transmittance track in `scratch`.
+    /// transmittance track in `scratch`, the kernels renormalised by `cuts`.
     fn beam(
         &self,
         map: &PhotonMap,
         phase: Phase,
         sub: &Ray,
         len: f32,
+        cuts: &BeamCuts,
         scratch: &mut Scratch,
     ) -> Rgb {
         let Scratch {
@@ -218,15 +255,11 @@ impl Estimator<'_> {
         let wo = -sub.d;
         let mut sum = Rgb::BLACK;
         for h in hits.iter() {
-            // projections behind the segment's start or beyond its end do not count
-            if !(h.t_proj >= 0.0 && h.t_proj <= len) {
-                continue;
-            }
-            let i = h.index as usize;
-            let w = kernel_weight(kernel, h.dist_sq, map.radius_sq[i]);
+            let w = beam_weight(map, kernel, h, len, cuts);
             if w == 0.0 {
                 continue;
             }
+            let i = h.index as usize;
             let p = phase.eval(wo, -map.dir[i]);
             sum += map.power[i] * track.eval(h.t_proj) * (w * p);
         }
@@ -252,13 +285,17 @@ impl Estimator<'_> {
         map.index.covering(hit.p, |i| covered.push(i));
         probe.stop(Stage::PhotonSearch, t);
         let kernel = self.opts.kernel;
+        let cuts = match self.scene.geometry.shapes()[hit.shape as usize].face(hit.prim) {
+            Some(face) if self.opts.boundary_correction => FaceCuts::new(&face, hit.p),
+            _ => FaceCuts::NONE,
+        };
         let mut sum = Rgb::BLACK;
         for &i in covered.iter() {
             let i = i as usize;
             if map.normal[i].dot(hit.ng) < NORMAL_COS {
                 continue;
             }
-            let w = kernel_weight(
+            let w = cuts.weight(
                 kernel,
                 (hit.p - map.position[i]).length_squared(),
                 map.radius_sq[i],
@@ -341,6 +378,48 @@ impl Estimator<'_> {
         }
         l
     }
+}
+
+/// The weight `K(d^2 / r^2) / r^2` of the crossing hit `h` of `map`'s photon spheres
+/// in a beam estimate over `[0, len]`, renormalised at the segment's ends by `cuts`
+/// ([`BeamCuts::weight`]); 0 when the projection of the photon falls outside the segment
+/// (behind its start or beyond its end: both ends checked) or the photon lies beyond a
+/// cut. The one per-hit weighting of every beam query path.
+#[inline]
+pub fn beam_weight(
+    map: &PhotonMap,
+    kernel: Kernel,
+    h: &CrossingHit,
+    len: f32,
+    cuts: &BeamCuts,
+) -> f32 {
+    if !(h.t_proj >= 0.0 && h.t_proj <= len) {
+        return 0.0;
+    }
+    let i = h.index as usize;
+    cuts.weight(
+        kernel,
+        h.dist_sq,
+        map.radius_sq[i],
+        h.t_proj,
+        map.position[i],
+    )
+}
+
+/// The outward normal of the face of box `b` nearest to `p` (a point on the box), with
+/// `p`: the plane where a segment of the global medium enters or leaves its box.
+fn box_face(b: &Aabb, p: Vec3) -> (Vec3, Vec3) {
+    let mut best = (f32::INFINITY, Vec3::X);
+    for a in 0..3 {
+        for (dist, sign) in [(p[a] - b.min[a], -1.0), (b.max[a] - p[a], 1.0)] {
+            if dist.abs() < best.0 {
+                let mut n = Vec3::ZERO;
+                n[a] = sign;
+                best = (dist.abs(), n);
+            }
+        }
+    }
+    (p, best.1)
 }
 
 /// Equiangular sampling of `t` in `[0, len]` on `ray` (unit direction) towards the

@@ -94,6 +94,7 @@
 //! | `single_scatter` | `Photons` or `Nee` | `Photons` |
 //! | `final_gather` | one gather ray at the first diffuse hit | false |
 //! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
+//! | `boundary_correction` | renormalise kernels cut by segment ends and face edges ([`crate::integrator::boundary`]) | true |
 
 pub mod estimate;
 pub mod map;
@@ -194,6 +195,11 @@ pub struct PhotonOptions {
     pub final_gather: bool,
     /// Events per photon path; surface events per camera path.
     pub max_depth: u32,
+    /// Renormalise the kernels where their disks reach past a boundary (the ends of a
+    /// camera segment in a medium, the edges of quad and box faces):
+    /// [`crate::integrator::boundary`]. Default true; `render.boundary_correction` in
+    /// the scene and `--no-boundary-correction` on the command line turn it off.
+    pub boundary_correction: bool,
     /// Build the maps of a pass concurrently, largest first (else one after the other,
     /// each build parallel inside). Measured on two busy cores (map-build wall time,
     /// mean of 3 renders of 3 passes, 200 000 photons): cornell_fog 1.94 s against
@@ -227,13 +233,14 @@ impl PhotonOptions {
             single_scatter: SingleScatter::Photons,
             final_gather: false,
             max_depth: scene.settings.max_depth,
+            boundary_correction: true,
             parallel_build: true,
         }
     }
 
     /// [`PhotonOptions::new`] with the photon fields of the scene's `render` block
-    /// applied (`passes`, `photons`, `pass_spp`, `final_gather`, `single_scatter`, `k`,
-    /// `r_max`): what `hashbeam render` and `hashbeam compare` start from before their
+    /// applied (`passes`, `photons`, `pass_spp`, `final_gather`, `boundary_correction`,
+    /// `single_scatter`, `k`, `r_max`): what `hashbeam render` and `hashbeam compare` start from before their
     /// flags.
     pub fn from_scene(scene: &Scene) -> Self {
         let mut o = Self::new(scene);
@@ -249,6 +256,9 @@ impl PhotonOptions {
         }
         if let Some(fg) = set.final_gather {
             o.final_gather = fg;
+        }
+        if let Some(bc) = set.boundary_correction {
+            o.boundary_correction = bc;
         }
         if let Some(s) = set.single_scatter {
             o.single_scatter = match s {
@@ -291,6 +301,10 @@ impl PhotonOptions {
     pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
         let mut v = vec![
             ("alpha".to_string(), format!("{:?}", self.alpha)),
+            (
+                "boundary_correction".into(),
+                self.boundary_correction.to_string(),
+            ),
             ("final_gather".into(), self.final_gather.to_string()),
             ("index".into(), self.index.to_string()),
             ("kernel".into(), self.kernel.to_string()),
