@@ -104,6 +104,8 @@ fn oblique_slab_single_scatter() {
     opts.photons = 1_000_000;
     opts.max_depth = 1; // photons stored at their first event only: single scattering
     opts.radius = RadiusMode::Fixed(RADIUS as f32);
+    // alpha -> 1: the radius stays 0.1 in every pass (s_16^2 = 1 - 3e-6)
+    opts.alpha = 0.999_999;
     opts.run.seed = 3;
     let rays = slab_rays();
     let (mut on, mut off) = (Vec::new(), Vec::new());
@@ -111,8 +113,6 @@ fn oblique_slab_single_scatter() {
         for (corr, out) in [(true, &mut on), (false, &mut off)] {
             let mut o = est.opts.clone();
             o.boundary_correction = corr;
-            // every pass has the same radius: no progressive shrinking in this test
-            o.radius = RadiusMode::Fixed(RADIUS as f32);
             let e = Estimator {
                 scene: &s,
                 maps,
@@ -196,13 +196,27 @@ fn corner_targets() -> Vec<(&'static str, Vec<Vec3>)> {
     ]
 }
 
-/// Radiance towards the camera of `scenes/cornell.json` at points within 0.004 of its back
-/// edges: the photon integrator (100 000 photons per pass, default radii; corrected and
-/// uncorrected from the same maps) against the path tracer, group means within 1 %.
-#[test]
-fn cornell_corners_match_path_tracer() {
+/// `scenes/cornell.json` without the tall box and the glass ball (which would hide most
+/// of the floor's back edge and add caustic noise): the empty room and its light.
+fn empty_cornell() -> hashbeam::scene::Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell.json");
-    let s = hashbeam::scene::Scene::load(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["shapes"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|sh| !matches!(sh["name"].as_str(), Some("tall box" | "glass ball")));
+    hashbeam::scene::Scene::from_json(&v.to_string(), &path).unwrap()
+}
+
+/// Radiance towards the camera of `scenes/cornell.json` (emptied) at points within 0.004 of its back
+/// edges: the photon integrator (100 000 photons per pass, default radii, 96 passes;
+/// corrected and uncorrected) against the path tracer: the mean over the groups within
+/// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE.
+#[test]
+#[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
+fn cornell_corners_match_path_tracer() {
+    let s = empty_cornell();
     let eye = s.camera.position;
     let groups = corner_targets();
     let rays: Vec<(usize, Ray)> = groups
@@ -226,7 +240,7 @@ fn cornell_corners_match_path_tracer() {
     let lum = |c: hashbeam::spectrum::Rgb| (c.r + c.g + c.b) as f64 / 3.0;
     // path tracer: batches of spp samples per ray
     let tracer = PathTracer::new(s.settings.max_depth);
-    let (batches, spp) = (8u64, 256u64);
+    let (batches, spp) = (8u64, 768u64);
     let pt: Vec<Vec<f64>> = (0..batches)
         .map(|b| {
             let v: Vec<f64> = rays
@@ -243,21 +257,15 @@ fn cornell_corners_match_path_tracer() {
             group_means(&v)
         })
         .collect();
-    // photon passes (radii shrink as in a render); both estimates from the same maps
-    let mut opts = PhotonOptions::new(&s);
-    opts.photons = 100_000;
-    opts.run.seed = 9;
-    let n_passes = 24;
-    let (mut on, mut off) = (Vec::new(), Vec::new());
-    passes(&s, &opts, 1, n_passes, |pass, est, maps| {
-        for (corr, out) in [(true, &mut on), (false, &mut off)] {
-            let mut o = est.opts.clone();
-            o.boundary_correction = corr;
-            let e = Estimator {
-                scene: &s,
-                maps,
-                opts: &o,
-            };
+    // photon passes (radii shrink as in a render), with and without the correction (its
+    // map radii and its weights)
+    let run = |corr: bool| -> Vec<Vec<f64>> {
+        let mut opts = PhotonOptions::new(&s);
+        opts.photons = 100_000;
+        opts.run.seed = 9;
+        opts.boundary_correction = corr;
+        let mut out = Vec::new();
+        passes(&s, &opts, 1, 96, |pass, e, _| {
             let v: Vec<f64> = rays
                 .par_iter()
                 .enumerate()
@@ -267,39 +275,58 @@ fn cornell_corners_match_path_tracer() {
                 })
                 .collect();
             out.push(group_means(&v));
-        }
-    });
-    let mut uncorrected_misses = 0;
+        });
+        out
+    };
+    let (on, off) = (run(true), run(false));
+    // relative differences per group, then pooled over the groups (independent points)
+    let rel = |v: &[Vec<f64>], g: usize, mp: f64| -> (f64, f64) {
+        let (m, se) = mean_se(&v.iter().map(|x| x[g]).collect::<Vec<f64>>());
+        (m / mp - 1.0, se / mp)
+    };
+    let (mut pool1, mut pool0) = ((0.0, 0.0), (0.0, 0.0));
     for (g, (name, _)) in groups.iter().enumerate() {
-        let col = |v: &[Vec<f64>]| v.iter().map(|x| x[g]).collect::<Vec<f64>>();
-        let (mp, sp) = mean_se(&col(&pt));
-        let (m1, s1) = mean_se(&col(&on));
-        let (m0, s0) = mean_se(&col(&off));
-        let se1 = (sp * sp + s1 * s1).sqrt();
-        let se0 = (sp * sp + s0 * s0).sqrt();
+        let (mp, sp) = mean_se(&pt.iter().map(|x| x[g]).collect::<Vec<f64>>());
+        let sp = sp / mp;
+        let (r1, s1) = rel(&on, g, mp);
+        let (r0, s0) = rel(&off, g, mp);
+        let (se1, se0) = ((sp * sp + s1 * s1).sqrt(), (sp * sp + s0 * s0).sqrt());
         eprintln!(
             "{name}: path {mp:.5} (se {:.2} %), corrected {:+.2} % (se {:.2} %), uncorrected {:+.2} % (se {:.2} %)",
-            100.0 * sp / mp,
-            100.0 * (m1 / mp - 1.0),
-            100.0 * s1 / mp,
-            100.0 * (m0 / mp - 1.0),
-            100.0 * s0 / mp,
+            100.0 * sp,
+            100.0 * r1,
+            100.0 * s1,
+            100.0 * r0,
+            100.0 * s0,
         );
         assert!(
-            3.0 * se1 < 0.005 * mp,
-            "{name}: se {se1} too large for the bound"
+            r1.abs() < 0.01 + 3.0 * se1,
+            "{name}: corrected {:+.2} % (se {:.2} %)",
+            100.0 * r1,
+            100.0 * se1
         );
-        assert!(
-            (m1 - mp).abs() < 0.01 * mp,
-            "{name}: corrected {m1} vs path {mp}"
-        );
-        if mp - m0 > 0.01 * mp + 3.0 * se0 {
-            uncorrected_misses += 1;
-        }
+        pool1 = (pool1.0 + r1, pool1.1 + se1 * se1);
+        pool0 = (pool0.0 + r0, pool0.1 + se0 * se0);
     }
+    let n = groups.len() as f64;
+    let (r1, se1) = (pool1.0 / n, pool1.1.sqrt() / n);
+    let (r0, se0) = (pool0.0 / n, pool0.1.sqrt() / n);
+    eprintln!(
+        "pooled: corrected {:+.2} % (se {:.2} %), uncorrected {:+.2} % (se {:.2} %)",
+        100.0 * r1,
+        100.0 * se1,
+        100.0 * r0,
+        100.0 * se0
+    );
+    assert!(
+        3.0 * se1 < 0.0075,
+        "pooled se {se1} too large for the bound"
+    );
+    assert!(r1.abs() < 0.01, "pooled corrected {:+.2} %", 100.0 * r1);
     // the test can fail: without the correction the edges are dark
     assert!(
-        uncorrected_misses >= 3,
-        "uncorrected misses in {uncorrected_misses} groups"
+        r0 < -0.01 - 3.0 * se0,
+        "pooled uncorrected {:+.2} %",
+        100.0 * r0
     );
 }

@@ -127,11 +127,47 @@ pub enum Face {
     },
 }
 
+impl Face {
+    /// True when the point `p` with surface normal `n` lies on this face's plane (within
+    /// a relative `1e-4` of the face's size, normals within `1e-3` in cosine).
+    pub fn holds(&self, p: Vec3, n: Vec3) -> bool {
+        let (q, nf, size) = match *self {
+            Face::Parallelogram { corner, e1, e2 } => (
+                corner,
+                e1.cross(e2).normalize_or_zero(),
+                e1.length() + e2.length(),
+            ),
+            Face::Disk {
+                center,
+                normal,
+                radius,
+            } => (center, normal, radius),
+        };
+        nf.dot(n).abs() > 0.999 && nf.dot(p - q).abs() <= 1e-4 * size
+    }
+}
+
 impl Shape {
     /// The planar face that primitive `prim` lies on, when its boundary is known: the
     /// parallelogram of a quad or box face ([`TriangleMesh::quad_face`]), a disk; `None`
     /// for spheres (no boundary) and loaded meshes.
     pub fn face(&self, prim: u32) -> Option<Face> {
+        self.face_of(prim)
+    }
+
+    /// Every planar face of the shape whose boundary is known ([`Shape::face`] of each
+    /// primitive, once per face): a quad's one, a box's six, a disk; empty otherwise.
+    pub fn faces(&self) -> Vec<Face> {
+        match self {
+            Shape::Mesh(m) if m.quad_faces => (0..m.triangle_count() as u32 / 2)
+                .filter_map(|i| self.face_of(2 * i))
+                .collect(),
+            Shape::Disk(_) => self.face_of(0).into_iter().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    fn face_of(&self, prim: u32) -> Option<Face> {
         match self {
             Shape::Mesh(m) => m
                 .quad_face(prim)

@@ -327,6 +327,24 @@ impl FaceCuts {
         }
     }
 
+    /// The mass of `kernel` over the disk of radius squared `radius_sq` inside the face
+    /// (1 when no edge is closer than the radius). With [`Kernel::Constant`] the area
+    /// fraction: a `k`-nearest-neighbour radius `r` next to an edge holds `k` photons in
+    /// the area fraction `A` of its disk, so the density's own radius is `r sqrt(A)`
+    /// (what `photon`'s map build uses).
+    pub fn mass(&self, kernel: Kernel, radius_sq: f32) -> f32 {
+        let lines = &self.lines[..self.len];
+        if radius_sq <= 0.0 || lines.iter().all(|&(_, h)| h * h >= radius_sq) {
+            return 1.0;
+        }
+        let r = radius_sq.sqrt();
+        let mut unit = [Line { n: Vec2::X, h: 1.0 }; 4];
+        for (u, &(n, h)) in unit.iter_mut().zip(lines) {
+            *u = Line { n, h: h / r };
+        }
+        kernel_mass(kernel, &unit[..lines.len()])
+    }
+
     /// The renormalised kernel weight of a photon at squared distance `dist_sq` from
     /// the hit, radius squared `radius_sq`: [`kernel_weight`] divided by the kernel mass
     /// of the disk inside the face; exactly [`kernel_weight`] when no edge comes within

@@ -87,11 +87,13 @@
 //! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
 //! | `near` | shortest path length of the radius rule (scene units) | 5 % of the diagonal of `Scene::world_bounds` |
 //! | `max_depth` | events per light path and surface events per camera path | scene `render.max_depth` |
+//! | `boundary_correction` | surface kernels renormalised at quad and box face edges, about the camera point ([`crate::integrator::boundary`]); volume points are not corrected: the cut planes would be those of the light segment's ends, which the light-path walk does not report | true |
 
 use crate::error::{Error, Result};
 use crate::film::{Film, accumulate};
 use crate::geometry::SurfaceHit;
 use crate::index::{BuildOptions, CrossingHit, Index, IndexKind, Sphere, SphereIndex};
+use crate::integrator::boundary::FaceCuts;
 use crate::integrator::direct::{Vertex, direct_light};
 use crate::integrator::groups::{build_largest_first, group_by_slot, morton_order};
 use crate::integrator::kernel::{Kernel, NORMAL_COS, kernel_weight, progressive_scale_sq};
@@ -152,6 +154,11 @@ pub struct ReverseOptions {
     pub near: f32,
     /// Events per light path; surface events per camera path.
     pub max_depth: u32,
+    /// Renormalise the surface kernels at the edges of quad and box faces
+    /// ([`crate::integrator::boundary::FaceCuts`], centred on the camera point: the light
+    /// hits that reach a point near an edge fill only the part of its disk inside the
+    /// face). Default true. The volume points are not corrected (module docs).
+    pub boundary_correction: bool,
     /// Build the maps of a pass concurrently, largest first.
     pub parallel_build: bool,
 }
@@ -177,16 +184,20 @@ impl ReverseOptions {
                 }
             },
             max_depth: scene.settings.max_depth,
+            boundary_correction: true,
             parallel_build: true,
         }
     }
 
     /// [`ReverseOptions::new`] with the scene's `render` block applied (`passes`,
-    /// `photons` as light paths per pass, `pass_spp`): what `hashbeam render` and
-    /// `hashbeam compare` start from before their flags.
+    /// `photons` as light paths per pass, `pass_spp`, `boundary_correction`): what
+    /// `hashbeam render` and `hashbeam compare` start from before their flags.
     pub fn from_scene(scene: &Scene) -> Self {
         let mut o = Self::new(scene);
         let set = &scene.settings;
+        if let Some(bc) = set.boundary_correction {
+            o.boundary_correction = bc;
+        }
         if let Some(n) = set.passes {
             o.run.passes = n;
         }
@@ -229,6 +240,10 @@ impl ReverseOptions {
     pub fn settings(&self, scene: &Scene) -> Vec<(String, String)> {
         let mut v = vec![
             ("alpha".to_string(), format!("{:?}", self.alpha)),
+            (
+                "boundary_correction".into(),
+                self.boundary_correction.to_string(),
+            ),
             ("index".into(), self.index.to_string()),
             ("kernel".into(), self.kernel.to_string()),
             ("max_depth".into(), self.max_depth.to_string()),
@@ -517,6 +532,7 @@ struct Gather<'a> {
     scene: &'a Scene,
     maps: &'a PointMaps,
     kernel: Kernel,
+    boundary_correction: bool,
     splats: Vec<Splat>,
     hits: Vec<CrossingHit>,
     covered: Vec<u32>,
@@ -604,11 +620,14 @@ impl LightVisitor for Gather<'_> {
                 continue;
             }
             let j = i as usize;
-            let w = kernel_weight(
-                self.kernel,
-                (hit.p - map.position[j]).length_squared(),
-                map.radius_sq[j],
-            );
+            let d2 = (hit.p - map.position[j]).length_squared();
+            let shape = &self.scene.geometry.shapes()[ch.shape as usize];
+            let w = match shape.face(ch.prim) {
+                Some(face) if self.boundary_correction && d2 <= map.radius_sq[j] => {
+                    FaceCuts::new(&face, ch.p).weight(self.kernel, d2, map.radius_sq[j])
+                }
+                _ => kernel_weight(self.kernel, d2, map.radius_sq[j]),
+            };
             if w == 0.0 {
                 continue;
             }
@@ -841,6 +860,7 @@ fn render_in_pool(
                                 scene,
                                 maps: &maps,
                                 kernel: opts.kernel,
+                                boundary_correction: opts.boundary_correction,
                                 splats: Vec::new(),
                                 hits: Vec::new(),
                                 covered: Vec::new(),

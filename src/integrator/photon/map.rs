@@ -29,10 +29,13 @@
 
 use super::RadiusMode;
 use crate::error::{Error, Result};
+use crate::geometry::Face;
 use crate::index::{
     BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii_until,
 };
+use crate::integrator::boundary::FaceCuts;
 use crate::integrator::groups::morton_order;
+use crate::integrator::kernel::Kernel;
 use crate::math::Vec3;
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
@@ -179,6 +182,14 @@ impl PhotonMap {
     ///
     /// # Errors
     /// [`Error::Index`] when the index rejects the data (non-finite photons: a bug).
+    ///
+    /// `faces`: the planar faces of a surface map's shape whose edges are known (empty:
+    /// none, or no boundary correction); a density radius `r` of a photon within `r` of
+    /// its face's edge becomes `r sqrt(A)` with `A` the area fraction of its disk inside
+    /// the face (its `k` neighbours fill only that part:
+    /// [`crate::integrator::boundary::FaceCuts::mass`]), so that radii do not grow
+    /// towards edges.
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         key: MapKey,
         photons: &[Photon],
@@ -186,6 +197,7 @@ impl PhotonMap {
         scale_sq: f64,
         kind: IndexKind,
         opts: &BuildOptions,
+        faces: &[Face],
         stop: &AtomicBool,
     ) -> Result<PhotonMap> {
         let t0 = Instant::now();
@@ -201,7 +213,7 @@ impl PhotonMap {
         } else {
             photons.iter().map(|p| p.normal).collect()
         };
-        let radii = match radius {
+        let mut radii = match radius {
             RadiusMode::Fixed(r) => vec![r; position.len()],
             // a map of fewer than k photons has no k-th neighbour: r_max for all
             RadiusMode::Density { k, r_max } if position.len() < k => {
@@ -218,6 +230,13 @@ impl PhotonMap {
             )
             .map_err(Error::from)?,
         };
+        if matches!(radius, RadiusMode::Density { .. }) && !faces.is_empty() {
+            for ((r, &p), ph) in radii.iter_mut().zip(&position).zip(&photons) {
+                if let Some(f) = faces.iter().find(|f| f.holds(p, ph.normal)) {
+                    *r *= FaceCuts::new(f, p).mass(Kernel::Constant, *r * *r).sqrt();
+                }
+            }
+        }
         let radii_time = t0.elapsed();
         let plain = BuildOptions {
             density_radius: None,

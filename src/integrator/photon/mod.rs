@@ -428,6 +428,11 @@ impl PhotonMaps {
             .collect();
         let scale_sq = progressive_scale_sq(pass, opts.alpha);
         let build = |(key, g): &(MapKey, &[Photon])| {
+            let faces = if opts.boundary_correction && key.kind != MapKind::Volume {
+                scene.geometry.shapes()[key.owner as usize].faces()
+            } else {
+                Vec::new()
+            };
             PhotonMap::build(
                 *key,
                 g,
@@ -435,6 +440,7 @@ impl PhotonMaps {
                 scale_sq,
                 opts.index,
                 &opts.build,
+                &faces,
                 opts.run.cancel.flag(),
             )
         };
