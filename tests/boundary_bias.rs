@@ -330,3 +330,37 @@ fn cornell_corners_match_path_tracer() {
         100.0 * r0
     );
 }
+
+/// `render.boundary_correction` is read into both integrators' options (default on), and
+/// a wrong type is a user error naming the field, its line and what was expected.
+#[test]
+fn boundary_correction_setting_is_read() {
+    use hashbeam::integrator::reverse::ReverseOptions;
+    use hashbeam::scene::Scene;
+    let cam = r#""camera": {"position": [0, 0, 2], "look_at": [0, 0, 0]}"#;
+    let load = |render: &str| {
+        Scene::from_json(
+            &format!(r#"{{{cam}, "render": {render}}}"#),
+            Path::new("test.json"),
+        )
+    };
+    let off = load(r#"{"boundary_correction": false}"#).unwrap();
+    assert_eq!(off.settings.boundary_correction, Some(false));
+    assert!(!PhotonOptions::from_scene(&off).boundary_correction);
+    assert!(!ReverseOptions::from_scene(&off).boundary_correction);
+    let default = load("{}").unwrap();
+    assert_eq!(default.settings.boundary_correction, None);
+    assert!(PhotonOptions::from_scene(&default).boundary_correction);
+    assert!(ReverseOptions::from_scene(&default).boundary_correction);
+    let e = load(r#"{"boundary_correction": 1}"#)
+        .unwrap_err()
+        .to_string();
+    for want in [
+        "test.json:1:",
+        "render.boundary_correction",
+        "invalid type: integer `1`",
+        "a boolean",
+    ] {
+        assert!(e.contains(want), "`{want}` not in: {e}");
+    }
+}
