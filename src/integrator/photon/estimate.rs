@@ -127,7 +127,8 @@ impl Estimator<'_> {
                         let end = if t1 < t_hit {
                             Some(box_face(bounds, ray.at(t1)))
                         } else {
-                            hit.map(|h| (h.p, h.ng))
+                            hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
+                                .map(|h| (h.p, h.ng))
                         };
                         BeamCuts::new(sub.o, sub.d, start, end)
                     } else {
@@ -157,7 +158,7 @@ impl Estimator<'_> {
             }
             let mat = scene.material(&hit);
             let medium = walk.medium;
-            from = Some((hit.p, hit.ng));
+            from = bounds_medium(scene, &hit, ray.d, medium).then_some((hit.p, hit.ng));
             match walk.at_surface(scene, &hit, mat, opts.max_depth) {
                 SurfaceStep::Crossed => continue,
                 SurfaceStep::End => break,
@@ -404,6 +405,14 @@ pub fn beam_weight(
         h.t_proj,
         map.position[i],
     )
+}
+
+/// True when the surface `hit` (reached along `d` in `medium`) bounds the region of
+/// `medium`'s photons: any surface that is not a null surface, and a null surface that
+/// changes the medium. A null surface inside one medium (no media on its sides) is
+/// passed by photons, so a segment ending or starting there is not cut.
+fn bounds_medium(scene: &Scene, hit: &SurfaceHit, d: Vec3, medium: Option<u32>) -> bool {
+    !scene.material(hit).is_null() || scene.medium_after(hit, d, medium) != medium
 }
 
 /// The outward normal of the face of box `b` nearest to `p` (a point on the box), with
