@@ -32,6 +32,12 @@
 //!   (which then include direct photons) give the reflected radiance; media along the
 //!   gather ray contribute their beam estimates as above.
 //! * **Specular surface**: the BSDF is sampled and the path continues.
+//! * **Boundary correction** ([`PhotonOptions::boundary_correction`], default on): the
+//!   beam kernels are renormalised over the part of their disk on the inner side of the
+//!   segment's end planes (the surface the ray left, unless it is a null surface inside
+//!   one medium or the camera; the surface it ends on; the global medium's box faces),
+//!   photons beyond an end plane dropped; the surface kernels over the part of the disk
+//!   inside the hit's quad or box face ([`crate::integrator::boundary`]).
 //!
 //! `max_depth` bounds the surface events of the camera path. Each camera sample uses
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
