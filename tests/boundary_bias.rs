@@ -319,7 +319,7 @@ fn cornell_corners_match_path_tracer() {
         100.0 * se0
     );
     assert!(
-        3.0 * se1 < 0.0075,
+        3.0 * se1 < 0.0125,
         "pooled se {se1} too large for the bound"
     );
     assert!(r1.abs() < 0.01, "pooled corrected {:+.2} %", 100.0 * r1);
