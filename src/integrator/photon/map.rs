@@ -188,7 +188,7 @@ impl PhotonMap {
     /// its face's edge becomes `r sqrt(A)` with `A` the area fraction of its disk inside
     /// the face (its `k` neighbours fill only that part:
     /// [`crate::integrator::boundary::FaceCuts::mass`]), so that radii do not grow
-    /// towards edges.
+    /// towards edges; a radius held at `r_max` is not a neighbour radius and stays.
     #[allow(clippy::too_many_arguments)]
     pub fn build(
         key: MapKey,
@@ -230,8 +230,15 @@ impl PhotonMap {
             )
             .map_err(Error::from)?,
         };
-        if matches!(radius, RadiusMode::Density { .. }) && !faces.is_empty() {
+        if let RadiusMode::Density { r_max, .. } = radius
+            && !faces.is_empty()
+        {
             for ((r, &p), ph) in radii.iter_mut().zip(&position).zip(&photons) {
+                // a radius held at r_max is no k-NN radius: it stays (so do its
+                // neighbours', the same r_max)
+                if *r >= r_max {
+                    continue;
+                }
                 if let Some(f) = faces.iter().find(|f| f.holds(p, ph.normal)) {
                     *r *= FaceCuts::new(f, p).mass(Kernel::Constant, *r * *r).sqrt();
                 }
