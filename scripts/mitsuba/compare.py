@@ -9,6 +9,10 @@ with hashbeam's importer, K independent seeds each, and compares the images:
   statistic is Student-t with about 2K - 2 degrees of freedom: about 1 % of the blocks
   exceed 3 se by chance; the check fails above 6 %.
 
+`export:NAME` entries (default: `export:cornell_fog`) compare an *exported* scene: hashbeam
+renders scenes/NAME.json itself, Mitsuba the XML that `hashbeam export --format mitsuba`
+writes from it (README.md, "Against Mitsuba 3").
+
 Run it through scripts/mitsuba/compare.sh (which makes the virtual environment).
 Mitsuba is never run by `cargo test`.
 """
@@ -26,7 +30,7 @@ import mitsuba as mi
 mi.set_variant("scalar_rgb")
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-SCENES = ["cbox.xml", "simple.xml", "fog.xml", "smoke.xml"]
+SCENES = ["cbox.xml", "simple.xml", "fog.xml", "smoke.xml", "export:cornell_fog"]
 # `--scenes sky.xml` (an envmap) is not in the default list: it shows a known difference
 # of conventions (README.md, "Mitsuba 3 scenes": Mitsuba samples the image rows at
 # v = i / (h - 1), hashbeam treats them as cells), which makes it fail.
@@ -97,6 +101,16 @@ def main():
     for name in a.scenes.split(","):
         path = os.path.join(ROOT, "scenes", "mitsuba", name)
         params = {"res": str(a.res), "spp": str(a.spp)}
+        json_scene = None
+        if name.startswith("export:"):
+            # hashbeam renders the JSON scene, Mitsuba the XML exported from it
+            base = name[len("export:"):]
+            json_scene = os.path.join(ROOT, "scenes", base + ".json")
+            path = os.path.join(a.out, base + "_exported.xml")
+            subprocess.run([a.hashbeam, "export", "--format", "mitsuba", json_scene, "-o", path],
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            params = {"width": str(a.res), "height": str(a.res), "spp": str(a.spp)}
+            name = base + "_exported.xml"
         if name == "smoke.xml":
             params["volfile"] = vol
         if name == "sky.xml":
@@ -110,9 +124,14 @@ def main():
         hb = []
         for s in range(a.seeds):
             exr = os.path.join(a.out, f"{name[:-4]}_hb_{s}.exr")
-            cmd = [a.hashbeam, "render", path, "-o", exr, "--force", "--seed", str(1000 + s)]
-            for k, v in params.items():
-                cmd += ["-D", f"{k}={v}"]
+            cmd = [a.hashbeam, "render", json_scene or path, "-o", exr, "--force",
+                   "--seed", str(1000 + s)]
+            if json_scene:
+                cmd += ["--integrator", "path", "--spp", str(a.spp),
+                        "--resolution", f"{a.res}x{a.res}"]
+            else:
+                for k, v in params.items():
+                    cmd += ["-D", f"{k}={v}"]
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             hb.append(np.array(mi.Bitmap(exr))[:, :, :3])
         hb = np.stack(hb)

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod export;
 pub mod info;
 pub mod measure;
 pub mod merge;
@@ -18,7 +19,7 @@ use clap::{Parser, Subcommand};
     name = "hashbeam",
     version,
     about,
-    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam render scenes/mitsuba/cbox.xml -D spp=64 --integrator photon\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n  hashbeam measure scenes/instruments/meters.json --integrator photon\n\nScene files (JSON, or Mitsuba 3 XML) are documented in scenes/README.md."
+    after_help = "Examples:\n  hashbeam render scenes/cornell_fog.json\n  hashbeam render scenes/cornell.json -o out.exr --spp 256 --threads 8\n  hashbeam info scenes/cornell_fog.json\n  hashbeam render scenes/mitsuba/cbox.xml -D spp=64 --integrator photon\n  hashbeam bench --dataset clustered --size 1e6 --verify\n  hashbeam compare scenes/room.json --time 20 --index kdtree,hashtree --integrator reverse\n  hashbeam measure scenes/instruments/meters.json --integrator photon\n  hashbeam export --format mitsuba scenes/cornell_fog.json -o cornell_fog.xml\n\nScene files (JSON, or Mitsuba 3 XML) are documented in scenes/README.md."
 )]
 pub struct Cli {
     /// What to do.
@@ -44,6 +45,9 @@ pub enum Commands {
     /// Sum checkpoints of the same render (disjoint pass or sample ranges) into one EXR
     /// (a checkpoint too) and its PNG preview.
     Merge(merge::MergeArgs),
+    /// Write a JSON scene as a Mitsuba 3 XML scene (the subset both renderers share).
+    #[command(after_help = export::AFTER_HELP)]
+    Export(export::ExportArgs),
     /// Read the scene's sensors (radiance, irradiance and fluence meters) with the path
     /// tracer or the photon integrator: estimates with standard errors, as JSON.
     Measure(measure::MeasureArgs),
@@ -59,5 +63,6 @@ pub fn run(cli: Cli) -> hashbeam::Result<i32> {
         Commands::Compare(a) => compare::run(a).map(|()| 0),
         Commands::Merge(a) => merge::run(a).map(|()| 0),
         Commands::Measure(a) => measure::run(a).map(|()| 0),
+        Commands::Export(a) => export::run(a).map(|()| 0),
     }
 }

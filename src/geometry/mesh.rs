@@ -388,6 +388,11 @@ impl TriangleMesh {
         self.normals.clear();
     }
 
+    /// Whether the mesh has vertex normals (from its file or computed).
+    pub fn has_normals(&self) -> bool {
+        !self.normals.is_empty()
+    }
+
     /// Turns the mesh inside out: reverses every triangle's winding and negates the
     /// vertex normals, so that the front side (and the exterior) is the other side.
     pub fn flip(&mut self) {

@@ -150,7 +150,9 @@ impl Ctx<'_> {
         Ok(Mat4::from_cols_array(&a).transpose())
     }
 
-    fn transform(&self, t: &Option<TransformDesc>, field: &str) -> Result<Mat4> {
+    /// A shape's, medium's or light's `transform` as a matrix (also read by the Mitsuba
+    /// exporter).
+    pub(super) fn transform(&self, t: &Option<TransformDesc>, field: &str) -> Result<Mat4> {
         let Some(t) = t else {
             return Ok(Mat4::IDENTITY);
         };

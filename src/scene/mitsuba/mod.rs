@@ -6,6 +6,8 @@
 //!   `$name` substitution, `<include>`;
 //! * `transform`: `<transform>` (`translate`, `rotate`, `scale`, `matrix`, `lookat`)
 //!   in Mitsuba's order;
+//! * `export`: the reverse direction, a JSON scene written as Mitsuba XML
+//!   ([`export_mitsuba`]);
 //! * `elements`: integrators, sensor, film, filter, sampler, shapes, BSDFs, emitters,
 //!   media and phase functions.
 //!
@@ -24,8 +26,11 @@
 //! ```
 
 pub(crate) mod elements;
+pub mod export;
 pub(crate) mod parse;
 pub(crate) mod transform;
+
+pub use export::{Exported, export_mitsuba};
 
 use super::desc::SceneDesc;
 use crate::error::Result;

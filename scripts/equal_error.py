@@ -1,0 +1,337 @@
+#!/usr/bin/env python3
+"""Equal-error comparison of hashbeam against Mitsuba 3 (issue 14): the CPU time each
+renderer needs to reach a relative RMSE of 0.05 on the same scene.
+
+    python3 scripts/equal_error.py                  # cornell_fog, smoke, room at 64x64
+    python3 scripts/equal_error.py --quick          # 32x32, smaller reference (minutes)
+    python3 scripts/equal_error.py --scenes cornell_fog --res 128 --ref-spp 4096
+
+For each scene it
+1. writes the scene as hashbeam renders it (`hashbeam export --format mitsuba`); spots
+   with a smooth falloff (smoke, room) cannot be exported exactly (Mitsuba's spot ramps
+   linearly in angle, hashbeam's follows a smoothstep in cosine), so both renderers get
+   the scene with hard-edged spots (falloff_start = cone_angle), written to --out;
+2. renders the reference: the mean of hashbeam's path tracer and Mitsuba's volpath at
+   --ref-spp samples each (two independent seeds each). Taking both renderers' mean
+   favours neither: a systematic difference between them counts against both alike.
+   The reference's own noise (estimated from the spread of its four parts) is
+   subtracted from every squared error, and the two renderers' references are compared
+   (their relative difference is printed: it is the floor no contender can go below);
+3. runs each contender at doubling budgets until it reaches the target (or --max-cpu):
+   Mitsuba `volpath` (the `mitsuba` command, scalar_rgb), hashbeam `path`, hashbeam
+   `photon` at the scene's own settings, and hashbeam `photon` at 100 000 photons x 4
+   camera samples per pass (the tuned setting of issue 14); each with --threads 2;
+4. measures the child process's CPU seconds (user + sys, os.wait4: scene loading
+   included) and the relative RMSE, sqrt(mean((image - ref)^2)) / mean(ref) over all
+   pixels and channels, on the whole image and on a named region (cornell_fog: the
+   caustic cone below the glass ball; smoke: the plume; room: the sunlit patch and its
+   beam), and interpolates (log-log, RMSE ~ t^-1/2 between the bracketing runs) the
+   CPU time at the target; a target not reached is extrapolated from the last run with
+   t^-1/2 and marked `~`, `>` when the error stopped falling (bias).
+
+The Mitsuba virtual environment is made as scripts/mitsuba/compare.sh makes it
+(target/mitsuba-venv, or $MITSUBA_VENV; Mitsuba 3.9.1 from pip). Prints progress and
+the table (markdown); writes it to --out/table.md.
+"""
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+MITSUBA_VERSION = "3.9.1"
+
+# Regions in image fractions (x0, y0, x1, y1; y from the top), chosen on the reference.
+REGIONS = {
+    "cornell_fog": ("caustic cone", None),  # projected from the scene (below)
+    "smoke": ("plume", (0.35, 0.2, 0.65, 0.85)),
+    "room": ("sunlit patch and beam", (0.0, 0.35, 0.45, 1.0)),
+}
+
+
+def venv_python():
+    venv = os.environ.get("MITSUBA_VENV", os.path.join(ROOT, "target", "mitsuba-venv"))
+    py = os.path.join(venv, "bin", "python")
+    if not os.path.exists(py):
+        print(f"creating the Mitsuba venv in {venv}", flush=True)
+        subprocess.run([sys.executable, "-m", "venv", venv], check=True)
+    ok = subprocess.run([py, "-c", "import mitsuba, numpy"], capture_output=True).returncode == 0
+    if not ok:
+        print(f"installing mitsuba=={MITSUBA_VERSION} numpy", flush=True)
+        subprocess.run([os.path.join(venv, "bin", "pip"), "install", "--quiet",
+                        f"mitsuba=={MITSUBA_VERSION}", "numpy"], check=True)
+    return venv, py
+
+
+def reexec_in_venv():
+    """Runs this script under the venv's Python (which has numpy and mitsuba)."""
+    venv, py = venv_python()
+    if os.path.realpath(sys.prefix) != os.path.realpath(venv):
+        os.execv(py, [py, os.path.abspath(__file__)] + sys.argv[1:])
+    return venv
+
+
+def run_cpu(cmd):
+    """Runs cmd; returns the CPU seconds (user + sys) of the child and its wall time."""
+    t0 = time.time()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(p.pid, 0)
+    err = p.stderr.read().decode(errors="replace")
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}):\n{err[-2000:]}")
+    return ru.ru_utime + ru.ru_stime, time.time() - t0
+
+
+def absolutise(desc, base):
+    """Rewrites the relative file paths of a scene description against `base`."""
+    for key in ("media", "shapes", "lights"):
+        for e in desc.get(key, []):
+            f = e.get("file")
+            if isinstance(f, str) and not os.path.isabs(f):
+                e["file"] = os.path.normpath(os.path.join(base, f))
+
+
+def prepare(name, out, res):
+    """The scene as both renderers get it (hard-edged spots), as JSON and XML."""
+    src = os.path.join(ROOT, "scenes", f"{name}.json")
+    with open(src) as f:
+        desc = json.load(f)
+    absolutise(desc, os.path.dirname(src))
+    changed = []
+    for i, l in enumerate(desc.get("lights", [])):
+        if l.get("type") == "spot" and "falloff_start" in l:
+            if l["falloff_start"] != l.get("cone_angle", 30):
+                changed.append(f"lights[{i}]")
+            l["falloff_start"] = l.get("cone_angle", 30)
+    desc["camera"]["resolution"] = [res, res * desc["camera"]["resolution"][1]
+                                    // desc["camera"]["resolution"][0]]
+    js = os.path.join(out, f"{name}.json")
+    with open(js, "w") as f:
+        json.dump(desc, f, indent=1)
+    xml = os.path.join(out, f"{name}.xml")
+    r = subprocess.run([HASHBEAM, "export", "--format", "mitsuba", js, "-o", xml],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(r.stderr)
+    return js, xml, desc, changed
+
+
+def read_exr(path):
+    import mitsuba as mi
+    import numpy as np
+    return np.array(mi.Bitmap(path), dtype=np.float64)[:, :, :3]
+
+
+class Contender:
+    def __init__(self, label, make):
+        self.label, self.make = label, make
+
+
+def hb_cmd(js, exr, seed, threads, extra):
+    return [HASHBEAM, "render", js, "-o", exr, "--force", "--threads", str(threads),
+            "--seed", str(seed)] + extra
+
+
+def mi_cmd(venv, xml, exr, seed, threads, spp):
+    return [os.path.join(venv, "bin", "mitsuba"), "-m", "scalar_rgb", "-t", str(threads),
+            "-D", f"spp={spp}", "-D", f"seed={seed}", "-o", exr, xml]
+
+
+def region_mask(name, desc, shape):
+    import numpy as np
+    h, w = shape[:2]
+    label, box = REGIONS.get(name, ("whole image", (0, 0, 1, 1)))
+    if box is None:
+        box = caustic_box(desc)
+    x0, y0, x1, y1 = box
+    m = np.zeros((h, w), dtype=bool)
+    m[int(y0 * h): max(int(y0 * h) + 1, int(math.ceil(y1 * h))),
+      int(x0 * w): max(int(x0 * w) + 1, int(math.ceil(x1 * w)))] = True
+    return label, box, m
+
+
+def caustic_box(desc):
+    """cornell_fog: the image box of the light focused below the glass ball (the cone
+    from the ball's lower half to its focus and the floor), projected by the camera."""
+    import numpy as np
+    cam = desc["camera"]
+    ball = next(s for s in desc["shapes"] if s.get("type") == "sphere")
+    c, r = np.array(ball["center"], float), float(ball["radius"])
+    eye, at = np.array(cam["position"], float), np.array(cam["look_at"], float)
+    fwd = (at - eye) / np.linalg.norm(at - eye)
+    right = np.cross(fwd, [0, 1, 0]); right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    t = math.tan(math.radians(cam.get("fov", 40)) / 2)
+    w, h = cam["resolution"]
+    pts = []
+    for y in np.linspace(0.0, c[1], 6):
+        rr = r * 0.6 * (1 - y / c[1]) + 0.1 * r
+        for dx, dz in ((-rr, 0), (rr, 0), (0, -rr), (0, rr)):
+            pts.append(c + np.array([dx, y - c[1], dz]))
+    xs, ys = [], []
+    for p in pts:
+        d = p - eye
+        z = d @ fwd
+        xs.append(0.5 + 0.5 * (d @ right) / (z * t * w / h))
+        ys.append(0.5 - 0.5 * (d @ up) / (z * t))
+    return (max(0, min(xs)), max(0, min(ys)), min(1, max(xs)), min(1, max(ys)))
+
+
+def rel_rmse(img, ref, var_ref, mask=None):
+    import numpy as np
+    if mask is not None:
+        img, ref, var_ref = img[mask], ref[mask], var_ref[mask]
+    mse = float(np.mean((img - ref) ** 2) - np.mean(var_ref))
+    return math.sqrt(max(mse, 0.0)) / float(np.mean(ref))
+
+
+def time_to(points, target):
+    """CPU time at which the error reaches `target`: log-log interpolation between the
+    bracketing runs; (value, mark) with mark '' / '~' (extrapolated) / '>' (stalled)."""
+    pts = sorted(points)
+    for (t0, e0), (t1, e1) in zip(pts, pts[1:]):
+        if e0 > target >= e1 and e1 > 0:
+            a = math.log(e1 / e0) / math.log(t1 / t0)
+            return t0 * math.exp(math.log(target / e0) / a), ""
+    if pts and pts[0][1] <= target:
+        return pts[0][0] * (pts[0][1] / target) ** 2, "~"
+    t, e = pts[-1]
+    if len(pts) >= 2 and pts[-1][1] > 0.8 * pts[-2][1]:
+        return t, ">"
+    return t * (e / target) ** 2, "~"
+
+
+def fmt(v):
+    t, mark = v
+    if mark == ">":
+        return f"> {t:.0f} (stalls)"
+    return f"{mark}{t:.1f}" if t < 100 else f"{mark}{t:.0f}"
+
+
+def main():
+    venv = reexec_in_venv()
+    import numpy as np
+    import mitsuba as mi
+    mi.set_variant("scalar_rgb")
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenes", default="cornell_fog,smoke,room")
+    ap.add_argument("--res", type=int, default=64, help="image width (height by aspect)")
+    ap.add_argument("--ref-spp", type=int, default=1024, help="reference spp per renderer")
+    ap.add_argument("--target", type=float, default=0.05)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--max-cpu", type=float, default=120.0,
+                    help="stop a contender's doubling after a run of this many CPU s")
+    ap.add_argument("--quick", action="store_true", help="32 pixels wide, 256 reference spp, 40 CPU s per contender")
+    ap.add_argument("--out", default=os.path.join(ROOT, "target", "equal-error"))
+    ap.add_argument("--hashbeam", default=os.path.join(ROOT, "target", "release", "hashbeam"))
+    a = ap.parse_args()
+    if a.quick:
+        a.res, a.ref_spp, a.max_cpu = 32, 256, 40.0
+    global HASHBEAM
+    HASHBEAM = a.hashbeam
+    if not os.path.exists(HASHBEAM):
+        print("building hashbeam (cargo build --release)", flush=True)
+        subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    os.makedirs(a.out, exist_ok=True)
+    uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    head = (f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {a.res} px wide; "
+            f"{a.threads} threads each; target relative RMSE {a.target}; reference "
+            f"{a.ref_spp} spp per renderer; Mitsuba {mi.__version__} scalar_rgb volpath; "
+            f"uptime at start: {uptime}")
+    print(head, flush=True)
+    rows = []
+    for name in a.scenes.split(","):
+        js, xml, desc, changed = prepare(name, a.out, a.res)
+        if changed:
+            print(f"{name}: hard-edged spots for both renderers ({', '.join(changed)})", flush=True)
+        st = desc.get("render", {})
+        # reference: 2 seeds x 2 renderers
+        parts = {"hashbeam": [], "mitsuba": []}
+        t_ref = time.time()
+        for s in range(2):
+            exr = os.path.join(a.out, f"{name}_ref_hb{s}.exr")
+            run_cpu(hb_cmd(js, exr, 9000 + s, a.threads,
+                           ["--integrator", "path", "--spp", str(a.ref_spp // 2)]))
+            parts["hashbeam"].append(read_exr(exr))
+            exr = os.path.join(a.out, f"{name}_ref_mi{s}.exr")
+            run_cpu(mi_cmd(venv, xml, exr, 9000 + s, a.threads, a.ref_spp // 2))
+            parts["mitsuba"].append(read_exr(exr))
+            print(f"{name}: reference part {s + 1}/2 ({time.time() - t_ref:.0f} s)", flush=True)
+        hb_ref = (parts["hashbeam"][0] + parts["hashbeam"][1]) / 2
+        mi_ref = (parts["mitsuba"][0] + parts["mitsuba"][1]) / 2
+        ref = (hb_ref + mi_ref) / 2
+        # variance of each half-mean pair: (a - b)^2 / 4 estimates var(mean of 2)
+        var_hb = (parts["hashbeam"][0] - parts["hashbeam"][1]) ** 2 / 4
+        var_mi = (parts["mitsuba"][0] - parts["mitsuba"][1]) ** 2 / 4
+        var_ref = (var_hb + var_mi) / 4
+        label, box, mask = region_mask(name, desc, ref.shape)
+        floor = rel_rmse(hb_ref, mi_ref, var_hb + var_mi)
+        floor_r = rel_rmse(hb_ref, mi_ref, var_hb + var_mi, mask)
+        mean_diff = (hb_ref.mean() - mi_ref.mean()) / ref.mean()
+        noise = math.sqrt(float(np.mean(var_ref))) / float(np.mean(ref))
+        print(f"{name}: reference noise {noise:.4f}; hashbeam vs Mitsuba references: mean "
+              f"{100 * mean_diff:+.2f} %, relative RMSE beyond noise {floor:.4f} (image), "
+              f"{floor_r:.4f} ({label}, box {tuple(round(v, 2) for v in box)})", flush=True)
+        photons = st.get("photons", 200000)
+        pass_spp = st.get("pass_spp", 1)
+        contenders = [
+            ("Mitsuba volpath", lambda n, exr, seed: mi_cmd(venv, xml, exr, seed, a.threads, n), 4),
+            ("hashbeam path", lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
+                                                          ["--integrator", "path", "--spp", str(n)]), 4),
+            (f"hashbeam photon, scene's {photons // 1000}k x {pass_spp} spp per pass",
+             lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
+                                         ["--integrator", "photon", "--passes", str(n)]), 1),
+            ("hashbeam photon, 100k x 4 spp per pass",
+             lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
+                                         ["--integrator", "photon", "--passes", str(n),
+                                          "--photons", "100000", "--pass-spp", "4"]), 1),
+        ]
+        res = []
+        for label_c, make, n0 in contenders:
+            pts, pts_r, n, k = [], [], n0, 0
+            while True:
+                exr = os.path.join(a.out, f"{name}_c{len(res)}_{n}.exr")
+                cpu, wall = run_cpu(make(n, exr, 100 + k))
+                img = read_exr(exr)
+                e, er = rel_rmse(img, ref, var_ref), rel_rmse(img, ref, var_ref, mask)
+                pts.append((cpu, e))
+                pts_r.append((cpu, er))
+                print(f"{name}: {label_c}: budget {n}: {cpu:.1f} CPU s ({wall:.1f} s wall), "
+                      f"rel. RMSE {e:.4f} image, {er:.4f} {label}", flush=True)
+                k += 1
+                if (e <= a.target and er <= a.target) or cpu >= a.max_cpu:
+                    break
+                n *= 2
+            res.append((label_c, time_to(pts, a.target), time_to(pts_r, a.target)))
+        rows.append((name, label, noise, floor, res))
+    lines = [head, "",
+             "CPU seconds to reach relative RMSE " + f"{a.target}"
+             + " (`~` extrapolated with t^-1/2 from the last run, `> t (stalls)` the error "
+             "stopped falling: bias):", ""]
+    names = [c[0] for c in rows[0][4]]
+    lines.append("| scene | region | " + " | ".join(names) + " |")
+    lines.append("|---|---|" + "---|" * len(names))
+    for name, label, noise, floor, res in rows:
+        lines.append(f"| {name} | whole image | " + " | ".join(fmt(r[1]) for r in res) + " |")
+        lines.append(f"| {name} | {label} | " + " | ".join(fmt(r[2]) for r in res) + " |")
+    lines.append("")
+    for name, label, noise, floor, res in rows:
+        lines.append(f"- {name}: reference noise {noise:.4f} (relative RMSE, subtracted); "
+                     f"hashbeam's and Mitsuba's references differ by {floor:.4f} beyond noise")
+    table = "\n".join(lines)
+    print("\n" + table)
+    with open(os.path.join(a.out, "table.md"), "w") as f:
+        f.write(table + "\n")
+    return 0
+
+
+HASHBEAM = None
+
+if __name__ == "__main__":
+    sys.exit(main())
