@@ -2,9 +2,9 @@
 """Equal-error comparison of hashbeam against Mitsuba 3 (issue 14): the CPU time each
 renderer needs to reach a relative RMSE of 0.05 on the same scene.
 
-    python3 scripts/equal_error.py                  # cornell_fog, smoke, room at 64x64
-    python3 scripts/equal_error.py --quick          # 32x32, smaller reference (minutes)
-    python3 scripts/equal_error.py --scenes cornell_fog --res 128 --ref-spp 4096
+    python3 scripts/equal_error.py                  # cornell_fog, smoke, room, 64 px wide
+    python3 scripts/equal_error.py --quick          # 32 px wide, smaller reference
+    python3 scripts/equal_error.py --scenes cornell_fog --res 128 --ref-spp 16384
 
 For each scene it
 1. writes the scene as hashbeam renders it (`hashbeam export --format mitsuba`); spots
@@ -18,7 +18,8 @@ For each scene it
    subtracted from every squared error, and the two renderers' references are compared
    (their relative difference is printed: it is the floor no contender can go below);
 3. runs each contender at doubling budgets until it reaches the target (or --max-cpu):
-   Mitsuba `volpath` (the `mitsuba` command, scalar_rgb), hashbeam `path`, hashbeam
+   Mitsuba `volpath` (scalar_rgb, rendered by a child Python: the CPU time of importing
+   mitsuba there is measured once and subtracted), hashbeam `path`, hashbeam
    `photon` at the scene's own settings, and hashbeam `photon` at 100 000 photons x 4
    camera samples per pass (the tuned setting of issue 14); each with --threads 2;
 4. measures the child process's CPU seconds (user + sys, os.wait4: scene loading
@@ -75,8 +76,9 @@ def reexec_in_venv():
     return venv
 
 
-def run_cpu(cmd):
-    """Runs cmd; returns the CPU seconds (user + sys) of the child and its wall time."""
+def run_cpu(cmd, mitsuba=False):
+    """Runs cmd; returns the CPU seconds (user + sys) of the child and its wall time
+    (for a Mitsuba worker, less the CPU time of Python importing mitsuba)."""
     t0 = time.time()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, ru = os.wait4(p.pid, 0)
@@ -84,7 +86,8 @@ def run_cpu(cmd):
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({p.returncode}):\n{err[-2000:]}")
-    return ru.ru_utime + ru.ru_stime, time.time() - t0
+    cpu = ru.ru_utime + ru.ru_stime
+    return (max(cpu - MI_IMPORT_CPU, 0.0) if mitsuba else cpu), time.time() - t0
 
 
 def absolutise(desc, base):
@@ -137,9 +140,23 @@ def hb_cmd(js, exr, seed, threads, extra):
             "--seed", str(seed)] + extra
 
 
+# Mitsuba renders in a child Python (the `mitsuba` command hung on this machine); the
+# CPU time of importing mitsuba in it (MI_IMPORT_CPU, measured once) is subtracted.
+MI_WORKER = """
+import sys, drjit as dr, mitsuba as mi
+mi.set_variant("scalar_rgb")
+xml, exr, seed, threads, spp = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+if spp != "0":
+    dr.set_thread_count(threads)
+    scene = mi.load_file(xml, spp=spp, seed=str(seed))
+    mi.Bitmap(mi.render(scene, seed=seed)).write(exr)
+"""
+MI_IMPORT_CPU = 0.0
+
+
 def mi_cmd(venv, xml, exr, seed, threads, spp):
-    return [os.path.join(venv, "bin", "mitsuba"), "-m", "scalar_rgb", "-t", str(threads),
-            "-D", f"spp={spp}", "-D", f"seed={seed}", "-o", exr, xml]
+    return [os.path.join(venv, "bin", "python"), "-c", MI_WORKER, xml, exr, str(seed),
+            str(threads), str(spp)]
 
 
 def region_mask(name, desc, shape):
@@ -221,29 +238,36 @@ def main():
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenes", default="cornell_fog,smoke,room")
-    ap.add_argument("--res", type=int, default=64, help="image width (height by aspect)")
-    ap.add_argument("--ref-spp", type=int, default=1024, help="reference spp per renderer")
+    ap.add_argument("--res", type=int, default=None, help="image width, height by aspect (64)")
+    ap.add_argument("--ref-spp", type=int, default=None, help="reference spp per renderer (8192)")
     ap.add_argument("--target", type=float, default=0.05)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--max-cpu", type=float, default=120.0,
-                    help="stop a contender's doubling after a run of this many CPU s")
-    ap.add_argument("--quick", action="store_true", help="32 pixels wide, 256 reference spp, 40 CPU s per contender")
+    ap.add_argument("--max-cpu", type=float, default=None,
+                    help="stop a contender's doubling after a run of this many CPU s (60)")
+    ap.add_argument("--quick", action="store_true",
+                    help="32 pixels wide, 2048 reference spp, 10 CPU s per contender run")
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "equal-error"))
     ap.add_argument("--hashbeam", default=os.path.join(ROOT, "target", "release", "hashbeam"))
     a = ap.parse_args()
-    if a.quick:
-        a.res, a.ref_spp, a.max_cpu = 32, 256, 40.0
+    quick = (32, 2048, 10.0) if a.quick else (64, 8192, 60.0)
+    a.res = a.res or quick[0]
+    a.ref_spp = a.ref_spp or quick[1]
+    a.max_cpu = a.max_cpu or quick[2]
     global HASHBEAM
     HASHBEAM = a.hashbeam
     if not os.path.exists(HASHBEAM):
         print("building hashbeam (cargo build --release)", flush=True)
         subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
     os.makedirs(a.out, exist_ok=True)
+    global MI_IMPORT_CPU
+    MI_IMPORT_CPU = min(run_cpu(mi_cmd(venv, "-", "-", 0, 1, 0))[0] for _ in range(3))
+    print(f"CPU time of Python importing mitsuba (subtracted): {MI_IMPORT_CPU:.2f} s", flush=True)
+    head_extra = f"; mitsuba import {MI_IMPORT_CPU:.2f} CPU s subtracted"
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     head = (f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {a.res} px wide; "
             f"{a.threads} threads each; target relative RMSE {a.target}; reference "
             f"{a.ref_spp} spp per renderer; Mitsuba {mi.__version__} scalar_rgb volpath; "
-            f"uptime at start: {uptime}")
+            f"uptime at start: {uptime}{head_extra}")
     print(head, flush=True)
     rows = []
     for name in a.scenes.split(","):
@@ -260,7 +284,7 @@ def main():
                            ["--integrator", "path", "--spp", str(a.ref_spp // 2)]))
             parts["hashbeam"].append(read_exr(exr))
             exr = os.path.join(a.out, f"{name}_ref_mi{s}.exr")
-            run_cpu(mi_cmd(venv, xml, exr, 9000 + s, a.threads, a.ref_spp // 2))
+            run_cpu(mi_cmd(venv, xml, exr, 9000 + s, a.threads, a.ref_spp // 2), True)
             parts["mitsuba"].append(read_exr(exr))
             print(f"{name}: reference part {s + 1}/2 ({time.time() - t_ref:.0f} s)", flush=True)
         hb_ref = (parts["hashbeam"][0] + parts["hashbeam"][1]) / 2
@@ -275,9 +299,10 @@ def main():
         floor_r = rel_rmse(hb_ref, mi_ref, var_hb + var_mi, mask)
         mean_diff = (hb_ref.mean() - mi_ref.mean()) / ref.mean()
         noise = math.sqrt(float(np.mean(var_ref))) / float(np.mean(ref))
+        box = tuple(round(float(v), 2) for v in box)
         print(f"{name}: reference noise {noise:.4f}; hashbeam vs Mitsuba references: mean "
               f"{100 * mean_diff:+.2f} %, relative RMSE beyond noise {floor:.4f} (image), "
-              f"{floor_r:.4f} ({label}, box {tuple(round(v, 2) for v in box)})", flush=True)
+              f"{floor_r:.4f} ({label}, box {box})", flush=True)
         photons = st.get("photons", 200000)
         pass_spp = st.get("pass_spp", 1)
         contenders = [
@@ -297,7 +322,7 @@ def main():
             pts, pts_r, n, k = [], [], n0, 0
             while True:
                 exr = os.path.join(a.out, f"{name}_c{len(res)}_{n}.exr")
-                cpu, wall = run_cpu(make(n, exr, 100 + k))
+                cpu, wall = run_cpu(make(n, exr, 100 + k), label_c.startswith("Mitsuba"))
                 img = read_exr(exr)
                 e, er = rel_rmse(img, ref, var_ref), rel_rmse(img, ref, var_ref, mask)
                 pts.append((cpu, e))
