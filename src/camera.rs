@@ -69,7 +69,8 @@ const MAX_GAUSSIAN_TRIES: u32 = 64;
 /// use hashbeam::sampling::Rng;
 /// let tent = PixelFilter::Tent { radius: 1.0 };
 /// let mut rng = Rng::keyed(&[7]);
-/// let p = tent.sample(&mut rng);
+/// let u = rng.uniform2();
+/// let p = tent.sample(u, &mut rng);
 /// // within the filter's support around the pixel centre (0.5, 0.5)
 /// assert!((p.x - 0.5).abs() < 1.0 && (p.y - 0.5).abs() < 1.0);
 /// assert_eq!(tent.profile(0.5), 0.5);
@@ -122,18 +123,15 @@ impl PixelFilter {
     }
 
     /// A sample position within a pixel's footprint, relative to the pixel's top-left
-    /// corner (the centre is `(0.5, 0.5)`), drawn from the filter's distribution. The
-    /// default box of radius 0.5 draws exactly one `rng.uniform2()` and returns it
-    /// unchanged (the images of scenes without a filter are those of a plain uniform
-    /// jitter).
-    pub fn sample(&self, rng: &mut Rng) -> Vec2 {
+    /// corner (the centre is `(0.5, 0.5)`), drawn from the filter's distribution by
+    /// warping the uniform point `u` in `[0, 1)^2` (the box and the tent: a stratified
+    /// `u`, such as the camera's [`crate::sampling::pixel_point`], stays stratified in
+    /// the pixel). The default box of radius 0.5 returns `u` unchanged. The Gaussian,
+    /// sampled by rejection, ignores `u` and draws from `rng`.
+    pub fn sample(&self, u: Vec2, rng: &mut Rng) -> Vec2 {
         match *self {
-            PixelFilter::Box { radius } => {
-                let u = rng.uniform2();
-                Vec2::splat(0.5 - radius) + (2.0 * radius) * u
-            }
+            PixelFilter::Box { radius } => Vec2::splat(0.5 - radius) + (2.0 * radius) * u,
             PixelFilter::Tent { radius } => {
-                let u = rng.uniform2();
                 Vec2::new(tent_inverse(u.x, radius), tent_inverse(u.y, radius)) + 0.5
             }
             PixelFilter::Gaussian { stddev, radius } => {

@@ -24,6 +24,39 @@ pub mod stream {
     pub const SENSOR: u64 = 6;
 }
 
+/// Samples per scrambled sequence of [`pixel_point`] (`sobol_burley`'s limit).
+pub const PIXEL_SEQUENCE_LEN: u64 = 1 << 16;
+
+/// The position in `[0, 1)^2` of camera sample `s` within its pixel: point `s` of an
+/// Owen-scrambled Sobol sequence (Burley 2020, the `sobol_burley` crate; dimensions 0
+/// and 1) whose scramble is keyed by `key` (the render's seed and the pixel) and by
+/// `s / 2^16`, so every run of 2^16 consecutive samples of a pixel is its own
+/// sequence. Each point is uniform on the square (the estimate stays unbiased) and the
+/// first `n` points of a sequence are stratified like a `(0, 2)`-sequence: a pixel that
+/// an edge crosses (a light seen directly, a silhouette) converges faster than with
+/// independent jitter. A pure function of `key` and `s`: the image does not depend on
+/// the thread count or on how the samples are grouped into passes.
+///
+/// ```
+/// use hashbeam::sampling::pixel_point;
+/// // 16 points: one in every cell of a 4 x 4 grid
+/// let mut cells = [0u32; 16];
+/// for s in 0..16 {
+///     let u = pixel_point(&[7, 42], s);
+///     cells[(u.y * 4.0) as usize * 4 + (u.x * 4.0) as usize] += 1;
+/// }
+/// assert!(cells.iter().all(|&c| c == 1));
+/// ```
+pub fn pixel_point(key: &[u64], s: u64) -> Vec2 {
+    let seed = hash_key(&[hash_key(key), s / PIXEL_SEQUENCE_LEN]);
+    let seed = (seed ^ (seed >> 32)) as u32;
+    let i = (s % PIXEL_SEQUENCE_LEN) as u32;
+    Vec2::new(
+        sobol_burley::sample(i, 0, seed),
+        sobol_burley::sample(i, 1, seed),
+    )
+}
+
 /// SplitMix64 finaliser: a bijective 64-bit mix.
 #[inline]
 pub fn mix64(mut z: u64) -> u64 {

@@ -43,7 +43,7 @@ use crate::geometry::SurfaceHit;
 use crate::material::{BsdfSample, Material, TransportMode};
 use crate::math::Ray;
 use crate::profile::Probe;
-use crate::sampling::{Rng, stream};
+use crate::sampling::{Rng, pixel_point, stream};
 use crate::scene::{MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 use rayon::prelude::*;
@@ -425,9 +425,11 @@ pub struct TileResult<S> {
 }
 
 /// The one camera tile loop: for every tile of `film` in parallel, for every pixel, for
-/// every sample `s` in `samples`, a camera ray through a uniform point of the pixel
-/// drawn from `Rng::keyed(&[seed, stream::CAMERA, pixel, s])`, handed to `li` with the
-/// same `Rng` and the tile's state (made by `state`).
+/// every sample `s` in `samples`, a camera ray through point `s` of the pixel's
+/// scrambled Sobol sequence ([`pixel_point`] keyed by `(seed, stream::CAMERA, pixel)`,
+/// warped by the camera's filter), handed to `li` with
+/// `Rng::keyed(&[seed, stream::CAMERA, pixel, s])` and the tile's state (made by
+/// `state`).
 ///
 /// With `from_film` the sums start from the film's (the sample order is then the same
 /// for any pass grouping); otherwise from zero. `li` returns the radiance added at
@@ -470,7 +472,8 @@ pub fn camera_tiles<S: Send>(
                     let pixel = y as u64 * cam.width as u64 + x as u64;
                     for s in samples.clone() {
                         let mut rng = Rng::keyed(&[seed, stream::CAMERA, pixel, s]);
-                        let u = cam.filter.sample(&mut rng);
+                        let u = pixel_point(&[seed, stream::CAMERA, pixel], s);
+                        let u = cam.filter.sample(u, &mut rng);
                         let ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
                         let l = li(&mut st, &ray, &mut rng, x, y);
                         if l.is_finite() {
