@@ -275,8 +275,10 @@ pub struct PathStats {
 /// Renders `scene` with the path tracer through [`run_passes`]: the samples of
 /// `opts.run` not already in `film` (`held`; a fresh film and no ranges for a new
 /// render), in passes of about [`crate::integrator::progressive::PASS_SECONDS`]. Sample
-/// `s` of pixel `p` draws all its numbers from `Rng::keyed(&[seed, stream::CAMERA, p,
-/// s])` and every pixel adds its samples in order, so the image is the same, bit for
+/// `s` of pixel `p` takes its position in the pixel from
+/// [`crate::sampling::pixel_point`] and all its other numbers from
+/// `Rng::keyed(&[seed, stream::CAMERA, p, s])`, and every pixel adds its samples in
+/// order, so the image is the same, bit for
 /// bit, for any thread count and any grouping of samples into passes. Samples whose
 /// radiance is not finite are dropped (counted in [`PathStats::rejected`]).
 ///

@@ -165,7 +165,11 @@ fn relative(target: &Path, base: &Path) -> String {
 ///
 /// The XML declares `<default>` parameters `spp`, `width`, `height` and `max_depth`
 /// (Mitsuba's `-D`, hashbeam's `-D`) set to the scene's values, and `seed` (Mitsuba's
-/// sampler seed, 0; hashbeam takes `--seed`).
+/// sampler seed, 0; hashbeam takes `--seed`). The sampler is Mitsuba's `ldsampler`
+/// (Owen-scrambled `(0, 2)` points, sample counts rounded up to a power of two), the
+/// counterpart of hashbeam's scrambled Sobol pixel positions
+/// ([`crate::sampling::pixel_point`]), so that neither renderer gets the better
+/// sampler in a comparison.
 ///
 /// # Errors
 /// The scene's own load errors; [`Error::Argument`] for a Mitsuba XML input;
@@ -318,7 +322,7 @@ pub fn export_mitsuba(scene_file: &Path, out: &Path, lenient: bool) -> Result<Ex
     w.push_str(&to_world(&m, "        "));
     let _ = writeln!(
         w,
-        "        <sampler type=\"independent\">\n            <integer name=\"sample_count\" value=\"$spp\"/>\n            <integer name=\"seed\" value=\"$seed\"/>\n        </sampler>"
+        "        <sampler type=\"ldsampler\">\n            <integer name=\"sample_count\" value=\"$spp\"/>\n            <integer name=\"seed\" value=\"$seed\"/>\n        </sampler>"
     );
     let _ = writeln!(
         w,
