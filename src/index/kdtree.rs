@@ -467,24 +467,35 @@ impl KdTree {
             self.point_walk(seg.o, counter, leaf);
             return;
         }
+        let (s, far) = self.slab_terms(origin, dir);
+        if far {
+            self.segment_walk::<true, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
+        } else {
+            self.segment_walk::<false, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
+        }
+    }
+
+    /// The slab-test terms of a segment from `origin` along `dir` (finite, non-zero), and
+    /// whether its origin is too far for the margin: then the intervals are widened by a
+    /// pad of `16 / 6` times the rounding bound ([`slab_error`]) in parameter units,
+    /// otherwise the pad is 0 (the fast path).
+    #[inline]
+    fn slab_terms(&self, origin: Vec3, dir: Vec3) -> (Slab, bool) {
         let inv = [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z];
         let err = slab_error(origin, self.lo, self.ext, self.scale_len);
-        if err <= 0.5 * self.margin {
-            let s = Slab {
-                o: origin.to_array(),
-                inv,
-                pad: [0.0; 3],
-            };
-            self.segment_walk::<false, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
-        } else {
+        let far = err > 0.5 * self.margin;
+        let pad = if far {
             let pad = (16.0 / 6.0 * err) as f32;
-            let s = Slab {
-                o: origin.to_array(),
-                inv,
-                pad: inv.map(|i| pad * i.abs()),
-            };
-            self.segment_walk::<true, C>(&s, seg.t_min, seg.t_max, counter, &mut leaf);
-        }
+            inv.map(|i| pad * i.abs())
+        } else {
+            [0.0; 3]
+        };
+        let s = Slab {
+            o: origin.to_array(),
+            inv,
+            pad,
+        };
+        (s, far)
     }
 }
 
@@ -588,18 +599,11 @@ impl KdTree {
                 });
                 continue;
             }
-            let i = [1.0 / r.dir.x, 1.0 / r.dir.y, 1.0 / r.dir.z];
-            let err = slab_error(r.origin, self.lo, self.ext, self.scale_len);
-            let p = if err <= 0.5 * self.margin {
-                [0.0; 3]
-            } else {
-                let pd = (16.0 / 6.0 * err) as f32;
-                i.map(|x| pd * x.abs())
-            };
+            let (sl, _) = self.slab_terms(r.origin, r.dir);
             for a in 0..3 {
-                o[a][k] = r.origin[a];
-                inv[a][k] = i[a];
-                pad[a][k] = p[a];
+                o[a][k] = sl.o[a];
+                inv[a][k] = sl.inv[a];
+                pad[a][k] = sl.pad[a];
             }
             t0[k] = seg.t_min;
             t1[k] = seg.t_max;

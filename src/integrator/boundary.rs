@@ -148,8 +148,22 @@ pub fn kernel_mass(kernel: Kernel, lines: &[Line]) -> f32 {
 #[inline]
 fn renormalised(kernel: Kernel, dist_sq: f32, radius_sq: f32, lines: &[(Vec2, f32)]) -> f32 {
     let w = kernel_weight(kernel, dist_sq, radius_sq);
-    if w == 0.0 || lines.iter().all(|&(_, h)| h * h >= radius_sq) {
+    if w == 0.0 {
         return w;
+    }
+    match mass_inside(kernel, radius_sq, lines) {
+        None => w,
+        Some(m) => w / m.max(MIN_MASS),
+    }
+}
+
+/// The kernel mass of the disk of radius squared `radius_sq` inside `lines` (at most 4,
+/// in scene units as in [`renormalised`]); `None` when no line is closer than the radius
+/// (the mass is then exactly 1) or the radius is 0.
+#[inline]
+fn mass_inside(kernel: Kernel, radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<f32> {
+    if radius_sq <= 0.0 || lines.iter().all(|&(_, h)| h * h >= radius_sq) {
+        return None;
     }
     let r = radius_sq.sqrt();
     let mut unit = [Line { n: Vec2::X, h: 1.0 }; 4];
@@ -157,7 +171,7 @@ fn renormalised(kernel: Kernel, dist_sq: f32, radius_sq: f32, lines: &[(Vec2, f3
     for (u, &(n, h)) in unit.iter_mut().zip(lines) {
         *u = Line { n, h: h / r };
     }
-    w / kernel_mass(kernel, &unit[..k]).max(MIN_MASS)
+    Some(kernel_mass(kernel, &unit[..k]))
 }
 
 /// One cutting plane of a beam segment, projected into the disk plane.
@@ -333,16 +347,7 @@ impl FaceCuts {
     /// the area fraction `A` of its disk, so the density's own radius is `r sqrt(A)`
     /// (what `photon`'s map build uses).
     pub fn mass(&self, kernel: Kernel, radius_sq: f32) -> f32 {
-        let lines = &self.lines[..self.len];
-        if radius_sq <= 0.0 || lines.iter().all(|&(_, h)| h * h >= radius_sq) {
-            return 1.0;
-        }
-        let r = radius_sq.sqrt();
-        let mut unit = [Line { n: Vec2::X, h: 1.0 }; 4];
-        for (u, &(n, h)) in unit.iter_mut().zip(lines) {
-            *u = Line { n, h: h / r };
-        }
-        kernel_mass(kernel, &unit[..lines.len()])
+        mass_inside(kernel, radius_sq, &self.lines[..self.len]).unwrap_or(1.0)
     }
 
     /// The renormalised kernel weight of a photon at squared distance `dist_sq` from
