@@ -196,3 +196,90 @@ fn sigint_after_a_partial_write_leaves_the_completed_passes() {
     let (w, h, _) = hashbeam::film::read_exr(&out).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((w, h), (32, 24));
 }
+
+/// `hashbeam measure` with the path tracer: each sample is a batch, so a signal after
+/// 2 s lands among hundreds of thousands of completed batches. The readings of those are
+/// printed and written (exit 0), with fewer batches than asked for, the table and the
+/// JSON saying "interrupted"/`cancelled`.
+#[test]
+fn sigint_stops_a_path_measurement_and_writes_the_readings() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.json");
+    let asked: u64 = 1_000_000_000;
+    let child = Command::new(env!("CARGO_BIN_EXE_hashbeam"))
+        .args([
+            "measure",
+            "scenes/instruments/meters.json",
+            "--samples",
+            &asked.to_string(),
+            "--threads",
+            "2",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn hashbeam");
+    std::thread::sleep(Duration::from_millis(2000));
+    let (o, dt) = sigint(child);
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    eprintln!("measure, path: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(o.status.success(), "{stderr}");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert!(stdout.contains("interrupted"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["cancelled"], serde_json::Value::Bool(true), "{json}");
+    let readings = json["readings"].as_array().unwrap();
+    assert_eq!(readings.len(), 3, "{json}");
+    for r in readings {
+        let n = r["batches"].as_u64().unwrap();
+        assert!(n > 0 && n < asked, "{r}");
+        for c in 0..3 {
+            let (v, se) = (
+                r["estimate"][c].as_f64().unwrap(),
+                r["std_error"][c].as_f64().unwrap(),
+            );
+            assert!(
+                v.is_finite() && v > 0.0 && se.is_finite() && se > 0.0,
+                "{r}"
+            );
+        }
+    }
+}
+
+/// `hashbeam measure` with the photon integrator, a pass of 8 000 000 photons (many
+/// seconds on two cores), SIGINT after 1.5 s: it stops inside the first pass, says no
+/// batch completed, exits non-zero naming `--passes`, and writes no file.
+#[test]
+fn sigint_stops_the_first_photon_pass_of_a_measurement() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.json");
+    let (stderr, dt) = interrupt_long_pass(
+        &[
+            "measure",
+            "scenes/instruments/meters.json",
+            "--integrator",
+            "photon",
+            "--photons",
+            "8000000",
+            "--passes",
+            "4",
+            "--threads",
+            "2",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_millis(1500),
+    );
+    eprintln!("measure, photon: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
+    assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
+    assert!(
+        stderr.contains("stopped before the first batch ended") && stderr.contains("--passes"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

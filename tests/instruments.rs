@@ -259,6 +259,102 @@ fn irradiance_meter_on_a_parallelogram_patch() {
     }
 }
 
+/// An irradiance meter on a named shape (`"shape"`, Mitsuba's irradiancemeter attached
+/// to a shape): the patch is the whole of the shape, found through its transform. A
+/// unit-square quad made in the xy-plane and rotated by -90 degrees about x (its normal
+/// +z turned to +y) and moved up by 2, under a point light 1 above its centre, reads the
+/// closed form of the parallelogram test; its back (`"side": "back"`) sees only the
+/// quad's own underside and reads 0 exactly. In a second scene a black disk shape of
+/// radius 0.5, 1 below a point light, with the patch lifted by an explicit `offset` of
+/// 0.001 (so `h = 0.999`), reads the disk formula of `irradiance_meter_from_a_point_light`.
+#[test]
+fn irradiance_meter_on_a_named_shape() {
+    let s = scene(
+        r#"{"camera": {"position": [0, 2, 4], "look_at": [0, 2, 0]},
+            "shapes": [
+              {"name": "tile", "type": "quad", "corner": [-0.5, -0.5, 0], "edge_u": [1, 0, 0],
+               "edge_v": [0, 1, 0], "material": {"type": "diffuse", "albedo": 0},
+               "transform": {"rotate": [-90, 0, 0], "translate": [0, 2, 0]}}
+            ],
+            "lights": [{"type": "point", "position": [0, 3, 0], "intensity": 3}],
+            "sensors": [
+              {"name": "front", "type": "irradiance", "shape": "tile"},
+              {"name": "back", "type": "irradiance", "shape": "tile", "side": "back"}
+            ]}"#,
+    );
+    let (i, h, a) = (3.0f64, 1.0f64, 0.5f64);
+    let omega = 4.0 * (a * a / (a * a + h * h)).asin();
+    let want = i * omega / (4.0 * a * a);
+    let d = r#"{"camera": {"position": [0, 0, 4], "look_at": [0, 0, 0]},
+            "shapes": [
+              {"name": "plate", "type": "disk", "center": [0, 0, 0], "normal": [0, 0, 1],
+               "radius": 0.5, "material": {"type": "diffuse", "albedo": 0}}
+            ],
+            "lights": [{"type": "point", "position": [0, 0, 1], "intensity": 3}],
+            "sensors": [{"name": "plate", "type": "irradiance", "shape": "plate", "offset": 0.001}]}"#;
+    let disk = scene(d);
+    let (r, h_disk) = (0.5f64, 1.0f64 - 0.001);
+    let want_disk = 2.0 * i * (1.0 - h_disk / (h_disk * h_disk + r * r).sqrt()) / (r * r);
+    for (integrator, units) in [(Integrator::Path, 4000), (Integrator::Photon, 16)] {
+        let m = read(&s, integrator, units, 20_000, 17);
+        check(&m.readings[0], want, 4.5, 1e-5, 0.02);
+        assert_eq!(m.readings[1].estimate, [0.0; 3], "{integrator}: back side");
+        let m = read(&disk, integrator, units, 20_000, 19);
+        check(&m.readings[0], want_disk, 4.5, 1e-5, 0.02);
+    }
+}
+
+/// The fields of an irradiance meter on a shape are checked, naming the field: an
+/// unknown name (the known ones listed), a name two shapes share, a shape with no one
+/// flat patch (a box, a sphere), a negative offset, and a field of another patch kind.
+#[test]
+fn irradiance_meter_on_a_shape_fields_are_checked() {
+    let sensor = |s: &str| {
+        err(&format!(
+            r#"{{"camera": {{"position": [0, 0, 5], "look_at": [0, 0, 0]}},
+                "shapes": [
+                  {{"name": "a", "type": "quad", "corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0], "material": {{"type": "diffuse"}}}},
+                  {{"name": "twin", "type": "quad", "corner": [0, 0, 1], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0], "material": {{"type": "diffuse"}}}},
+                  {{"name": "twin", "type": "quad", "corner": [0, 0, 2], "edge_u": [1, 0, 0], "edge_v": [0, 1, 0], "material": {{"type": "diffuse"}}}},
+                  {{"name": "crate", "type": "box", "min": [3, 3, 3], "max": [4, 4, 4], "material": {{"type": "diffuse"}}}},
+                  {{"name": "ball", "type": "sphere", "center": [-3, 0, 0], "radius": 1, "material": {{"type": "diffuse"}}}}
+                ],
+                "sensors": [{s}]}}"#
+        ))
+    };
+    let e = sensor(r#"{"type": "irradiance", "shape": "b"}"#);
+    assert!(
+        e.contains("sensors[0].shape") && e.contains("`b`") && e.contains("crate"),
+        "{e}"
+    );
+    let e = sensor(r#"{"type": "irradiance", "shape": "twin"}"#);
+    assert!(
+        e.contains("sensors[0].shape") && e.contains("exactly one") && e.contains("2 shapes"),
+        "{e}"
+    );
+    let e = sensor(r#"{"type": "irradiance", "shape": "crate"}"#);
+    assert!(
+        e.contains("sensors[0].shape") && e.contains("quad or disk") && e.contains("box"),
+        "{e}"
+    );
+    let e = sensor(r#"{"type": "irradiance", "shape": "ball"}"#);
+    assert!(
+        e.contains("sensors[0].shape") && e.contains("sphere"),
+        "{e}"
+    );
+    let e = sensor(r#"{"type": "irradiance", "shape": "a", "offset": -1}"#);
+    assert!(e.contains("sensors[0].offset") && e.contains(">= 0"), "{e}");
+    let e = sensor(r#"{"type": "irradiance", "shape": "a", "radius": 1}"#);
+    assert!(
+        e.contains("sensors[0].radius") && e.contains("on a shape"),
+        "{e}"
+    );
+    let e = sensor(
+        r#"{"type": "irradiance", "center": [0, 0, 0], "normal": [0, 0, 1], "radius": 1, "side": "back"}"#,
+    );
+    assert!(e.contains("sensors[0].side"), "{e}");
+}
+
 /// An isotropic point source of power `Phi = 4 pi I` (`I = 2`) in a purely absorbing
 /// medium (`sigma_a = 0.5`, filling the scene): the fluence is
 /// `Phi exp(-sigma_t s) / (4 pi s^2)`; a probe ball of radius `rho = 0.25` at `r = 1.5`

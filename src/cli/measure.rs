@@ -160,8 +160,10 @@ pub fn run(args: MeasureArgs) -> Result<()> {
         return Err(Error::Argument {
             arg: if args.time.is_some() {
                 "--time"
+            } else if method == Integrator::Photon {
+                "--passes"
             } else {
-                "--samples / --passes"
+                "--samples"
             }
             .into(),
             expected: "time for at least one batch".into(),

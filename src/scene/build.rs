@@ -1131,10 +1131,124 @@ fn build_pinhole(ctx: &Ctx, c: &CameraDesc) -> Result<Camera> {
     })
 }
 
-/// A sensor of `sensors[i]` (its medium is set by the caller).
-fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
+/// The irradiance patch of a sensor on the named shape (`sensors[i].shape`): the whole
+/// of a quad (its parallelogram, as its two triangles are wound) or a disk, on the side
+/// asked for, lifted off it by `offset`.
+fn shape_patch(
+    ctx: &Ctx,
+    d: &SensorDesc,
+    field: &str,
+    shapes: &[Shape],
+    descs: &[ShapeDesc],
+) -> Result<Patch> {
+    let f = |n: &str| format!("{field}.{n}");
+    let name = d.shape.as_deref().unwrap_or_default();
+    let found: Vec<usize> = (0..descs.len())
+        .filter(|&i| descs[i].name.as_deref() == Some(name))
+        .collect();
+    let i = match found[..] {
+        [i] => i,
+        [] => {
+            let known: Vec<&str> = descs.iter().filter_map(|s| s.name.as_deref()).collect();
+            return Err(ctx.invalid(
+                f("shape"),
+                format!("the name of a shape ({})", list(&known)),
+                format!("`{name}`"),
+            ));
+        }
+        _ => {
+            return Err(ctx.invalid(
+                f("shape"),
+                "the name of exactly one shape",
+                format!("`{name}`, the name of {} shapes", found.len()),
+            ));
+        }
+    };
+    let patch = match &shapes[i] {
+        Shape::Disk(disk) => Some(Patch::Disk {
+            center: disk.center,
+            normal: disk.normal,
+            radius: disk.radius,
+        }),
+        Shape::Mesh(m) if m.indices.len() == 2 => {
+            m.quad_face(0).map(|(corner, edge_u, edge_v)| Patch::Quad {
+                corner,
+                edge_u,
+                edge_v,
+            })
+        }
+        _ => None,
+    };
+    let Some(patch) = patch else {
+        let kind = match descs[i].kind {
+            ShapeType::Sphere => "a sphere",
+            ShapeType::Box => "a box (six faces, no one patch)",
+            ShapeType::Mesh => "a mesh",
+            ShapeType::Quad | ShapeType::Disk => "a shape without one flat patch",
+        };
+        return Err(ctx.invalid(
+            f("shape"),
+            "the name of a quad or disk shape (one flat patch)",
+            format!("`{name}`, {kind}"),
+        ));
+    };
+    let back = d.side == Some(SideName::Back);
+    let normal = if back {
+        -patch.normal()
+    } else {
+        patch.normal()
+    };
+    let offset = match d.offset {
+        Some(o) => {
+            let o = ctx.num(o, &f("offset"))?;
+            if o.is_nan() || o < 0.0 {
+                return Err(ctx.invalid(f("offset"), "a distance >= 0 (scene units)", o));
+            }
+            o
+        }
+        None => 1e-4 * patch.extent(),
+    };
+    let lift = normal * offset;
+    Ok(match patch {
+        Patch::Disk { center, radius, .. } => Patch::Disk {
+            center: center + lift,
+            normal,
+            radius,
+        },
+        // the back of a parallelogram: the same edges in the other order
+        Patch::Quad {
+            corner,
+            edge_u,
+            edge_v,
+        } => {
+            let (edge_u, edge_v) = if back {
+                (edge_v, edge_u)
+            } else {
+                (edge_u, edge_v)
+            };
+            Patch::Quad {
+                corner: corner + lift,
+                edge_u,
+                edge_v,
+            }
+        }
+    })
+}
+
+/// A sensor of `sensors[i]` (its medium is set by the caller); the built `shapes` and
+/// their descriptions for a patch on a named shape.
+fn build_sensor(
+    ctx: &Ctx,
+    d: &SensorDesc,
+    field: &str,
+    shapes: &[Shape],
+    descs: &[ShapeDesc],
+) -> Result<SensorKind> {
     let f = |n: &str| format!("{field}.{n}");
     let present = [
+        ("shape", d.shape.is_some()),
+        ("side", d.side.is_some()),
+        ("offset", d.offset.is_some()),
         ("position", d.position.is_some()),
         ("direction", d.direction.is_some()),
         ("center", d.center.is_some()),
@@ -1181,6 +1295,17 @@ fn build_sensor(ctx: &Ctx, d: &SensorDesc, field: &str) -> Result<SensorKind> {
                     )?,
                     &f("direction"),
                 )?,
+            }
+        }
+        SensorType::Irradiance if d.shape.is_some() => {
+            ctx.only(
+                field,
+                "irradiance sensor on a shape",
+                &present,
+                &["shape", "side", "offset"],
+            )?;
+            SensorKind::Irradiance {
+                patch: shape_patch(ctx, d, field, shapes, descs)?,
             }
         }
         SensorType::Irradiance if d.corner.is_some() => {
@@ -1437,7 +1562,7 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
     let mut sensor_media = Vec::with_capacity(desc.sensors.len());
     for (i, d) in desc.sensors.iter().enumerate() {
         let field = format!("sensors[{i}]");
-        let kind = build_sensor(ctx, d, &field)?;
+        let kind = build_sensor(ctx, d, &field, geometry.shapes(), &desc.shapes)?;
         sensor_media.push(match &d.medium {
             Some(n) => Some(media.lookup(ctx, n, &format!("{field}.medium"))?),
             None => None,

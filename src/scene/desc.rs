@@ -88,8 +88,27 @@ pub struct SensorDesc {
     /// Irradiance (parallelogram patch): second edge; the front normal is along
     /// `edge_u x edge_v`.
     pub edge_v: Option<[f32; 3]>,
+    /// Irradiance: the patch is the whole of the named quad or disk shape, on its front
+    /// (the side its normal faces), lifted off it by `offset`.
+    pub shape: Option<String>,
+    /// Irradiance on a `shape`: the side measured (default `front`).
+    pub side: Option<SideName>,
+    /// Irradiance on a `shape`: the distance the patch is lifted off the shape towards the
+    /// side measured (default 1e-4 of the patch's extent, its largest distance from its centre).
+    pub offset: Option<f32>,
     /// The medium the sensor is in (default: found by point location).
     pub medium: Option<String>,
+}
+
+/// The side of a shape an irradiance sensor on it measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SideName {
+    /// The side the shape's normal faces (`edge_u x edge_v` of a quad, `normal` of a
+    /// disk, reversed by `flip_normals`).
+    Front,
+    /// The other side.
+    Back,
 }
 
 /// Medium kinds.
