@@ -118,6 +118,16 @@ impl Probe {
         }
     }
 
+    /// [`Probe::stop`] for an interval that answered `calls` queries at once (a packet
+    /// query), counted as `calls` calls of `stage`.
+    #[inline(always)]
+    pub fn stop_many(&mut self, stage: Stage, t0: Option<Instant>, calls: u64) {
+        if let Some(t0) = t0 {
+            self.nanos[stage as usize] += t0.elapsed().as_nanos() as u64;
+            self.calls[stage as usize] += calls;
+        }
+    }
+
     /// A snapshot for [`Probe::exclusive`].
     #[inline(always)]
     pub fn snapshot(&self) -> [u64; 5] {

@@ -6,8 +6,14 @@
 //! ```text
 //! hashbeam compare SCENE --time S [--index kdtree,hashtree] [--integrator photon|reverse]
 //!                  [--photons N] [--pass-spp N] [--passes N] [--threads N] [--seed S]
-//!                  [--resolution WxH] [--rounds R] [--json FILE]
+//!                  [--resolution WxH] [--rounds R] [--packets on|off|off,on] [--json FILE]
 //! ```
+//!
+//! `--packets` (photon integrator) lists the camera-pass modes to run each index with:
+//! `on` (the default: primary camera segments answered in packets of 8,
+//! `ProgressiveOptions::packets`), `off` (every segment alone), or both, e.g. `off,on`,
+//! giving a row per index and mode (`kdtree` and `kdtree+packets`), interleaved in
+//! that order within every round.
 //!
 //! The runs are sequential, in the order of `--index`; the gain of a row is its passes
 //! divided by the first row's (the paper's figure), and also the first row's seconds
@@ -62,9 +68,31 @@ pub struct CompareArgs {
     /// machine, load that changes during the runs then hits every index alike.
     #[arg(long, default_value_t = 1)]
     pub rounds: u32,
+    /// Camera-pass modes of the photon integrator, comma-separated: on (primary camera
+    /// segments queried in packets of 8), off (one at a time), or both (`off,on`: a row
+    /// per index and mode).
+    #[arg(long, default_value = "on")]
+    pub packets: String,
     /// Also write the figures as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+}
+
+/// The modes of `--packets`: `on` and `off`, comma-separated, each at most once.
+fn parse_packets(list: &str) -> Option<Vec<bool>> {
+    let mut modes = Vec::new();
+    for m in list.split(',').map(str::trim) {
+        let on = match m {
+            "on" => true,
+            "off" => false,
+            _ => return None,
+        };
+        if modes.contains(&on) {
+            return None;
+        }
+        modes.push(on);
+    }
+    Some(modes)
 }
 
 /// One index's run.
@@ -79,7 +107,10 @@ struct Row {
     /// Thread-seconds per stage, in the order of `stages`.
     stage_seconds: Vec<f64>,
     other_seconds: f64,
-    /// Index queries timed (one per `covering` or `crossing` call).
+    /// Whether the camera pass queried its primary segments in packets.
+    packets: bool,
+    /// Index queries timed (one per `covering` or `crossing` call, one per ray of a
+    /// packet query).
     search_queries: u64,
     threads: usize,
 }
@@ -144,20 +175,43 @@ fn run_compare(args: CompareArgs) -> Result<()> {
     if kinds.is_empty() {
         return Err(bad("--index", "at least one index", "an empty list".into()));
     }
+    let modes = parse_packets(&args.packets).ok_or_else(|| {
+        bad(
+            "--packets",
+            "on, off, or both comma-separated (e.g. off,on)",
+            format!("`{}`", args.packets),
+        )
+    })?;
+    if args.integrator == Integrator::Reverse && modes != [true] {
+        return Err(bad(
+            "--packets",
+            "on (the default) with --integrator reverse",
+            format!(
+                "`{}` (packets are the photon integrator's camera pass)",
+                args.packets
+            ),
+        ));
+    }
+    // the runs of a round, in order: every index with every mode
+    let configs: Vec<(IndexKind, bool)> = kinds
+        .iter()
+        .flat_map(|&k| modes.iter().map(move |&p| (k, p)))
+        .collect();
     let mut scene = Scene::load(&args.scene)?;
     if let Some((w, h)) = args.run.resolution {
         scene.camera = scene.camera.clone().with_resolution(w, h);
     }
     let time_limit = args.time.map(Duration::from_secs_f64);
     let passes = args.pass.passes.unwrap_or(u32::MAX);
-    let mut runs: Vec<(u32, Profile)> = kinds.iter().map(|_| (0, Profile::default())).collect();
+    let mut runs: Vec<(u32, Profile)> = configs.iter().map(|_| (0, Profile::default())).collect();
     let mut photons = 0;
     for round in 0..args.rounds {
-        for (slot, &kind) in kinds.iter().enumerate() {
+        for (slot, &(kind, packets)) in configs.iter().enumerate() {
             eprintln!(
-                "{}: {} with {kind} (round {} of {})...",
+                "{}: {} with {} (round {} of {})...",
                 args.scene.display(),
                 args.integrator,
+                row_name(kind, packets, &modes),
                 round + 1,
                 args.rounds
             );
@@ -174,6 +228,7 @@ fn run_compare(args: CompareArgs) -> Result<()> {
                     }
                     o.index = kind;
                     o.build = BuildOptions::tuned(kind);
+                    o.run.packets = packets;
                     photons = o.photons;
                     let r = photon::render(&scene, &o, &mut NoSink)?;
                     let s = r.stats;
@@ -204,7 +259,7 @@ fn run_compare(args: CompareArgs) -> Result<()> {
         }
     }
     let mut rows: Vec<Row> = Vec::new();
-    for (&kind, (n, profile)) in kinds.iter().zip(&runs) {
+    for (&(kind, packets), (n, profile)) in configs.iter().zip(&runs) {
         let n = *n;
         let secs = profile.wall.as_secs_f64();
         let spp = secs / n.max(1) as f64;
@@ -212,7 +267,8 @@ fn run_compare(args: CompareArgs) -> Result<()> {
             .first()
             .map_or((n, spp), |r| (r.passes, r.seconds_per_pass));
         rows.push(Row {
-            index: kind.name().into(),
+            index: row_name(kind, packets, &modes),
+            packets,
             seconds: secs,
             passes: n,
             seconds_per_pass: spp,
@@ -248,12 +304,12 @@ fn run_compare(args: CompareArgs) -> Result<()> {
     }
     println!();
     println!(
-        "{:<10} {:>9} {:>8} {:>10} {:>7} {:>12}",
+        "{:<16} {:>9} {:>8} {:>10} {:>7} {:>12}",
         "index", "time s", "passes", "s/pass", "gain", "gain s/pass"
     );
     for r in &rows {
         println!(
-            "{:<10} {:>9.2} {:>8} {:>10.3} {:>7.2} {:>12.2}",
+            "{:<16} {:>9.2} {:>8} {:>10.3} {:>7.2} {:>12.2}",
             r.index,
             r.seconds,
             r.passes,
@@ -330,4 +386,13 @@ fn run_compare(args: CompareArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// A row's name: the index, with `+packets` when both modes run and this one uses them.
+fn row_name(kind: IndexKind, packets: bool, modes: &[bool]) -> String {
+    if packets && modes.len() > 1 {
+        format!("{}+packets", kind.name())
+    } else {
+        kind.name().to_string()
+    }
 }

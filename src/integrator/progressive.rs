@@ -112,6 +112,14 @@ pub struct ProgressiveOptions {
     pub profile: bool,
     /// The cancel flag (Ctrl-C).
     pub cancel: Cancel,
+    /// Camera samples in packets (default on): the photon integrator's camera pass
+    /// hands [`crate::index::PACKET`] samples at a time to its estimator ([`camera_tiles_batched`]),
+    /// which answers their primary medium segments with one packet query
+    /// ([`crate::integrator::photon::Estimator::li_batch`]); off, every sample alone.
+    /// The image is the same either way with the kd-tree (bit for bit), up to `f32`
+    /// rounding of the beam sums with the hashtree. The path tracer and the reverse
+    /// integrator have no camera beam queries and ignore it.
+    pub packets: bool,
 }
 
 impl ProgressiveOptions {
@@ -126,6 +134,7 @@ impl ProgressiveOptions {
             threads: None,
             profile: false,
             cancel: Cancel::new(),
+            packets: true,
         }
     }
 
@@ -438,6 +447,8 @@ pub struct TileResult<S> {
 /// state). `finish` runs on the tile's worker when its samples are done (stage timing).
 /// Returns `None` when `cancel` is set during the loop (checked before every
 /// pixel).
+///
+/// This is [`camera_tiles_batched`] with batches of one sample.
 #[allow(clippy::too_many_arguments)]
 pub fn camera_tiles<S: Send>(
     scene: &Scene,
@@ -451,7 +462,98 @@ pub fn camera_tiles<S: Send>(
     on_bad: impl Fn(&mut S) + Sync,
     finish: impl Fn(&mut S) + Sync,
 ) -> Option<Vec<TileResult<S>>> {
+    camera_tiles_batched(
+        scene,
+        film,
+        seed,
+        samples,
+        from_film,
+        cancel,
+        1,
+        state,
+        |st, batch| {
+            for c in batch {
+                c.l = li(st, &c.ray, &mut c.rng, c.x, c.y);
+            }
+        },
+        on_bad,
+        finish,
+    )
+}
+
+/// One camera sample of a batch of [`camera_tiles_batched`]: its ray, its random numbers
+/// (keyed by pixel and sample, after the filter's draws) and pixel, and the radiance the
+/// batch function writes into `l`.
+#[derive(Clone, Debug)]
+pub struct CameraSample {
+    /// The camera ray (unit direction).
+    pub ray: Ray,
+    /// The sample's random numbers, `Rng::keyed(&[seed, stream::CAMERA, pixel, s])`.
+    pub rng: Rng,
+    /// The pixel's column.
+    pub x: u32,
+    /// The pixel's row.
+    pub y: u32,
+    /// The radiance of the sample, written by the batch function (starts black).
+    pub l: Rgb,
+}
+
+/// [`camera_tiles`] handing the samples to `li` in batches of up to `batch` (at least 1):
+/// a tile's (pixel, sample) pairs in the loop order of [`camera_tiles`] (pixels row by
+/// row, the samples of a pixel in increasing order), cut into consecutive runs of
+/// `batch` (a run does not cross the tile's end). With one sample per pixel a batch is
+/// `batch` adjacent pixels of a tile row; with `batch` or more samples per pixel, samples
+/// of one pixel. `li` writes each sample's radiance into [`CameraSample::l`]; the
+/// samples are then added to their pixels in loop order, so the film is the same as
+/// with [`camera_tiles`] whenever each sample's radiance is (for any `batch` and any
+/// thread count). `on_bad` is called once per non-finite sample after its batch.
+/// `cancel` is checked before every pixel.
+///
+/// ```
+/// use hashbeam::film::Film;
+/// use hashbeam::integrator::progressive::{Cancel, camera_tiles_batched};
+/// use hashbeam::scene::Scene;
+/// use hashbeam::spectrum::Rgb;
+///
+/// let scene = Scene::from_json(r#"{
+///     "camera": {"position": [0, 0, 3], "look_at": [0, 0, 0], "resolution": [20, 4]},
+///     "shapes": [{"type": "sphere", "radius": 1, "material": {"type": "diffuse"}}]
+/// }"#, std::path::Path::new("doc.json")).unwrap();
+/// let film = Film::new(20, 4);
+/// // the batch sizes the tile loop hands out: 8, 8, 4 per row of the 20-pixel image
+/// // (two tiles of 16 and 4 columns), one sample per pixel
+/// let tiles = camera_tiles_batched(
+///     &scene, &film, 0, 0..1, false, &Cancel::new(), 8,
+///     Vec::new,
+///     |sizes: &mut Vec<usize>, batch| {
+///         sizes.push(batch.len());
+///         for c in batch.iter_mut() {
+///             c.l = Rgb::WHITE;
+///         }
+///     },
+///     |_| {},
+///     |_| {},
+/// )
+/// .unwrap();
+/// assert_eq!(tiles[0].state[..3], [8, 8, 8]);
+/// assert!(tiles.iter().all(|t| t.sums.iter().all(|s| s[0] == 1.0)));
+/// ```
+#[allow(clippy::too_many_arguments)]
+pub fn camera_tiles_batched<S: Send>(
+    scene: &Scene,
+    film: &Film,
+    seed: u64,
+    samples: Range<u64>,
+    from_film: bool,
+    cancel: &Cancel,
+    batch: usize,
+    state: impl Fn() -> S + Sync,
+    li: impl Fn(&mut S, &mut [CameraSample]) + Sync,
+    on_bad: impl Fn(&mut S) + Sync,
+    finish: impl Fn(&mut S) + Sync,
+) -> Option<Vec<TileResult<S>>> {
     let cam = &scene.camera;
+    let batch = batch.max(1);
     let tiles = film.tiles(TILE_SIZE);
     let results: Vec<Option<TileResult<S>>> = tiles
         .par_iter()
@@ -463,6 +565,22 @@ pub fn camera_tiles<S: Send>(
                 vec![[0.0; 3]; tile.pixel_count()]
             };
             let mut bad = 0;
+            // the batch being filled, with each sample's pixel number in the tile
+            let mut todo: Vec<CameraSample> = Vec::with_capacity(batch);
+            let mut slots: Vec<usize> = Vec::with_capacity(batch);
+            let mut run = |st: &mut S, todo: &mut Vec<CameraSample>, slots: &mut Vec<usize>| {
+                li(st, todo);
+                for (c, &i) in todo.iter().zip(slots.iter()) {
+                    if c.l.is_finite() {
+                        accumulate(&mut sums[i], c.l);
+                    } else {
+                        bad += 1;
+                        on_bad(st);
+                    }
+                }
+                todo.clear();
+                slots.clear();
+            };
             let mut i = 0;
             for y in tile.y0..tile.y1 {
                 for x in tile.x0..tile.x1 {
@@ -475,16 +593,23 @@ pub fn camera_tiles<S: Send>(
                         let u = pixel_point(&[seed, stream::CAMERA, pixel], s);
                         let u = cam.filter.sample(u, &mut rng);
                         let ray = cam.generate_ray(x as f32 + u.x, y as f32 + u.y);
-                        let l = li(&mut st, &ray, &mut rng, x, y);
-                        if l.is_finite() {
-                            accumulate(&mut sums[i], l);
-                        } else {
-                            bad += 1;
-                            on_bad(&mut st);
+                        todo.push(CameraSample {
+                            ray,
+                            rng,
+                            x,
+                            y,
+                            l: Rgb::BLACK,
+                        });
+                        slots.push(i);
+                        if todo.len() == batch {
+                            run(&mut st, &mut todo, &mut slots);
                         }
                     }
                     i += 1;
                 }
+            }
+            if !todo.is_empty() {
+                run(&mut st, &mut todo, &mut slots);
             }
             finish(&mut st);
             Some(TileResult {

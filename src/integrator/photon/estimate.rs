@@ -45,12 +45,12 @@
 use super::map::PhotonMap;
 use super::{Kernel, PhotonMaps, PhotonOptions, SingleScatter};
 use crate::geometry::SurfaceHit;
-use crate::index::{CrossingHit, SphereIndex};
+use crate::index::{CrossingHit, PACKET, PacketRay, SphereIndex};
 use crate::integrator::boundary::{BeamCuts, FaceCuts};
 pub use crate::integrator::direct::shadow_transmittance;
 use crate::integrator::direct::{Vertex, direct_light};
 use crate::integrator::kernel::NORMAL_COS;
-use crate::integrator::progressive::{CameraWalk, SurfaceStep};
+use crate::integrator::progressive::{CameraSample, CameraWalk, SurfaceStep};
 use crate::light::Light;
 use crate::material::{Material, TransportMode};
 use crate::math::{Aabb, Ray, Vec3};
@@ -65,6 +65,8 @@ use std::f32::consts::FRAC_PI_2;
 #[derive(Debug)]
 pub struct Scratch {
     hits: Vec<CrossingHit>,
+    /// The packet query's hits, one buffer per sample of a batch ([`Estimator::li_batch`]).
+    lanes: Vec<Vec<CrossingHit>>,
     covered: Vec<u32>,
     track: Transmittance,
     /// Stage times.
@@ -76,11 +78,57 @@ impl Scratch {
     pub fn new(profile: bool) -> Self {
         Self {
             hits: Vec::new(),
+            lanes: Vec::new(),
             covered: Vec::new(),
             track: Transmittance::new(),
             probe: Probe::new(profile),
         }
     }
+}
+
+/// A camera path between the steps of [`Estimator::li_from`]: the walk, the radiance
+/// gathered so far and the flags of the path's history.
+#[derive(Clone, Copy, Debug)]
+struct CameraPath {
+    walk: CameraWalk,
+    l: Rgb,
+    /// Only specular (and null) events so far: emitters seen count.
+    specular: bool,
+    /// The final-gather ray has been taken.
+    gathered: bool,
+    /// The plane of the surface the walk's ray leaves (None: its start is no boundary).
+    from: Option<(Vec3, Vec3)>,
+}
+
+impl CameraPath {
+    fn new(ray: Ray, medium: Option<u32>) -> Self {
+        Self {
+            walk: CameraWalk::new(ray, medium),
+            l: Rgb::BLACK,
+            specular: true,
+            gathered: false,
+            from: None,
+        }
+    }
+}
+
+/// One leg of a camera path: its ray, the surface it ends on and the medium segment
+/// before that surface.
+#[derive(Clone, Copy, Debug)]
+struct Leg {
+    ray: Ray,
+    hit: Option<SurfaceHit>,
+    seg: Option<Segment>,
+}
+
+/// The part of a leg inside medium `m`: `sub` from its start, `[0, len]`, with the
+/// kernels' cuts at its ends.
+#[derive(Clone, Copy, Debug)]
+struct Segment {
+    m: u32,
+    sub: Ray,
+    len: f32,
+    cuts: BeamCuts,
 }
 
 /// The camera-side estimator over one pass's maps.
@@ -107,96 +155,213 @@ impl Estimator<'_> {
         rng: &mut Rng,
         scratch: &mut Scratch,
     ) -> Rgb {
-        let scene = self.scene;
-        let opts = self.opts;
-        let mut l = Rgb::BLACK;
-        let mut walk = CameraWalk::new(*ray, medium);
-        let mut specular = true;
-        let mut gathered = false;
-        // the plane of the surface the walk's ray leaves (None: its start is no boundary)
-        let mut from: Option<(Vec3, Vec3)> = None;
+        let mut path = CameraPath::new(*ray, medium);
         loop {
-            let ray = walk.ray;
-            let hit = scene.intersect_timed(&ray, &mut scratch.probe);
-            if let Some(m) = walk.medium {
-                let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
-                if let Some((t0, t1)) = scene.medium_segment(m, &ray, t_hit) {
-                    let sub = Ray::new(ray.at(t0), ray.d);
-                    let len = t1 - t0;
-                    let cuts = if opts.boundary_correction {
-                        let bounds = &scene.world_bounds;
-                        let start = if t0 > 0.0 {
-                            Some(box_face(bounds, sub.o))
-                        } else {
-                            from
-                        };
-                        let end = if t1 < t_hit {
-                            Some(box_face(bounds, ray.at(t1)))
-                        } else {
-                            hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
-                                .map(|h| (h.p, h.ng))
-                        };
-                        BeamCuts::new(sub.o, sub.d, start, end)
-                    } else {
-                        BeamCuts::NONE
-                    };
-                    l += walk.beta * self.inscatter_cut(&sub, m, len, &cuts, rng, scratch);
-                    // volume emission seen directly (photons carry only light that
-                    // scattered at least once)
-                    l += walk.beta * scratch.track.emitted();
-                    walk.beta *= scratch.track.eval(len);
-                    if walk.beta.is_black() {
-                        break;
-                    }
-                }
-            }
-            let Some(hit) = hit else {
-                // the environment seen directly or through specular chains (after a
-                // diffuse vertex its light is in the direct estimate and the maps)
-                if specular && let Some((_, env)) = scene.environment() {
-                    l += walk.beta * env.le(ray.d);
-                }
-                break;
-            };
-            let wo = -ray.d;
-            if specular && let Some((_, light)) = scene.area_light(&hit) {
-                l += walk.beta * light.radiance(hit.ng, wo);
-            }
-            let mat = scene.material(&hit);
-            let medium = walk.medium;
-            from = bounds_medium(scene, &hit, ray.d, medium).then_some((hit.p, hit.ng));
-            match walk.at_surface(scene, &hit, mat, opts.max_depth) {
-                SurfaceStep::Crossed => continue,
-                SurfaceStep::End => break,
-                SurfaceStep::Scatter => {}
-            }
-            let beta = walk.beta;
-            if !mat.is_specular() {
-                let s = hit.shape;
-                if gathered {
-                    l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
-                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
-                    break;
-                }
-                let v = Vertex::Surface {
-                    hit: &hit,
-                    mat,
-                    medium,
-                };
-                l += beta * self.direct(&v, wo, false, rng, scratch);
-                l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
-                if !opts.final_gather {
-                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
-                    break;
-                }
-                gathered = true;
-                specular = false;
-            }
-            if walk.sample_bsdf(scene, &hit, mat, rng).is_none() {
+            let leg = self.leg(&path, scratch);
+            if !self.step(&mut path, &leg, None, rng, scratch) {
                 break;
             }
         }
-        l
+        path.l
+    }
+
+    /// [`Estimator::li`] for a batch of camera samples (writing each one's radiance into
+    /// its [`CameraSample::l`]), with the **primary medium segments** answered together:
+    /// each sample's path is followed, exactly as [`Estimator::li`] follows it, up to its
+    /// first medium segment whose medium has a volume map; the segments of each medium
+    /// are then queried with one [`SphereIndex::crossing_packet`] per [`PACKET`] rays,
+    /// and each path continues from there alone, its beam estimate summed over its own
+    /// hits ([`Estimator::beam_sum`]). The random numbers of a sample are drawn in the
+    /// order of [`Estimator::li`] (the query draws none), and the kd-tree's packet
+    /// reports a ray's hits in the order of its single query, so with the kd-tree each
+    /// sample's radiance is bit-identical to [`Estimator::li`]'s; the hashtree's packet
+    /// reports them in another order, so its sums may differ by `f32` rounding.
+    pub fn li_batch(&self, batch: &mut [CameraSample], scratch: &mut Scratch) {
+        let medium = self.scene.camera.medium;
+        // each sample's path up to its first segment with a volume map (or its end)
+        let mut pending: Vec<Option<(CameraPath, Leg)>> = Vec::with_capacity(batch.len());
+        for c in batch.iter_mut() {
+            let mut path = CameraPath::new(c.ray, medium);
+            let stop = loop {
+                let leg = self.leg(&path, scratch);
+                if leg
+                    .seg
+                    .as_ref()
+                    .is_some_and(|s| self.maps.volume(s.m).is_some())
+                {
+                    break Some((path, leg));
+                }
+                if !self.step(&mut path, &leg, None, &mut c.rng, scratch) {
+                    c.l = path.l;
+                    break None;
+                }
+            };
+            pending.push(stop);
+        }
+        // the segments' queries, medium by medium, PACKET rays at a time
+        let lanes = &mut scratch.lanes;
+        lanes.resize_with(lanes.len().max(batch.len()), Vec::new);
+        for hits in lanes.iter_mut() {
+            hits.clear();
+        }
+        // the medium of each pending segment; a query takes it out of the list
+        let mut media: Vec<Option<u32>> = pending
+            .iter()
+            .map(|p| p.as_ref().and_then(|(_, leg)| leg.seg.map(|s| s.m)))
+            .collect();
+        let mut rays = Vec::with_capacity(PACKET);
+        let mut owner = Vec::with_capacity(PACKET);
+        while let Some(m) = media.iter().find_map(|&m| m) {
+            let Some(map) = self.maps.volume(m) else {
+                break; // not reached: pending segments have a volume map
+            };
+            for (k, mk) in media.iter_mut().enumerate() {
+                if *mk == Some(m)
+                    && let Some((_, Leg { seg: Some(s), .. })) = &pending[k]
+                {
+                    *mk = None;
+                    rays.push(PacketRay::new(s.sub.o, s.sub.d, 0.0, s.len));
+                    owner.push(k);
+                }
+            }
+            for (rays, owner) in rays.chunks(PACKET).zip(owner.chunks(PACKET)) {
+                let t = scratch.probe.start();
+                map.index
+                    .crossing_packet(rays, |lane, h| lanes[owner[lane]].push(h));
+                scratch
+                    .probe
+                    .stop_many(Stage::PhotonSearch, t, rays.len() as u64);
+            }
+            rays.clear();
+            owner.clear();
+        }
+        // each path on its own from its first segment
+        for (k, (c, p)) in batch.iter_mut().zip(pending).enumerate() {
+            let Some((mut path, leg)) = p else {
+                continue;
+            };
+            let hits = std::mem::take(&mut scratch.lanes[k]);
+            let mut go = self.step(&mut path, &leg, Some(&hits), &mut c.rng, scratch);
+            scratch.lanes[k] = hits;
+            while go {
+                let leg = self.leg(&path, scratch);
+                go = self.step(&mut path, &leg, None, &mut c.rng, scratch);
+            }
+            c.l = path.l;
+        }
+    }
+
+    /// The next leg of `path`: its ray traced to the first surface, and the medium
+    /// segment before it (with the boundary cuts of its ends) when the path is in a
+    /// medium.
+    fn leg(&self, path: &CameraPath, scratch: &mut Scratch) -> Leg {
+        let scene = self.scene;
+        let ray = path.walk.ray;
+        let hit = scene.intersect_timed(&ray, &mut scratch.probe);
+        let seg = path.walk.medium.and_then(|m| {
+            let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
+            let (t0, t1) = scene.medium_segment(m, &ray, t_hit)?;
+            let sub = Ray::new(ray.at(t0), ray.d);
+            let cuts = if self.opts.boundary_correction {
+                let bounds = &scene.world_bounds;
+                let start = if t0 > 0.0 {
+                    Some(box_face(bounds, sub.o))
+                } else {
+                    path.from
+                };
+                let end = if t1 < t_hit {
+                    Some(box_face(bounds, ray.at(t1)))
+                } else {
+                    hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
+                        .map(|h| (h.p, h.ng))
+                };
+                BeamCuts::new(sub.o, sub.d, start, end)
+            } else {
+                BeamCuts::NONE
+            };
+            Some(Segment {
+                m,
+                sub,
+                len: t1 - t0,
+                cuts,
+            })
+        });
+        Leg { ray, hit, seg }
+    }
+
+    /// Follows `path` along `leg`: the medium segment's estimates (the beam estimate
+    /// over `hits` when given: the segment's crossing hits, else its own query), then
+    /// the surface it ends on. Returns whether the path goes on.
+    fn step(
+        &self,
+        path: &mut CameraPath,
+        leg: &Leg,
+        hits: Option<&[CrossingHit]>,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> bool {
+        let scene = self.scene;
+        let opts = self.opts;
+        let ray = leg.ray;
+        let walk = &mut path.walk;
+        let l = &mut path.l;
+        if let Some(s) = &leg.seg {
+            *l += walk.beta * self.inscatter_hits(&s.sub, s.m, s.len, &s.cuts, hits, rng, scratch);
+            // volume emission seen directly (photons carry only light that
+            // scattered at least once)
+            *l += walk.beta * scratch.track.emitted();
+            walk.beta *= scratch.track.eval(s.len);
+            if walk.beta.is_black() {
+                return false;
+            }
+        }
+        let Some(hit) = leg.hit else {
+            // the environment seen directly or through specular chains (after a
+            // diffuse vertex its light is in the direct estimate and the maps)
+            if path.specular
+                && let Some((_, env)) = scene.environment()
+            {
+                *l += walk.beta * env.le(ray.d);
+            }
+            return false;
+        };
+        let wo = -ray.d;
+        if path.specular
+            && let Some((_, light)) = scene.area_light(&hit)
+        {
+            *l += walk.beta * light.radiance(hit.ng, wo);
+        }
+        let mat = scene.material(&hit);
+        let medium = walk.medium;
+        path.from = bounds_medium(scene, &hit, ray.d, medium).then_some((hit.p, hit.ng));
+        match walk.at_surface(scene, &hit, mat, opts.max_depth) {
+            SurfaceStep::Crossed => return true,
+            SurfaceStep::End => return false,
+            SurfaceStep::Scatter => {}
+        }
+        let beta = walk.beta;
+        if !mat.is_specular() {
+            let s = hit.shape;
+            if path.gathered {
+                *l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                *l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                return false;
+            }
+            let v = Vertex::Surface {
+                hit: &hit,
+                mat,
+                medium,
+            };
+            *l += beta * self.direct(&v, wo, false, rng, scratch);
+            *l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+            if !opts.final_gather {
+                *l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                return false;
+            }
+            path.gathered = true;
+            path.specular = false;
+        }
+        walk.sample_bsdf(scene, &hit, mat, rng).is_some()
     }
 
     /// In-scattered radiance arriving at `ray.o` from the segment `[0, len]` of `ray`
@@ -228,11 +393,30 @@ impl Estimator<'_> {
         rng: &mut Rng,
         scratch: &mut Scratch,
     ) -> Rgb {
+        self.inscatter_hits(ray, m, len, cuts, None, rng, scratch)
+    }
+
+    /// [`Estimator::inscatter_cut`] with the beam estimate over `hits` (the crossing
+    /// hits of the segment, from a packet query) when given, else over its own query.
+    #[allow(clippy::too_many_arguments)]
+    fn inscatter_hits(
+        &self,
+        ray: &Ray,
+        m: u32,
+        len: f32,
+        cuts: &BeamCuts,
+        hits: Option<&[CrossingHit]>,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Rgb {
         let med = &self.scene.media[m as usize];
         med.transmittance_track(ray, len, rng, &mut scratch.track);
         let mut l = Rgb::BLACK;
         if let Some(map) = self.maps.volume(m) {
-            l += self.beam(map, med.phase(), ray, len, cuts, scratch);
+            l += match hits {
+                Some(hits) => self.beam_sum(map, med.phase(), ray, len, cuts, hits, &scratch.track),
+                None => self.beam(map, med.phase(), ray, len, cuts, scratch),
+            };
         }
         if self.opts.single_scatter == SingleScatter::Nee {
             l += self.single_scatter(m, ray, len, rng, scratch);
@@ -258,6 +442,24 @@ impl Estimator<'_> {
         let t = probe.start();
         map.index.crossing(sub.o, sub.d, 0.0, len, |h| hits.push(h));
         probe.stop(Stage::PhotonSearch, t);
+        self.beam_sum(map, phase, sub, len, cuts, hits, track)
+    }
+
+    /// The beam radiance estimate of `map` along `sub` over `[0, len]` from the segment's
+    /// crossing `hits`, in their order (the one sum of [`Estimator::beam`] and of the
+    /// packet path, [`Estimator::li_batch`]): every hit weighted by [`beam_weight`],
+    /// the phase function and the transmittance `track`.
+    #[allow(clippy::too_many_arguments)]
+    fn beam_sum(
+        &self,
+        map: &PhotonMap,
+        phase: Phase,
+        sub: &Ray,
+        len: f32,
+        cuts: &BeamCuts,
+        hits: &[CrossingHit],
+        track: &Transmittance,
+    ) -> Rgb {
         let kernel = self.opts.kernel;
         let wo = -sub.d;
         let mut sum = Rgb::BLACK;

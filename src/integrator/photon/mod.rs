@@ -107,11 +107,11 @@ pub use trace::{TraceSettings, trace_pass};
 
 use crate::error::Result;
 use crate::film::Film;
-use crate::index::{BuildOptions, IndexKind};
+use crate::index::{BuildOptions, IndexKind, PACKET};
 use crate::integrator::groups::{build_largest_first, group_by_slot};
 use crate::integrator::progressive::{
-    PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles, check, resolution, run_passes,
-    with_threads,
+    PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles_batched, check, resolution,
+    run_passes, with_threads,
 };
 use crate::profile::{Profile, Stage};
 use crate::scene::{Scene, rules};
@@ -596,20 +596,30 @@ fn render_in_pool(
                 maps: &maps,
                 opts,
             };
-            let Some(results) = camera_tiles(
+            let packets = opts.run.packets;
+            let Some(results) = camera_tiles_batched(
                 scene,
                 film,
                 opts.run.seed,
                 first..first + opts.pass_spp as u64,
                 true,
                 cancel,
+                if packets { PACKET } else { 1 },
                 || {
                     let scratch = Scratch::new(profile);
                     let t0 = scratch.probe.start();
                     let snap = scratch.probe.snapshot();
                     (scratch, t0, snap)
                 },
-                |(scratch, _, _), ray, rng, _, _| est.li(ray, rng, scratch),
+                |(scratch, _, _), batch| {
+                    if packets {
+                        est.li_batch(batch, scratch);
+                    } else {
+                        for c in batch {
+                            c.l = est.li(&c.ray, &mut c.rng, scratch);
+                        }
+                    }
+                },
                 |_| {},
                 |(scratch, t0, snap)| {
                     scratch
