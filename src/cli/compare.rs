@@ -38,7 +38,7 @@ use std::time::Duration;
 /// Arguments of `hashbeam compare`.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  hashbeam compare scenes/cornell_fog.json --time 20\n  hashbeam compare scenes/room.json --time 30 --index kdtree,hashtree --integrator reverse\n  hashbeam compare scenes/light_guide.json --time 20 --index kdtree,grid,bvh,hashtree --json lg.json\n  hashbeam compare scenes/cornell_fog.json --passes 4 --resolution 64x64\n  hashbeam compare scenes/cornell_fog.json --time 10 --rounds 3\n\nThe gain is passes / passes of the first index (the paper's Tables 2-4); `gain s/pass` compares seconds per pass."
+    after_help = "Examples:\n  hashbeam compare scenes/cornell_fog.json --time 20\n  hashbeam compare scenes/room.json --time 30 --index kdtree,hashtree --integrator reverse\n  hashbeam compare scenes/light_guide.json --time 20 --index kdtree,grid,bvh,hashtree --json lg.json\n  hashbeam compare scenes/cornell_fog.json --passes 4 --resolution 64x64\n  hashbeam compare scenes/cornell_fog.json --time 10 --rounds 3\n  hashbeam compare scenes/room.json --time 10 --rounds 2 --packets off,on\n\nThe gain is passes / passes of the first index (the paper's Tables 2-4); `gain s/pass` compares seconds per pass."
 )]
 pub struct CompareArgs {
     /// The scene file (JSON, see scenes/README.md).

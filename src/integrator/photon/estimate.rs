@@ -41,6 +41,16 @@
 //!
 //! `max_depth` bounds the surface events of the camera path. Each camera sample uses
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
+//!
+//! **Packets** ([`Estimator::li_batch`], issue 11): the camera pass hands the estimator 8
+//! neighbouring samples at a time ([`crate::integrator::progressive::camera_tiles_batched`]);
+//! their paths are followed to their first medium segment, those segments are answered
+//! by one [`SphereIndex::crossing_packet`] (the kd-tree tests the 8 rays against each
+//! node in one 8-lane slab test), and each path goes on alone. The path steps are one
+//! code ([`Estimator::li_from`]'s legs and steps), and the beam sum is one function for
+//! both query forms, so a sample's radiance is the single query's (bit for bit with the
+//! kd-tree, whose packet keeps each ray's hit order; to `f32` rounding with the
+//! hashtree).
 
 use super::map::PhotonMap;
 use super::{Kernel, PhotonMaps, PhotonOptions, SingleScatter};
