@@ -181,11 +181,11 @@ impl Estimator<'_> {
     /// first medium segment whose medium has a volume map; the segments of each medium
     /// are then queried with one [`SphereIndex::crossing_packet`] per [`PACKET`] rays,
     /// and each path continues from there alone, its beam estimate summed over its own
-    /// hits ([`Estimator::beam_sum`]). The random numbers of a sample are drawn in the
-    /// order of [`Estimator::li`] (the query draws none), and the kd-tree's packet
-    /// reports a ray's hits in the order of its single query, so with the kd-tree each
-    /// sample's radiance is bit-identical to [`Estimator::li`]'s; the hashtree's packet
-    /// reports them in another order, so its sums may differ by `f32` rounding.
+    /// hits (the one beam sum of both query forms). The random numbers of a sample are
+    /// drawn in the order of [`Estimator::li`] (the query draws none), and the kd-tree's
+    /// packet reports a ray's hits in the order of its single query, so with the kd-tree
+    /// each sample's radiance is bit-identical to [`Estimator::li`]'s; the hashtree's
+    /// packet reports them in another order, so its sums may differ by `f32` rounding.
     pub fn li_batch(&self, batch: &mut [CameraSample], scratch: &mut Scratch) {
         let medium = self.scene.camera.medium;
         // each sample's path up to its first segment with a volume map (or its end)
