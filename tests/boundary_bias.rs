@@ -13,9 +13,16 @@ mod common;
 use common::photon::{gauss_legendre, mean_se, passes, scratch};
 use common::scene;
 use hashbeam::integrator::PathTracer;
-use hashbeam::integrator::photon::{Estimator, PhotonOptions, RadiusMode};
-use hashbeam::math::{Ray, Vec3};
+use hashbeam::integrator::boundary::{Line, kernel_moments, linear_factor};
+use hashbeam::integrator::kernel::Kernel;
+use hashbeam::integrator::photon::{
+    BoundaryParts, Estimator, PhotonMaps, PhotonOptions, RadiusMode, Terms, trace_pass,
+};
+use hashbeam::integrator::progressive::Cancel;
+use hashbeam::math::{Ray, Vec2, Vec3};
 use hashbeam::sampling::Rng;
+use hashbeam::scene::Scene;
+use hashbeam::spectrum::Rgb;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -165,7 +172,11 @@ fn oblique_slab_single_scatter() {
 
 /// Target points next to the Cornell box's back edges, in groups: `(name, points)`.
 fn corner_targets() -> Vec<(&'static str, Vec<Vec3>)> {
-    let d = 0.004; // from the edge
+    edge_targets(0.004)
+}
+
+/// The groups of [`corner_targets`] at distance `d` from the edges.
+fn edge_targets(d: f32) -> Vec<(&'static str, Vec<Vec3>)> {
     let n = 48;
     let along = |i: usize| -0.94 + 1.88 * (i as f32 + 0.5) / n as f32;
     vec![
@@ -209,64 +220,159 @@ fn empty_cornell() -> hashbeam::scene::Scene {
     hashbeam::scene::Scene::from_json(&v.to_string(), &path).unwrap()
 }
 
-/// Radiance towards the camera of `scenes/cornell.json` (emptied) at points within 0.004 of its back
-/// edges: the photon integrator (100 000 photons per pass, default radii, 96 passes;
-/// corrected and uncorrected) against the path tracer: the mean over the groups within
-/// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE.
-#[test]
-#[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
-fn cornell_corners_match_path_tracer() {
-    let s = empty_cornell();
+/// Camera rays of `s` towards the target points of `groups` whose first surface other
+/// than a null (medium boundary) surface is the target itself (within 1e-3): in
+/// cornell_fog the tall box hides part of the floor's back edge. `(group, ray)`.
+fn corner_rays(s: &Scene, groups: &[(&'static str, Vec<Vec3>)]) -> Vec<(usize, Ray)> {
     let eye = s.camera.position;
-    let groups = corner_targets();
-    let rays: Vec<(usize, Ray)> = groups
-        .iter()
-        .enumerate()
-        .flat_map(|(g, (_, pts))| {
-            pts.iter()
-                .map(move |&p| (g, Ray::new(eye, (p - eye).normalize())))
-        })
-        .collect();
-    let ng = groups.len();
-    let group_means = |v: &[f64]| -> Vec<f64> {
-        let mut sum = vec![0.0; ng];
-        let mut cnt = vec![0.0; ng];
-        for ((g, _), x) in rays.iter().zip(v) {
-            sum[*g] += x;
-            cnt[*g] += 1.0;
+    let mut out = Vec::new();
+    for (g, (_, pts)) in groups.iter().enumerate() {
+        for &p in pts {
+            let ray = Ray::new(eye, (p - eye).normalize());
+            let mut r = ray;
+            let seen = loop {
+                match s.intersect(&r, f32::INFINITY) {
+                    Some(h) if s.material(&h).is_null() => r = h.spawn(r.d),
+                    Some(h) => break (h.p - p).length() < 1e-3,
+                    None => break false,
+                }
+            };
+            if seen {
+                out.push((g, ray));
+            }
         }
-        sum.iter().zip(&cnt).map(|(s, c)| s / c).collect()
-    };
-    let lum = |c: hashbeam::spectrum::Rgb| (c.r + c.g + c.b) as f64 / 3.0;
-    // path tracer: batches of spp samples per ray
+    }
+    out
+}
+
+/// Mean over each group's rays of the per-ray values `v` (in the order of `rays`).
+fn group_means(rays: &[(usize, Ray)], ng: usize, v: &[f64]) -> Vec<f64> {
+    let mut sum = vec![0.0; ng];
+    let mut cnt = vec![0.0; ng];
+    for ((g, _), x) in rays.iter().zip(v) {
+        sum[*g] += x;
+        cnt[*g] += 1.0;
+    }
+    sum.iter().zip(&cnt).map(|(s, c)| s / c).collect()
+}
+
+/// Luminance as the mean of the channels.
+fn lum(c: Rgb) -> f64 {
+    (c.r + c.g + c.b) as f64 / 3.0
+}
+
+/// The path tracer's group means in `batches` independent batches of `spp` samples per
+/// ray: `[batch][group]`.
+fn path_reference(
+    s: &Scene,
+    rays: &[(usize, Ray)],
+    ng: usize,
+    batches: u64,
+    spp: impl Fn(usize) -> u64 + Sync,
+) -> Vec<Vec<f64>> {
     let tracer = PathTracer::new(s.settings.max_depth);
-    let (batches, spp) = (8u64, 768u64);
-    let pt: Vec<Vec<f64>> = (0..batches)
+    (0..batches)
         .map(|b| {
             let v: Vec<f64> = rays
                 .par_iter()
                 .enumerate()
-                .map(|(j, (_, ray))| {
+                .map(|(j, (g, ray))| {
                     let mut rng = Rng::keyed(&[17, b, j as u64]);
-                    (0..spp)
-                        .map(|_| lum(tracer.li(&s, ray, &mut rng)))
+                    let n = spp(*g);
+                    (0..n)
+                        .map(|_| lum(tracer.li(s, ray, &mut rng)))
                         .sum::<f64>()
-                        / spp as f64
+                        / n as f64
                 })
                 .collect();
-            group_means(&v)
+            group_means(rays, ng, &v)
         })
-        .collect();
-    // photon passes (radii shrink as in a render), with and without the correction (its
-    // map radii and its weights)
-    let run = |corr: bool| -> Vec<Vec<f64>> {
-        let mut opts = PhotonOptions::new(&s);
-        opts.photons = 100_000;
-        opts.run.seed = 9;
-        opts.boundary_correction = corr;
-        let mut out = Vec::new();
-        passes(&s, &opts, 1, 96, |pass, e, _| {
-            let v: Vec<f64> = rays
+        .collect()
+}
+
+/// One way of estimating: the correction on or off, its parts, the terms summed.
+#[derive(Clone, Copy, Debug)]
+struct Variant {
+    name: &'static str,
+    correction: bool,
+    parts: BoundaryParts,
+    terms: Terms,
+}
+
+impl Variant {
+    const fn new(name: &'static str, correction: bool, parts: BoundaryParts) -> Self {
+        Variant {
+            name,
+            correction,
+            parts,
+            terms: Terms::ALL,
+        }
+    }
+
+    /// Whether its maps are built with the radii shrunk near face edges.
+    fn shrink(&self) -> bool {
+        self.correction && self.parts.shrink
+    }
+}
+
+/// Parts of the correction by name: `b` beam start, `e` beam end, `f` faces, `s` shrink.
+const fn parts(b: bool, e: bool, f: bool, s: bool) -> BoundaryParts {
+    BoundaryParts {
+        beam_start: b,
+        beam_end: e,
+        faces: f,
+        shrink: s,
+        local_linear: false,
+    }
+}
+
+/// `p` with local-linear weights.
+const fn linear(p: BoundaryParts) -> BoundaryParts {
+    BoundaryParts {
+        local_linear: true,
+        ..p
+    }
+}
+
+/// The photon integrator at `photons` per pass (default radii, shrinking as in a render,
+/// seed 9), passes `1..=passes`, every variant on the same photons and the same camera
+/// random numbers (their differences are paired): `[variant][pass][group]`.
+fn photon_variants(
+    s: &Scene,
+    rays: &[(usize, Ray)],
+    ng: usize,
+    photons: u64,
+    passes: u32,
+    variants: &[Variant],
+) -> Vec<Vec<Vec<f64>>> {
+    let mut opts = PhotonOptions::new(s);
+    opts.photons = photons;
+    opts.run.seed = 9;
+    let settings = opts.trace_settings();
+    let mut out = vec![Vec::new(); variants.len()];
+    for pass in 1..=passes {
+        let (ph, _) = trace_pass(s, &settings, pass, false, &Cancel::new()).unwrap();
+        // the maps with and without the radius shrink, each built only if a variant uses it
+        let build = |shrink: bool| {
+            variants.iter().any(|v| v.shrink() == shrink).then(|| {
+                let mut o = opts.clone();
+                o.boundary_correction = shrink;
+                PhotonMaps::build(s, &ph, &o, pass).unwrap()
+            })
+        };
+        let (plain, shrunk) = (build(false), build(true));
+        for (v, out) in variants.iter().zip(&mut out) {
+            let mut o = opts.clone();
+            o.boundary_correction = v.correction;
+            o.boundary_parts = v.parts;
+            o.terms = v.terms;
+            let maps = if v.shrink() { &shrunk } else { &plain };
+            let e = Estimator {
+                scene: s,
+                maps: maps.as_ref().unwrap(),
+                opts: &o,
+            };
+            let l: Vec<f64> = rays
                 .par_iter()
                 .enumerate()
                 .map_init(scratch, |scr, (j, (_, ray))| {
@@ -274,23 +380,45 @@ fn cornell_corners_match_path_tracer() {
                     lum(e.li(ray, &mut rng, scr))
                 })
                 .collect();
-            out.push(group_means(&v));
-        });
-        out
-    };
-    let (on, off) = (run(true), run(false));
-    // relative differences per group, then pooled over the groups (independent points)
+            out.push(group_means(rays, ng, &l));
+        }
+    }
+    out
+}
+
+/// Mean and standard error over the passes (or batches) of group `g`.
+fn group_mean_se(v: &[Vec<f64>], g: usize) -> (f64, f64) {
+    mean_se(&v.iter().map(|x| x[g]).collect::<Vec<f64>>())
+}
+
+/// One group's photon estimate against the path tracer: relative differences of the
+/// corrected and uncorrected runs and their standard errors (the path tracer's and the
+/// passes', combined).
+struct GroupDiff {
+    on: f64,
+    se_on: f64,
+    off: f64,
+    se_off: f64,
+}
+
+/// Per group of `groups`: the corrected (`on`) and uncorrected (`off`) photon runs
+/// (`[pass][group]`) against the path reference (`[batch][group]`), printed.
+fn corner_table(
+    groups: &[(&'static str, Vec<Vec3>)],
+    pt: &[Vec<f64>],
+    on: &[Vec<f64>],
+    off: &[Vec<f64>],
+) -> Vec<GroupDiff> {
     let rel = |v: &[Vec<f64>], g: usize, mp: f64| -> (f64, f64) {
-        let (m, se) = mean_se(&v.iter().map(|x| x[g]).collect::<Vec<f64>>());
+        let (m, se) = group_mean_se(v, g);
         (m / mp - 1.0, se / mp)
     };
-    let (mut pool1, mut pool0) = ((0.0, 0.0), (0.0, 0.0));
+    let mut out = Vec::new();
     for (g, (name, _)) in groups.iter().enumerate() {
-        let (mp, sp) = mean_se(&pt.iter().map(|x| x[g]).collect::<Vec<f64>>());
+        let (mp, sp) = group_mean_se(pt, g);
         let sp = sp / mp;
-        let (r1, s1) = rel(&on, g, mp);
-        let (r0, s0) = rel(&off, g, mp);
-        let (se1, se0) = ((sp * sp + s1 * s1).sqrt(), (sp * sp + s0 * s0).sqrt());
+        let (r1, s1) = rel(on, g, mp);
+        let (r0, s0) = rel(off, g, mp);
         eprintln!(
             "{name}: path {mp:.5} (se {:.2} %), corrected {:+.2} % (se {:.2} %), uncorrected {:+.2} % (se {:.2} %)",
             100.0 * sp,
@@ -299,18 +427,24 @@ fn cornell_corners_match_path_tracer() {
             100.0 * r0,
             100.0 * s0,
         );
-        assert!(
-            r1.abs() < 0.01 + 3.0 * se1,
-            "{name}: corrected {:+.2} % (se {:.2} %)",
-            100.0 * r1,
-            100.0 * se1
-        );
-        pool1 = (pool1.0 + r1, pool1.1 + se1 * se1);
-        pool0 = (pool0.0 + r0, pool0.1 + se0 * se0);
+        out.push(GroupDiff {
+            on: r1,
+            se_on: (sp * sp + s1 * s1).sqrt(),
+            off: r0,
+            se_off: (sp * sp + s0 * s0).sqrt(),
+        });
     }
-    let n = groups.len() as f64;
-    let (r1, se1) = (pool1.0 / n, pool1.1.sqrt() / n);
-    let (r0, se0) = (pool0.0 / n, pool0.1.sqrt() / n);
+    out
+}
+
+/// The mean over the groups (independent points) of the corrected and uncorrected
+/// differences, with their standard errors, printed: `(on, se_on, off, se_off)`.
+fn pooled(t: &[GroupDiff]) -> (f64, f64, f64, f64) {
+    let n = t.len() as f64;
+    let r1 = t.iter().map(|r| r.on).sum::<f64>() / n;
+    let r0 = t.iter().map(|r| r.off).sum::<f64>() / n;
+    let se1 = t.iter().map(|r| r.se_on * r.se_on).sum::<f64>().sqrt() / n;
+    let se0 = t.iter().map(|r| r.se_off * r.se_off).sum::<f64>().sqrt() / n;
     eprintln!(
         "pooled: corrected {:+.2} % (se {:.2} %), uncorrected {:+.2} % (se {:.2} %)",
         100.0 * r1,
@@ -318,6 +452,38 @@ fn cornell_corners_match_path_tracer() {
         100.0 * r0,
         100.0 * se0
     );
+    (r1, se1, r0, se0)
+}
+
+/// Radiance towards the camera of `scenes/cornell.json` (emptied) at points within 0.004 of its back
+/// edges: the photon integrator (100 000 photons per pass, default radii, 96 passes;
+/// corrected and uncorrected) against the path tracer: the mean over the groups within
+/// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE.
+#[test]
+#[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
+fn cornell_corners_match_path_tracer() {
+    let s = empty_cornell();
+    let groups = corner_targets();
+    let ng = groups.len();
+    let rays = corner_rays(&s, &groups);
+    assert_eq!(rays.len(), ng * groups[0].1.len(), "every target is seen");
+    let pt = path_reference(&s, &rays, ng, 8, |_| 768);
+    let variants = [
+        Variant::new("corrected", true, BoundaryParts::DEFAULT),
+        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+    ];
+    let v = photon_variants(&s, &rays, ng, 100_000, 96, &variants);
+    let t = corner_table(&groups, &pt, &v[0], &v[1]);
+    for (g, (name, _)) in groups.iter().enumerate() {
+        let r = &t[g];
+        assert!(
+            r.on.abs() < 0.01 + 3.0 * r.se_on,
+            "{name}: corrected {:+.2} % (se {:.2} %)",
+            100.0 * r.on,
+            100.0 * r.se_on
+        );
+    }
+    let (r1, se1, r0, se0) = pooled(&t);
     assert!(
         3.0 * se1 < 0.0125,
         "pooled se {se1} too large for the bound"
@@ -329,6 +495,50 @@ fn cornell_corners_match_path_tracer() {
         "pooled uncorrected {:+.2} %",
         100.0 * r0
     );
+}
+
+/// Radiance towards the camera of `scenes/cornell_fog.json` (as shipped: fog box inset
+/// 0.001 from the walls, tall box, glass ball) at the points of [`corner_targets`] that
+/// the camera sees (the tall box hides part of the floor's back edge): the photon
+/// integrator (100 000 photons per pass, default radii, 96 passes) against the path
+/// tracer. Every group corrected within 1 % + 3 SE (the SE of both, each group's below
+/// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail).
+#[test]
+#[ignore = "slow (about 9 minutes on two busy cores): cargo test --release --test boundary_bias cornell_fog -- --ignored"]
+fn cornell_fog_corners_match_path_tracer() {
+    let s = common::photon::cornell_fog(32);
+    let groups = corner_targets();
+    let ng = groups.len();
+    let rays = corner_rays(&s, &groups);
+    // the two floor-edge groups (half hidden, caustic paths) get four times the samples
+    let pt = path_reference(&s, &rays, ng, 8, |g| if g < 2 { 8192 } else { 2048 });
+    let variants = [
+        Variant::new("corrected", true, BoundaryParts::DEFAULT),
+        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+    ];
+    let v = photon_variants(&s, &rays, ng, 100_000, 96, &variants);
+    let t = corner_table(&groups, &pt, &v[0], &v[1]);
+    pooled(&t);
+    for (g, (name, _)) in groups.iter().enumerate() {
+        let r = &t[g];
+        assert!(
+            r.se_on < 0.01,
+            "{name}: se {} too large for the bound",
+            r.se_on
+        );
+        assert!(
+            r.on.abs() < 0.01 + 3.0 * r.se_on,
+            "{name}: corrected {:+.2} % (se {:.2} %)",
+            100.0 * r.on,
+            100.0 * r.se_on
+        );
+        assert!(
+            r.off < -0.01 - 3.0 * r.se_off,
+            "{name}: uncorrected {:+.2} % (se {:.2} %)",
+            100.0 * r.off,
+            100.0 * r.se_off
+        );
+    }
 }
 
 /// `render.boundary_correction` is read into both integrators' options (default on), and
@@ -363,4 +573,347 @@ fn boundary_correction_setting_is_read() {
     ] {
         assert!(e.contains(want), "`{want}` not in: {e}");
     }
+}
+
+/// `HB_<name>` from the environment, else `default` (for the diagnostic runs).
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(format!("HB_{name}"))
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The path reference of `corner_parts_cornell_fog`, cached in the file `HB_PT_CACHE`
+/// when that is set (diagnostic runs reuse one reference).
+fn path_reference_cached(
+    s: &Scene,
+    rays: &[(usize, Ray)],
+    ng: usize,
+    batches: u64,
+    spp: u64,
+) -> Vec<Vec<f64>> {
+    let cache = std::env::var("HB_PT_CACHE").ok();
+    if let Some(text) = cache.as_ref().and_then(|c| std::fs::read_to_string(c).ok()) {
+        return text
+            .lines()
+            .map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect())
+            .collect();
+    }
+    let pt = path_reference(s, rays, ng, batches, |_| spp);
+    if let Some(c) = cache {
+        let text: Vec<String> = pt
+            .iter()
+            .map(|b| {
+                b.iter()
+                    .map(|x| format!("{x:e}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .collect();
+        std::fs::write(c, text.join("\n")).unwrap();
+    }
+    pt
+}
+
+/// Diagnostic: the cornell_fog corner groups with each part of the correction on and
+/// off, and the beam and surface-map terms apart, against the path tracer. Prints a
+/// table (`HB_PASSES`, default 8, `HB_PT_SPP`, `HB_PT_CACHE`, `HB_FAR_MM`) and checks
+/// the switches: the beam cuts act on the beam term only and the face cuts and the
+/// shrink on the surface maps' term only, so in every pass the whole correction's change
+/// is the sum of the two parts' changes (to rounding), and the beam and surface terms
+/// never exceed the whole.
+#[test]
+#[ignore = "diagnostic table (a minute; 24 passes: 3 minutes): HB_PASSES=24 cargo test --release --test boundary_bias corner_parts -- --ignored --nocapture"]
+fn corner_parts_cornell_fog() {
+    let s = common::photon::cornell_fog(32);
+    let mut groups = corner_targets();
+    // the same groups 0.15 from the edges (beyond the kernels' reach: the interior bias)
+    let far = env_or("FAR_MM", 0) as f32 * 1e-3;
+    if far > 0.0 {
+        groups.extend(edge_targets(far).into_iter().map(|(_, p)| ("  (far)", p)));
+    }
+    let ng = groups.len();
+    let rays = corner_rays(&s, &groups);
+    let t0 = std::time::Instant::now();
+    let pt = path_reference_cached(&s, &rays, ng, 8, env_or("PT_SPP", 64));
+    eprintln!("path reference {:.1} s", t0.elapsed().as_secs_f64());
+    let split = |name, correction, terms| Variant {
+        name,
+        correction,
+        parts: BoundaryParts::DEFAULT,
+        terms,
+    };
+    let beam = Terms {
+        beam: true,
+        surface: false,
+        rest: false,
+    };
+    let surface = Terms {
+        beam: false,
+        surface: true,
+        rest: false,
+    };
+    let variants = [
+        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+        Variant::new("corrected", true, BoundaryParts::DEFAULT),
+        Variant::new("corrected, linear", true, linear(BoundaryParts::DEFAULT)),
+        Variant::new("beam only", true, parts(true, true, false, false)),
+        Variant::new("faces+shrink", true, parts(false, false, true, true)),
+        Variant::new(
+            "faces+shrink, lin",
+            true,
+            linear(parts(false, false, true, true)),
+        ),
+        Variant::new(
+            "faces, linear",
+            true,
+            linear(parts(false, false, true, false)),
+        ),
+        split("uncorr surface term", false, surface),
+        split("corr surface term", true, surface),
+        Variant {
+            terms: surface,
+            ..Variant::new("corr lin surface", true, linear(BoundaryParts::DEFAULT))
+        },
+        split("uncorr beam term", false, beam),
+        split("corr beam term", true, beam),
+        Variant {
+            terms: beam,
+            ..Variant::new("corr lin beam", true, linear(BoundaryParts::DEFAULT))
+        },
+    ];
+    let t0 = std::time::Instant::now();
+    let passes = env_or("PASSES", 8) as u32;
+    let v = photon_variants(&s, &rays, ng, 100_000, passes, &variants);
+    eprintln!("photon {passes} passes {:.1} s", t0.elapsed().as_secs_f64());
+    for (g, (name, _)) in groups.iter().enumerate() {
+        let n = rays.iter().filter(|r| r.0 == g).count();
+        let (mp, sp) = group_mean_se(&pt, g);
+        eprintln!(
+            "{name} ({n} rays): path {mp:.5} (se {:.2} %)",
+            100.0 * sp / mp
+        );
+        for (k, var) in variants.iter().enumerate() {
+            let (m, se) = group_mean_se(&v[k], g);
+            // paired with the uncorrected run of the same terms
+            let base = variants
+                .iter()
+                .position(|u| !u.correction && u.terms == var.terms)
+                .unwrap_or(0);
+            let d: Vec<f64> = v[k]
+                .iter()
+                .zip(&v[base])
+                .map(|(a, b)| a[g] - b[g])
+                .collect();
+            let (md, sd) = mean_se(&d);
+            eprintln!(
+                "  {:<20} {:+7.2} % of path (se {:.2} %)   minus uncorrected {:+7.2} % (se {:.2} %)",
+                var.name,
+                100.0 * (m / mp - if var.terms == Terms::ALL { 1.0 } else { 0.0 }),
+                100.0 * se / mp,
+                100.0 * md / mp,
+                100.0 * sd / mp,
+            );
+        }
+    }
+    let at = |name: &str| variants.iter().position(|v| v.name == name).unwrap();
+    let (unc, all, beam_only, faces) = (
+        at("uncorrected"),
+        at("corrected"),
+        at("beam only"),
+        at("faces+shrink"),
+    );
+    let (t_beam, t_surf) = (at("corr beam term"), at("corr surface term"));
+    let mps: Vec<f64> = (0..ng).map(|g| group_mean_se(&pt, g).0).collect();
+    for (p, whole) in v[all].iter().enumerate() {
+        for (g, &mp) in mps.iter().enumerate() {
+            let d = |k: usize| v[k][p][g] - v[unc][p][g];
+            let gap = d(all) - d(beam_only) - d(faces);
+            assert!(
+                gap.abs() < 1e-4 * mp,
+                "group {g} pass {p}: parts not additive, {gap}"
+            );
+            let rest = whole[g] - v[t_beam][p][g] - v[t_surf][p][g];
+            assert!(
+                rest > -1e-4 * mp,
+                "group {g} pass {p}: terms exceed the whole, {rest}"
+            );
+        }
+    }
+}
+
+/// 2D midpoint quadrature over the unit disk inside `lines` of `K(|y|^2) g(y)`: the
+/// independent reference of the closed-form moments.
+fn disk_quadrature(kernel: Kernel, lines: &[Line], n: usize, g: impl Fn(f64, f64) -> f64) -> f64 {
+    let h = 2.0 / n as f64;
+    let mut s = 0.0f64;
+    for i in 0..n {
+        let x = -1.0 + (i as f64 + 0.5) * h;
+        for j in 0..n {
+            let y = -1.0 + (j as f64 + 0.5) * h;
+            let u = x * x + y * y;
+            if u > 1.0
+                || lines
+                    .iter()
+                    .any(|l| l.n.x as f64 * x + l.n.y as f64 * y > l.h as f64)
+            {
+                continue;
+            }
+            s += kernel.eval(u as f32) as f64 * g(x, y);
+        }
+    }
+    s * h * h
+}
+
+/// Line sets of the moment tests: one line at several distances, strips, corners, a
+/// small parallelogram.
+fn moment_cases() -> Vec<Vec<Line>> {
+    let line = |a: f64, h: f32| Line {
+        n: Vec2::new(a.cos() as f32, a.sin() as f32),
+        h,
+    };
+    vec![
+        vec![line(0.7, 0.0)],
+        vec![line(0.7, 0.05)],
+        vec![line(-2.0, 0.4)],
+        vec![line(1.0, 0.9)],
+        vec![line(0.0, 0.3), line(PI, 0.4)],
+        vec![line(0.0, 0.2), line(0.5 * PI, 0.1)],
+        vec![line(0.3, 0.05), line(0.3 + 0.5 * PI, 0.02)],
+        vec![line(0.0, 0.6), line(0.3, 0.5)],
+        vec![
+            line(0.1, 0.3),
+            line(0.1 + 0.5 * PI, 0.6),
+            line(0.1 + PI, 0.5),
+            line(0.1 + 1.5 * PI, 0.2),
+        ],
+    ]
+}
+
+/// `kernel_moments` (closed form) against 2D quadrature: mass, first and second moments.
+#[test]
+fn kernel_moments_match_quadrature() {
+    for l in &moment_cases() {
+        for k in [Kernel::Constant, Kernel::Biweight] {
+            let m = kernel_moments(k, l);
+            let n = 1200;
+            let q = [
+                disk_quadrature(k, l, n, |_, _| 1.0),
+                disk_quadrature(k, l, n, |x, _| x),
+                disk_quadrature(k, l, n, |_, y| y),
+                disk_quadrature(k, l, n, |x, _| x * x),
+                disk_quadrature(k, l, n, |x, y| x * y),
+                disk_quadrature(k, l, n, |_, y| y * y),
+            ];
+            let got = [m.m0, m.m1.x, m.m1.y, m.m2[0], m.m2[1], m.m2[2]];
+            for (i, (a, b)) in got.iter().zip(&q).enumerate() {
+                assert!(
+                    (a - b).abs() < 5e-4,
+                    "{k} {l:?} moment {i}: {a} vs quadrature {b}"
+                );
+            }
+        }
+    }
+}
+
+/// The local-linear factor has zeroth moment 1 and first moment 0 over the inside part
+/// (2D quadrature), and is exactly 1 when no line meets the disk.
+#[test]
+fn linear_factor_has_unit_mass_and_no_first_moment() {
+    for l in &moment_cases() {
+        for k in [Kernel::Constant, Kernel::Biweight] {
+            let f = |x: f64, y: f64| linear_factor(k, l, Vec2::new(x as f32, y as f32)) as f64;
+            let n = 600;
+            let m0 = disk_quadrature(k, l, n, f);
+            let mx = disk_quadrature(k, l, n, |x, y| f(x, y) * x);
+            let my = disk_quadrature(k, l, n, |x, y| f(x, y) * y);
+            assert!((m0 - 1.0).abs() < 5e-3, "{k} {l:?}: mass {m0}");
+            assert!(
+                mx.abs() < 5e-3 && my.abs() < 5e-3,
+                "{k} {l:?}: first moment {mx} {my}"
+            );
+        }
+    }
+    let far = [Line { n: Vec2::X, h: 1.2 }];
+    assert_eq!(
+        linear_factor(Kernel::Biweight, &far, Vec2::new(0.3, -0.2)),
+        1.0
+    );
+}
+
+/// The correction's cost per pass on cornell_fog (100 000 photons, a 64 x 64 image of
+/// one sample per pixel), on and off interleaved on the same photons: map builds (the
+/// radius shrink) and the camera pass (the cut weights). Prints the times; asserts that
+/// the corrected images are brighter than the uncorrected one (the edges), so that what
+/// was timed did its work.
+#[test]
+#[ignore = "timing (about a minute): cargo test --release --test boundary_bias correction_cost -- --ignored --nocapture"]
+fn correction_cost() {
+    use std::time::Instant;
+    let s = common::photon::cornell_fog(64);
+    let mut opts = PhotonOptions::new(&s);
+    opts.photons = 100_000;
+    opts.run.seed = 9;
+    let settings = opts.trace_settings();
+    let rays: Vec<Ray> = (0..64 * 64)
+        .map(|i| {
+            s.camera
+                .generate_ray((i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5)
+        })
+        .collect();
+    let configs = [
+        ("off", false, false),
+        ("on", true, false),
+        ("on, linear", true, true),
+    ];
+    let (mut build, mut camera) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
+    let mut sums = [0.0f64; 3];
+    let passes = env_or("PASSES", 8) as u32;
+    for pass in 1..=passes {
+        let (ph, _) = trace_pass(&s, &settings, pass, false, &Cancel::new()).unwrap();
+        // alternate the order from pass to pass
+        let mut order: Vec<usize> = (0..configs.len()).collect();
+        if pass % 2 == 0 {
+            order.reverse();
+        }
+        for k in order {
+            let (_, corr, lin) = configs[k];
+            let mut o = opts.clone();
+            o.boundary_correction = corr;
+            o.boundary_parts.local_linear = lin;
+            let t = Instant::now();
+            let maps = PhotonMaps::build(&s, &ph, &o, pass).unwrap();
+            build[k].push(t.elapsed().as_secs_f64());
+            let e = Estimator {
+                scene: &s,
+                maps: &maps,
+                opts: &o,
+            };
+            let t = Instant::now();
+            let sum: f64 = rays
+                .par_iter()
+                .enumerate()
+                .map_init(scratch, |scr, (j, ray)| {
+                    let mut rng = Rng::keyed(&[29, pass as u64, j as u64]);
+                    lum(e.li(ray, &mut rng, scr))
+                })
+                .sum();
+            camera[k].push(t.elapsed().as_secs_f64());
+            sums[k] += sum;
+        }
+    }
+    for (k, (name, _, _)) in configs.iter().enumerate() {
+        let (b, sb) = mean_se(&build[k]);
+        let (c, sc) = mean_se(&camera[k]);
+        eprintln!(
+            "{name}: map build {:.1} ms (se {:.1}), camera pass {:.1} ms (se {:.1})",
+            1e3 * b,
+            1e3 * sb,
+            1e3 * c,
+            1e3 * sc
+        );
+    }
+    // what was timed did its work: the corrected image is brighter (its edges)
+    assert!(sums.iter().all(|x| x.is_finite()), "{sums:?}");
+    assert!(sums[1] > sums[0] && sums[2] > sums[0], "{sums:?}");
 }

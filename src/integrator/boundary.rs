@@ -54,16 +54,76 @@
 //!   are not boundaries, and only open borders would be.
 //!
 //! Where the geometry is not known, nothing is corrected (`M = 1`).
+//!
+//! # Parts, and local-linear weights
+//!
+//! [`BoundaryParts`] switches the parts apart (beam start and end cuts, face cuts, the
+//! map build's radius shrink near face edges) for measurement; all are on by default.
+//! `local_linear` (off by default) replaces the division by `M` with the local-linear
+//! boundary kernel `K(y) (A + B . y)` ([`linear_factor`]), whose zeroth moment over the
+//! inside part is 1 and first moment 0 (moments in closed form: [`kernel_moments`]):
+//! a renormalised truncated kernel is exact for a uniform density, the local-linear one
+//! also for a linear one (the truncated kernel's centroid lies inward, so a gradient
+//! towards the boundary reads as a bias of order `r`). Both are 1 (to the last bit)
+//! where no line reaches the disk, so both stay consistent as `r -> 0`; neither clamps.
+//!
+//! On `scenes/cornell_fog.json` (issue 15's last acceptance point; `tests/boundary_bias.rs`
+//! `corner_parts_cornell_fog`, 24 passes of 100 000 photons, 2026-12-17) the surface face
+//! cuts and the shrink make almost all of the correction at the corners (+9 % to +17 %
+//! of the pixel), the beam end cuts +0.1 % to +0.8 %; the beam term is 37 % to 76 % of a
+//! corner pixel, the surface maps' term 14 % to 24 % uncorrected. Local-linear weights
+//! moved no group by more than its standard error (paired, about 1 %) and raised the
+//! per-pass noise of the corner pixels by 10 % to 40 %, so they stay off. Groups 0.15
+//! from the edges (beyond the kernels) agree with the path tracer within 1.1 %, with and
+//! without the correction.
 
 use crate::geometry::Face;
 use crate::integrator::kernel::{Kernel, kernel_weight};
 use crate::math::{Vec2, Vec3};
+use glam::DVec2;
 use std::f64::consts::TAU;
 
 /// Smallest kernel mass a correction divides by: a disk whose inside part is smaller (a
 /// centre within `1e-3 r` of a corner of two lines) keeps the factor `1 / MIN_MASS`, so a
 /// degenerate corner cannot blow up the estimate.
 pub const MIN_MASS: f32 = 1e-3;
+
+/// Which parts of the boundary correction apply when it is on (all of them by default):
+/// switches for measuring each part's share of the correction (`tests/boundary_bias.rs`
+/// measures the cornell_fog corners with each part on and off).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BoundaryParts {
+    /// Beam kernels cut at the plane of the surface a camera segment starts on.
+    pub beam_start: bool,
+    /// Beam kernels cut at the plane of the surface a camera segment ends on.
+    pub beam_end: bool,
+    /// Surface kernels renormalised over the part of their disk inside the hit's face.
+    pub faces: bool,
+    /// Surface density radii shrunk by `sqrt(A)` near face edges (`photon`'s map build).
+    pub shrink: bool,
+    /// The cut kernels made local-linear ([`linear_factor`]: zeroth moment 1 and first
+    /// moment 0 over the inside part) instead of divided by their mass; off by default
+    /// (measured: module docs).
+    pub local_linear: bool,
+}
+
+impl BoundaryParts {
+    /// The correction as rendered: every part on, mass-renormalised (not local-linear)
+    /// weights.
+    pub const DEFAULT: BoundaryParts = BoundaryParts {
+        beam_start: true,
+        beam_end: true,
+        faces: true,
+        shrink: true,
+        local_linear: false,
+    };
+}
+
+impl Default for BoundaryParts {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
 
 /// One boundary line in the plane of a unit disk: `{x : n . x <= h}` is inside, `n` the
 /// unit outward normal, `h >= 0` the distance of the line from the disk's centre (in
@@ -105,6 +165,20 @@ fn chord_primitive(kernel: Kernel, h: f64, y: f64) -> f64 {
 /// ```
 pub fn kernel_mass(kernel: Kernel, lines: &[Line]) -> f32 {
     let mut deficit = 0.0f64;
+    for_each_piece(lines, |h, _, _, lo, hi| {
+        deficit += chord_primitive(kernel, h, hi) - chord_primitive(kernel, h, lo);
+    });
+    if deficit <= 0.0 {
+        return 1.0;
+    }
+    (1.0 - deficit / TAU).clamp(0.0, 1.0) as f32
+}
+
+/// The pieces of the module docs' decomposition: for each line that meets the unit
+/// disk, `f(h, n, t, y_lo, y_hi)` with its distance `h`, unit normal `n`, tangent
+/// `t = perp(n)` and the part `[y_lo, y_hi]` of its chord (the points `h n + y t`) that
+/// the other half-planes keep (none when they keep nothing).
+fn for_each_piece(lines: &[Line], mut f: impl FnMut(f64, DVec2, DVec2, f64, f64)) {
     for (i, li) in lines.iter().enumerate() {
         let hi_ = li.h.max(0.0) as f64;
         if hi_ >= 1.0 {
@@ -132,36 +206,197 @@ pub fn kernel_mass(kernel: Kernel, lines: &[Line]) -> f32 {
             }
         }
         if lo < hi {
-            deficit += chord_primitive(kernel, hi_, hi) - chord_primitive(kernel, hi_, lo);
+            f(hi_, ni, ti, lo, hi);
         }
     }
-    if deficit <= 0.0 {
-        return 1.0;
-    }
-    (1.0 - deficit / TAU).clamp(0.0, 1.0) as f32
 }
 
-/// `kernel_weight / max(M, MIN_MASS)` for a photon at squared distance `dist_sq` with
-/// radius squared `radius_sq`, `lines` in scene units (`h` the distance of the line from
-/// the kernel's centre); the plain [`kernel_weight`] when no line is closer than the
-/// radius.
+/// The zeroth, first and second moments of the normalised kernel over the part of the
+/// unit disk inside some lines ([`kernel_moments`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Moments {
+    /// `int K`: the mass ([`kernel_mass`]).
+    pub m0: f64,
+    /// `int K x`: the mass times the centroid (zero for the whole disk).
+    pub m1: DVec2,
+    /// `int K x x^T` as `[xx, xy, yy]`.
+    pub m2: [f64; 3],
+}
+
+/// A polynomial `sum c_k rho^k` as its terms `(k, c_k)`.
+type Poly = &'static [(i32, f64)];
+
+/// Coefficients `c_k` of `G1(rho) = int_rho^1 K(s^2) s^2 ds = sum c_k rho^k` and
+/// `G2(rho) = int_rho^1 K(s^2) s^3 ds`.
+fn moment_polys(kernel: Kernel) -> (Poly, Poly) {
+    use std::f64::consts::FRAC_1_PI as P;
+    match kernel {
+        Kernel::Constant => (
+            &[(0, P / 3.0), (3, -P / 3.0)],
+            &[(0, P / 4.0), (4, -P / 4.0)],
+        ),
+        Kernel::Biweight => (
+            &[
+                (0, 3.0 * P * 8.0 / 105.0),
+                (3, -P),
+                (5, 3.0 * P * 0.4),
+                (7, -3.0 * P / 7.0),
+            ],
+            &[
+                (0, 3.0 * P / 24.0),
+                (4, -0.75 * P),
+                (6, P),
+                (8, -3.0 * P / 8.0),
+            ],
+        ),
+    }
+}
+
+/// `h^k S_m(y / h)` with `S_m(T) = int_0^T (1 + x^2)^(m - 1) dx = sum_i C(m-1, i)
+/// T^(2i+1) / (2i+1)` (so `S_m(tan psi)` is the antiderivative of `sec^(2m) psi`), as a
+/// polynomial in `h` and `y` (`k >= 2m - 1`: finite at `h = 0`).
+fn sec_primitive(m: i32, k: i32, h: f64, y: f64) -> f64 {
+    let mut binom = 1.0;
+    let mut s = 0.0;
+    for i in 0..m {
+        let j = 2 * i + 1;
+        s += binom / j as f64 * h.powi(k - j) * y.powi(j);
+        binom *= (m - 1 - i) as f64 / (i + 1) as f64;
+    }
+    s
+}
+
+/// The moments of `kernel` over the unit disk inside the convex region of `lines` (as
+/// [`kernel_mass`]), in closed form: the part outside is, per piece of the module docs'
+/// decomposition, `int dpsi u(psi) G1(rho)` and `int dpsi u u^T G2(rho)` with
+/// `u = cos psi n + sin psi t`, `rho = h sec psi`, polynomials `G1`, `G2` of `rho`
+/// ([`moment_polys`]), integrated term by term (`int cos psi sec^k psi`,
+/// `int sin psi sec^k psi = sec^(k-1) psi / (k-1)`, ...; `h tan psi = y`,
+/// `h sec psi = rho`). The unit tests check it against 2D quadrature.
+///
+/// ```
+/// use hashbeam::integrator::boundary::{Line, kernel_moments};
+/// use hashbeam::integrator::kernel::Kernel;
+/// use hashbeam::math::Vec2;
+/// // the half-disk x <= 0: mass 1/2, centroid on the negative x axis
+/// let m = kernel_moments(Kernel::Biweight, &[Line { n: Vec2::X, h: 0.0 }]);
+/// assert!((m.m0 - 0.5).abs() < 1e-6 && m.m1.x < 0.0 && m.m1.y.abs() < 1e-9);
+/// ```
+pub fn kernel_moments(kernel: Kernel, lines: &[Line]) -> Moments {
+    let (g1, g2) = moment_polys(kernel);
+    let full2 = std::f64::consts::PI * g2[0].1;
+    let (mut o1, mut o2) = (DVec2::ZERO, [0.0f64; 3]);
+    for_each_piece(lines, |h, n, t, lo, hi| {
+        // antiderivatives of the n and t components of u G1, and of u u^T G2
+        let f1 = |y: f64| -> (f64, f64) {
+            let psi = y.atan2(h);
+            let (sp, cp) = psi.sin_cos();
+            let rho = (h * h + y * y).sqrt();
+            let (mut fn_, mut ft) = (0.0, 0.0);
+            for &(k, c) in g1 {
+                if k == 0 {
+                    fn_ += c * sp;
+                    ft -= c * cp;
+                } else {
+                    fn_ += c * sec_primitive((k - 1) / 2, k, h, y);
+                    ft += c * h * rho.powi(k - 1) / (k - 1) as f64;
+                }
+            }
+            (fn_, ft)
+        };
+        let f2 = |y: f64| -> [f64; 3] {
+            let psi = y.atan2(h);
+            let (sp, cp) = psi.sin_cos();
+            let rho = (h * h + y * y).sqrt();
+            let (mut nn, mut nt, mut tt) = (0.0, 0.0, 0.0);
+            for &(k, c) in g2 {
+                if k == 0 {
+                    nn += c * 0.5 * (psi + sp * cp);
+                    nt += c * 0.5 * sp * sp;
+                    tt += c * 0.5 * (psi - sp * cp);
+                } else {
+                    let m = k / 2;
+                    nn += c * sec_primitive(m - 1, k, h, y);
+                    nt += c * h * h * rho.powi(k - 2) / (k - 2) as f64;
+                    tt += c * (sec_primitive(m, k, h, y) - sec_primitive(m - 1, k, h, y));
+                }
+            }
+            [nn, nt, tt]
+        };
+        let ((a_n, a_t), (b_n, b_t)) = (f1(hi), f1(lo));
+        o1 += n * (a_n - b_n) + t * (a_t - b_t);
+        let (a, b) = (f2(hi), f2(lo));
+        let (nn, nt, tt) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+        o2[0] += nn * n.x * n.x + 2.0 * nt * n.x * t.x + tt * t.x * t.x;
+        o2[1] += nn * n.x * n.y + nt * (n.x * t.y + t.x * n.y) + tt * t.x * t.y;
+        o2[2] += nn * n.y * n.y + 2.0 * nt * n.y * t.y + tt * t.y * t.y;
+    });
+    Moments {
+        m0: kernel_mass(kernel, lines) as f64,
+        m1: -o1,
+        m2: [full2 - o2[0], -o2[1], full2 - o2[2]],
+    }
+}
+
+/// The local-linear boundary factor `A + B . y` of a photon at `y` (in units of the
+/// radius, in the frame of `lines`): with the moments `m0, m1, m2` of the kernel over the
+/// inside part ([`kernel_moments`]), `B = -A m2^-1 m1` and
+/// `A = 1 / (m0 - m1^T m2^-1 m1)` give `int_inside K (A + B . y) = 1` and
+/// `int_inside K (A + B . y) y = 0`: the estimate of a density that is *linear* over the
+/// disk is exact (the mass-renormalised kernel is exact only for a uniform one: its
+/// centroid lies inside, which reads a gradient towards the boundary as a bias).
+/// Exactly 1 when no line meets the disk; negative for photons deep on the inner side of
+/// a strongly cut disk (not clamped: clamping would bias). Falls back to
+/// `1 / max(m0, MIN_MASS)` when the inside part is too thin to fit a gradient.
+pub fn linear_factor(kernel: Kernel, lines: &[Line], y: Vec2) -> f32 {
+    let m = kernel_moments(kernel, lines);
+    let [a, b, c] = m.m2;
+    let det = a * c - b * b;
+    if m.m0 < MIN_MASS as f64 || det <= 1e-12 {
+        return 1.0 / (m.m0 as f32).max(MIN_MASS);
+    }
+    // g = m2^-1 m1
+    let g = DVec2::new(c * m.m1.x - b * m.m1.y, a * m.m1.y - b * m.m1.x) / det;
+    let denom = m.m0 - g.dot(m.m1);
+    if denom < MIN_MASS as f64 {
+        return 1.0 / (m.m0 as f32).max(MIN_MASS);
+    }
+    let a0 = 1.0 / denom;
+    (a0 * (1.0 - g.dot(y.as_dvec2()))) as f32
+}
+
+/// The corrected kernel weight of a photon at squared distance `dist_sq` with radius
+/// squared `radius_sq`, `lines` in scene units (`h` the distance of the line from the
+/// kernel's centre): `kernel_weight / max(M, MIN_MASS)`, or with `offset` (the photon's
+/// offset from the centre in the lines' frame, scene units) `kernel_weight` times the
+/// local-linear factor ([`linear_factor`]); the plain [`kernel_weight`] when no line is
+/// closer than the radius.
 #[inline]
-fn renormalised(kernel: Kernel, dist_sq: f32, radius_sq: f32, lines: &[(Vec2, f32)]) -> f32 {
+fn renormalised(
+    kernel: Kernel,
+    dist_sq: f32,
+    radius_sq: f32,
+    lines: &[(Vec2, f32)],
+    offset: Option<Vec2>,
+) -> f32 {
     let w = kernel_weight(kernel, dist_sq, radius_sq);
     if w == 0.0 {
         return w;
     }
-    match mass_inside(kernel, radius_sq, lines) {
-        None => w,
-        Some(m) => w / m.max(MIN_MASS),
+    let Some((unit, k)) = unit_lines(radius_sq, lines) else {
+        return w;
+    };
+    match offset {
+        None => w / kernel_mass(kernel, &unit[..k]).max(MIN_MASS),
+        Some(y) => w * linear_factor(kernel, &unit[..k], y / radius_sq.sqrt()),
     }
 }
 
-/// The kernel mass of the disk of radius squared `radius_sq` inside `lines` (at most 4,
-/// in scene units as in [`renormalised`]); `None` when no line is closer than the radius
-/// (the mass is then exactly 1) or the radius is 0.
+/// `lines` (at most 4, scene units as in [`renormalised`]) in units of the radius;
+/// `None` when no line is closer than the radius (the kernel is then whole) or the
+/// radius is 0.
 #[inline]
-fn mass_inside(kernel: Kernel, radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<f32> {
+fn unit_lines(radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<([Line; 4], usize)> {
     if radius_sq <= 0.0 || lines.iter().all(|&(_, h)| h * h >= radius_sq) {
         return None;
     }
@@ -171,6 +406,14 @@ fn mass_inside(kernel: Kernel, radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<
     for (u, &(n, h)) in unit.iter_mut().zip(lines) {
         *u = Line { n, h: h / r };
     }
+    Some((unit, k))
+}
+
+/// The kernel mass of the disk of radius squared `radius_sq` inside `lines` (as
+/// [`unit_lines`]); `None` when it is whole.
+#[inline]
+fn mass_inside(kernel: Kernel, radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<f32> {
+    let (unit, k) = unit_lines(radius_sq, lines)?;
     Some(kernel_mass(kernel, &unit[..k]))
 }
 
@@ -195,11 +438,29 @@ struct BeamCut {
 #[derive(Clone, Copy, Debug)]
 pub struct BeamCuts {
     cuts: [Option<BeamCut>; 2],
+    /// The segment's origin and direction, and the disk frame (for local-linear weights).
+    o: Vec3,
+    d: Vec3,
+    frame: (Vec3, Vec3),
+    linear: bool,
 }
 
 impl BeamCuts {
     /// No correction.
-    pub const NONE: BeamCuts = BeamCuts { cuts: [None, None] };
+    pub const NONE: BeamCuts = BeamCuts {
+        cuts: [None, None],
+        o: Vec3::ZERO,
+        d: Vec3::Z,
+        frame: (Vec3::X, Vec3::Y),
+        linear: false,
+    };
+
+    /// The same cuts with local-linear weights ([`linear_factor`]) when `on`, else
+    /// mass-renormalised ones (the default).
+    pub fn local_linear(mut self, on: bool) -> Self {
+        self.linear = on;
+        self
+    }
 
     /// The cuts of the segment `o + t d` (unit `d`), whose start lies
     /// on the plane through `start.0` with normal `start.1` and whose end on `end`'s
@@ -235,6 +496,10 @@ impl BeamCuts {
         };
         BeamCuts {
             cuts: [cut(start, -1.0), cut(end, 1.0)],
+            o,
+            d,
+            frame,
+            linear: false,
         }
     }
 
@@ -273,7 +538,11 @@ impl BeamCuts {
         if k == 0 {
             return kernel_weight(kernel, dist_sq, radius_sq);
         }
-        renormalised(kernel, dist_sq, radius_sq, &lines[..k])
+        let offset = self.linear.then(|| {
+            let y = x - (self.o + self.d * t_proj);
+            Vec2::new(y.dot(self.frame.0), y.dot(self.frame.1))
+        });
+        renormalised(kernel, dist_sq, radius_sq, &lines[..k], offset)
     }
 }
 
@@ -282,6 +551,10 @@ impl BeamCuts {
 pub struct FaceCuts {
     lines: [(Vec2, f32); 4],
     len: usize,
+    /// The point and the lines' frame in the face's plane (for local-linear weights).
+    p: Vec3,
+    frame: (Vec3, Vec3),
+    linear: bool,
 }
 
 impl FaceCuts {
@@ -289,7 +562,17 @@ impl FaceCuts {
     pub const NONE: FaceCuts = FaceCuts {
         lines: [(Vec2::X, 0.0); 4],
         len: 0,
+        p: Vec3::ZERO,
+        frame: (Vec3::X, Vec3::Y),
+        linear: false,
     };
+
+    /// The same cuts with local-linear weights ([`linear_factor`]) in
+    /// [`FaceCuts::weight_at`] when `on`, else mass-renormalised ones (the default).
+    pub fn local_linear(mut self, on: bool) -> Self {
+        self.linear = on;
+        self
+    }
 
     /// The edges of `face` around the point `p` of its plane (in scene units).
     pub fn new(face: &Face, p: Vec3) -> Self {
@@ -314,7 +597,13 @@ impl FaceCuts {
                     }
                     *line = (n, n.dot(p0 - c).max(0.0));
                 }
-                FaceCuts { lines, len: 4 }
+                FaceCuts {
+                    lines,
+                    len: 4,
+                    p,
+                    frame: (u, v),
+                    linear: false,
+                }
             }
             Face::Disk {
                 center,
@@ -328,6 +617,8 @@ impl FaceCuts {
                     return Self::NONE;
                 }
                 // the rim's tangent line nearest p: a half-plane containing the disk
+                // (its outward normal the frame's first axis)
+                let u = w / dist;
                 FaceCuts {
                     lines: [
                         (Vec2::X, (radius - dist).max(0.0)),
@@ -336,6 +627,9 @@ impl FaceCuts {
                         (Vec2::X, 0.0),
                     ],
                     len: 1,
+                    p,
+                    frame: (u, normal.cross(u)),
+                    linear: false,
                 }
             }
         }
@@ -356,7 +650,18 @@ impl FaceCuts {
     /// the radius.
     #[inline]
     pub fn weight(&self, kernel: Kernel, dist_sq: f32, radius_sq: f32) -> f32 {
-        renormalised(kernel, dist_sq, radius_sq, &self.lines[..self.len])
+        renormalised(kernel, dist_sq, radius_sq, &self.lines[..self.len], None)
+    }
+
+    /// [`FaceCuts::weight`] of a photon at `x` (squared distance `dist_sq` from the
+    /// hit), local-linear ([`linear_factor`]) when [`FaceCuts::local_linear`] is on.
+    #[inline]
+    pub fn weight_at(&self, kernel: Kernel, x: Vec3, dist_sq: f32, radius_sq: f32) -> f32 {
+        let offset = self.linear.then(|| {
+            let y = x - self.p;
+            Vec2::new(y.dot(self.frame.0), y.dot(self.frame.1))
+        });
+        renormalised(kernel, dist_sq, radius_sq, &self.lines[..self.len], offset)
     }
 }
 

@@ -61,6 +61,36 @@ use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
 
+/// Which terms of the camera estimate [`Estimator::li`] sums (all by default): a
+/// diagnostic that splits a pixel into its parts, e.g. to see which part a boundary
+/// correction changes. Each term is computed either way (the random numbers a sample
+/// uses do not depend on it), only not added.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Terms {
+    /// The beam estimates of the volume maps (and next-event single scattering).
+    pub beam: bool,
+    /// The surface estimates of the caustic and global maps.
+    pub surface: bool,
+    /// Everything else: direct light at surfaces, emitters and the environment seen
+    /// directly, volume emission.
+    pub rest: bool,
+}
+
+impl Terms {
+    /// Every term: the estimate as rendered.
+    pub const ALL: Terms = Terms {
+        beam: true,
+        surface: true,
+        rest: true,
+    };
+
+    /// `x` when `on`, else black.
+    #[inline]
+    fn keep(on: bool, x: Rgb) -> Rgb {
+        if on { x } else { Rgb::BLACK }
+    }
+}
+
 /// Per-thread buffers of the camera pass.
 #[derive(Debug)]
 pub struct Scratch {
@@ -109,6 +139,7 @@ impl Estimator<'_> {
     ) -> Rgb {
         let scene = self.scene;
         let opts = self.opts;
+        let (terms, parts) = (opts.terms, opts.boundary_parts);
         let mut l = Rgb::BLACK;
         let mut walk = CameraWalk::new(*ray, medium);
         let mut specular = true;
@@ -125,25 +156,30 @@ impl Estimator<'_> {
                     let len = t1 - t0;
                     let cuts = if opts.boundary_correction {
                         let bounds = &scene.world_bounds;
-                        let start = if t0 > 0.0 {
+                        let start = if !parts.beam_start {
+                            None
+                        } else if t0 > 0.0 {
                             Some(box_face(bounds, sub.o))
                         } else {
                             from
                         };
-                        let end = if t1 < t_hit {
+                        let end = if !parts.beam_end {
+                            None
+                        } else if t1 < t_hit {
                             Some(box_face(bounds, ray.at(t1)))
                         } else {
                             hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
                                 .map(|h| (h.p, h.ng))
                         };
-                        BeamCuts::new(sub.o, sub.d, start, end)
+                        BeamCuts::new(sub.o, sub.d, start, end).local_linear(parts.local_linear)
                     } else {
                         BeamCuts::NONE
                     };
-                    l += walk.beta * self.inscatter_cut(&sub, m, len, &cuts, rng, scratch);
+                    let beam = self.inscatter_cut(&sub, m, len, &cuts, rng, scratch);
+                    l += walk.beta * Terms::keep(terms.beam, beam);
                     // volume emission seen directly (photons carry only light that
                     // scattered at least once)
-                    l += walk.beta * scratch.track.emitted();
+                    l += walk.beta * Terms::keep(terms.rest, scratch.track.emitted());
                     walk.beta *= scratch.track.eval(len);
                     if walk.beta.is_black() {
                         break;
@@ -154,13 +190,13 @@ impl Estimator<'_> {
                 // the environment seen directly or through specular chains (after a
                 // diffuse vertex its light is in the direct estimate and the maps)
                 if specular && let Some((_, env)) = scene.environment() {
-                    l += walk.beta * env.le(ray.d);
+                    l += walk.beta * Terms::keep(terms.rest, env.le(ray.d));
                 }
                 break;
             };
             let wo = -ray.d;
             if specular && let Some((_, light)) = scene.area_light(&hit) {
-                l += walk.beta * light.radiance(hit.ng, wo);
+                l += walk.beta * Terms::keep(terms.rest, light.radiance(hit.ng, wo));
             }
             let mat = scene.material(&hit);
             let medium = walk.medium;
@@ -173,9 +209,15 @@ impl Estimator<'_> {
             let beta = walk.beta;
             if !mat.is_specular() {
                 let s = hit.shape;
+                let maps = |scratch: &mut Scratch, global: bool| {
+                    let mut x = self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                    if global {
+                        x += self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                    }
+                    beta * Terms::keep(terms.surface, x)
+                };
                 if gathered {
-                    l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
-                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                    l += maps(scratch, true);
                     break;
                 }
                 let v = Vertex::Surface {
@@ -183,10 +225,9 @@ impl Estimator<'_> {
                     mat,
                     medium,
                 };
-                l += beta * self.direct(&v, wo, false, rng, scratch);
-                l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                l += beta * Terms::keep(terms.rest, self.direct(&v, wo, false, rng, scratch));
+                l += maps(scratch, !opts.final_gather);
                 if !opts.final_gather {
-                    l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
                     break;
                 }
                 gathered = true;
@@ -292,8 +333,11 @@ impl Estimator<'_> {
         map.index.covering(hit.p, |i| covered.push(i));
         probe.stop(Stage::PhotonSearch, t);
         let kernel = self.opts.kernel;
+        let correct = self.opts.boundary_correction && self.opts.boundary_parts.faces;
         let cuts = match self.scene.geometry.shapes()[hit.shape as usize].face(hit.prim) {
-            Some(face) if self.opts.boundary_correction => FaceCuts::new(&face, hit.p),
+            Some(face) if correct => {
+                FaceCuts::new(&face, hit.p).local_linear(self.opts.boundary_parts.local_linear)
+            }
             _ => FaceCuts::NONE,
         };
         let mut sum = Rgb::BLACK;
@@ -302,11 +346,8 @@ impl Estimator<'_> {
             if map.normal[i].dot(hit.ng) < NORMAL_COS {
                 continue;
             }
-            let w = cuts.weight(
-                kernel,
-                (hit.p - map.position[i]).length_squared(),
-                map.radius_sq[i],
-            );
+            let x = map.position[i];
+            let w = cuts.weight_at(kernel, x, (hit.p - x).length_squared(), map.radius_sq[i]);
             if w == 0.0 {
                 continue;
             }

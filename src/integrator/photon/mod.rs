@@ -95,13 +95,16 @@
 //! | `final_gather` | one gather ray at the first diffuse hit | false |
 //! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
 //! | `boundary_correction` | renormalise kernels cut by segment ends and face edges ([`crate::integrator::boundary`]) | true |
+//! | `boundary_parts` | diagnostic: which parts of the correction apply, and local-linear weights ([`BoundaryParts`]) | every part, mass-renormalised |
+//! | `terms` | diagnostic: which terms of the camera estimate are summed ([`Terms`]) | all |
 
 pub mod estimate;
 pub mod map;
 pub mod trace;
 
+pub use crate::integrator::boundary::BoundaryParts;
 pub use crate::integrator::kernel::{Kernel, progressive_scale_sq};
-pub use estimate::{Estimator, Scratch};
+pub use estimate::{Estimator, Scratch, Terms};
 pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap};
 pub use trace::{TraceSettings, trace_pass};
 
@@ -200,6 +203,12 @@ pub struct PhotonOptions {
     /// [`crate::integrator::boundary`]. Default true; `render.boundary_correction` in
     /// the scene and `--no-boundary-correction` on the command line turn it off.
     pub boundary_correction: bool,
+    /// The parts of the boundary correction that apply when it is on (all by default;
+    /// a diagnostic for measuring each part: [`BoundaryParts`]).
+    pub boundary_parts: BoundaryParts,
+    /// The terms of the camera estimate that are summed (all by default; a diagnostic
+    /// for splitting a pixel into its beam and surface-map parts: [`Terms`]).
+    pub terms: Terms,
     /// Build the maps of a pass concurrently, largest first (else one after the other,
     /// each build parallel inside). Measured on two busy cores (map-build wall time,
     /// mean of 3 renders of 3 passes, 200 000 photons): cornell_fog 1.94 s against
@@ -234,6 +243,8 @@ impl PhotonOptions {
             final_gather: false,
             max_depth: scene.settings.max_depth,
             boundary_correction: true,
+            boundary_parts: BoundaryParts::DEFAULT,
+            terms: Terms::ALL,
             parallel_build: true,
         }
     }
@@ -321,6 +332,17 @@ impl PhotonOptions {
             ("resolution".into(), resolution(scene)),
             ("single_scatter".into(), self.single_scatter.to_string()),
         ];
+        // diagnostics: recorded only when not the default, so that the records of
+        // ordinary renders are unchanged
+        if self.boundary_parts != BoundaryParts::DEFAULT {
+            v.push((
+                "boundary_parts".into(),
+                format!("{:?}", self.boundary_parts),
+            ));
+        }
+        if self.terms != Terms::ALL {
+            v.push(("terms".into(), format!("{:?}", self.terms)));
+        }
         v.sort();
         v
     }
@@ -428,7 +450,10 @@ impl PhotonMaps {
             .collect();
         let scale_sq = progressive_scale_sq(pass, opts.alpha);
         let build = |(key, g): &(MapKey, &[Photon])| {
-            let faces = if opts.boundary_correction && key.kind != MapKind::Volume {
+            let faces = if opts.boundary_correction
+                && opts.boundary_parts.shrink
+                && key.kind != MapKind::Volume
+            {
                 scene.geometry.shapes()[key.owner as usize].faces()
             } else {
                 Vec::new()
