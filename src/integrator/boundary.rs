@@ -75,7 +75,9 @@
 //! moved no group by more than its standard error (paired, about 1 %) and raised the
 //! per-pass noise of the corner pixels by 10 % to 40 %, so they stay off. Groups 0.15
 //! from the edges (beyond the kernels) agree with the path tracer within 1.1 %, with and
-//! without the correction.
+//! without the correction. At 96 passes (`cornell_fog_corners_match_path_tracer`) the
+//! five corner groups are -1.1 %, -2.2 %, +1.3 %, +0.3 %, -0.5 % corrected (combined se
+//! 0.5 % to 0.9 %), -9 % to -17 % uncorrected.
 
 use crate::geometry::Face;
 use crate::integrator::kernel::{Kernel, kernel_weight};
