@@ -71,6 +71,36 @@ use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
 
+/// Which terms of the camera estimate [`Estimator::li`] sums (all by default): a
+/// diagnostic that splits a pixel into its parts, e.g. to see which part a boundary
+/// correction changes. Each term is computed either way (the random numbers a sample
+/// uses do not depend on it), only not added.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Terms {
+    /// The beam estimates of the volume maps (and next-event single scattering).
+    pub beam: bool,
+    /// The surface estimates of the caustic and global maps.
+    pub surface: bool,
+    /// Everything else: direct light at surfaces, emitters and the environment seen
+    /// directly, volume emission.
+    pub rest: bool,
+}
+
+impl Terms {
+    /// Every term: the estimate as rendered.
+    pub const ALL: Terms = Terms {
+        beam: true,
+        surface: true,
+        rest: true,
+    };
+
+    /// `x` when `on`, else black.
+    #[inline]
+    fn keep(on: bool, x: Rgb) -> Rgb {
+        if on { x } else { Rgb::BLACK }
+    }
+}
+
 /// Per-thread buffers of the camera pass.
 #[derive(Debug)]
 pub struct Scratch {
@@ -272,20 +302,25 @@ impl Estimator<'_> {
             let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
             let (t0, t1) = scene.medium_segment(m, &ray, t_hit)?;
             let sub = Ray::new(ray.at(t0), ray.d);
+            let parts = self.opts.boundary_parts;
             let cuts = if self.opts.boundary_correction {
                 let bounds = &scene.world_bounds;
-                let start = if t0 > 0.0 {
+                let start = if !parts.beam_start {
+                    None
+                } else if t0 > 0.0 {
                     Some(box_face(bounds, sub.o))
                 } else {
                     path.from
                 };
-                let end = if t1 < t_hit {
+                let end = if !parts.beam_end {
+                    None
+                } else if t1 < t_hit {
                     Some(box_face(bounds, ray.at(t1)))
                 } else {
                     hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
                         .map(|h| (h.p, h.ng))
                 };
-                BeamCuts::new(sub.o, sub.d, start, end)
+                BeamCuts::new(sub.o, sub.d, start, end).local_linear(parts.local_linear)
             } else {
                 BeamCuts::NONE
             };
@@ -312,14 +347,16 @@ impl Estimator<'_> {
     ) -> bool {
         let scene = self.scene;
         let opts = self.opts;
+        let terms = opts.terms;
         let ray = leg.ray;
         let walk = &mut path.walk;
         let l = &mut path.l;
         if let Some(s) = &leg.seg {
-            *l += walk.beta * self.inscatter_hits(&s.sub, s.m, s.len, &s.cuts, hits, rng, scratch);
+            let beam = self.inscatter_hits(&s.sub, s.m, s.len, &s.cuts, hits, rng, scratch);
+            *l += walk.beta * Terms::keep(terms.beam, beam);
             // volume emission seen directly (photons carry only light that
             // scattered at least once)
-            *l += walk.beta * scratch.track.emitted();
+            *l += walk.beta * Terms::keep(terms.rest, scratch.track.emitted());
             walk.beta *= scratch.track.eval(s.len);
             if walk.beta.is_black() {
                 return false;
@@ -331,7 +368,7 @@ impl Estimator<'_> {
             if path.specular
                 && let Some((_, env)) = scene.environment()
             {
-                *l += walk.beta * env.le(ray.d);
+                *l += walk.beta * Terms::keep(terms.rest, env.le(ray.d));
             }
             return false;
         };
@@ -339,7 +376,7 @@ impl Estimator<'_> {
         if path.specular
             && let Some((_, light)) = scene.area_light(&hit)
         {
-            *l += walk.beta * light.radiance(hit.ng, wo);
+            *l += walk.beta * Terms::keep(terms.rest, light.radiance(hit.ng, wo));
         }
         let mat = scene.material(&hit);
         let medium = walk.medium;
@@ -352,9 +389,15 @@ impl Estimator<'_> {
         let beta = walk.beta;
         if !mat.is_specular() {
             let s = hit.shape;
+            let maps = |scratch: &mut Scratch, global: bool| {
+                let mut x = self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+                if global {
+                    x += self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                }
+                beta * Terms::keep(terms.surface, x)
+            };
             if path.gathered {
-                *l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
-                *l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
+                *l += maps(scratch, true);
                 return false;
             }
             let v = Vertex::Surface {
@@ -362,10 +405,9 @@ impl Estimator<'_> {
                 mat,
                 medium,
             };
-            *l += beta * self.direct(&v, wo, false, rng, scratch);
-            *l += beta * self.surface(self.maps.caustic(s), &hit, wo, mat, scratch);
+            *l += beta * Terms::keep(terms.rest, self.direct(&v, wo, false, rng, scratch));
+            *l += maps(scratch, !opts.final_gather);
             if !opts.final_gather {
-                *l += beta * self.surface(self.maps.global(s), &hit, wo, mat, scratch);
                 return false;
             }
             path.gathered = true;
@@ -504,8 +546,11 @@ impl Estimator<'_> {
         map.index.covering(hit.p, |i| covered.push(i));
         probe.stop(Stage::PhotonSearch, t);
         let kernel = self.opts.kernel;
+        let correct = self.opts.boundary_correction && self.opts.boundary_parts.faces;
         let cuts = match self.scene.geometry.shapes()[hit.shape as usize].face(hit.prim) {
-            Some(face) if self.opts.boundary_correction => FaceCuts::new(&face, hit.p),
+            Some(face) if correct => {
+                FaceCuts::new(&face, hit.p).local_linear(self.opts.boundary_parts.local_linear)
+            }
             _ => FaceCuts::NONE,
         };
         let mut sum = Rgb::BLACK;
@@ -514,11 +559,8 @@ impl Estimator<'_> {
             if map.normal[i].dot(hit.ng) < NORMAL_COS {
                 continue;
             }
-            let w = cuts.weight(
-                kernel,
-                (hit.p - map.position[i]).length_squared(),
-                map.radius_sq[i],
-            );
+            let x = map.position[i];
+            let w = cuts.weight_at(kernel, x, (hit.p - x).length_squared(), map.radius_sq[i]);
             if w == 0.0 {
                 continue;
             }
