@@ -912,6 +912,513 @@ impl LightSampler {
     }
 }
 
+/// How next-event estimation chooses the light it samples (`render.light_selection`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightSelection {
+    /// In proportion to each light's power, the same at every point ([`LightSampler`]).
+    Power,
+    /// In proportion to a conservative bound of what each light can send to the shading
+    /// point ([`LightSelector`]): zero only where the light provably sends nothing.
+    #[default]
+    Spatial,
+}
+
+impl LightSelection {
+    /// The name in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            LightSelection::Power => "power",
+            LightSelection::Spatial => "spatial",
+        }
+    }
+}
+
+/// The point a light is chosen for: where the light is sampled from, the normal whose
+/// `|cos|` weights the incident light (the shading normal of a surface; `None` in a
+/// medium or at a sensor's virtual vertex: no cosine), and whether point and spot lights
+/// are left out (they then contribute nothing and get no share).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightContext {
+    /// The shading point.
+    pub p: Vec3,
+    /// The normal of the cosine factor, `None` for no cosine.
+    pub n: Option<Vec3>,
+    /// Leave point and spot lights out.
+    pub skip_positional: bool,
+}
+
+impl LightContext {
+    /// A surface point: its position and shading normal (the cosine of next-event
+    /// estimation is taken about `hit.ns`).
+    #[inline]
+    pub fn surface(hit: &crate::geometry::SurfaceHit) -> Self {
+        Self {
+            p: hit.p,
+            n: Some(hit.ns),
+            skip_positional: false,
+        }
+    }
+
+    /// A point without a cosine factor (a medium, a sensor's virtual vertex).
+    #[inline]
+    pub fn point(p: Vec3) -> Self {
+        Self {
+            p,
+            n: None,
+            skip_positional: false,
+        }
+    }
+
+    /// The same point with point and spot lights left out (`skip`) or not.
+    #[inline]
+    pub fn skipping_positional(self, skip: bool) -> Self {
+        Self {
+            skip_positional: skip,
+            ..self
+        }
+    }
+}
+
+/// The floor of an emitter's direction factor away from its provable zero: rounding in
+/// the cone arithmetic never zeroes a light that may contribute (1e-3 of the on-axis
+/// bound; the estimator stays unbiased, a light near its zero is only over-weighted).
+const CONE_FLOOR: f32 = 1e-3;
+
+/// What bounds a light's contribution at a point (one per light, built once).
+#[derive(Clone, Copy, Debug)]
+enum LightBound {
+    /// No power: never chosen.
+    Dark,
+    /// A point light: `I / d^2` (exact).
+    Point { position: Vec3, intensity: f32 },
+    /// A spot light: its intensity towards the point over `d^2` (exact, the same
+    /// smooth falloff as [`Light::sample_li`]).
+    Spot {
+        position: Vec3,
+        axis: Vec3,
+        intensity: f32,
+        cos_total: f32,
+        cos_falloff_start: f32,
+    },
+    /// An emissive shape inside the sphere (`center`, `radius`) whose emitting normals
+    /// lie in the cone (`axis`, `cos_o`): `intensity cos(theta') / d^2` with `theta'`
+    /// the smallest angle between an emitting normal and a direction towards the point
+    /// (pbrt-v4's `LightBounds::Importance`), zero beyond 90 degrees for one-sided
+    /// shapes; `plane`: the offset `axis . x` of a flat one-sided shape, zero behind it.
+    Shape {
+        center: Vec3,
+        radius: f32,
+        axis: Vec3,
+        cos_o: f32,
+        sin_o: f32,
+        two_sided: bool,
+        plane: Option<(f32, f32)>,
+        intensity: f32,
+    },
+    /// Directional and environment lights: a fixed share.
+    Infinite,
+}
+
+/// `cos(max(0, a - b))` from the cosines and sines of `a` and `b` (angles in `[0, pi]`).
+#[inline]
+fn cos_sub_clamped(sin_a: f32, cos_a: f32, sin_b: f32, cos_b: f32) -> f32 {
+    if cos_a > cos_b {
+        1.0
+    } else {
+        cos_a * cos_b + sin_a * sin_b
+    }
+}
+
+/// `sin(max(0, a - b))`, as [`cos_sub_clamped`].
+#[inline]
+fn sin_sub_clamped(sin_a: f32, cos_a: f32, sin_b: f32, cos_b: f32) -> f32 {
+    if cos_a > cos_b {
+        0.0
+    } else {
+        sin_a * cos_b - cos_a * sin_b
+    }
+}
+
+#[inline]
+fn safe_sqrt(x: f32) -> f32 {
+    x.max(0.0).sqrt()
+}
+
+/// The cone of a shape's emitting normals: `(axis, cos_o, plane)`, `plane` the offset
+/// `axis . x` and its rounding margin when the shape is flat (every normal the axis and
+/// every vertex on the plane). A mesh's normal at a point is its triangle's normal
+/// flipped towards the interpolated vertex normal (as `Shape::sample_prim` and hits
+/// orient it): a triangle whose vertex normals disagree in sign contributes both signs.
+fn normal_cone(shape: &Shape) -> (Vec3, f32, Option<(f32, f32)>) {
+    let full = (Vec3::Z, -1.0, None);
+    match shape {
+        Shape::Sphere(_) => full,
+        Shape::Disk(d) => {
+            let off = d.normal.dot(d.center);
+            let margin = 1e-4 * (d.center.abs().max_element() + d.radius);
+            (d.normal, 1.0, Some((off, margin)))
+        }
+        Shape::Mesh(m) => {
+            let mut normals = Vec::with_capacity(m.triangle_count());
+            let mut sum = Vec3::ZERO;
+            for i in 0..m.triangle_count() as u32 {
+                let [a, b, c] = m.vertices(i);
+                let cr = (b - a).cross(c - a);
+                let n = cr.normalize_or_zero();
+                if n == Vec3::ZERO {
+                    continue;
+                }
+                let (mut pos, mut neg) = (m.normals.is_empty(), false);
+                if !m.normals.is_empty() {
+                    for &v in &m.indices[i as usize] {
+                        let d = m.normals[v as usize].dot(n);
+                        pos |= d >= 0.0;
+                        neg |= d <= 0.0;
+                    }
+                }
+                if pos {
+                    normals.push(n);
+                    sum += cr;
+                }
+                if neg {
+                    normals.push(-n);
+                    sum -= cr;
+                }
+            }
+            let axis = sum.normalize_or_zero();
+            if axis == Vec3::ZERO {
+                return full;
+            }
+            let cos_o = normals
+                .iter()
+                .map(|n| n.dot(axis))
+                .fold(1.0f32, f32::min)
+                .clamp(-1.0, 1.0);
+            if cos_o < 1.0 - 1e-5 {
+                return (axis, cos_o, None);
+            }
+            let b = m.bounds();
+            let scale = b.min.abs().max(b.max.abs()).max_element() + b.extent().length();
+            let margin = 1e-4 * scale;
+            let off = axis.dot(m.positions[m.indices[0][0] as usize]);
+            let flat = m
+                .indices
+                .iter()
+                .flatten()
+                .all(|&v| (axis.dot(m.positions[v as usize]) - off).abs() <= margin);
+            (axis, cos_o, flat.then_some((off, margin)))
+        }
+    }
+}
+
+impl LightBound {
+    fn new(light: &Light, shapes: &[Shape]) -> Self {
+        let power = light.power().average();
+        if !(power.is_finite() && power > 0.0) {
+            return LightBound::Dark;
+        }
+        match light {
+            Light::Point {
+                position,
+                intensity,
+            } => LightBound::Point {
+                position: *position,
+                intensity: intensity.average(),
+            },
+            Light::Spot {
+                position,
+                frame,
+                intensity,
+                cos_total,
+                cos_falloff_start,
+            } => LightBound::Spot {
+                position: *position,
+                axis: frame.n,
+                intensity: intensity.average(),
+                cos_total: *cos_total,
+                cos_falloff_start: *cos_falloff_start,
+            },
+            Light::Area {
+                shape,
+                radiance,
+                two_sided,
+                area,
+                ..
+            } => {
+                let s = &shapes[*shape as usize];
+                let b = s.bounds();
+                let (axis, cos_o, plane) = normal_cone(s);
+                // the largest radiant intensity: L times the projected area, which is
+                // the area for a flat shape, pi r^2 for a sphere, and a quarter of the
+                // area on average for any convex shape (Cauchy)
+                let projected = match s {
+                    Shape::Sphere(sp) => PI * sp.radius * sp.radius,
+                    _ if plane.is_some() => *area,
+                    _ => *area / 4.0,
+                };
+                LightBound::Shape {
+                    center: b.center(),
+                    radius: b.extent().length() / 2.0,
+                    axis,
+                    cos_o,
+                    sin_o: safe_sqrt(1.0 - cos_o * cos_o),
+                    two_sided: *two_sided,
+                    plane: if *two_sided { None } else { plane },
+                    intensity: radiance.average() * projected,
+                }
+            }
+            Light::Directional { .. } | Light::Environment(_) => LightBound::Infinite,
+        }
+    }
+
+    /// The unnormalised selection weight of the light at `ctx` (0 for infinite lights,
+    /// which get a fixed share).
+    fn importance(&self, ctx: &LightContext) -> f64 {
+        let p = ctx.p;
+        match *self {
+            LightBound::Dark | LightBound::Infinite => 0.0,
+            LightBound::Point {
+                position,
+                intensity,
+            } => {
+                if ctx.skip_positional {
+                    return 0.0;
+                }
+                Self::positional(position, p, ctx.n, |_| intensity)
+            }
+            LightBound::Spot {
+                position,
+                axis,
+                intensity,
+                cos_total,
+                cos_falloff_start,
+            } => {
+                if ctx.skip_positional {
+                    return 0.0;
+                }
+                Self::positional(position, p, ctx.n, |wi| {
+                    intensity * smoothstep(cos_total, cos_falloff_start, (-wi).dot(axis))
+                })
+            }
+            LightBound::Shape {
+                center,
+                radius,
+                axis,
+                cos_o,
+                sin_o,
+                two_sided,
+                plane,
+                intensity,
+            } => {
+                if let Some((off, margin)) = plane
+                    && axis.dot(p) - off < -margin
+                {
+                    // behind a flat one-sided emitter
+                    return 0.0;
+                }
+                let d = p - center;
+                let dist_sq = d.length_squared();
+                let r2 = radius * radius;
+                // the cone of directions from the point to the bounding sphere
+                let (sin_b, cos_b) = if dist_sq <= r2 {
+                    (0.0, -1.0)
+                } else {
+                    let s2 = r2 / dist_sq;
+                    (s2.sqrt(), safe_sqrt(1.0 - s2))
+                };
+                let wi = if dist_sq > 0.0 {
+                    d / dist_sq.sqrt()
+                } else {
+                    Vec3::Z
+                };
+                // the emitting normals' smallest angle to a direction towards p
+                let mut cos_w = axis.dot(wi);
+                if two_sided {
+                    cos_w = cos_w.abs();
+                }
+                let sin_w = safe_sqrt(1.0 - cos_w * cos_w);
+                let cos_x = cos_sub_clamped(sin_w, cos_w, sin_o, cos_o);
+                let sin_x = sin_sub_clamped(sin_w, cos_w, sin_o, cos_o);
+                let cos_e = cos_sub_clamped(sin_x, cos_x, sin_b, cos_b);
+                if cos_e <= -CONE_FLOOR {
+                    return 0.0;
+                }
+                let mut f = cos_e.max(CONE_FLOOR);
+                if let Some(n) = ctx.n {
+                    // the largest |cos| at the point over the cone towards the light
+                    let cos_i = n.dot(wi).abs();
+                    let sin_i = safe_sqrt(1.0 - cos_i * cos_i);
+                    f *= cos_sub_clamped(sin_i, cos_i, sin_b, cos_b).max(0.0);
+                }
+                intensity as f64 * f as f64 / dist_sq.max(r2) as f64
+            }
+        }
+    }
+
+    /// `I(wi) |cos| / d^2` of a point or spot light at `position`, with the direction
+    /// and distance computed as [`Light::sample_li`] computes them (the same zeros).
+    #[inline]
+    fn positional(position: Vec3, p: Vec3, n: Option<Vec3>, i: impl Fn(Vec3) -> f32) -> f64 {
+        let d = position - p;
+        let dist_sq = d.length_squared();
+        if dist_sq == 0.0 {
+            return 0.0;
+        }
+        let wi = d / dist_sq.sqrt();
+        let cos = n.map_or(1.0, |n| wi.dot(n).abs());
+        i(wi) as f64 * cos as f64 / dist_sq as f64
+    }
+}
+
+/// Chooses the light next-event estimation samples at a point: by power
+/// ([`LightSelection::Power`], a [`LightSampler`]), or in proportion to each light's
+/// importance there ([`LightSelection::Spatial`]), after pbrt-v4's light BVH: point and
+/// spot lights by their exact `I(w) |cos| / d^2` (zero outside a spot's cone), emissive
+/// shapes by a conservative bound from their bounding sphere and the cone of their
+/// emitting normals (zero behind a one-sided emitter), infinite lights (directional,
+/// environment) with a fixed share `1 / (n_infinite + 1)` each (all of it where no
+/// bounded light has importance). Every light that can contribute at a point keeps a
+/// positive probability, so the estimator stays unbiased; MIS must evaluate
+/// [`LightSelector::pmf`] at the same context as the sample.
+///
+/// The cost is a loop over the lights (two passes to sample, one for a pmf): one
+/// light per `lights` entry and per emissive shape (a mesh is one light), a handful in
+/// a scene file.
+///
+/// ```
+/// use hashbeam::light::{Light, LightContext, LightSelection, LightSelector};
+/// use hashbeam::math::{Frame, Vec3};
+/// use hashbeam::spectrum::Rgb;
+/// let spot = Light::Spot {
+///     position: Vec3::new(0.0, 10.0, 0.0),
+///     frame: Frame::from_normal(-Vec3::Y),
+///     intensity: Rgb::splat(1000.0),
+///     cos_total: 0.99,
+///     cos_falloff_start: 0.995,
+/// };
+/// let lamp = Light::Point { position: Vec3::new(5.0, 1.0, 0.0), intensity: Rgb::WHITE };
+/// let sel = LightSelector::new(&[spot, lamp], &[], LightSelection::Spatial);
+/// // outside the spot's cone only the lamp is chosen
+/// let outside = LightContext::point(Vec3::new(5.0, 0.0, 0.0));
+/// assert_eq!((sel.pmf(&outside, 0), sel.pmf(&outside, 1)), (0.0, 1.0));
+/// // under the spot, it takes nearly every sample
+/// let inside = LightContext::point(Vec3::ZERO);
+/// assert!(sel.pmf(&inside, 0) > 0.9);
+/// assert_eq!(sel.sample(&inside, 0.5), Some((0, sel.pmf(&inside, 0))));
+/// ```
+#[derive(Clone, Debug, Default)]
+pub struct LightSelector {
+    mode: LightSelection,
+    power: LightSampler,
+    bounds: Vec<LightBound>,
+    /// Indices of the infinite lights with power.
+    infinite: Vec<u32>,
+}
+
+impl LightSelector {
+    /// A selector over `lights` (emissive shapes among `shapes`).
+    pub fn new(lights: &[Light], shapes: &[Shape], mode: LightSelection) -> Self {
+        let bounds: Vec<LightBound> = lights.iter().map(|l| LightBound::new(l, shapes)).collect();
+        let infinite = bounds
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| matches!(b, LightBound::Infinite))
+            .map(|(i, _)| i as u32)
+            .collect();
+        Self {
+            mode,
+            power: LightSampler::new(lights),
+            bounds,
+            infinite,
+        }
+    }
+
+    /// The selection rule.
+    pub fn mode(&self) -> LightSelection {
+        self.mode
+    }
+
+    /// The unnormalised weight of light `i` at `ctx` under [`LightSelection::Spatial`]
+    /// (0 for infinite lights, which get a fixed share; for tests and diagnostics).
+    pub fn importance(&self, ctx: &LightContext, i: usize) -> f64 {
+        self.bounds.get(i).map_or(0.0, |b| b.importance(ctx))
+    }
+
+    /// The bounded lights' total importance and the share of the choice each infinite
+    /// light gets.
+    #[inline]
+    fn shares(&self, ctx: &LightContext) -> (f64, f64) {
+        let total: f64 = self.bounds.iter().map(|b| b.importance(ctx)).sum();
+        let n_inf = self.infinite.len() as f64;
+        let inf = if self.infinite.is_empty() {
+            0.0
+        } else if total > 0.0 {
+            1.0 / (n_inf + 1.0)
+        } else {
+            1.0 / n_inf
+        };
+        (total, inf)
+    }
+
+    /// Picks a light for `ctx` from the uniform number `u`: `(index, probability)`;
+    /// `None` when no light can contribute there.
+    pub fn sample(&self, ctx: &LightContext, u: f32) -> Option<(usize, f32)> {
+        if self.mode == LightSelection::Power {
+            return self.power.sample(u);
+        }
+        let (total, inf) = self.shares(ctx);
+        let u = u as f64;
+        let n_inf = self.infinite.len();
+        if u < inf * n_inf as f64 {
+            let k = ((u / inf) as usize).min(n_inf - 1);
+            return Some((self.infinite[k] as usize, inf as f32));
+        }
+        if total <= 0.0 {
+            return None;
+        }
+        let bounded = 1.0 - inf * n_inf as f64;
+        let target = ((u - inf * n_inf as f64) / bounded).min(1.0) * total;
+        let mut acc = 0.0;
+        let mut last = None;
+        for (i, b) in self.bounds.iter().enumerate() {
+            let w = b.importance(ctx);
+            if w <= 0.0 {
+                continue;
+            }
+            acc += w;
+            last = Some((i, w));
+            if acc > target {
+                break;
+            }
+        }
+        last.map(|(i, w)| (i, (bounded * w / total) as f32))
+    }
+
+    /// Probability that [`LightSelector::sample`] picks light `i` at `ctx`.
+    pub fn pmf(&self, ctx: &LightContext, i: usize) -> f32 {
+        if self.mode == LightSelection::Power {
+            return self.power.pmf(i);
+        }
+        let Some(b) = self.bounds.get(i) else {
+            return 0.0;
+        };
+        let (total, inf) = self.shares(ctx);
+        if matches!(b, LightBound::Infinite) {
+            return if self.infinite.contains(&(i as u32)) {
+                inf as f32
+            } else {
+                0.0
+            };
+        }
+        if total <= 0.0 {
+            return 0.0;
+        }
+        let bounded = 1.0 - inf * self.infinite.len() as f64;
+        (bounded * b.importance(ctx) / total) as f32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -939,6 +1446,147 @@ mod tests {
         assert_eq!(s.sample(0.1).unwrap().0, 0);
         assert_eq!(s.sample(0.25).unwrap().0, 2);
         assert_eq!(s.sample(0.999_999).unwrap().0, 2);
+    }
+
+    /// A mixed light set for the selector's tests: a narrow spot, a point light, a
+    /// one-sided disk facing down, a two-sided quad, a one-sided sphere, a dark light,
+    /// and optionally a directional light and a constant sky.
+    fn selector_lights(infinite: bool) -> (Vec<Light>, Vec<Shape>) {
+        let shapes = vec![
+            Shape::Disk(Disk {
+                center: Vec3::new(1.0, 3.0, 0.0),
+                normal: -Vec3::Y,
+                radius: 0.3,
+            }),
+            Shape::Mesh(TriangleMesh::quad(
+                Vec3::new(-2.0, 0.5, -1.0),
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(0.0, 0.0, 1.5),
+            )),
+            Shape::Sphere(Sphere {
+                center: Vec3::new(0.0, 1.0, 2.0),
+                radius: 0.2,
+            }),
+        ];
+        let mut lights = vec![
+            Light::Spot {
+                position: Vec3::new(0.0, 10.0, 0.0),
+                frame: Frame::from_normal(-Vec3::Y),
+                intensity: Rgb::splat(500.0),
+                cos_total: 0.995,
+                cos_falloff_start: 0.998,
+            },
+            Light::Point {
+                position: Vec3::new(2.0, 2.0, 2.0),
+                intensity: Rgb::new(1.0, 2.0, 3.0),
+            },
+            Light::area(&shapes, 0, Rgb::splat(4.0), false),
+            Light::area(&shapes, 1, Rgb::splat(0.5), true),
+            Light::area(&shapes, 2, Rgb::splat(2.0), false),
+            Light::Point {
+                position: Vec3::ZERO,
+                intensity: Rgb::BLACK,
+            },
+        ];
+        if infinite {
+            lights.push(Light::Directional {
+                direction: Vec3::new(0.3, -1.0, 0.1).normalize(),
+                irradiance: Rgb::splat(2.0),
+                center: Vec3::ZERO,
+                radius: 10.0,
+            });
+            let mut env = Environment::constant(Rgb::splat(0.2));
+            env.set_bounds(Vec3::ZERO, 10.0);
+            lights.push(Light::Environment(Box::new(env)));
+        }
+        (lights, shapes)
+    }
+
+    /// Random shading contexts in a box around the lights: half with a random normal
+    /// (surfaces), half without (media); a quarter leave point and spot lights out.
+    fn random_contexts(n: usize, seed: u64) -> Vec<LightContext> {
+        let mut rng = Rng::keyed(&[seed]);
+        (0..n)
+            .map(|_| {
+                let u = rng.uniform2();
+                let p = Vec3::new(8.0 * u.x - 4.0, 12.0 * u.y - 2.0, 8.0 * rng.uniform() - 4.0);
+                let n = (rng.uniform() < 0.5).then(|| uniform_sphere(rng.uniform2()));
+                LightContext {
+                    p,
+                    n,
+                    skip_positional: rng.uniform() < 0.25,
+                }
+            })
+            .collect()
+    }
+
+    /// The spatial pmf sums to 1 (to f32 rounding) wherever some light has importance
+    /// (everywhere when there are infinite lights), to 0 elsewhere; the dark light is never
+    /// chosen; and `sample` over a stratified grid of `u` picks each light with the
+    /// frequency `pmf` gives (exact up to the grid's resolution), returning that pmf.
+    #[test]
+    fn spatial_pmf_sums_to_one_and_matches_sampling() {
+        for infinite in [false, true] {
+            let (lights, shapes) = selector_lights(infinite);
+            let sel = LightSelector::new(&lights, &shapes, LightSelection::Spatial);
+            for (k, ctx) in random_contexts(2000, 3).iter().enumerate() {
+                let pmf: Vec<f32> = (0..lights.len()).map(|i| sel.pmf(ctx, i)).collect();
+                let sum: f64 = pmf.iter().map(|&x| x as f64).sum();
+                let any = (0..lights.len()).any(|i| sel.importance(ctx, i) > 0.0);
+                if infinite || any {
+                    assert!((sum - 1.0).abs() < 1e-5, "{ctx:?}: sum {sum}");
+                } else {
+                    assert_eq!(sum, 0.0);
+                    assert_eq!(sel.sample(ctx, 0.5), None);
+                }
+                assert_eq!(pmf[5], 0.0, "the dark light");
+                if ctx.skip_positional {
+                    assert_eq!((pmf[0], pmf[1]), (0.0, 0.0));
+                }
+                if k % 50 == 0 {
+                    let n = 20_000;
+                    let mut count = vec![0usize; lights.len()];
+                    for j in 0..n {
+                        let u = (j as f32 + 0.5) / n as f32;
+                        if let Some((i, p)) = sel.sample(ctx, u) {
+                            assert_eq!(p, pmf[i]);
+                            count[i] += 1;
+                        }
+                    }
+                    for (c, p) in count.iter().zip(&pmf) {
+                        let f = *c as f32 / n as f32;
+                        assert!((f - p).abs() <= 2.0 / n as f32 + 1e-5, "{f} vs {p}");
+                    }
+                }
+            }
+        }
+        // where nothing can contribute: above the downward disk (behind it) and outside
+        // the spot's cone, with only those two lights
+        let (lights, shapes) = selector_lights(false);
+        let sel = LightSelector::new(&lights[..3], &shapes, LightSelection::Spatial);
+        let ctx = LightContext::point(Vec3::new(3.0, 3.5, 0.0));
+        assert_eq!((sel.pmf(&ctx, 0), sel.pmf(&ctx, 2)), (0.0, 0.0));
+        assert!(sel.pmf(&ctx, 1) == 1.0 && sel.sample(&ctx, 0.3) == Some((1, 1.0)));
+        let ctx = ctx.skipping_positional(true);
+        assert_eq!(sel.sample(&ctx, 0.3), None);
+        assert_eq!((0..3).map(|i| sel.pmf(&ctx, i)).sum::<f32>(), 0.0);
+    }
+
+    /// Selection by power is the old `LightSampler`, independent of the point.
+    #[test]
+    fn power_selection_is_the_power_sampler() {
+        let (lights, shapes) = selector_lights(true);
+        let sel = LightSelector::new(&lights, &shapes, LightSelection::Power);
+        let power = LightSampler::new(&lights);
+        for ctx in random_contexts(100, 4) {
+            for i in 0..lights.len() {
+                assert_eq!(sel.pmf(&ctx, i), power.pmf(i));
+            }
+            for j in 0..100 {
+                let u = j as f32 / 100.0;
+                assert_eq!(sel.sample(&ctx, u), power.sample(u));
+            }
+        }
     }
 
     /// Light sampling of an area light estimates its solid angle: the mean of `1 / pdf`

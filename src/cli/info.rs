@@ -3,7 +3,7 @@
 use clap::Args;
 use hashbeam::Result;
 use hashbeam::geometry::Shape;
-use hashbeam::light::Light;
+use hashbeam::light::{Light, LightSelection};
 use hashbeam::material::Material;
 use hashbeam::math::Vec3;
 use hashbeam::medium::{Emission, Phase};
@@ -101,7 +101,15 @@ pub fn run(args: InfoArgs) -> Result<()> {
             label(&info.name)
         );
     }
-    println!("lights     {}", scene.lights.len());
+    println!(
+        "lights     {} (next-event selection: {}{})",
+        scene.lights.len(),
+        scene.light_selector.mode().name(),
+        match scene.light_selector.mode() {
+            LightSelection::Power => "",
+            LightSelection::Spatial => ", varying with the point; p (next-event) below is by power",
+        }
+    );
     for (i, l) in scene.lights.iter().enumerate() {
         let kind = match l {
             Light::Point { .. } => "point",

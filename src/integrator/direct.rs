@@ -1,12 +1,13 @@
 //! Direct lighting at a scattering vertex (a diffuse surface point or a point in a
 //! medium), shared by the photon integrators: next-event estimation with one light
-//! chosen by power and a shadow ray through null surfaces weighted by the media's
+//! chosen by the scene's [`crate::light::LightSelector`] (by power, or by its importance
+//! at the vertex) and a shadow ray through null surfaces weighted by the media's
 //! transmittance, and for area lights and the environment one BSDF- or phase-sampled
 //! ray that finds an emitter (or leaves the scene); the two combined by the power heuristic, as the path tracer does. The
 //! intersections are timed as geometry intersection.
 
 use crate::geometry::{SHADOW_EPSILON, SurfaceHit, offset_ray_origin};
-use crate::light::Light;
+use crate::light::{Light, LightContext};
 use crate::material::{Material, TransportMode};
 use crate::math::{Frame, Ray, Vec2, Vec3};
 use crate::medium::Phase;
@@ -17,7 +18,8 @@ use crate::sampling::{
 use crate::scene::{MAX_NULL_CROSSINGS, Scene};
 use crate::spectrum::Rgb;
 
-/// Direct light at a scattering vertex: one light chosen by power and sampled,
+/// Direct light at a scattering vertex: one light chosen by the scene's selector and
+/// sampled,
 /// with a shadow ray; for area lights also one BSDF (or phase) sampled direction
 /// that finds an emitter through null surfaces; the two combined by the power
 /// heuristic (as the path tracer does). `skip_positional` leaves point and spot
@@ -30,7 +32,6 @@ pub(crate) fn direct_light(
     rng: &mut Rng,
     probe: &mut Probe,
 ) -> Rgb {
-    let p = v.position();
     let l = light_sample(scene, v, wo, skip_positional, rng, probe);
     // BSDF / phase sampling towards area lights and the environment
     if !scene
@@ -46,10 +47,12 @@ pub(crate) fn direct_light(
         return l;
     };
     let (ray, m) = v.spawn(wi, scene);
-    l + weight * emission_mis(scene, ray, m, p, pdf_s, rng, probe)
+    let ctx = v.light_context().skipping_positional(skip_positional);
+    l + weight * emission_mis(scene, ray, m, &ctx, pdf_s, rng, probe)
 }
 
-/// The light-sampling half of [`direct_light`]: one light chosen by power and sampled
+/// The light-sampling half of [`direct_light`]: one light chosen by the scene's
+/// selector at the vertex ([`Vertex::light_context`]) and sampled
 /// (one number for the choice, two for the point on it), with a shadow ray,
 /// MIS-weighted by the power heuristic against `v`'s own sampling pdf for area lights.
 /// The one next-event estimator: the path tracer calls it at every scattering vertex
@@ -69,7 +72,8 @@ pub(crate) fn light_sample(
     // light sampling
     let u_light = rng.uniform();
     let u = rng.uniform2();
-    if let Some((li, pmf)) = scene.light_sampler.sample(u_light) {
+    let ctx = v.light_context().skipping_positional(skip_positional);
+    if let Some((li, pmf)) = scene.light_selector.sample(&ctx, u_light) {
         let light = &scene.lights[li];
         let positional = matches!(light, Light::Point { .. } | Light::Spot { .. });
         if !(skip_positional && positional)
@@ -98,12 +102,13 @@ pub(crate) fn light_sample(
 
 /// Emission reached from `p` along `ray` (through null surfaces, attenuated by the
 /// media's transmittance), each emitter weighted by the power heuristic against
-/// light sampling (`pdf_s`: the solid-angle pdf that sampled the direction).
+/// light sampling (`pdf_s`: the solid-angle pdf that sampled the direction; `ctx`: the
+/// vertex the ray left, whose light choice the MIS weight uses).
 fn emission_mis(
     scene: &Scene,
     mut ray: Ray,
     mut medium: Option<u32>,
-    p: Vec3,
+    ctx: &LightContext,
     pdf_s: f32,
     rng: &mut Rng,
     probe: &mut Probe,
@@ -126,7 +131,7 @@ fn emission_mis(
             if let Some((li, env)) = scene.environment() {
                 let le = env.le(ray.d);
                 if !le.is_black() {
-                    let pdf_l = scene.light_sampler.pmf(li) * env.pdf(ray.d);
+                    let pdf_l = scene.light_selector.pmf(ctx, li) * env.pdf(ray.d);
                     l += tr * le * power_heuristic(pdf_s, pdf_l);
                 }
             }
@@ -135,8 +140,8 @@ fn emission_mis(
         if let Some((li, light)) = scene.area_light(&hit) {
             let le = light.radiance(hit.ng, -ray.d);
             if !le.is_black() {
-                let pdf_l = scene.light_sampler.pmf(li)
-                    * light.pdf_li(scene.geometry.shapes(), p, hit.p, hit.ng);
+                let pdf_l = scene.light_selector.pmf(ctx, li)
+                    * light.pdf_li(scene.geometry.shapes(), ctx.p, hit.p, hit.ng);
                 l += tr * le * power_heuristic(pdf_s, pdf_l);
             }
         }
@@ -211,6 +216,16 @@ impl Vertex<'_> {
         match self {
             Vertex::Surface { hit, .. } => hit.p,
             Vertex::Medium { p, .. } | Vertex::Sensor { p, .. } => *p,
+        }
+    }
+
+    /// Where the light for next-event estimation is chosen: the point, with the shading
+    /// normal on surfaces (the cosine the scattering function is weighted by).
+    #[inline]
+    pub(crate) fn light_context(&self) -> LightContext {
+        match self {
+            Vertex::Surface { hit, .. } => LightContext::surface(hit),
+            Vertex::Medium { p, .. } | Vertex::Sensor { p, .. } => LightContext::point(*p),
         }
     }
 

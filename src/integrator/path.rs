@@ -11,8 +11,9 @@
 //! homogeneous media, `beta sigma_a Le / m` at every tentative collision in grids); there
 //! is no next-event estimation towards them.
 //!
-//! At every non-specular surface and real medium event it samples one light (chosen in
-//! proportion to power) for next-event estimation, with a shadow ray that passes
+//! At every non-specular surface and real medium event it samples one light (chosen by
+//! the scene's [`crate::light::LightSelector`]: by power, or by its importance at the
+//! vertex) for next-event estimation, with a shadow ray that passes
 //! through null (medium boundary) surfaces and is weighted by the media's transmittance
 //! (exact in homogeneous media, ratio tracking in grids), then samples the BSDF or the
 //! phase function to continue. Area lights and the environment (seen by rays that leave
@@ -39,6 +40,7 @@ use crate::integrator::progressive::{
     CameraWalk, PassSink, PassSize, ProgressiveOptions, SurfaceStep, camera_tiles, resolution,
     run_passes, with_threads,
 };
+use crate::light::LightContext;
 use crate::math::{Ray, Vec3};
 use crate::medium::MediumEvent;
 use crate::profile::Probe;
@@ -91,7 +93,8 @@ impl PathTracer {
         // state of the last scattering event, for MIS on emitters hit afterwards
         let mut specular = sampled.is_none();
         let mut prev_pdf = sampled.unwrap_or(0.0);
-        let mut prev_p = ray.o;
+        // where the last vertex chose its light (MIS weights use the same pmf)
+        let mut prev_ctx = LightContext::point(ray.o);
         let mut eta_scale = 1.0f32;
         let mut probe = Probe::new(false);
         loop {
@@ -124,7 +127,7 @@ impl PathTracer {
                         walk.beta *= ps.value / ps.pdf;
                         specular = false;
                         prev_pdf = ps.pdf;
-                        prev_p = p;
+                        prev_ctx = v.light_context();
                         walk.ray = Ray::new(p, ps.wi);
                         walk.nulls = 0;
                         if !self.survives(&mut walk.beta, eta_scale, walk.depth, rng) {
@@ -148,7 +151,7 @@ impl PathTracer {
                     if specular {
                         l += walk.beta * le;
                     } else if !le.is_black() {
-                        let pdf_l = scene.light_sampler.pmf(li) * env.pdf(ray.d);
+                        let pdf_l = scene.light_selector.pmf(&prev_ctx, li) * env.pdf(ray.d);
                         l += walk.beta * le * power_heuristic(prev_pdf, pdf_l);
                     }
                 }
@@ -162,8 +165,8 @@ impl PathTracer {
                     if specular {
                         l += walk.beta * le;
                     } else {
-                        let pdf_l = scene.light_sampler.pmf(li)
-                            * light.pdf_li(scene.geometry.shapes(), prev_p, hit.p, hit.ng);
+                        let pdf_l = scene.light_selector.pmf(&prev_ctx, li)
+                            * light.pdf_li(scene.geometry.shapes(), prev_ctx.p, hit.p, hit.ng);
                         l += walk.beta * le * power_heuristic(prev_pdf, pdf_l);
                     }
                 }
@@ -190,7 +193,7 @@ impl PathTracer {
             };
             specular = bs.is_specular;
             prev_pdf = bs.pdf;
-            prev_p = hit.p;
+            prev_ctx = LightContext::surface(&hit);
             if bs.is_transmission {
                 eta_scale *= bs.eta * bs.eta;
             }

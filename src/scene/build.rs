@@ -7,7 +7,7 @@ use crate::camera::{Camera, PixelFilter};
 use crate::error::{Error, Result};
 use crate::film::read_exr;
 use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
-use crate::light::{Environment, Light, LightSampler};
+use crate::light::{Environment, Light, LightSampler, LightSelector};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
 use crate::medium::{Emission, Medium, Phase};
@@ -1489,6 +1489,11 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         }
     }
     let light_sampler = LightSampler::new(&lights);
+    let light_selector = LightSelector::new(
+        &lights,
+        geometry.shapes(),
+        desc.render.light_selection.unwrap_or_default(),
+    );
     let settings = RenderSettings {
         spp: match desc.render.spp {
             Some(n) if let Some(e) = rules::spp(n) => {
@@ -1557,6 +1562,7 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         material_names: mats.names,
         lights,
         light_sampler,
+        light_selector,
         environment: environment.map(|(i, _)| i),
         volume_emitters,
         photon_sampler,

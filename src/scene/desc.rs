@@ -196,6 +196,8 @@ pub struct RenderDesc {
     pub k: Option<u32>,
     /// Photon mapping: largest density radius (scene units).
     pub r_max: Option<f32>,
+    /// How next-event estimation chooses a light: `power` or `spatial` (the default).
+    pub light_selection: Option<crate::light::LightSelection>,
 }
 
 /// The integrators: the one enum of their names, for scene files (`render.integrator`),

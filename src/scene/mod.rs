@@ -42,7 +42,7 @@ pub use build::{
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::geometry::{Geometry, SurfaceHit};
-use crate::light::{Environment, Light, LightSampler};
+use crate::light::{Environment, Light, LightSampler, LightSelector};
 use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
 use crate::medium::Medium;
@@ -151,8 +151,12 @@ pub struct Scene {
     pub material_names: Vec<String>,
     /// All lights: those of `lights`, then one area light per emissive shape.
     pub lights: Vec<Light>,
-    /// Selection of lights proportional to power.
+    /// Selection of lights proportional to power (photon emission, the photon
+    /// integrator's equiangular single scattering, `hashbeam info`).
     pub light_sampler: LightSampler,
+    /// The choice of light for next-event estimation, by `render.light_selection`
+    /// (the same pmf for light samples and for MIS weights of emitters hit).
+    pub light_selector: LightSelector,
     /// The environment light (index into `lights`), if any: at most one per scene.
     pub environment: Option<u32>,
     /// The camera.
