@@ -1278,9 +1278,13 @@ impl LightBound {
 /// shapes by a conservative bound from their bounding sphere and the cone of their
 /// emitting normals (zero behind a one-sided emitter), infinite lights (directional,
 /// environment) with a fixed share `1 / (n_infinite + 1)` each (all of it where no
-/// bounded light has importance). Every light that can contribute at a point keeps a
-/// positive probability, so the estimator stays unbiased; MIS must evaluate
-/// [`LightSelector::pmf`] at the same context as the sample.
+/// bounded light has importance). The bounded lights' share is the defensive mixture
+/// `(1 - a) w_i / W + a P_i / P_c`, `w` the importances, `W` their sum, `P` the powers
+/// and `P_c` the power of the lights with `w > 0` ([`DEFENSIVE_SHARE`]: a light's weight
+/// is never more than `1 / a` times what selection by power gives it, while the lights
+/// that cannot contribute keep probability 0). Every light that can contribute at a
+/// point keeps a positive probability, so the estimator stays unbiased; MIS must
+/// evaluate [`LightSelector::pmf`] at the same context as the sample.
 ///
 /// The cost is a loop over the lights (two passes to sample, one for a pmf): one
 /// light per `lights` entry and per emissive shape (a mesh is one light), a handful in
@@ -1312,9 +1316,23 @@ pub struct LightSelector {
     mode: LightSelection,
     power: LightSampler,
     bounds: Vec<LightBound>,
+    /// Mean-channel power of each bounded light (0 for dark and infinite lights).
+    powers: Vec<f64>,
     /// Indices of the infinite lights with power.
     infinite: Vec<u32>,
+    /// The share chosen by power among the lights with importance.
+    defensive: f64,
 }
+
+/// The default share of the bounded lights' choice made by power among the lights with
+/// positive importance at the point (a defensive mixture): no light that can contribute
+/// gets less than this fraction of its probability under selection by power among
+/// them, which bounds the weight of a light whose importance misjudges its
+/// contribution (a bound knows no visibility: a lamp behind a wall still has one).
+pub const DEFENSIVE_SHARE: f64 = 0.25;
+
+/// Importances kept on the stack while sampling (more lights are evaluated twice).
+const BUF: usize = 32;
 
 impl LightSelector {
     /// A selector over `lights` (emissive shapes among `shapes`).
@@ -1326,11 +1344,21 @@ impl LightSelector {
             .filter(|(_, b)| matches!(b, LightBound::Infinite))
             .map(|(i, _)| i as u32)
             .collect();
+        let powers = bounds
+            .iter()
+            .zip(lights)
+            .map(|(b, l)| match b {
+                LightBound::Dark | LightBound::Infinite => 0.0,
+                _ => l.power().average() as f64,
+            })
+            .collect();
         Self {
             mode,
             power: LightSampler::new(lights),
             bounds,
+            powers,
             infinite,
+            defensive: DEFENSIVE_SHARE,
         }
     }
 
@@ -1345,20 +1373,54 @@ impl LightSelector {
         self.bounds.get(i).map_or(0.0, |b| b.importance(ctx))
     }
 
-    /// The bounded lights' total importance and the share of the choice each infinite
-    /// light gets.
+    /// The share of the bounded lights' choice made by power among the lights with
+    /// positive importance at the point ([`DEFENSIVE_SHARE`] by default): `a` in `[0, 1]`.
+    pub fn with_defensive_share(mut self, a: f64) -> Self {
+        self.defensive = a.clamp(0.0, 1.0);
+        self
+    }
+
+    /// The importances of the bounded lights at `ctx` into `buf` (when they fit), their
+    /// sum, and the summed power of those with positive importance.
     #[inline]
-    fn shares(&self, ctx: &LightContext) -> (f64, f64) {
-        let total: f64 = self.bounds.iter().map(|b| b.importance(ctx)).sum();
-        let n_inf = self.infinite.len() as f64;
-        let inf = if self.infinite.is_empty() {
+    fn totals(&self, ctx: &LightContext, buf: &mut [f64; BUF]) -> (f64, f64) {
+        let (mut w_sum, mut p_sum) = (0.0, 0.0);
+        for (i, b) in self.bounds.iter().enumerate() {
+            let w = b.importance(ctx);
+            if let Some(x) = buf.get_mut(i) {
+                *x = w;
+            }
+            if w > 0.0 {
+                w_sum += w;
+                p_sum += self.powers[i];
+            }
+        }
+        (w_sum, p_sum)
+    }
+
+    /// Light `i`'s probability within the bounded lights' share: the mixture
+    /// `(1 - a) w / W + a P / P_c` over the lights with positive importance.
+    #[inline]
+    fn mixture(&self, i: usize, w: f64, (w_sum, p_sum): (f64, f64)) -> f64 {
+        if w <= 0.0 {
+            return 0.0;
+        }
+        let a = self.defensive;
+        (1.0 - a) * w / w_sum + a * self.powers[i] / p_sum
+    }
+
+    /// The share of the choice each infinite light gets: `1 / (n + 1)`, or `1 / n` where
+    /// no bounded light has importance.
+    #[inline]
+    fn infinite_share(&self, w_sum: f64) -> f64 {
+        let n = self.infinite.len() as f64;
+        if self.infinite.is_empty() {
             0.0
-        } else if total > 0.0 {
-            1.0 / (n_inf + 1.0)
+        } else if w_sum > 0.0 {
+            1.0 / (n + 1.0)
         } else {
-            1.0 / n_inf
-        };
-        (total, inf)
+            1.0 / n
+        }
     }
 
     /// Picks a light for `ctx` from the uniform number `u`: `(index, probability)`;
@@ -1367,32 +1429,35 @@ impl LightSelector {
         if self.mode == LightSelection::Power {
             return self.power.sample(u);
         }
-        let (total, inf) = self.shares(ctx);
+        let mut buf = [0.0; BUF];
+        let totals = self.totals(ctx, &mut buf);
+        let inf = self.infinite_share(totals.0);
         let u = u as f64;
         let n_inf = self.infinite.len();
         if u < inf * n_inf as f64 {
             let k = ((u / inf) as usize).min(n_inf - 1);
             return Some((self.infinite[k] as usize, inf as f32));
         }
-        if total <= 0.0 {
+        if totals.0 <= 0.0 {
             return None;
         }
         let bounded = 1.0 - inf * n_inf as f64;
-        let target = ((u - inf * n_inf as f64) / bounded).min(1.0) * total;
+        let target = ((u - inf * n_inf as f64) / bounded).min(1.0);
         let mut acc = 0.0;
         let mut last = None;
         for (i, b) in self.bounds.iter().enumerate() {
-            let w = b.importance(ctx);
-            if w <= 0.0 {
+            let w = buf.get(i).copied().unwrap_or_else(|| b.importance(ctx));
+            let m = self.mixture(i, w, totals);
+            if m <= 0.0 {
                 continue;
             }
-            acc += w;
-            last = Some((i, w));
+            acc += m;
+            last = Some((i, m));
             if acc > target {
                 break;
             }
         }
-        last.map(|(i, w)| (i, (bounded * w / total) as f32))
+        last.map(|(i, m)| (i, (bounded * m) as f32))
     }
 
     /// Probability that [`LightSelector::sample`] picks light `i` at `ctx`.
@@ -1403,7 +1468,9 @@ impl LightSelector {
         let Some(b) = self.bounds.get(i) else {
             return 0.0;
         };
-        let (total, inf) = self.shares(ctx);
+        let mut buf = [0.0; BUF];
+        let totals = self.totals(ctx, &mut buf);
+        let inf = self.infinite_share(totals.0);
         if matches!(b, LightBound::Infinite) {
             return if self.infinite.contains(&(i as u32)) {
                 inf as f32
@@ -1411,11 +1478,12 @@ impl LightSelector {
                 0.0
             };
         }
-        if total <= 0.0 {
+        if totals.0 <= 0.0 {
             return 0.0;
         }
         let bounded = 1.0 - inf * self.infinite.len() as f64;
-        (bounded * b.importance(ctx) / total) as f32
+        let w = buf.get(i).copied().unwrap_or_else(|| b.importance(ctx));
+        (bounded * self.mixture(i, w, totals)) as f32
     }
 }
 
@@ -1540,6 +1608,31 @@ mod tests {
                     assert_eq!(sel.sample(ctx, 0.5), None);
                 }
                 assert_eq!(pmf[5], 0.0, "the dark light");
+                // the defensive floor: at least a share of selection by power among the
+                // lights with importance
+                let bounded = |i: usize| {
+                    !matches!(lights[i], Light::Directional { .. } | Light::Environment(_))
+                };
+                let contributing: Vec<usize> = (0..lights.len())
+                    .filter(|&i| bounded(i) && sel.importance(ctx, i) > 0.0)
+                    .collect();
+                let p_c: f64 = contributing
+                    .iter()
+                    .map(|&i| lights[i].power().average() as f64)
+                    .sum();
+                let share: f64 = 1.0
+                    - (0..lights.len())
+                        .filter(|&i| !bounded(i))
+                        .map(|i| pmf[i] as f64)
+                        .sum::<f64>();
+                for &i in &contributing {
+                    let floor = share * DEFENSIVE_SHARE * lights[i].power().average() as f64 / p_c;
+                    assert!(
+                        pmf[i] as f64 >= floor * (1.0 - 1e-5),
+                        "{i}: {} < {floor}",
+                        pmf[i]
+                    );
+                }
                 if ctx.skip_positional {
                     assert_eq!((pmf[0], pmf[1]), (0.0, 0.0));
                 }
