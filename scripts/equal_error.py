@@ -20,8 +20,12 @@ For each scene it
 3. runs each contender at doubling budgets until it reaches the target (or --max-cpu):
    Mitsuba `volpath` (scalar_rgb, rendered by a child Python: the CPU time of importing
    mitsuba there is measured once and subtracted), hashbeam `path`, hashbeam
-   `photon` at the scene's own settings, and hashbeam `photon` at 100 000 photons x 4
-   camera samples per pass (the tuned setting of issue 14); each with --threads 2;
+   `photon` at the scene's photon settings before the automatic balance (`render.photons`
+   / `render.pass_spp` where the scene sets them, else 200 000 and 1: the defaults a
+   user got until then, given as explicit flags), hashbeam `photon` at 100 000 photons
+   x 4 camera samples per pass (the tuned setting of issue 14), and hashbeam `photon`
+   with the automatic balance (`--photons auto --pass-spp auto`, README "Photon and
+   camera balance"); each with --threads 2;
 4. measures the child process's CPU seconds (user + sys, os.wait4: scene loading
    included) and the relative RMSE, sqrt(mean((image - ref)^2)) / mean(ref) over all
    pixels and channels, on the whole image and on a named region (cornell_fog: the
@@ -29,6 +33,11 @@ For each scene it
    beam), and interpolates (log-log, RMSE ~ t^-1/2 between the bracketing runs) the
    CPU time at the target; a target not reached is extrapolated from the last run with
    t^-1/2 and marked `~`, `>` when the error stopped falling (bias).
+
+With --reuse-ref the reference parts of an earlier run in --out are read instead of
+rendered when they were made from the same prepared scene (its JSON less the photon-only
+render settings, which the references do not read, and its XML byte for byte), resolution, --ref-spp, seeds and threads (recorded beside them in
+NAME_ref.json); otherwise they are rendered and recorded.
 
 The Mitsuba virtual environment is made as scripts/mitsuba/compare.sh makes it
 (target/mitsuba-venv, or $MITSUBA_VENV; Mitsuba 3.9.1 from pip). Prints progress and
@@ -122,6 +131,26 @@ def prepare(name, out, res):
     if r.returncode != 0:
         raise RuntimeError(r.stderr)
     return js, xml, desc, changed
+
+
+# render settings the path-traced and Mitsuba references do not read
+PHOTON_ONLY = ("passes", "photons", "pass_spp", "k", "r_max", "final_gather",
+               "single_scatter", "boundary_correction", "integrator")
+
+
+def scene_hash(desc):
+    """The prepared scene without its photon-only render settings."""
+    import hashlib
+    d = json.loads(json.dumps(desc))
+    for k in PHOTON_ONLY:
+        d.get("render", {}).pop(k, None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+
+
+def file_hash(path):
+    import hashlib
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
 
 
 def read_exr(path):
@@ -248,6 +277,9 @@ def main():
                     help="32 pixels wide, 2048 reference spp, 10 CPU s per contender run")
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "equal-error"))
     ap.add_argument("--hashbeam", default=os.path.join(ROOT, "target", "release", "hashbeam"))
+    ap.add_argument("--reuse-ref", action="store_true",
+                    help="reuse the reference parts in --out made with the same scene, "
+                         "resolution, --ref-spp, seeds and threads")
     a = ap.parse_args()
     quick = (32, 2048, 10.0) if a.quick else (64, 8192, 60.0)
     a.res = a.res or quick[0]
@@ -275,18 +307,34 @@ def main():
         if changed:
             print(f"{name}: hard-edged spots for both renderers ({', '.join(changed)})", flush=True)
         st = desc.get("render", {})
-        # reference: 2 seeds x 2 renderers
+        # reference: 2 seeds x 2 renderers (reused with --reuse-ref when made alike)
         parts = {"hashbeam": [], "mitsuba": []}
         t_ref = time.time()
-        for s in range(2):
+        seeds = [9000, 9001]
+        meta_path = os.path.join(a.out, f"{name}_ref.json")
+        meta = {"scene": scene_hash(desc), "scene_xml": file_hash(xml), "res": a.res,
+                "ref_spp": a.ref_spp, "seeds": seeds, "threads": a.threads,
+                "mitsuba": mi.__version__}
+        reuse = False
+        if a.reuse_ref and os.path.exists(meta_path):
+            with open(meta_path) as f:
+                reuse = json.load(f) == meta
+            print(f"{name}: reference parts {'reused' if reuse else 'made differently: rendering'}",
+                  flush=True)
+        for s, seed in enumerate(seeds):
             exr = os.path.join(a.out, f"{name}_ref_hb{s}.exr")
-            run_cpu(hb_cmd(js, exr, 9000 + s, a.threads,
-                           ["--integrator", "path", "--spp", str(a.ref_spp // 2)]))
+            if not reuse:
+                run_cpu(hb_cmd(js, exr, seed, a.threads,
+                               ["--integrator", "path", "--spp", str(a.ref_spp // 2)]))
             parts["hashbeam"].append(read_exr(exr))
             exr = os.path.join(a.out, f"{name}_ref_mi{s}.exr")
-            run_cpu(mi_cmd(venv, xml, exr, 9000 + s, a.threads, a.ref_spp // 2), True)
+            if not reuse:
+                run_cpu(mi_cmd(venv, xml, exr, seed, a.threads, a.ref_spp // 2), True)
             parts["mitsuba"].append(read_exr(exr))
             print(f"{name}: reference part {s + 1}/2 ({time.time() - t_ref:.0f} s)", flush=True)
+        if not reuse:
+            with open(meta_path, "w") as f:
+                json.dump(meta, f)
         hb_ref = (parts["hashbeam"][0] + parts["hashbeam"][1]) / 2
         mi_ref = (parts["mitsuba"][0] + parts["mitsuba"][1]) / 2
         ref = (hb_ref + mi_ref) / 2
@@ -303,19 +351,26 @@ def main():
         print(f"{name}: reference noise {noise:.4f}; hashbeam vs Mitsuba references: mean "
               f"{100 * mean_diff:+.2f} %, relative RMSE beyond noise {floor:.4f} (image), "
               f"{floor_r:.4f} ({label}, box {box})", flush=True)
+        # the settings before the balance: the scene's, else the old defaults
         photons = st.get("photons", 200000)
         pass_spp = st.get("pass_spp", 1)
         contenders = [
             ("Mitsuba volpath", lambda n, exr, seed: mi_cmd(venv, xml, exr, seed, a.threads, n), 4),
             ("hashbeam path", lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
                                                           ["--integrator", "path", "--spp", str(n)]), 4),
-            (f"hashbeam photon, scene's {photons // 1000}k x {pass_spp} spp per pass",
+            (f"hashbeam photon, before the balance: {photons // 1000}k x {pass_spp} spp per pass",
              lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
-                                         ["--integrator", "photon", "--passes", str(n)]), 1),
+                                         ["--integrator", "photon", "--passes", str(n),
+                                          "--photons", str(photons),
+                                          "--pass-spp", str(pass_spp)]), 1),
             ("hashbeam photon, 100k x 4 spp per pass",
              lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
                                          ["--integrator", "photon", "--passes", str(n),
                                           "--photons", "100000", "--pass-spp", "4"]), 1),
+            ("hashbeam photon, automatic balance",
+             lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
+                                         ["--integrator", "photon", "--passes", str(n),
+                                          "--photons", "auto", "--pass-spp", "auto"]), 1),
         ]
         res = []
         for label_c, make, n0 in contenders:

@@ -166,14 +166,9 @@ fn run_compare(args: CompareArgs) -> Result<()> {
                 Integrator::Photon => {
                     let mut o = PhotonOptions::from_scene(&scene);
                     apply_run(&args, &mut o.run, passes, time_limit);
-                    if let Some(n) = args.pass.photons {
-                        o.photons = n;
-                    }
-                    if let Some(n) = args.pass.pass_spp {
-                        o.pass_spp = n;
-                    }
                     o.index = kind;
                     o.build = BuildOptions::tuned(kind);
+                    args.pass.resolve_photon(&scene, &mut o)?;
                     photons = o.photons;
                     let r = photon::render(&scene, &o, &mut NoSink)?;
                     let s = r.stats;
@@ -182,12 +177,8 @@ fn run_compare(args: CompareArgs) -> Result<()> {
                 Integrator::Reverse => {
                     let mut o = ReverseOptions::from_scene(&scene);
                     apply_run(&args, &mut o.run, passes, time_limit);
-                    if let Some(n) = args.pass.photons {
-                        o.light_paths = n;
-                    }
-                    if let Some(n) = args.pass.pass_spp {
-                        o.pass_spp = n;
-                    }
+                    args.pass
+                        .resolve_reverse(&mut o.light_paths, &mut o.pass_spp)?;
                     o.index = kind;
                     o.build = BuildOptions::tuned(kind);
                     photons = o.light_paths;

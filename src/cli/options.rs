@@ -5,6 +5,7 @@
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
+use hashbeam::integrator::photon::{Balance, PhotonOptions};
 use hashbeam::integrator::progressive::Cancel;
 use hashbeam::scene::{LoadOptions, Scene};
 use hashbeam::{Error, Result};
@@ -131,14 +132,89 @@ pub struct PassArgs {
     /// `--time`].
     #[arg(long)]
     pub passes: Option<u32>,
-    /// photon, reverse: photons (light paths) emitted per pass [default: the scene's
-    /// `render.photons`, else 200000].
-    #[arg(long)]
-    pub photons: Option<u64>,
-    /// photon, reverse: camera samples per pixel per pass [default: the scene's
-    /// `render.pass_spp`, else 1].
-    #[arg(long)]
-    pub pass_spp: Option<u32>,
+    /// photon, reverse: photons (light paths) emitted per pass, or `auto` (photon: the
+    /// balance of equal photon and camera work per pass, README "Photon and camera
+    /// balance") [default: the scene's `render.photons`; photon: auto when neither it
+    /// nor `render.pass_spp` nor `--pass-spp N` is set, else 200000; reverse: 200000].
+    #[arg(long, value_parser = parse_count::<u64>, value_name = "N|auto")]
+    pub photons: Option<Count<u64>>,
+    /// photon, reverse: camera samples per pixel per pass, or `auto` (photon: the
+    /// balance) [default: the scene's `render.pass_spp`; photon: auto when neither it
+    /// nor `render.photons` nor `--photons N` is set, else 1; reverse: 1].
+    #[arg(long, value_parser = parse_count::<u32>, value_name = "N|auto")]
+    pub pass_spp: Option<Count<u32>>,
+}
+
+/// A per-pass count on the command line: a number, or `auto` (the photon integrator's
+/// balance chooses it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Count<T> {
+    /// The balance chooses.
+    Auto,
+    /// This many.
+    Fixed(T),
+}
+
+/// `N` or `auto` (the range of `N` is the library's rule, reported by [`flag_error`]).
+pub fn parse_count<T: std::str::FromStr>(s: &str) -> std::result::Result<Count<T>, String> {
+    if s == "auto" {
+        return Ok(Count::Auto);
+    }
+    s.trim()
+        .parse()
+        .map(Count::Fixed)
+        .map_err(|_| format!("expected a non-negative whole number or `auto`, found `{s}`"))
+}
+
+impl PassArgs {
+    /// The one place the command line sets the photon integrator's `photons` and
+    /// `pass_spp`: a number fixes it, `auto` leaves it to the balance
+    /// ([`PhotonOptions::resolve_balance`], called here, after every other flag), no
+    /// flag keeps the scene's choice (the balance of both when the scene sets neither; a
+    /// number for either flag turns that implied balance off, as a scene setting either
+    /// does). Returns the balance when one was chosen.
+    pub fn resolve_photon(&self, scene: &Scene, o: &mut PhotonOptions) -> Result<Option<Balance>> {
+        // a number given for either turns off the balance a scene without both implied
+        // (as a scene that sets either keeps the other's default); `auto` turns it on
+        let fixed = |c: Option<Count<u64>>| matches!(c, Some(Count::Fixed(_)));
+        if fixed(self.photons) || matches!(self.pass_spp, Some(Count::Fixed(_))) {
+            o.auto = Default::default();
+        }
+        match self.photons {
+            Some(Count::Fixed(n)) => (o.photons, o.auto.photons) = (n, false),
+            Some(Count::Auto) => o.auto.photons = true,
+            None => {}
+        }
+        match self.pass_spp {
+            Some(Count::Fixed(n)) => (o.pass_spp, o.auto.pass_spp) = (n, false),
+            Some(Count::Auto) => o.auto.pass_spp = true,
+            None => {}
+        }
+        o.resolve_balance(scene)
+    }
+
+    /// The reverse integrator's `light_paths` and `pass_spp` (the scene's unless a flag
+    /// sets them); `auto` is refused: the balance is the photon integrator's.
+    pub fn resolve_reverse(&self, light_paths: &mut u64, pass_spp: &mut u32) -> Result<()> {
+        fn fixed<T: Copy>(flag: &str, v: Option<Count<T>>, out: &mut T) -> Result<()> {
+            match v {
+                Some(Count::Fixed(n)) => *out = n,
+                Some(Count::Auto) => {
+                    return Err(Error::Argument {
+                        arg: flag.into(),
+                        expected: "a number with --integrator reverse (the automatic \
+                                   balance is the photon integrator's)"
+                            .into(),
+                        found: "auto".into(),
+                    });
+                }
+                None => {}
+            }
+            Ok(())
+        }
+        fixed("--photons", self.photons, light_paths)?;
+        fixed("--pass-spp", self.pass_spp, pass_spp)
+    }
 }
 
 impl RunArgs {

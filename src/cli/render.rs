@@ -16,8 +16,8 @@ use hashbeam::index::{BuildOptions, IndexKind};
 use hashbeam::integrator::Integrator;
 use hashbeam::integrator::path::{self, PathOptions, PathPass};
 use hashbeam::integrator::photon::{
-    self, Kernel, MapKind, PhotonOptions, PhotonPass, PhotonRender, PhotonStats, RadiusMode,
-    SingleScatter,
+    self, Balance, Kernel, MapKind, PhotonOptions, PhotonPass, PhotonRender, PhotonStats,
+    RadiusMode, SingleScatter,
 };
 use hashbeam::integrator::progressive::{Cancel, PassDone, PassSink, ProgressiveOptions};
 use hashbeam::integrator::reverse::{self, ReverseOptions, ReversePass, ReverseStats};
@@ -284,14 +284,12 @@ fn apply_run(args: &RenderArgs, o: &mut ProgressiveOptions, units: Option<u32>, 
     o.cancel = cancel;
 }
 
-/// The settings the photon integrators share (`photons` is the light paths of
-/// `reverse`).
+/// The settings the photon integrators share (the per-pass counts are
+/// [`PassArgs::resolve_photon`]'s and [`PassArgs::resolve_reverse`]'s).
 #[allow(clippy::too_many_arguments)]
 fn apply_photon_family(
     args: &RenderArgs,
     scene: &Scene,
-    photons: &mut u64,
-    pass_spp: &mut u32,
     index: &mut IndexKind,
     build: &mut BuildOptions,
     kernel: &mut Kernel,
@@ -299,12 +297,6 @@ fn apply_photon_family(
     parallel_build: &mut bool,
     max_depth: &mut u32,
 ) {
-    if let Some(n) = args.pass.photons {
-        *photons = n;
-    }
-    if let Some(n) = args.pass.pass_spp {
-        *pass_spp = n;
-    }
     if let Some(k) = args.index {
         *index = k;
         *build = BuildOptions::tuned(k);
@@ -320,15 +312,18 @@ fn apply_photon_family(
 }
 
 /// The photon options: the command line's, else the scene's `render` block's, else the
-/// integrator's defaults.
-fn photon_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PhotonOptions {
+/// integrator's defaults; `photons` and `pass_spp` that none of them fixes are chosen
+/// by the balance, last (returned when it chose).
+fn photon_options(
+    args: &RenderArgs,
+    scene: &Scene,
+    cancel: Cancel,
+) -> Result<(PhotonOptions, Option<Balance>)> {
     let mut o = PhotonOptions::from_scene(scene);
     apply_run(args, &mut o.run, args.pass.passes, cancel);
     apply_photon_family(
         args,
         scene,
-        &mut o.photons,
-        &mut o.pass_spp,
         &mut o.index,
         &mut o.build,
         &mut o.kernel,
@@ -356,18 +351,19 @@ fn photon_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> PhotonOpt
     if args.no_boundary_correction {
         o.boundary_correction = false;
     }
-    o
+    let balance = args.pass.resolve_photon(scene, &mut o)?;
+    Ok((o, balance))
 }
 
 /// The reverse options from the command line.
-fn reverse_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> ReverseOptions {
+fn reverse_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> Result<ReverseOptions> {
     let mut o = ReverseOptions::from_scene(scene);
     apply_run(args, &mut o.run, args.pass.passes, cancel);
+    args.pass
+        .resolve_reverse(&mut o.light_paths, &mut o.pass_spp)?;
     apply_photon_family(
         args,
         scene,
-        &mut o.light_paths,
-        &mut o.pass_spp,
         &mut o.index,
         &mut o.build,
         &mut o.kernel,
@@ -378,7 +374,7 @@ fn reverse_options(args: &RenderArgs, scene: &Scene, cancel: Cancel) -> ReverseO
     if let Some(r) = args.pixel_radius {
         o.pixel_radius = r;
     }
-    o
+    Ok(o)
 }
 
 /// The path tracer's options from the command line.
@@ -771,8 +767,11 @@ fn passes_summary(passes: u32, elapsed: Duration, per_pass: u64, what: &str, spp
 }
 
 fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
-    let opts = photon_options(args, scene, cancel);
+    let (opts, balance) = photon_options(args, scene, cancel)?;
     opts.validate()?;
+    if let Some(b) = &balance {
+        eprintln!("{}", balance_line(b));
+    }
     let job = Job {
         args,
         scene,
@@ -815,12 +814,15 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
     }
     if args.stats {
         print_stats(&opts, &result.stats);
+        if let Some(b) = &balance {
+            print_balance(b);
+        }
     }
     Ok(())
 }
 
 fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -> Result<()> {
-    let opts = reverse_options(args, scene, cancel);
+    let opts = reverse_options(args, scene, cancel)?;
     opts.validate()?;
     let job = Job {
         args,
@@ -844,6 +846,40 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) 
         print_reverse_stats(&opts, &result.stats);
     }
     Ok(())
+}
+
+/// The balance's choice in one line (printed before a render that uses it).
+fn balance_line(b: &Balance) -> String {
+    format!(
+        "balance: {} photons x {} spp per pass (modelled work per pass: photons {:.0} ms, \
+         camera {:.0} ms; README \"Photon and camera balance\")",
+        b.photons,
+        b.pass_spp,
+        b.photon_work() / 1e6,
+        b.camera_work() / 1e6
+    )
+}
+
+/// `--stats`: what the balance's pilot counted and the modelled costs.
+fn print_balance(b: &Balance) {
+    let c = &b.counts;
+    let per = |n: u64, d: u64| n as f64 / d.max(1) as f64;
+    println!();
+    println!(
+        "balance pilot: {} photons: {:.3} rays, {:.3} stored per photon; {} camera \
+         samples: {:.3} rays, {:.3} queries per sample",
+        c.photons,
+        per(c.photon_rays, c.photons),
+        per(c.stored, c.photons),
+        c.samples,
+        per(c.sample_rays, c.samples),
+        per(c.queries, c.samples)
+    );
+    println!(
+        "balance model: {:.0} ns per photon, {:.0} ns per camera sample, {} pixels; \
+         {} photons x {} spp per pass",
+        b.photon_cost, b.sample_cost, b.pixels, b.photons, b.pass_spp
+    );
 }
 
 /// `--dump-photons FILE.ply`: the file for maps of `kind` (`FILE-volume.ply`, ...).

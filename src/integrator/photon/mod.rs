@@ -84,9 +84,10 @@
 //!
 //! | option | meaning | default |
 //! |---|---|---|
-//! | `photons` | photons emitted per pass | 200 000 |
+//! | `photons` | photons emitted per pass | 200 000 ([`PhotonOptions::new`]); from a scene that sets neither `render.photons` nor `render.pass_spp`: chosen by the balance ([`balance`]) |
 //! | `passes` | passes (an upper bound with `time_limit`) | 16 |
-//! | `pass_spp` | camera samples per pixel per pass | 1 |
+//! | `pass_spp` | camera samples per pixel per pass | 1 ([`PhotonOptions::new`]); likewise chosen by the balance |
+//! | `auto` | which of `photons` / `pass_spp` [`PhotonOptions::resolve_balance`] chooses (equal photon and camera work per pass) | none ([`PhotonOptions::new`]); both when the scene sets neither ([`PhotonOptions::from_scene`]) |
 //! | `index` | the index structure of every map | `kdtree` (the fastest on the shipped scenes: README "Benchmarks") |
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
@@ -96,11 +97,13 @@
 //! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
 //! | `boundary_correction` | renormalise kernels cut by segment ends and face edges ([`crate::integrator::boundary`]) | true |
 
+pub mod balance;
 pub mod estimate;
 pub mod map;
 pub mod trace;
 
 pub use crate::integrator::kernel::{Kernel, progressive_scale_sq};
+pub use balance::{Auto, Balance};
 pub use estimate::{Estimator, Scratch};
 pub use map::{MapKey, MapKind, MapStats, Photon, PhotonMap};
 pub use trace::{TraceSettings, trace_pass};
@@ -178,6 +181,10 @@ pub struct PhotonOptions {
     pub photons: u64,
     /// Camera samples per pixel per pass.
     pub pass_spp: u32,
+    /// Which of `photons` and `pass_spp` the automatic balance chooses
+    /// ([`PhotonOptions::resolve_balance`], rule in [`balance`]); [`render`] uses
+    /// `photons` and `pass_spp` as they are, so call `resolve_balance` first.
+    pub auto: Auto,
     /// The index structure of every map.
     pub index: IndexKind,
     /// Index build options (`density_radius` is ignored: radii come from `radius`);
@@ -218,6 +225,7 @@ impl PhotonOptions {
             run: ProgressiveOptions::new(16),
             photons: 200_000,
             pass_spp: 1,
+            auto: Auto::default(),
             index: IndexKind::Kdtree,
             build: BuildOptions::tuned(IndexKind::Kdtree),
             kernel: Kernel::Biweight,
@@ -240,11 +248,19 @@ impl PhotonOptions {
 
     /// [`PhotonOptions::new`] with the photon fields of the scene's `render` block
     /// applied (`passes`, `photons`, `pass_spp`, `final_gather`, `boundary_correction`,
-    /// `single_scatter`, `k`, `r_max`): what `hashbeam render` and `hashbeam compare` start from before their
-    /// flags.
+    /// `single_scatter`, `k`, `r_max`): what `hashbeam render` and `hashbeam compare` start
+    /// from before their flags. A scene that sets neither `photons` nor `pass_spp` leaves
+    /// both to the automatic balance (`auto`; the values stay [`PhotonOptions::new`]'s
+    /// until [`PhotonOptions::resolve_balance`]); one that sets either keeps the other's
+    /// default, as before the balance.
     pub fn from_scene(scene: &Scene) -> Self {
         let mut o = Self::new(scene);
         let set = &scene.settings;
+        let unset = set.photons.is_none() && set.pass_spp.is_none();
+        o.auto = Auto {
+            photons: unset,
+            pass_spp: unset,
+        };
         if let Some(n) = set.passes {
             o.run.passes = n;
         }
@@ -323,6 +339,39 @@ impl PhotonOptions {
         ];
         v.sort();
         v
+    }
+
+    /// Chooses the numbers `auto` asks for ([`balance::balance`]: a pilot that counts
+    /// work, then equal photon and camera work per pass), sets them and clears `auto`;
+    /// `None` when `auto` asks for none. Deterministic: the same for any thread count.
+    ///
+    /// ```no_run
+    /// # fn main() -> hashbeam::Result<()> {
+    /// use hashbeam::integrator::photon::PhotonOptions;
+    /// let scene = hashbeam::scene::Scene::load(std::path::Path::new("scenes/cornell_fog.json"))?;
+    /// let mut o = PhotonOptions::from_scene(&scene);
+    /// o.auto.photons = true; // the scene sets photons: let the balance choose anyway
+    /// if let Some(b) = o.resolve_balance(&scene)? {
+    ///     println!("{} photons x {} spp per pass", b.photons, b.pass_spp);
+    /// }
+    /// # Ok(())
+    /// # }
+    /// ```
+    ///
+    /// # Errors
+    /// Invalid options ([`PhotonOptions::validate`]), index errors of the pilot's maps.
+    pub fn resolve_balance(&mut self, scene: &Scene) -> Result<Option<Balance>> {
+        if !self.auto.any() {
+            return Ok(None);
+        }
+        self.validate()?;
+        let b = with_threads(self.run.threads, || {
+            balance::balance(scene, self, self.auto)
+        })?;
+        self.photons = b.photons;
+        self.pass_spp = b.pass_spp;
+        self.auto = Auto::default();
+        Ok(Some(b))
     }
 
     /// The tracing settings.
