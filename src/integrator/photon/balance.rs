@@ -51,9 +51,9 @@
 //! };
 //! let w = Weights::CALIBRATED;
 //! // a small image: many camera samples per pass for the anchor's photons
-//! let small = choose(&counts, &w, 16, 32 * 32, Auto { photons: true, pass_spp: true }, 100_000, 1);
+//! let small = choose(&counts, &w, 16.0, 32 * 32, Auto { photons: true, pass_spp: true }, 100_000, 1);
 //! // a large one: one sample per pixel, and more photons to match its cost
-//! let large = choose(&counts, &w, 16, 1024 * 1024, Auto { photons: true, pass_spp: true }, 100_000, 1);
+//! let large = choose(&counts, &w, 16.0, 1024 * 1024, Auto { photons: true, pass_spp: true }, 100_000, 1);
 //! assert!(small.pass_spp > large.pass_spp && large.pass_spp == 1);
 //! assert!(large.photons >= small.photons);
 //! ```
