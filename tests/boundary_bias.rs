@@ -503,6 +503,8 @@ fn cornell_corners_match_path_tracer() {
 /// integrator (100 000 photons per pass, default radii, 96 passes) against the path
 /// tracer. Every group corrected within 1 % + 3 SE (the SE of both, each group's below
 /// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail).
+/// `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (standard
+/// errors shrink by `sqrt(k)`; `k = 4` takes about 30 minutes on two cores).
 #[test]
 #[ignore = "slow (about 9 minutes on two busy cores): cargo test --release --test boundary_bias cornell_fog -- --ignored"]
 fn cornell_fog_corners_match_path_tracer() {
@@ -510,13 +512,22 @@ fn cornell_fog_corners_match_path_tracer() {
     let groups = corner_targets();
     let ng = groups.len();
     let rays = corner_rays(&s, &groups);
+    let scale = env_or("SCALE", 1).max(1);
     // the two floor-edge groups (half hidden, caustic paths) get four times the samples
-    let pt = path_reference(&s, &rays, ng, 8, |g| if g < 2 { 8192 } else { 2048 });
+    let pt = path_reference(
+        &s,
+        &rays,
+        ng,
+        8 * scale,
+        |g| {
+            if g < 2 { 8192 } else { 2048 }
+        },
+    );
     let variants = [
         Variant::new("corrected", true, BoundaryParts::DEFAULT),
         Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
     ];
-    let v = photon_variants(&s, &rays, ng, 100_000, 96, &variants);
+    let v = photon_variants(&s, &rays, ng, 100_000, 96 * scale as u32, &variants);
     let t = corner_table(&groups, &pt, &v[0], &v[1]);
     pooled(&t);
     for (g, (name, _)) in groups.iter().enumerate() {
