@@ -459,6 +459,8 @@ fn pooled(t: &[GroupDiff]) -> (f64, f64, f64, f64) {
 /// edges: the photon integrator (100 000 photons per pass, default radii, 96 passes;
 /// corrected and uncorrected) against the path tracer: the mean over the groups within
 /// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE.
+/// `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (the first
+/// ones unchanged).
 #[test]
 #[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
 fn cornell_corners_match_path_tracer() {
@@ -467,12 +469,13 @@ fn cornell_corners_match_path_tracer() {
     let ng = groups.len();
     let rays = corner_rays(&s, &groups);
     assert_eq!(rays.len(), ng * groups[0].1.len(), "every target is seen");
-    let pt = path_reference(&s, &rays, ng, 8, |_| 768);
+    let scale = env_or("SCALE", 1).max(1);
+    let pt = path_reference(&s, &rays, ng, 8 * scale, |_| 768);
     let variants = [
         Variant::new("corrected", true, BoundaryParts::DEFAULT),
         Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
     ];
-    let v = photon_variants(&s, &rays, ng, 100_000, 96, &variants);
+    let v = photon_variants(&s, &rays, ng, 100_000, 96 * scale as u32, &variants);
     let t = corner_table(&groups, &pt, &v[0], &v[1]);
     for (g, (name, _)) in groups.iter().enumerate() {
         let r = &t[g];
