@@ -107,6 +107,8 @@ pub struct Scratch {
     hits: Vec<CrossingHit>,
     /// The packet query's hits, one buffer per sample of a batch ([`Estimator::li_batch`]).
     lanes: Vec<Vec<CrossingHit>>,
+    /// The rest of [`Estimator::li_batch`]'s per-batch state, kept between batches.
+    batch: BatchBuffers,
     covered: Vec<u32>,
     track: Transmittance,
     /// Stage times.
@@ -119,11 +121,23 @@ impl Scratch {
         Self {
             hits: Vec::new(),
             lanes: Vec::new(),
+            batch: BatchBuffers::default(),
             covered: Vec::new(),
             track: Transmittance::new(),
             probe: Probe::new(profile),
         }
     }
+}
+
+/// Buffers of [`Estimator::li_batch`]: each sample's path stopped at its first segment
+/// (None: the path ended before one), the medium of each segment not yet queried, and
+/// the rays of one medium's packets with the samples they belong to.
+#[derive(Debug, Default)]
+struct BatchBuffers {
+    pending: Vec<Option<(CameraPath, Leg)>>,
+    media: Vec<Option<u32>>,
+    rays: Vec<PacketRay>,
+    owner: Vec<usize>,
 }
 
 /// A camera path between the steps of [`Estimator::li_from`]: the walk, the radiance
@@ -218,8 +232,15 @@ impl Estimator<'_> {
     /// packet reports them in another order, so its sums may differ by `f32` rounding.
     pub fn li_batch(&self, batch: &mut [CameraSample], scratch: &mut Scratch) {
         let medium = self.scene.camera.medium;
+        let mut buffers = std::mem::take(&mut scratch.batch);
+        let BatchBuffers {
+            pending,
+            media,
+            rays,
+            owner,
+        } = &mut buffers;
+        pending.clear();
         // each sample's path up to its first segment with a volume map (or its end)
-        let mut pending: Vec<Option<(CameraPath, Leg)>> = Vec::with_capacity(batch.len());
         for c in batch.iter_mut() {
             let mut path = CameraPath::new(c.ray, medium);
             let stop = loop {
@@ -245,12 +266,12 @@ impl Estimator<'_> {
             hits.clear();
         }
         // the medium of each pending segment; a query takes it out of the list
-        let mut media: Vec<Option<u32>> = pending
-            .iter()
-            .map(|p| p.as_ref().and_then(|(_, leg)| leg.seg.map(|s| s.m)))
-            .collect();
-        let mut rays = Vec::with_capacity(PACKET);
-        let mut owner = Vec::with_capacity(PACKET);
+        media.clear();
+        media.extend(
+            pending
+                .iter()
+                .map(|p| p.as_ref().and_then(|(_, leg)| leg.seg.map(|s| s.m))),
+        );
         while let Some(m) = media.iter().find_map(|&m| m) {
             let Some(map) = self.maps.volume(m) else {
                 break; // not reached: pending segments have a volume map
@@ -276,7 +297,7 @@ impl Estimator<'_> {
             owner.clear();
         }
         // each path on its own from its first segment
-        for (k, (c, p)) in batch.iter_mut().zip(pending).enumerate() {
+        for (k, (c, p)) in batch.iter_mut().zip(pending.drain(..)).enumerate() {
             let Some((mut path, leg)) = p else {
                 continue;
             };
@@ -289,6 +310,7 @@ impl Estimator<'_> {
             }
             c.l = path.l;
         }
+        scratch.batch = buffers;
     }
 
     /// The next leg of `path`: its ray traced to the first surface, and the medium
