@@ -162,7 +162,7 @@ impl std::iter::Sum for Rgb {
 /// # Convention (as pbrt-v4's `BlackbodySpectrum`)
 /// The spectrum of temperature `T` is Planck's law divided by its value at the peak
 /// wavelength (Wien's law, `lambda_max = b / T`, `b = 2.8977721e-3 m K`), so its largest
-/// value is 1 whatever `T`; [`blackbody_rgb`] integrates it against the colour matching
+/// value is 1 whatever `T`; [`blackbody_rgb`](blackbody::blackbody_rgb) integrates it against the colour matching
 /// functions over 360-830 nm (1 nm steps), divides by the integral of `y-bar` (so a flat
 /// spectrum of value 1 has luminance `Y = 1`) and converts XYZ to linear sRGB with the
 /// standard D65 matrix, clamping negative (out-of-gamut) channels to 0. Most of a cool

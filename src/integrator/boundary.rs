@@ -272,7 +272,7 @@ fn sec_primitive(m: i32, k: i32, h: f64, y: f64) -> f64 {
 /// [`kernel_mass`]), in closed form: the part outside is, per piece of the module docs'
 /// decomposition, `int dpsi u(psi) G1(rho)` and `int dpsi u u^T G2(rho)` with
 /// `u = cos psi n + sin psi t`, `rho = h sec psi`, polynomials `G1`, `G2` of `rho`
-/// ([`moment_polys`]), integrated term by term (`int cos psi sec^k psi`,
+/// (`moment_polys`), integrated term by term (`int cos psi sec^k psi`,
 /// `int sin psi sec^k psi = sec^(k-1) psi / (k-1)`, ...; `h tan psi = y`,
 /// `h sec psi = rho`). The unit tests check it against 2D quadrature.
 ///
