@@ -11,12 +11,16 @@ For each scene it
    with a smooth falloff (smoke, room) cannot be exported exactly (Mitsuba's spot ramps
    linearly in angle, hashbeam's follows a smoothstep in cosine), so both renderers get
    the scene with hard-edged spots (falloff_start = cone_angle), written to --out;
-2. renders the reference: the mean of hashbeam's path tracer and Mitsuba's volpath at
-   --ref-spp samples each (two independent seeds each). Taking both renderers' mean
-   favours neither: a systematic difference between them counts against both alike.
-   The reference's own noise (estimated from the spread of its four parts) is
-   subtracted from every squared error, and the two renderers' references are compared
-   (their relative difference is printed: it is the floor no contender can go below);
+2. renders the reference: a weighted mean of hashbeam's path tracer and Mitsuba's
+   volpath at --ref-spp samples each (two independent seeds each). Both are unbiased
+   estimates of the same image, so any fixed weights give an unbiased reference; with
+   --ref-weights inverse-variance (the default) each renderer's weight is inversely
+   proportional to its whole-image variance (the mean over pixels of the spread of its
+   two seeds), which gives the least noisy reference; --ref-weights equal takes both at
+   1/2 (favouring neither: a systematic difference counts against both alike). The
+   reference's own noise (the weighted spread of its four parts) is subtracted from
+   every squared error, and the two renderers' references are compared (their relative
+   difference beyond noise is printed: it is the floor no contender can go below);
 3. runs each contender at doubling budgets until it reaches the target (or --max-cpu):
    Mitsuba `volpath` (scalar_rgb, rendered by a child Python: the CPU time of importing
    mitsuba there is measured once and subtracted), hashbeam `path`, hashbeam
@@ -277,6 +281,9 @@ def main():
                     help="32 pixels wide, 2048 reference spp, 10 CPU s per contender run")
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "equal-error"))
     ap.add_argument("--hashbeam", default=os.path.join(ROOT, "target", "release", "hashbeam"))
+    ap.add_argument("--ref-weights", choices=["inverse-variance", "equal"],
+                    default="inverse-variance",
+                    help="how the two renderers' references are combined (inverse-variance)")
     ap.add_argument("--reuse-ref", action="store_true",
                     help="reuse the reference parts in --out made with the same scene, "
                          "resolution, --ref-spp, seeds and threads")
@@ -337,11 +344,20 @@ def main():
                 json.dump(meta, f)
         hb_ref = (parts["hashbeam"][0] + parts["hashbeam"][1]) / 2
         mi_ref = (parts["mitsuba"][0] + parts["mitsuba"][1]) / 2
-        ref = (hb_ref + mi_ref) / 2
         # variance of each half-mean pair: (a - b)^2 / 4 estimates var(mean of 2)
         var_hb = (parts["hashbeam"][0] - parts["hashbeam"][1]) ** 2 / 4
         var_mi = (parts["mitsuba"][0] - parts["mitsuba"][1]) ** 2 / 4
-        var_ref = (var_hb + var_mi) / 4
+        n_hb, n_mi = float(np.mean(var_hb)), float(np.mean(var_mi))
+        w_hb = 0.5
+        if a.ref_weights == "inverse-variance" and n_hb > 0 and n_mi > 0:
+            w_hb = n_mi / (n_hb + n_mi)
+        w_mi = 1.0 - w_hb
+        ref = w_hb * hb_ref + w_mi * mi_ref
+        var_ref = w_hb ** 2 * var_hb + w_mi ** 2 * var_mi
+        print(f"{name}: reference noise of each part: hashbeam "
+              f"{math.sqrt(n_hb) / float(np.mean(hb_ref)):.4f}, Mitsuba "
+              f"{math.sqrt(n_mi) / float(np.mean(mi_ref)):.4f}; weights {w_hb:.3f} / "
+              f"{w_mi:.3f} ({a.ref_weights})", flush=True)
         label, box, mask = region_mask(name, desc, ref.shape)
         floor = rel_rmse(hb_ref, mi_ref, var_hb + var_mi)
         floor_r = rel_rmse(hb_ref, mi_ref, var_hb + var_mi, mask)
@@ -389,7 +405,7 @@ def main():
                     break
                 n *= 2
             res.append((label_c, time_to(pts, a.target), time_to(pts_r, a.target)))
-        rows.append((name, label, noise, floor, res))
+        rows.append((name, label, noise, floor, res, (w_hb, a.ref_weights)))
     lines = [head, "",
              "CPU seconds to reach relative RMSE " + f"{a.target}"
              + " (`~` extrapolated with t^-1/2 from the last run, `> t (stalls)` the error "
@@ -397,12 +413,13 @@ def main():
     names = [c[0] for c in rows[0][4]]
     lines.append("| scene | region | " + " | ".join(names) + " |")
     lines.append("|---|---|" + "---|" * len(names))
-    for name, label, noise, floor, res in rows:
+    for name, label, noise, floor, res, _ in rows:
         lines.append(f"| {name} | whole image | " + " | ".join(fmt(r[1]) for r in res) + " |")
         lines.append(f"| {name} | {label} | " + " | ".join(fmt(r[2]) for r in res) + " |")
     lines.append("")
-    for name, label, noise, floor, res in rows:
-        lines.append(f"- {name}: reference noise {noise:.4f} (relative RMSE, subtracted); "
+    for name, label, noise, floor, res, (w, how) in rows:
+        lines.append(f"- {name}: reference noise {noise:.4f} (relative RMSE, subtracted; "
+                     f"weights hashbeam {w:.3f} / Mitsuba {1 - w:.3f}, {how}); "
                      f"hashbeam's and Mitsuba's references differ by {floor:.4f} beyond noise")
     table = "\n".join(lines)
     print("\n" + table)
