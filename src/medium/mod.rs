@@ -107,6 +107,7 @@ use crate::spectrum::Rgb;
 use crate::spectrum::blackbody::blackbody_rgb;
 use crate::volume::{DEFAULT_MAJORANT_CELL, DensityGrid, MajorantGrid};
 use std::sync::Arc;
+use wide::f32x8;
 
 /// Expected tentative collisions above which a majorant segment is refined into the
 /// ray's per-lattice-cell majorants (see [`DensityGrid::ray_majorants`]). Below it the
@@ -995,6 +996,67 @@ impl Transmittance {
             return beer_lambert(st, t);
         }
         eval_steps(&self.steps, t)
+    }
+
+    /// [`Transmittance::eval`] at 8 distances at once, as lanes of the three channels:
+    /// for a homogeneous medium `exp(-sigma_t t)` with `wide`'s vectorised `exp` (one per
+    /// channel, one in all when `sigma_t` is grey), which differs from `f32::exp` by at
+    /// most a few ulps (unit test: 4 over the range the renderer meets); for a recorded
+    /// track the lookups of `eval`, lane by lane (identical).
+    ///
+    /// ```
+    /// use hashbeam::math::{Ray, Vec3};
+    /// use hashbeam::medium::{Medium, Phase, Transmittance};
+    /// use hashbeam::sampling::Rng;
+    /// use hashbeam::spectrum::Rgb;
+    /// use wide::f32x8;
+    /// let fog = Medium::homogeneous(Rgb::splat(0.1), Rgb::splat(0.4), Phase::Isotropic).unwrap();
+    /// let mut track = Transmittance::new();
+    /// fog.transmittance_track(&Ray::new(Vec3::ZERO, Vec3::X), 10.0, &mut Rng::keyed(&[1]), &mut track);
+    /// let t = [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0];
+    /// let lanes = track.eval8(f32x8::new(t));
+    /// for (k, &t) in t.iter().enumerate() {
+    ///     let (got, want) = (lanes[0].to_array()[k], track.eval(t).r);
+    ///     assert!((got - want).abs() <= 4.0 * f32::EPSILON * want);
+    /// }
+    /// ```
+    #[inline]
+    pub fn eval8(&self, t: f32x8) -> [f32x8; 3] {
+        let t = t.min(f32x8::splat(self.t_max));
+        if let Some(st) = self.sigma_t {
+            let t = t.max(f32x8::ZERO);
+            let channel = |s: f32| {
+                if s == 0.0 {
+                    f32x8::ONE
+                } else {
+                    (f32x8::splat(-s) * t).exp()
+                }
+            };
+            if st.r == st.g && st.g == st.b {
+                let v = channel(st.r);
+                return [v; 3];
+            }
+            return [channel(st.r), channel(st.g), channel(st.b)];
+        }
+        let t = t.to_array();
+        let v = t.map(|t| eval_steps(&self.steps, t));
+        [
+            f32x8::new(v.map(|c| c.r)),
+            f32x8::new(v.map(|c| c.g)),
+            f32x8::new(v.map(|c| c.b)),
+        ]
+    }
+
+    /// A track that replays recorded `steps` (`(t_i, T^ after collision i)`, `t_i`
+    /// increasing) over `[0, t_max]`, as a grid medium's walk leaves it: for tests and
+    /// for estimators that record walks elsewhere.
+    pub fn from_steps(steps: Vec<(f32, Rgb)>, t_max: f32) -> Self {
+        Transmittance {
+            sigma_t: None,
+            steps,
+            t_max,
+            emitted: Rgb::BLACK,
+        }
     }
 
     /// The recorded steps `(t_i, T^(t) for t > t_i)`, `t_i` increasing (empty for a

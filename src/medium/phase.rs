@@ -23,6 +23,7 @@
 use crate::error::{Error, Result};
 use crate::math::{Frame, Vec2, Vec3};
 use std::f32::consts::PI;
+use wide::{f32x8, f64x4};
 
 /// Below this `|g|` Henyey-Greenstein is sampled as isotropic (the inverse CDF divides
 /// by `g`); the pdf stays the exact HG pdf.
@@ -97,6 +98,45 @@ impl Phase {
         }
     }
 
+    /// [`Phase::eval`] for 8 directions `wi` (lanes of their `x`, `y`, `z`) against one
+    /// `wo`: lane by lane bit-identical to `eval` (the same `f32` dot product, the same
+    /// `f64` Henyey-Greenstein in two 4-lane halves), for the beam estimate's batches.
+    ///
+    /// ```
+    /// use hashbeam::math::Vec3;
+    /// use hashbeam::medium::Phase;
+    /// use wide::f32x8;
+    /// let p = Phase::henyey_greenstein(0.6).unwrap();
+    /// let (wo, wi) = (Vec3::Z, Vec3::new(0.6, 0.0, -0.8));
+    /// let lanes = p.eval8(wo, [f32x8::splat(wi.x), f32x8::splat(wi.y), f32x8::splat(wi.z)]);
+    /// assert!(lanes.to_array().iter().all(|&v| v == p.eval(wo, wi)));
+    /// ```
+    #[inline]
+    pub fn eval8(&self, wo: Vec3, wi: [f32x8; 3]) -> f32x8 {
+        match *self {
+            Phase::Isotropic => f32x8::splat(0.25 / PI),
+            Phase::HenyeyGreenstein { g } => {
+                // -wo.dot(wi) as glam's Vec3::dot: x, then y, then z
+                let dot = f32x8::splat(wo.x) * wi[0]
+                    + f32x8::splat(wo.y) * wi[1]
+                    + f32x8::splat(wo.z) * wi[2];
+                let mu = (-dot).to_array();
+                let half = |k: usize| {
+                    let mu = f64x4::new([0, 1, 2, 3].map(|j| mu[k + j] as f64))
+                        .max(f64x4::splat(-1.0))
+                        .min(f64x4::splat(1.0));
+                    let one = f64x4::splat(1.0);
+                    hg_f64x4(g as f64, one - mu, one + mu).to_array()
+                };
+                let (lo, hi) = (half(0), half(4));
+                f32x8::new(
+                    [0, 1, 2, 3, 4, 5, 6, 7]
+                        .map(|j| (if j < 4 { lo[j] } else { hi[j - 4] }) as f32),
+                )
+            }
+        }
+    }
+
     /// Solid-angle pdf with which [`Phase::sample`] returns `wi` (equals the value).
     #[inline]
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
@@ -160,6 +200,20 @@ fn hg_f64(g: f64, omm: f64, opm: f64) -> f32 {
     };
     let num = (1.0 - g) * (1.0 + g);
     (num / (4.0 * std::f64::consts::PI * denom * denom.sqrt())) as f32
+}
+
+/// [`hg_f64`] on 4 lanes, the same operations in the same order (so the same bits),
+/// before the rounding to `f32`.
+#[inline]
+fn hg_f64x4(g: f64, omm: f64x4, opm: f64x4) -> f64x4 {
+    let zero = f64x4::splat(0.0);
+    let denom = if g >= 0.0 {
+        f64x4::splat((1.0 - g) * (1.0 - g)) + f64x4::splat(2.0 * g) * omm.max(zero)
+    } else {
+        f64x4::splat((1.0 + g) * (1.0 + g)) - f64x4::splat(2.0 * g) * opm.max(zero)
+    };
+    let num = (1.0 - g) * (1.0 + g);
+    f64x4::splat(num) / (f64x4::splat(4.0 * std::f64::consts::PI) * denom * denom.sqrt())
 }
 
 /// Inverse-CDF sample of HG for `|g| >= G_ISOTROPIC`: returns `(1 - mu, 1 + mu)`. With

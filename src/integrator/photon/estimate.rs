@@ -70,6 +70,7 @@ use crate::sampling::Rng;
 use crate::scene::Scene;
 use crate::spectrum::Rgb;
 use std::f32::consts::FRAC_PI_2;
+use wide::f32x8;
 
 /// Which terms of the camera estimate [`Estimator::li`] sums (all by default): a
 /// diagnostic that splits a pixel into its parts, e.g. to see which part a boundary
@@ -521,9 +522,9 @@ impl Estimator<'_> {
 
     /// The beam radiance estimate of `map` along `sub` over `[0, len]` from the segment's
     /// crossing `hits`, in their order (the one sum of [`Estimator::beam`] and of the
-    /// packet path, [`Estimator::li_batch`]): every hit weighted by [`beam_weight`],
-    /// the phase function and the transmittance `track`.
+    /// packet path, [`Estimator::li_batch`]): [`beam_estimate`].
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn beam_sum(
         &self,
         map: &PhotonMap,
@@ -534,19 +535,7 @@ impl Estimator<'_> {
         hits: &[CrossingHit],
         track: &Transmittance,
     ) -> Rgb {
-        let kernel = self.opts.kernel;
-        let wo = -sub.d;
-        let mut sum = Rgb::BLACK;
-        for h in hits.iter() {
-            let w = beam_weight(map, kernel, h, len, cuts);
-            if w == 0.0 {
-                continue;
-            }
-            let i = h.index as usize;
-            let p = phase.eval(wo, -map.dir[i]);
-            sum += map.power[i] * track.eval(h.t_proj) * (w * p);
-        }
-        sum
+        beam_estimate(map, self.opts.kernel, phase, sub.d, len, cuts, hits, track)
     }
 
     /// The surface radiance estimate of `map` (a caustic or global map) at `hit` towards
@@ -687,6 +676,96 @@ pub fn beam_weight(
         h.t_proj,
         map.position[i],
     )
+}
+
+/// The beam radiance estimate of `map` along the segment `[0, len]` of a ray with unit
+/// direction `d`, from its crossing `hits`: the sum over the hits of
+/// `power * T(t_proj) * (w * p)`, with `w` the kernel weight ([`beam_weight`], the cuts'
+/// renormalisation included), `p` the phase function towards the camera and `T` the
+/// transmittance `track`, hits of weight 0 skipped. The weights are per hit; the
+/// non-zero ones are packed 8 at a time into lanes for the phase function
+/// ([`Phase::eval8`], bit-identical to `eval`), the transmittance
+/// ([`Transmittance::eval8`]: a vectorised `exp`, a few ulps from `f32::exp`) and the
+/// products, so each hit's term equals the scalar `power * track.eval(t) * (w *
+/// phase.eval(..))` up to the `exp`'s ulps; the terms are summed per lane and the lanes
+/// at the end (an order fixed by the hits' order: the same image for any thread count).
+/// The unit tests compare it with that scalar sum.
+#[allow(clippy::too_many_arguments)]
+pub fn beam_estimate(
+    map: &PhotonMap,
+    kernel: Kernel,
+    phase: Phase,
+    d: Vec3,
+    len: f32,
+    cuts: &BeamCuts,
+    hits: &[CrossingHit],
+    track: &Transmittance,
+) -> Rgb {
+    let wo = -d;
+    let mut lanes = BeamLanes::default();
+    let mut sum = [f32x8::ZERO; 3];
+    for h in hits {
+        let w = beam_weight(map, kernel, h, len, cuts);
+        if w == 0.0 {
+            continue;
+        }
+        lanes.push(map, h, w);
+        if lanes.n == LANES {
+            lanes.add_to(&mut sum, phase, wo, track);
+        }
+    }
+    if lanes.n > 0 {
+        lanes.add_to(&mut sum, phase, wo, track);
+    }
+    Rgb::new(
+        sum[0].reduce_add(),
+        sum[1].reduce_add(),
+        sum[2].reduce_add(),
+    )
+}
+
+/// Lanes of [`beam_estimate`]'s batches.
+const LANES: usize = 8;
+
+/// Up to [`LANES`] hits of non-zero weight, as lanes: weight, `t_proj`, the direction
+/// `wi = -dir` towards where the photon came from, the power.
+#[derive(Default)]
+struct BeamLanes {
+    n: usize,
+    w: [f32; LANES],
+    t: [f32; LANES],
+    wi: [[f32; LANES]; 3],
+    power: [[f32; LANES]; 3],
+}
+
+impl BeamLanes {
+    #[inline]
+    fn push(&mut self, map: &PhotonMap, h: &CrossingHit, w: f32) {
+        let (k, i) = (self.n, h.index as usize);
+        let (wi, p) = (-map.dir[i], map.power[i]);
+        self.w[k] = w;
+        self.t[k] = h.t_proj;
+        [self.wi[0][k], self.wi[1][k], self.wi[2][k]] = [wi.x, wi.y, wi.z];
+        [self.power[0][k], self.power[1][k], self.power[2][k]] = [p.r, p.g, p.b];
+        self.n += 1;
+    }
+
+    /// Adds the lanes' terms to `sum` and empties them; unused lanes (a last, partial
+    /// batch) have weight and power 0, so they add exactly 0.
+    #[inline]
+    fn add_to(&mut self, sum: &mut [f32x8; 3], phase: Phase, wo: Vec3, track: &Transmittance) {
+        for k in self.n..LANES {
+            self.w[k] = 0.0;
+            self.power.iter_mut().for_each(|c| c[k] = 0.0);
+        }
+        let p = phase.eval8(wo, self.wi.map(f32x8::new));
+        let tr = track.eval8(f32x8::new(self.t));
+        let wp = f32x8::new(self.w) * p;
+        for c in 0..3 {
+            sum[c] += f32x8::new(self.power[c]) * tr[c] * wp;
+        }
+        self.n = 0;
+    }
 }
 
 /// True when the surface `hit` (reached along `d` in `medium`) bounds the region of
