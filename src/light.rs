@@ -934,6 +934,33 @@ impl LightSelection {
     }
 }
 
+/// The names of scene files (`power`, `spatial`); the error names the accepted values.
+///
+/// ```
+/// use hashbeam::light::LightSelection;
+/// assert_eq!("power".parse(), Ok(LightSelection::Power));
+/// assert_eq!(
+///     "bvh".parse::<LightSelection>(),
+///     Err("expected power or spatial, found `bvh`".to_string())
+/// );
+/// ```
+impl std::str::FromStr for LightSelection {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "power" => Ok(LightSelection::Power),
+            "spatial" => Ok(LightSelection::Spatial),
+            _ => Err(format!("expected power or spatial, found `{s}`")),
+        }
+    }
+}
+
+impl std::fmt::Display for LightSelection {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The point a light is chosen for: where the light is sampled from, the normal whose
 /// `|cos|` weights the incident light (the shading normal of a surface; `None` in a
 /// medium or at a sensor's virtual vertex: no cosine), and whether point and spot lights
@@ -1256,6 +1283,54 @@ impl LightBound {
         }
     }
 
+    /// The unnormalised selection weight of a point or spot light for single
+    /// scattering along the segment `ray.o + t ray.d`, `t` in `[0, len]` (`ray.d` unit):
+    /// `I` times `\int dt / d(t)^2 = (theta_b - theta_a) / h` (the normalisation of
+    /// equiangular sampling, exact for a point light; `h` the line's distance from the
+    /// light, floored so that a light on the line keeps a finite weight); a spot's
+    /// intensity is its largest over the segment's ends and the point nearest the light
+    /// (not a bound: floored at [`CONE_FLOOR`] of the on-axis intensity, so no spot
+    /// gets zero). 0 for every other light.
+    fn segment_importance(&self, ray: &Ray, len: f32) -> f64 {
+        let (position, intensity) = match *self {
+            LightBound::Point {
+                position,
+                intensity,
+            } => (position, intensity),
+            LightBound::Spot {
+                position,
+                axis,
+                intensity,
+                cos_total,
+                cos_falloff_start,
+            } => {
+                let delta = (position - ray.o).dot(ray.d);
+                let end = if len.is_finite() { len } else { delta.max(0.0) };
+                let f = [0.0, delta.clamp(0.0, end), end]
+                    .into_iter()
+                    .map(|t| {
+                        let wi = (position - ray.at(t)).normalize_or_zero();
+                        smoothstep(cos_total, cos_falloff_start, (-wi).dot(axis))
+                    })
+                    .fold(CONE_FLOOR, f32::max);
+                (position, intensity * f)
+            }
+            _ => return 0.0,
+        };
+        if len.is_nan() || len <= 0.0 {
+            return 0.0;
+        }
+        let delta = (position - ray.o).dot(ray.d) as f64;
+        let h = ((position - ray.at(delta as f32)).length() as f64).max(1e-7);
+        let theta_a = (-delta / h).atan();
+        let theta_b = if len.is_finite() {
+            ((len as f64 - delta) / h).atan()
+        } else {
+            std::f64::consts::FRAC_PI_2
+        };
+        intensity as f64 * ((theta_b - theta_a) / h).max(0.0)
+    }
+
     /// `I(wi) |cos| / d^2` of a point or spot light at `position`, with the direction
     /// and distance computed as [`Light::sample_li`] computes them (the same zeros).
     #[inline]
@@ -1380,13 +1455,19 @@ impl LightSelector {
         self
     }
 
-    /// The importances of the bounded lights at `ctx` into `buf` (when they fit), their
+    /// Sets the selection rule (the command line's `--light-selection` over the scene's
+    /// `render.light_selection`); the bounds do not depend on it.
+    pub fn set_mode(&mut self, mode: LightSelection) {
+        self.mode = mode;
+    }
+
+    /// The importances `imp` of the bounded lights into `buf` (when they fit), their
     /// sum, and the summed power of those with positive importance.
     #[inline]
-    fn totals(&self, ctx: &LightContext, buf: &mut [f64; BUF]) -> (f64, f64) {
+    fn totals(&self, imp: &impl Fn(&LightBound) -> f64, buf: &mut [f64; BUF]) -> (f64, f64) {
         let (mut w_sum, mut p_sum) = (0.0, 0.0);
         for (i, b) in self.bounds.iter().enumerate() {
-            let w = b.importance(ctx);
+            let w = imp(b);
             if let Some(x) = buf.get_mut(i) {
                 *x = w;
             }
@@ -1409,17 +1490,16 @@ impl LightSelector {
         (1.0 - a) * w / w_sum + a * self.powers[i] / p_sum
     }
 
-    /// The share of the choice each infinite light gets: `1 / (n + 1)`, or `1 / n` where
-    /// no bounded light has importance.
+    /// The share of the choice each of `n` infinite lights gets: `1 / (n + 1)`, or
+    /// `1 / n` where no bounded light has importance.
     #[inline]
-    fn infinite_share(&self, w_sum: f64) -> f64 {
-        let n = self.infinite.len() as f64;
-        if self.infinite.is_empty() {
+    fn infinite_share(n: usize, w_sum: f64) -> f64 {
+        if n == 0 {
             0.0
         } else if w_sum > 0.0 {
-            1.0 / (n + 1.0)
+            1.0 / (n as f64 + 1.0)
         } else {
-            1.0 / n
+            1.0 / n as f64
         }
     }
 
@@ -1429,14 +1509,73 @@ impl LightSelector {
         if self.mode == LightSelection::Power {
             return self.power.sample(u);
         }
+        self.sample_by(&|b: &LightBound| b.importance(ctx), &self.infinite, u)
+    }
+
+    /// Probability that [`LightSelector::sample`] picks light `i` at `ctx`.
+    pub fn pmf(&self, ctx: &LightContext, i: usize) -> f32 {
+        if self.mode == LightSelection::Power {
+            return self.power.pmf(i);
+        }
+        self.pmf_by(&|b: &LightBound| b.importance(ctx), &self.infinite, i)
+    }
+
+    /// Picks a point or spot light for single scattering along the medium segment
+    /// `ray.o + t ray.d`, `t` in `[0, len]` (`ray.d` unit; the photon integrator's
+    /// equiangular sampling): `(index, probability)`. By power
+    /// ([`LightSelection::Power`]: among all lights, as [`LightSampler`]; a light that
+    /// is not positional then gives nothing), or ([`LightSelection::Spatial`]) among the
+    /// point and spot lights only, by the defensive mixture of [`LightSelector`] with
+    /// the importance `I \int dt / d(t)^2` of each over the segment (the normalisation
+    /// of equiangular sampling; a spot's intensity at the segment's ends and nearest
+    /// point, never zero). The pmf is [`LightSelector::pmf_segment`].
+    ///
+    /// ```
+    /// use hashbeam::light::{Light, LightSelection, LightSelector};
+    /// use hashbeam::math::{Ray, Vec3};
+    /// use hashbeam::spectrum::Rgb;
+    /// let far_bright = Light::Point { position: Vec3::new(0.0, 100.0, 0.0), intensity: Rgb::splat(1000.0) };
+    /// let near_dim = Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Rgb::splat(1.0) };
+    /// let sel = LightSelector::new(&[far_bright, near_dim], &[], LightSelection::Spatial);
+    /// let ray = Ray::new(Vec3::new(-1.0, 0.0, 0.0), Vec3::X);
+    /// // along a short segment under the dim lamp, the lamp gives more light: it gets
+    /// // more than the half that its 1/1001 of the power would give it
+    /// let p = sel.pmf_segment(&ray, 2.0, 1);
+    /// assert!(p > 0.5 && (p + sel.pmf_segment(&ray, 2.0, 0) - 1.0).abs() < 1e-6);
+    /// assert_eq!(sel.sample_segment(&ray, 2.0, 0.999).map(|s| s.0), Some(1));
+    /// ```
+    pub fn sample_segment(&self, ray: &Ray, len: f32, u: f32) -> Option<(usize, f32)> {
+        if self.mode == LightSelection::Power {
+            return self.power.sample(u);
+        }
+        self.sample_by(&|b: &LightBound| b.segment_importance(ray, len), &[], u)
+    }
+
+    /// Probability that [`LightSelector::sample_segment`] picks light `i` for the
+    /// segment.
+    pub fn pmf_segment(&self, ray: &Ray, len: f32, i: usize) -> f32 {
+        if self.mode == LightSelection::Power {
+            return self.power.pmf(i);
+        }
+        self.pmf_by(&|b: &LightBound| b.segment_importance(ray, len), &[], i)
+    }
+
+    /// The spatial choice by the importances `imp` of the bounded lights, the
+    /// `infinite` lights each with their fixed share: the one sampling loop.
+    fn sample_by(
+        &self,
+        imp: &impl Fn(&LightBound) -> f64,
+        infinite: &[u32],
+        u: f32,
+    ) -> Option<(usize, f32)> {
         let mut buf = [0.0; BUF];
-        let totals = self.totals(ctx, &mut buf);
-        let inf = self.infinite_share(totals.0);
+        let totals = self.totals(imp, &mut buf);
+        let n_inf = infinite.len();
+        let inf = Self::infinite_share(n_inf, totals.0);
         let u = u as f64;
-        let n_inf = self.infinite.len();
         if u < inf * n_inf as f64 {
             let k = ((u / inf) as usize).min(n_inf - 1);
-            return Some((self.infinite[k] as usize, inf as f32));
+            return Some((infinite[k] as usize, inf as f32));
         }
         if totals.0 <= 0.0 {
             return None;
@@ -1446,7 +1585,7 @@ impl LightSelector {
         let mut acc = 0.0;
         let mut last = None;
         for (i, b) in self.bounds.iter().enumerate() {
-            let w = buf.get(i).copied().unwrap_or_else(|| b.importance(ctx));
+            let w = buf.get(i).copied().unwrap_or_else(|| imp(b));
             let m = self.mixture(i, w, totals);
             if m <= 0.0 {
                 continue;
@@ -1460,19 +1599,16 @@ impl LightSelector {
         last.map(|(i, m)| (i, (bounded * m) as f32))
     }
 
-    /// Probability that [`LightSelector::sample`] picks light `i` at `ctx`.
-    pub fn pmf(&self, ctx: &LightContext, i: usize) -> f32 {
-        if self.mode == LightSelection::Power {
-            return self.power.pmf(i);
-        }
+    /// The probability that [`LightSelector::sample_by`] picks light `i`.
+    fn pmf_by(&self, imp: &impl Fn(&LightBound) -> f64, infinite: &[u32], i: usize) -> f32 {
         let Some(b) = self.bounds.get(i) else {
             return 0.0;
         };
         let mut buf = [0.0; BUF];
-        let totals = self.totals(ctx, &mut buf);
-        let inf = self.infinite_share(totals.0);
+        let totals = self.totals(imp, &mut buf);
+        let inf = Self::infinite_share(infinite.len(), totals.0);
         if matches!(b, LightBound::Infinite) {
-            return if self.infinite.contains(&(i as u32)) {
+            return if infinite.contains(&(i as u32)) {
                 inf as f32
             } else {
                 0.0
@@ -1481,8 +1617,8 @@ impl LightSelector {
         if totals.0 <= 0.0 {
             return 0.0;
         }
-        let bounded = 1.0 - inf * self.infinite.len() as f64;
-        let w = buf.get(i).copied().unwrap_or_else(|| b.importance(ctx));
+        let bounded = 1.0 - inf * infinite.len() as f64;
+        let w = buf.get(i).copied().unwrap_or_else(|| imp(b));
         (bounded * self.mixture(i, w, totals)) as f32
     }
 }

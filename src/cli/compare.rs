@@ -60,7 +60,7 @@ pub struct CompareArgs {
     /// photons and camera samples per pass.
     #[command(flatten)]
     pub pass: PassArgs,
-    /// Threads, seed, resolution.
+    /// Threads, seed, resolution, light selection.
     #[command(flatten)]
     pub run: RunArgs,
     /// Run the list of indices this many times, one after the other (kdtree, hashtree,
@@ -198,9 +198,7 @@ fn run_compare(args: CompareArgs) -> Result<()> {
         .flat_map(|&k| modes.iter().map(move |&p| (k, p)))
         .collect();
     let mut scene = Scene::load(&args.scene)?;
-    if let Some((w, h)) = args.run.resolution {
-        scene.camera = scene.camera.clone().with_resolution(w, h);
-    }
+    args.run.apply(&mut scene);
     let time_limit = args.time.map(Duration::from_secs_f64);
     let passes = args.pass.passes.unwrap_or(u32::MAX);
     let mut runs: Vec<(u32, Profile)> = configs.iter().map(|_| (0, Profile::default())).collect();

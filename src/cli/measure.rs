@@ -50,7 +50,7 @@ pub struct MeasureArgs {
     /// `render.max_depth`, else 64).
     #[arg(long)]
     pub max_depth: Option<u32>,
-    /// Threads and seed (`--resolution` does not apply).
+    /// Threads, seed and light selection (`--resolution` does not apply).
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -67,6 +67,7 @@ pub fn run(args: MeasureArgs) -> Result<()> {
         });
     }
     let mut scene = Scene::load(&args.scene)?;
+    args.run.apply(&mut scene);
     if let Some(d) = args.max_depth {
         scene.settings.max_depth = d;
     }

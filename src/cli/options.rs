@@ -5,8 +5,9 @@
 
 use clap::Args;
 use hashbeam::integrator::Integrator;
-use hashbeam::integrator::photon::{Balance, PhotonOptions};
+use hashbeam::integrator::photon::{Balance, PhotonOptions, balance};
 use hashbeam::integrator::progressive::Cancel;
+use hashbeam::light::LightSelection;
 use hashbeam::scene::{LoadOptions, Scene};
 use hashbeam::{Error, Result};
 use std::ops::Range;
@@ -110,7 +111,7 @@ pub fn parse_define(s: &str) -> std::result::Result<(String, String), String> {
     }
 }
 
-/// The options of every render: threads, seed, resolution.
+/// The options of every render: threads, seed, resolution, light selection.
 #[derive(Clone, Debug, Args)]
 pub struct RunArgs {
     /// Worker threads (default: one per core).
@@ -122,6 +123,11 @@ pub struct RunArgs {
     /// Override the camera resolution, WIDTHxHEIGHT.
     #[arg(long, value_parser = parse_resolution)]
     pub resolution: Option<(u32, u32)>,
+    /// How next-event estimation (and the photon integrator's equiangular single
+    /// scattering) chooses a light: `power` or `spatial` (README "Light selection")
+    /// [default: the scene's `render.light_selection`, else spatial].
+    #[arg(long, value_parser = parse_light_selection, value_name = "power|spatial")]
+    pub light_selection: Option<LightSelection>,
 }
 
 /// The schedule of the photon integrators: passes, photons and camera samples per pass.
@@ -190,6 +196,18 @@ impl PassArgs {
             Some(Count::Auto) => o.auto.pass_spp = true,
             None => {}
         }
+        if o.auto.any() {
+            // the pilot runs on the render's threads before the render's own resource
+            // check: a thread count this machine cannot run is refused first
+            hashbeam::resources::check(&hashbeam::resources::Request {
+                width: scene.camera.width,
+                height: scene.camera.height,
+                photons_per_pass: balance::PILOT_PHOTONS,
+                pass_spp: 1,
+                stores_camera_points: false,
+                threads: o.run.threads,
+            })?;
+        }
         o.resolve_balance(scene)
     }
 
@@ -218,6 +236,27 @@ impl PassArgs {
 }
 
 impl RunArgs {
+    /// The one place the command line changes the loaded scene: `--resolution` and
+    /// `--light-selection`.
+    pub fn apply(&self, scene: &mut Scene) {
+        if let Some((w, h)) = self.resolution {
+            scene.camera = scene.camera.clone().with_resolution(w, h);
+        }
+        if let Some(mode) = self.light_selection {
+            scene.light_selector.set_mode(mode);
+        }
+    }
+
+    /// What the command line changes in the image beyond the integrator's options, as
+    /// checkpoint settings: `--light-selection` when given (a `--resume` must give the
+    /// same).
+    pub fn settings(&self) -> Vec<(String, String)> {
+        self.light_selection
+            .map(|m| ("--light-selection".to_string(), m.name().to_string()))
+            .into_iter()
+            .collect()
+    }
+
     /// The rule of `--threads`: at least 1.
     pub fn check(&self) -> Result<()> {
         if self.threads == Some(0) {
@@ -274,6 +313,11 @@ pub fn parse_range(s: &str) -> std::result::Result<Range<u32>, String> {
 
 /// `path`, `photon` or `reverse`.
 pub fn parse_integrator(s: &str) -> std::result::Result<Integrator, String> {
+    s.parse()
+}
+
+/// `power` or `spatial`.
+pub fn parse_light_selection(s: &str) -> std::result::Result<LightSelection, String> {
     s.parse()
 }
 

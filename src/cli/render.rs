@@ -63,7 +63,7 @@ pub struct RenderArgs {
     /// Render for this many seconds instead of a fixed sample (pass) count.
     #[arg(long, allow_negative_numbers = true)]
     pub time: Option<f64>,
-    /// Threads, seed, resolution.
+    /// Threads, seed, resolution, light selection.
     #[command(flatten)]
     pub run: RunArgs,
     /// The integrator: `path` (unbiased volumetric path tracer), `photon`
@@ -237,9 +237,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         format!("--integrator {method}")
     };
     check_flags(&args, method, &chosen_by)?;
-    if let Some((w, h)) = args.run.resolution {
-        scene.camera = scene.camera.clone().with_resolution(w, h);
-    }
+    args.run.apply(&mut scene);
     if let Some(d) = args.max_depth {
         scene.settings.max_depth = d;
     }
@@ -699,6 +697,7 @@ impl Job<'_> {
         check_output(self.output, self.args.force)?;
         let mut settings = settings;
         settings.extend(self.args.scene_args.settings());
+        settings.extend(self.args.run.settings());
         let (record, start) = record_and_start(self.args, self.which, run, settings)?;
         let mut progress = Progress::new(self.args, self.output, self.which, run, record);
         let result = render(

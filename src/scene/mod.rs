@@ -151,11 +151,12 @@ pub struct Scene {
     pub material_names: Vec<String>,
     /// All lights: those of `lights`, then one area light per emissive shape.
     pub lights: Vec<Light>,
-    /// Selection of lights proportional to power (photon emission, the photon
-    /// integrator's equiangular single scattering, `hashbeam info`).
+    /// Selection of lights proportional to power (photon emission, `hashbeam info`).
     pub light_sampler: LightSampler,
-    /// The choice of light for next-event estimation, by `render.light_selection`
-    /// (the same pmf for light samples and for MIS weights of emitters hit).
+    /// The choice of light for next-event estimation and for the photon integrator's
+    /// equiangular single scattering, by `render.light_selection` (the command line's
+    /// `--light-selection` sets it with [`LightSelector::set_mode`]; the same pmf for
+    /// light samples and for MIS weights of emitters hit).
     pub light_selector: LightSelector,
     /// The environment light (index into `lights`), if any: at most one per scene.
     pub environment: Option<u32>,

@@ -608,8 +608,11 @@ impl Estimator<'_> {
     /// Single scattering of direct light along the medium segment `sub`, `[0, len]`, of
     /// medium `m`, by next-event estimation, as the sum of two unbiased parts that count
     /// every light once:
-    /// * point and spot lights: one chosen by power (the others' share of the choice
-    ///   gives nothing), an equiangular distance towards it (Kulla & Fajardo 2012)
+    /// * point and spot lights: one chosen by the scene's light selection for the
+    ///   segment ([`crate::light::LightSelector::sample_segment`]: by power, where the
+    ///   other lights' share gives nothing, or by each point or spot light's
+    ///   `I \int dt / d^2` along the segment), an equiangular distance towards it
+    ///   (Kulla & Fajardo 2012)
     ///   weighted by the track's `T^(t)` and `sigma_s(x_t)`, a shadow ray;
     /// * area and directional lights: a free-flight distance (`sample_interaction`,
     ///   whose weight holds `sigma_s T / pdf`) and direct light there from these lights
@@ -633,7 +636,7 @@ impl Estimator<'_> {
             let u_light = rng.uniform();
             let u_t = rng.uniform();
             let u = rng.uniform2();
-            if let Some((li, pmf)) = scene.light_sampler.sample(u_light)
+            if let Some((li, pmf)) = scene.light_selector.sample_segment(sub, len, u_light)
                 && let light @ (Light::Point { position, .. } | Light::Spot { position, .. }) =
                     &scene.lights[li]
                 && let Some((t, pdf_t)) = equiangular(*position, sub, len, u_t)
