@@ -21,11 +21,14 @@ For each scene it
    Mitsuba `volpath` (scalar_rgb, rendered by a child Python: the CPU time of importing
    mitsuba there is measured once and subtracted), hashbeam `path`, hashbeam
    `photon` at the scene's photon settings before the automatic balance (`render.photons`
-   / `render.pass_spp` where the scene sets them, else 200 000 and 1: the defaults a
-   user got until then, given as explicit flags), hashbeam `photon` at 100 000 photons
-   x 4 camera samples per pass (the tuned setting of issue 14), and hashbeam `photon`
-   with the automatic balance (`--photons auto --pass-spp auto`, README "Photon and
-   camera balance"); each with --threads 2;
+   / `render.pass_spp` where the scene sets them, else the counts the shipped scene set
+   before it left them to the balance -- cornell_fog and smoke 200 000 x 1, room
+   150 000 x 2 -- else 200 000 and 1: the defaults a user got until then, given as
+   explicit flags), hashbeam `photon` at 100 000 photons x 4 camera samples per pass
+   (the tuned setting of issue 14), and hashbeam `photon` with the automatic balance
+   (README "Photon and camera balance": the scene's own defaults, no count flags, when
+   the scene sets neither count, as the shipped scenes do; else `--photons auto
+   --pass-spp auto`); each with --threads 2;
 4. measures the child process's CPU seconds (user + sys, os.wait4: scene loading
    included) and the relative RMSE, sqrt(mean((image - ref)^2)) / mean(ref) over all
    pixels and channels, on the whole image and on a named region (cornell_fog: the
@@ -54,6 +57,10 @@ import time
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 MITSUBA_VERSION = "3.9.1"
+
+# The shipped scenes' photons and camera samples per pass before they left both to the
+# automatic balance (issue 14): the "before the balance" contender.
+BEFORE_BALANCE = {"cornell_fog": (200000, 1), "smoke": (200000, 1), "room": (150000, 2)}
 
 # Regions in image fractions (x0, y0, x1, y1; y from the top), chosen on the reference.
 REGIONS = {
@@ -351,9 +358,17 @@ def main():
         print(f"{name}: reference noise {noise:.4f}; hashbeam vs Mitsuba references: mean "
               f"{100 * mean_diff:+.2f} %, relative RMSE beyond noise {floor:.4f} (image), "
               f"{floor_r:.4f} ({label}, box {box})", flush=True)
-        # the settings before the balance: the scene's, else the old defaults
-        photons = st.get("photons", 200000)
-        pass_spp = st.get("pass_spp", 1)
+        # the settings before the balance: the scene's counts where it sets them, else
+        # the shipped scene's counts before it left them to the balance, else the old
+        # defaults (200 000 x 1)
+        photons, pass_spp = BEFORE_BALANCE.get(name, (200000, 1))
+        photons = st.get("photons", photons)
+        pass_spp = st.get("pass_spp", pass_spp)
+        # the scene's own defaults are the balance when it sets neither count
+        balance_default = "photons" not in st and "pass_spp" not in st
+        balance_label = ("hashbeam photon, the scene's defaults (automatic balance)"
+                         if balance_default else "hashbeam photon, automatic balance")
+        balance_flags = [] if balance_default else ["--photons", "auto", "--pass-spp", "auto"]
         contenders = [
             ("Mitsuba volpath", lambda n, exr, seed: mi_cmd(venv, xml, exr, seed, a.threads, n), 4),
             ("hashbeam path", lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
@@ -367,10 +382,10 @@ def main():
              lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
                                          ["--integrator", "photon", "--passes", str(n),
                                           "--photons", "100000", "--pass-spp", "4"]), 1),
-            ("hashbeam photon, automatic balance",
+            (balance_label,
              lambda n, exr, seed: hb_cmd(js, exr, seed, a.threads,
-                                         ["--integrator", "photon", "--passes", str(n),
-                                          "--photons", "auto", "--pass-spp", "auto"]), 1),
+                                         ["--integrator", "photon", "--passes", str(n)]
+                                         + balance_flags), 1),
         ]
         res = []
         for label_c, make, n0 in contenders:

@@ -1,7 +1,8 @@
 //! The shipped scenes (scenes/*.json, documented in scenes/README.md): each loads,
 //! renders a small image with finite, non-black pixels and no rejected samples, the
 //! same bit for bit on 1 and 2 threads, with the path tracer and (the five that ask for
-//! it in their `render` block) with the photon integrator and the block's settings;
+//! it in their `render` block, each leaving its per-pass counts to the automatic
+//! balance) with the photon integrator and the block's settings;
 //! the light guide's mesh is closed and its grooves reflect totally (the physics the
 //! scene is built on).
 
@@ -9,6 +10,7 @@ mod common;
 
 use common::render_path;
 use hashbeam::geometry::Shape;
+use hashbeam::integrator::photon::balance::Auto;
 use hashbeam::integrator::photon::{self, PhotonOptions, RadiusMode, SingleScatter};
 use hashbeam::integrator::progressive::NoSink;
 use hashbeam::material::Material;
@@ -75,6 +77,21 @@ fn shipped_scenes_render_small_and_thread_independent() {
 fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
     let set = &s.settings;
     let mut o = PhotonOptions::from_scene(s);
+    // every shipped photon scene leaves both per-pass counts to the automatic balance
+    // (the defaults a user gets, issue 14): `hashbeam render` resolves it
+    assert!(
+        set.photons.is_none() && set.pass_spp.is_none(),
+        "a shipped scene sets its photons or pass_spp: {:?}",
+        s.file
+    );
+    assert_eq!(
+        o.auto,
+        Auto {
+            photons: true,
+            pass_spp: true
+        }
+    );
+    o.auto = Auto::default();
     // the scene's block reaches the options
     if let Some(n) = set.photons {
         assert_eq!(o.photons, n);
