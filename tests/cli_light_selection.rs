@@ -1,6 +1,7 @@
 //! `--light-selection power|spatial` on the command line (issue 14): it reaches the
 //! render of `hashbeam render` (path and photon integrators), `measure` and `compare`
-//! take it, and a bad value exits non-zero naming the flag and the accepted values.
+//! take it, a bad value exits non-zero naming the flag and the accepted values, and a
+//! `--resume` must give the selection the image was started with.
 //!
 //! The scene: a floor lit by a bright spot far above and a dim point lamp near it, at
 //! 8x8 pixels and a few samples, with the scene's own `render.light_selection` left at
@@ -139,4 +140,46 @@ fn a_bad_value_names_the_flag_and_the_choices() {
             "{a:?}: {e}"
         );
     }
+}
+
+/// The flag is recorded with the image: a `--resume` with another selection is refused
+/// naming it, one with the same selection continues.
+#[test]
+fn resume_refuses_another_selection() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("s.json");
+    std::fs::write(&scene, SCENE).unwrap();
+    let part = dir.path().join("part.exr");
+    let (s, p) = (scene.to_str().unwrap(), part.to_str().unwrap());
+    let base = [
+        "render",
+        s,
+        "--integrator",
+        "photon",
+        "--threads",
+        "2",
+        "--force",
+    ];
+    let run = |extra: &[&str]| {
+        let mut a = base.to_vec();
+        a.extend_from_slice(extra);
+        hashbeam(&a)
+    };
+    let o = run(&[
+        "-o",
+        p,
+        "--pass-range",
+        "0..1",
+        "--light-selection",
+        "power",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&["--resume", p, "--light-selection", "spatial"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("--light-selection"),
+        "{e}"
+    );
+    let o = run(&["--resume", p, "--light-selection", "power"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
