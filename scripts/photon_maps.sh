@@ -12,7 +12,9 @@
 #   OUT      directory of the dumps, maps, tables and JSON reports [target/photon_maps]
 #   HASHBEAM the binary [target/release/hashbeam, built when missing]
 #   PASSES   photon passes of the dump render (the maps are the last pass's) [1]
-#   PHOTONS  photons emitted per pass [the scene's render.photons]
+#   PHOTONS  photons emitted per pass [the count the shipped scene set before it left
+#            its counts to the automatic balance: cornell_fog and smoke 200000, room
+#            and light_guide 150000, fire 200000; so the maps keep their sizes]
 #   THREADS  bench --threads [2]
 #   QUERIES  bench --queries [2e4]
 #   ROUNDS   bench --rounds [5]
@@ -77,14 +79,16 @@ name_of() {
 
 status=0
 summary=()
+# the shipped scenes' photons per pass before the automatic balance (issue 14)
+declare -A scene_photons=([cornell_fog]=200000 [smoke]=200000 [room]=150000
+                          [light_guide]=150000 [fire]=200000)
 for scene in "${scenes[@]}"; do
   json=$root/scenes/$scene.json
   [[ -f $json ]] || { echo "photon_maps.sh: no scene $json" >&2; exit 1; }
   dump=$out/$scene.ply
   log=$out/$scene-render.log
   echo "== $scene: rendering $passes pass(es) with --dump-photons" >&2
-  photons=()
-  [[ -n ${PHOTONS:-} ]] && photons=(--photons "$PHOTONS")
+  photons=(--photons "${PHOTONS:-${scene_photons[$scene]:-200000}}")
   if ! "$bin" render "$json" --integrator photon --passes "$passes" "${photons[@]}" \
       --resolution 64x48 --dump-photons "$dump" -o "$out/$scene.exr" 2>"$log"; then
     echo "photon_maps.sh: rendering $scene failed:" >&2
