@@ -77,18 +77,23 @@ fn shipped_scenes_render_small_and_thread_independent() {
 fn render_photon(s: &Scene, threads: usize) -> Vec<hashbeam::spectrum::Rgb> {
     let set = &s.settings;
     let mut o = PhotonOptions::from_scene(s);
-    // every shipped photon scene leaves both per-pass counts to the automatic balance
-    // (the defaults a user gets, issue 14): `hashbeam render` resolves it
-    assert!(
+    // every shipped photon scene but fire leaves both per-pass counts to the automatic
+    // balance (the defaults a user gets, issue 14): `hashbeam render` resolves it. fire
+    // sets its own: there the balance's split took twice the CPU time for the same noise
+    // (its photons, traced through the emissive grid, cost more than the balance's
+    // weights say; README, "Scenes")
+    let fire = s.file.ends_with("fire.json");
+    assert_eq!(
         set.photons.is_none() && set.pass_spp.is_none(),
-        "a shipped scene sets its photons or pass_spp: {:?}",
+        !fire,
+        "{:?}: a shipped scene other than fire sets its photons or pass_spp, or fire does not",
         s.file
     );
     assert_eq!(
         o.auto,
         Auto {
-            photons: true,
-            pass_spp: true
+            photons: !fire,
+            pass_spp: !fire
         }
     );
     o.auto = Auto::default();
