@@ -170,14 +170,13 @@ fn oblique_slab_single_scatter() {
     );
 }
 
-/// Target points next to the Cornell box's back edges, in groups: `(name, points)`.
+/// Target points next to the Cornell box's back edges, in groups of 48: `(name, points)`.
 fn corner_targets() -> Vec<(&'static str, Vec<Vec3>)> {
-    edge_targets(0.004)
+    edge_targets(0.004, 48)
 }
 
-/// The groups of [`corner_targets`] at distance `d` from the edges.
-fn edge_targets(d: f32) -> Vec<(&'static str, Vec<Vec3>)> {
-    let n = 48;
+/// The groups of [`corner_targets`] at distance `d` from the edges, `n` points each.
+fn edge_targets(d: f32, n: usize) -> Vec<(&'static str, Vec<Vec3>)> {
     let along = |i: usize| -0.94 + 1.88 * (i as f32 + 0.5) / n as f32;
     vec![
         (
@@ -315,21 +314,32 @@ impl Variant {
     }
 }
 
-/// Parts of the correction by name: `b` beam start, `e` beam end, `f` faces, `s` shrink.
+/// Parts of the correction by name: `b` beam start, `e` beam end, `f` faces, `s` shrink
+/// (the default weights: local-linear surface, mass-renormalised beam kernels).
 const fn parts(b: bool, e: bool, f: bool, s: bool) -> BoundaryParts {
     BoundaryParts {
         beam_start: b,
         beam_end: e,
         faces: f,
         shrink: s,
-        local_linear: false,
+        ..BoundaryParts::DEFAULT
     }
 }
 
-/// `p` with local-linear weights.
+/// `p` with local-linear weights (beam and surface).
 const fn linear(p: BoundaryParts) -> BoundaryParts {
     BoundaryParts {
-        local_linear: true,
+        beam_linear: true,
+        faces_linear: true,
+        ..p
+    }
+}
+
+/// `p` with mass-renormalised weights (beam and surface: the default before 2026-12-18).
+const fn renorm(p: BoundaryParts) -> BoundaryParts {
+    BoundaryParts {
+        beam_linear: false,
+        faces_linear: false,
         ..p
     }
 }
@@ -437,6 +447,23 @@ fn corner_table(
     out
 }
 
+/// Issue 15's acceptance, "within 1 %", on the point estimates: at `HB_SCALE >= 4`
+/// (384 passes and more) every group's corrected mean lies within 1 % of the path
+/// tracer's (on top of each test's own `1 % + 3 se` bound at every scale).
+fn strict_at_scale(groups: &[(&'static str, Vec<Vec3>)], t: &[GroupDiff], scale: u64) {
+    if scale < 4 {
+        return;
+    }
+    for ((name, _), r) in groups.iter().zip(t) {
+        assert!(
+            r.on.abs() < 0.01,
+            "{name}: corrected {:+.2} % (se {:.2} %) not within 1 % at HB_SCALE={scale}",
+            100.0 * r.on,
+            100.0 * r.se_on
+        );
+    }
+}
+
 /// The mean over the groups (independent points) of the corrected and uncorrected
 /// differences, with their standard errors, printed: `(on, se_on, off, se_off)`.
 fn pooled(t: &[GroupDiff]) -> (f64, f64, f64, f64) {
@@ -458,9 +485,11 @@ fn pooled(t: &[GroupDiff]) -> (f64, f64, f64, f64) {
 /// Radiance towards the camera of `scenes/cornell.json` (emptied) at points within 0.004 of its back
 /// edges: the photon integrator (100 000 photons per pass, default radii, 96 passes;
 /// corrected and uncorrected) against the path tracer: the mean over the groups within
-/// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE.
+/// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE;
+/// at `HB_SCALE >= 4` each group's point estimate within 1 % ([`strict_at_scale`]).
 /// `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (the first
-/// ones unchanged).
+/// ones unchanged). The mass-renormalised surface weights (the default until 2026-12-18)
+/// are printed too, on the same photons.
 #[test]
 #[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
 fn cornell_corners_match_path_tracer() {
@@ -474,8 +503,14 @@ fn cornell_corners_match_path_tracer() {
     let variants = [
         Variant::new("corrected", true, BoundaryParts::DEFAULT),
         Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+        Variant::new("renormalised", true, renorm(BoundaryParts::DEFAULT)),
     ];
     let v = photon_variants(&s, &rays, ng, 100_000, 96 * scale as u32, &variants);
+    // printed only: the mass-renormalised surface weights (the default until
+    // 2026-12-18) as "corrected", for their bias and noise
+    eprintln!("mass-renormalised surface weights:");
+    corner_table(&groups, &pt, &v[2], &v[1]);
+    eprintln!("default (local-linear surface weights):");
     let t = corner_table(&groups, &pt, &v[0], &v[1]);
     for (g, (name, _)) in groups.iter().enumerate() {
         let r = &t[g];
@@ -486,6 +521,7 @@ fn cornell_corners_match_path_tracer() {
             100.0 * r.se_on
         );
     }
+    strict_at_scale(&groups, &t, scale);
     let (r1, se1, r0, se0) = pooled(&t);
     assert!(
         3.0 * se1 < 0.0125,
@@ -505,7 +541,8 @@ fn cornell_corners_match_path_tracer() {
 /// the camera sees (the tall box hides part of the floor's back edge): the photon
 /// integrator (100 000 photons per pass, default radii, 96 passes) against the path
 /// tracer. Every group corrected within 1 % + 3 SE (the SE of both, each group's below
-/// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail).
+/// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail); at
+/// `HB_SCALE >= 4` each group's point estimate within 1 % ([`strict_at_scale`]).
 /// `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (standard
 /// errors shrink by `sqrt(k)`; `k = 4` takes about 30 minutes on two cores).
 #[test]
@@ -529,10 +566,17 @@ fn cornell_fog_corners_match_path_tracer() {
     let variants = [
         Variant::new("corrected", true, BoundaryParts::DEFAULT),
         Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+        Variant::new("renormalised", true, renorm(BoundaryParts::DEFAULT)),
     ];
     let v = photon_variants(&s, &rays, ng, 100_000, 96 * scale as u32, &variants);
+    // printed only: the mass-renormalised surface weights (the default until
+    // 2026-12-18) as "corrected", for their bias and noise
+    eprintln!("mass-renormalised surface weights:");
+    corner_table(&groups, &pt, &v[2], &v[1]);
+    eprintln!("default (local-linear surface weights):");
     let t = corner_table(&groups, &pt, &v[0], &v[1]);
     pooled(&t);
+    strict_at_scale(&groups, &t, scale);
     for (g, (name, _)) in groups.iter().enumerate() {
         let r = &t[g];
         assert!(
@@ -629,80 +673,25 @@ fn path_reference_cached(
     pt
 }
 
-/// Diagnostic: the cornell_fog corner groups with each part of the correction on and
-/// off, and the beam and surface-map terms apart, against the path tracer. Prints a
-/// table (`HB_PASSES`, default 8, `HB_PT_SPP`, `HB_PT_CACHE`, `HB_FAR_MM`) and checks
-/// the switches: the beam cuts act on the beam term only and the face cuts and the
-/// shrink on the surface maps' term only, so in every pass the whole correction's change
-/// is the sum of the two parts' changes (to rounding), and the beam and surface terms
-/// never exceed the whole.
-#[test]
-#[ignore = "diagnostic table (a minute; 24 passes: 3 minutes): HB_PASSES=24 cargo test --release --test boundary_bias corner_parts -- --ignored --nocapture"]
-fn corner_parts_cornell_fog() {
-    let s = common::photon::cornell_fog(32);
-    let mut groups = corner_targets();
-    // the same groups 0.15 from the edges (beyond the kernels' reach: the interior bias)
-    let far = env_or("FAR_MM", 0) as f32 * 1e-3;
-    if far > 0.0 {
-        groups.extend(edge_targets(far).into_iter().map(|(_, p)| ("  (far)", p)));
-    }
+/// The diagnostic tables' common part: `variants` over `HB_PASSES` passes (default 8) of
+/// 100 000 photons, each group's path reference and every variant's mean (its standard
+/// error over the passes) and its paired difference from the uncorrected run of the same
+/// terms, printed; the runs returned (`[variant][pass][group]`).
+fn parts_table(
+    s: &Scene,
+    groups: &[(&'static str, Vec<Vec3>)],
+    rays: &[(usize, Ray)],
+    pt: &[Vec<f64>],
+    variants: &[Variant],
+) -> Vec<Vec<Vec<f64>>> {
     let ng = groups.len();
-    let rays = corner_rays(&s, &groups);
-    let t0 = std::time::Instant::now();
-    let pt = path_reference_cached(&s, &rays, ng, 8, env_or("PT_SPP", 64));
-    eprintln!("path reference {:.1} s", t0.elapsed().as_secs_f64());
-    let split = |name, correction, terms| Variant {
-        name,
-        correction,
-        parts: BoundaryParts::DEFAULT,
-        terms,
-    };
-    let beam = Terms {
-        beam: true,
-        surface: false,
-        rest: false,
-    };
-    let surface = Terms {
-        beam: false,
-        surface: true,
-        rest: false,
-    };
-    let variants = [
-        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
-        Variant::new("corrected", true, BoundaryParts::DEFAULT),
-        Variant::new("corrected, linear", true, linear(BoundaryParts::DEFAULT)),
-        Variant::new("beam only", true, parts(true, true, false, false)),
-        Variant::new("faces+shrink", true, parts(false, false, true, true)),
-        Variant::new(
-            "faces+shrink, lin",
-            true,
-            linear(parts(false, false, true, true)),
-        ),
-        Variant::new(
-            "faces, linear",
-            true,
-            linear(parts(false, false, true, false)),
-        ),
-        split("uncorr surface term", false, surface),
-        split("corr surface term", true, surface),
-        Variant {
-            terms: surface,
-            ..Variant::new("corr lin surface", true, linear(BoundaryParts::DEFAULT))
-        },
-        split("uncorr beam term", false, beam),
-        split("corr beam term", true, beam),
-        Variant {
-            terms: beam,
-            ..Variant::new("corr lin beam", true, linear(BoundaryParts::DEFAULT))
-        },
-    ];
     let t0 = std::time::Instant::now();
     let passes = env_or("PASSES", 8) as u32;
-    let v = photon_variants(&s, &rays, ng, 100_000, passes, &variants);
+    let v = photon_variants(s, rays, ng, 100_000, passes, variants);
     eprintln!("photon {passes} passes {:.1} s", t0.elapsed().as_secs_f64());
     for (g, (name, _)) in groups.iter().enumerate() {
         let n = rays.iter().filter(|r| r.0 == g).count();
-        let (mp, sp) = group_mean_se(&pt, g);
+        let (mp, sp) = group_mean_se(pt, g);
         eprintln!(
             "{name} ({n} rays): path {mp:.5} (se {:.2} %)",
             100.0 * sp / mp
@@ -730,6 +719,78 @@ fn corner_parts_cornell_fog() {
             );
         }
     }
+    v
+}
+
+/// Diagnostic: the cornell_fog corner groups with each part of the correction on and
+/// off, and the beam and surface-map terms apart, against the path tracer. Prints a
+/// table (`HB_PASSES`, default 8, `HB_PT_SPP`, `HB_PT_CACHE`, `HB_FAR_MM`) and checks
+/// the switches: the beam cuts act on the beam term only and the face cuts and the
+/// shrink on the surface maps' term only, so in every pass the whole correction's change
+/// is the sum of the two parts' changes (to rounding), and the beam and surface terms
+/// never exceed the whole.
+#[test]
+#[ignore = "diagnostic table (a minute; 24 passes: 3 minutes): HB_PASSES=24 cargo test --release --test boundary_bias corner_parts -- --ignored --nocapture"]
+fn corner_parts_cornell_fog() {
+    let s = common::photon::cornell_fog(32);
+    let mut groups = corner_targets();
+    // the same groups 0.15 from the edges (beyond the kernels' reach: the interior bias)
+    let far = env_or("FAR_MM", 0) as f32 * 1e-3;
+    if far > 0.0 {
+        groups.extend(
+            edge_targets(far, 48)
+                .into_iter()
+                .map(|(_, p)| ("  (far)", p)),
+        );
+    }
+    let ng = groups.len();
+    let rays = corner_rays(&s, &groups);
+    let t0 = std::time::Instant::now();
+    let pt = path_reference_cached(&s, &rays, ng, 8, env_or("PT_SPP", 64));
+    eprintln!("path reference {:.1} s", t0.elapsed().as_secs_f64());
+    let split = |name, correction, terms| Variant {
+        name,
+        correction,
+        parts: BoundaryParts::DEFAULT,
+        terms,
+    };
+    let beam = Terms {
+        beam: true,
+        surface: false,
+        rest: false,
+    };
+    let surface = Terms {
+        beam: false,
+        surface: true,
+        rest: false,
+    };
+    let variants = [
+        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+        Variant::new("corrected", true, BoundaryParts::DEFAULT),
+        Variant::new("corrected, renorm", true, renorm(BoundaryParts::DEFAULT)),
+        Variant::new("corrected, linear", true, linear(BoundaryParts::DEFAULT)),
+        Variant::new("beam only", true, parts(true, true, false, false)),
+        Variant::new("faces+shrink", true, parts(false, false, true, true)),
+        Variant::new(
+            "faces+shrink, renorm",
+            true,
+            renorm(parts(false, false, true, true)),
+        ),
+        Variant::new("faces", true, parts(false, false, true, false)),
+        split("uncorr surface term", false, surface),
+        split("corr surface term", true, surface),
+        Variant {
+            terms: surface,
+            ..Variant::new("corr renorm surface", true, renorm(BoundaryParts::DEFAULT))
+        },
+        split("uncorr beam term", false, beam),
+        split("corr beam term", true, beam),
+        Variant {
+            terms: beam,
+            ..Variant::new("corr lin beam", true, linear(BoundaryParts::DEFAULT))
+        },
+    ];
+    let v = parts_table(&s, &groups, &rays, &pt, &variants);
     let at = |name: &str| variants.iter().position(|v| v.name == name).unwrap();
     let (unc, all, beam_only, faces) = (
         at("uncorrected"),
@@ -754,6 +815,55 @@ fn corner_parts_cornell_fog() {
             );
         }
     }
+}
+
+/// Diagnostic: the empty Cornell box's corner groups ([`empty_cornell`], as
+/// `cornell_corners_match_path_tracer`) with each surface part of the correction on and
+/// off (face cuts, radius shrink, local-linear weights), against the path tracer. Prints a
+/// table (`HB_PASSES`, default 8, `HB_POINTS` per group, default 48, `HB_PT_SPP`,
+/// default 768, `HB_PT_BATCHES`, default 8, `HB_PT_CACHE`, `HB_FAR_MM`) and checks that the uncorrected run does not change when
+/// only the (unused) beam cuts are on: the scene has no medium.
+#[test]
+#[ignore = "diagnostic table (a minute): HB_PASSES=32 cargo test --release --test boundary_bias corner_parts_cornell -- --ignored --nocapture"]
+fn corner_parts_cornell() {
+    let s = empty_cornell();
+    let points = env_or("POINTS", 48) as usize;
+    let mut groups = edge_targets(0.004, points);
+    let far = env_or("FAR_MM", 0) as f32 * 1e-3;
+    if far > 0.0 {
+        groups.extend(
+            edge_targets(far, points)
+                .into_iter()
+                .map(|(_, p)| ("  (far)", p)),
+        );
+    }
+    let ng = groups.len();
+    let rays = corner_rays(&s, &groups);
+    let t0 = std::time::Instant::now();
+    let pt = path_reference_cached(
+        &s,
+        &rays,
+        ng,
+        env_or("PT_BATCHES", 8),
+        env_or("PT_SPP", 768),
+    );
+    eprintln!("path reference {:.1} s", t0.elapsed().as_secs_f64());
+    let variants = [
+        Variant::new("uncorrected", false, BoundaryParts::DEFAULT),
+        Variant::new("corrected", true, BoundaryParts::DEFAULT),
+        Variant::new("corrected, renorm", true, renorm(BoundaryParts::DEFAULT)),
+        Variant::new("faces", true, parts(false, false, true, false)),
+        Variant::new(
+            "faces, renorm",
+            true,
+            renorm(parts(false, false, true, false)),
+        ),
+        Variant::new("shrink", true, parts(false, false, false, true)),
+        Variant::new("beam cuts only", true, parts(true, true, false, false)),
+    ];
+    let v = parts_table(&s, &groups, &rays, &pt, &variants);
+    // no medium: the beam cuts change nothing
+    assert_eq!(v[0], v[6], "beam cuts moved a scene without media");
 }
 
 /// 2D midpoint quadrature over the unit disk inside `lines` of `K(|y|^2) g(y)`: the
@@ -876,12 +986,17 @@ fn correction_cost() {
         })
         .collect();
     let configs = [
-        ("off", false, false),
-        ("on", true, false),
-        ("on, linear", true, true),
+        ("off", false, BoundaryParts::DEFAULT),
+        ("on, renormalised", true, renorm(BoundaryParts::DEFAULT)),
+        ("on (default: linear faces)", true, BoundaryParts::DEFAULT),
+        (
+            "on, linear beam and faces",
+            true,
+            linear(BoundaryParts::DEFAULT),
+        ),
     ];
-    let (mut build, mut camera) = (vec![Vec::new(); 3], vec![Vec::new(); 3]);
-    let mut sums = [0.0f64; 3];
+    let (mut build, mut camera) = (vec![Vec::new(); 4], vec![Vec::new(); 4]);
+    let mut sums = [0.0f64; 4];
     let passes = env_or("PASSES", 8) as u32;
     for pass in 1..=passes {
         let (ph, _) = trace_pass(&s, &settings, pass, false, &Cancel::new()).unwrap();
@@ -891,10 +1006,10 @@ fn correction_cost() {
             order.reverse();
         }
         for k in order {
-            let (_, corr, lin) = configs[k];
+            let (_, corr, parts) = configs[k];
             let mut o = opts.clone();
             o.boundary_correction = corr;
-            o.boundary_parts.local_linear = lin;
+            o.boundary_parts = parts;
             let t = Instant::now();
             let maps = PhotonMaps::build(&s, &ph, &o, pass).unwrap();
             build[k].push(t.elapsed().as_secs_f64());
@@ -929,5 +1044,5 @@ fn correction_cost() {
     }
     // what was timed did its work: the corrected image is brighter (its edges)
     assert!(sums.iter().all(|x| x.is_finite()), "{sums:?}");
-    assert!(sums[1] > sums[0] && sums[2] > sums[0], "{sums:?}");
+    assert!(sums[1..].iter().all(|&x| x > sums[0]), "{sums:?}");
 }

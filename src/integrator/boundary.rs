@@ -59,13 +59,26 @@
 //!
 //! [`BoundaryParts`] switches the parts apart (beam start and end cuts, face cuts, the
 //! map build's radius shrink near face edges) for measurement; all are on by default.
-//! `local_linear` (off by default) replaces the division by `M` with the local-linear
-//! boundary kernel `K(y) (A + B . y)` ([`linear_factor`]), whose zeroth moment over the
-//! inside part is 1 and first moment 0 (moments in closed form: [`kernel_moments`]):
-//! a renormalised truncated kernel is exact for a uniform density, the local-linear one
-//! also for a linear one (the truncated kernel's centroid lies inward, so a gradient
-//! towards the boundary reads as a bias of order `r`). Both are 1 (to the last bit)
-//! where no line reaches the disk, so both stay consistent as `r -> 0`; neither clamps.
+//! `faces_linear` (on by default) and `beam_linear` (off by default) replace the
+//! division by `M` with the local-linear boundary kernel `K(y) (A + B . y)`
+//! ([`linear_factor`]), whose zeroth moment over the inside part is 1 and first moment 0
+//! (moments in closed form: [`kernel_moments`]): a renormalised truncated kernel is
+//! exact for a uniform density, the local-linear one also for a linear one (the
+//! truncated kernel's centroid lies inward, so a gradient towards the boundary reads as
+//! a bias of order `r`). Both are 1 (to the last bit) where no line reaches the disk, so
+//! both stay consistent as `r -> 0`; neither clamps.
+//!
+//! Why local-linear for surfaces (2026-12-18, `tests/boundary_bias.rs`
+//! `corner_parts_cornell`, the empty Cornell box, 32 passes of 100 000 photons): the
+//! ceiling is lit only indirectly, and its irradiance falls towards the back wall (the
+//! wall's top strip, above the light's plane, has no direct light), so the
+//! renormalised half disk, whose centroid lies away from the wall, read the ceiling by
+//! the back wall +4.8 % (se 2.1 %) high; local-linear weights read -0.2 % (se 3.1 %),
+//! the other four groups moving by less than their standard errors. Faces alone
+//! (without the radius shrink) read -3.9 % (se 1.7 %). The price is noise at the
+//! corners (per-pass standard error about 1.5 times the renormalised one on the ceiling);
+//! the measured figures at 384 passes are in the README. The beam kernels stay
+//! renormalised: on cornell_fog local-linear beam weights moved no group and added noise.
 //!
 //! On `scenes/cornell_fog.json` (issue 15's last acceptance point; `tests/boundary_bias.rs`
 //! `corner_parts_cornell_fog`, 24 passes of 100 000 photons, 2026-12-17) the surface face
@@ -73,7 +86,7 @@
 //! of the pixel), the beam end cuts +0.1 % to +0.8 %; the beam term is 37 % to 76 % of a
 //! corner pixel, the surface maps' term 14 % to 24 % uncorrected. Local-linear weights
 //! moved no group by more than its standard error (paired, about 1 %) and raised the
-//! per-pass noise of the corner pixels by 10 % to 40 %, so they stay off. Groups 0.15
+//! per-pass noise of the corner pixels by 10 % to 40 % (beam and surface together). Groups 0.15
 //! from the edges (beyond the kernels) agree with the path tracer within 1.1 %, with and
 //! without the correction. At 96 passes (`cornell_fog_corners_match_path_tracer`) the
 //! five corner groups are -1.1 %, -2.2 %, +1.3 %, +0.3 %, -0.5 % corrected (combined se
@@ -103,21 +116,25 @@ pub struct BoundaryParts {
     pub faces: bool,
     /// Surface density radii shrunk by `sqrt(A)` near face edges (`photon`'s map build).
     pub shrink: bool,
-    /// The cut kernels made local-linear ([`linear_factor`]: zeroth moment 1 and first
-    /// moment 0 over the inside part) instead of divided by their mass; off by default
-    /// (measured: module docs).
-    pub local_linear: bool,
+    /// The cut beam kernels made local-linear ([`linear_factor`]: zeroth moment 1 and
+    /// first moment 0 over the inside part) instead of divided by their mass; off by
+    /// default (measured: module docs).
+    pub beam_linear: bool,
+    /// The cut surface kernels made local-linear instead of divided by their mass; on
+    /// by default (measured: module docs).
+    pub faces_linear: bool,
 }
 
 impl BoundaryParts {
-    /// The correction as rendered: every part on, mass-renormalised (not local-linear)
-    /// weights.
+    /// The correction as rendered: every part on, local-linear surface weights and
+    /// mass-renormalised beam weights.
     pub const DEFAULT: BoundaryParts = BoundaryParts {
         beam_start: true,
         beam_end: true,
         faces: true,
         shrink: true,
-        local_linear: false,
+        beam_linear: false,
+        faces_linear: true,
     };
 }
 

@@ -36,8 +36,9 @@
 //!   beam kernels are renormalised over the part of their disk on the inner side of the
 //!   segment's end planes (the surface the ray left, unless it is a null surface inside
 //!   one medium or the camera; the surface it ends on; the global medium's box faces),
-//!   photons beyond an end plane dropped; the surface kernels over the part of the disk
-//!   inside the hit's quad or box face ([`crate::integrator::boundary`]).
+//!   photons beyond an end plane dropped; the surface kernels made local-linear over the
+//!   part of the disk inside the hit's quad or box face (zeroth moment 1, first moment 0
+//!   there: `BoundaryParts::faces_linear`; [`crate::integrator::boundary`]).
 //!
 //! `max_depth` bounds the surface events of the camera path. Each camera sample uses
 //! one buffer for the query hits (reused: no allocation per query once it has grown).
@@ -342,7 +343,7 @@ impl Estimator<'_> {
                     hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
                         .map(|h| (h.p, h.ng))
                 };
-                BeamCuts::new(sub.o, sub.d, start, end).local_linear(parts.local_linear)
+                BeamCuts::new(sub.o, sub.d, start, end).local_linear(parts.beam_linear)
             } else {
                 BeamCuts::NONE
             };
@@ -571,7 +572,7 @@ impl Estimator<'_> {
         let correct = self.opts.boundary_correction && self.opts.boundary_parts.faces;
         let cuts = match self.scene.geometry.shapes()[hit.shape as usize].face(hit.prim) {
             Some(face) if correct => {
-                FaceCuts::new(&face, hit.p).local_linear(self.opts.boundary_parts.local_linear)
+                FaceCuts::new(&face, hit.p).local_linear(self.opts.boundary_parts.faces_linear)
             }
             _ => FaceCuts::NONE,
         };

@@ -96,7 +96,7 @@
 //! | `final_gather` | one gather ray at the first diffuse hit | false |
 //! | `max_depth` | events per photon path and surface events per camera path | scene `render.max_depth` |
 //! | `boundary_correction` | renormalise kernels cut by segment ends and face edges ([`crate::integrator::boundary`]) | true |
-//! | `boundary_parts` | diagnostic: which parts of the correction apply, and local-linear weights ([`BoundaryParts`]) | every part, mass-renormalised |
+//! | `boundary_parts` | diagnostic: which parts of the correction apply, and local-linear weights ([`BoundaryParts`]) | every part; local-linear surface weights, mass-renormalised beam weights |
 //! | `terms` | diagnostic: which terms of the camera estimate are summed ([`Terms`]) | all |
 
 pub mod balance;
