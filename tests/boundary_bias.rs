@@ -335,7 +335,7 @@ const fn linear(p: BoundaryParts) -> BoundaryParts {
     }
 }
 
-/// `p` with mass-renormalised weights (beam and surface: the default before 2026-12-18).
+/// `p` with mass-renormalised weights (beam and surface: the default before 2026-12-17).
 const fn renorm(p: BoundaryParts) -> BoundaryParts {
     BoundaryParts {
         beam_linear: false,
@@ -488,10 +488,10 @@ fn pooled(t: &[GroupDiff]) -> (f64, f64, f64, f64) {
 /// 1 %, each group within 1 % + 3 SE, the uncorrected mean low by more than 1 % + 3 SE;
 /// at 384 passes (`HB_SCALE=2`) and more each group's point estimate within 1 %
 /// ([`strict_at_passes`]). 192 passes and 16 path batches; `HB_SCALE=k` multiplies both
-/// by `k` (the first ones unchanged). The mass-renormalised surface weights (the default until 2026-12-18)
+/// by `k` (the first ones unchanged). The mass-renormalised surface weights (the default until 2026-12-17)
 /// are printed too, on the same photons.
 #[test]
-#[ignore = "slow (about 2 minutes on two busy cores): cargo test --release --test boundary_bias -- --ignored"]
+#[ignore = "slow (about 5 minutes on two busy cores): cargo test --release --test boundary_bias cornell_corners -- --ignored"]
 fn cornell_corners_match_path_tracer() {
     let s = empty_cornell();
     let groups = corner_targets();
@@ -499,7 +499,7 @@ fn cornell_corners_match_path_tracer() {
     let rays = corner_rays(&s, &groups);
     assert_eq!(rays.len(), ng * groups[0].1.len(), "every target is seen");
     let scale = env_or("SCALE", 1).max(1);
-    // 192 passes and 16 path batches at scale 1 (96 and 8 until 2026-12-18: the
+    // 192 passes and 16 path batches at scale 1 (96 and 8 until 2026-12-17: the
     // local-linear surface weights' noise needs the passes for the pooled se bound)
     let pt = path_reference(&s, &rays, ng, 16 * scale, |_| 768);
     let variants = [
@@ -510,7 +510,7 @@ fn cornell_corners_match_path_tracer() {
     let passes = 192 * scale as u32;
     let v = photon_variants(&s, &rays, ng, 100_000, passes, &variants);
     // printed only: the mass-renormalised surface weights (the default until
-    // 2026-12-18) as "corrected", for their bias and noise
+    // 2026-12-17) as "corrected", for their bias and noise
     eprintln!("mass-renormalised surface weights:");
     corner_table(&groups, &pt, &v[2], &v[1]);
     eprintln!("default (local-linear surface weights):");
@@ -562,7 +562,7 @@ fn cornell_fog_corners_match_path_tracer() {
         &s,
         &rays,
         ng,
-        // 16 batches at scale 1 (8 until 2026-12-18: the local-linear surface weights'
+        // 16 batches at scale 1 (8 until 2026-12-17: the local-linear surface weights'
         // noise needs the path tracer's share of the se below the bound)
         16 * scale,
         |g| {
@@ -576,7 +576,7 @@ fn cornell_fog_corners_match_path_tracer() {
     ];
     let v = photon_variants(&s, &rays, ng, 100_000, 96 * scale as u32, &variants);
     // printed only: the mass-renormalised surface weights (the default until
-    // 2026-12-18) as "corrected", for their bias and noise
+    // 2026-12-17) as "corrected", for their bias and noise
     eprintln!("mass-renormalised surface weights:");
     corner_table(&groups, &pt, &v[2], &v[1]);
     eprintln!("default (local-linear surface weights):");

@@ -68,7 +68,7 @@
 //! a bias of order `r`). Both are 1 (to the last bit) where no line reaches the disk, so
 //! both stay consistent as `r -> 0`; neither clamps.
 //!
-//! Why local-linear for surfaces (2026-12-18, `tests/boundary_bias.rs`
+//! Why local-linear for surfaces (2026-12-17, `tests/boundary_bias.rs`
 //! `corner_parts_cornell`, the empty Cornell box, 32 passes of 100 000 photons): the
 //! ceiling is lit only indirectly, and its irradiance falls towards the back wall (the
 //! wall's top strip, above the light's plane, has no direct light), so the
