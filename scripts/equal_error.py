@@ -21,7 +21,8 @@ For each scene it
    reference's own noise (the weighted spread of its four parts) is subtracted from
    every squared error, and the two renderers' references are compared (their relative
    difference beyond noise is printed: it is the floor no contender can go below);
-3. runs each contender at doubling budgets until it reaches the target (or --max-cpu):
+3. runs each contender at doubling budgets (Mitsuba's by 4: its `ldsampler` renders
+   4^k samples per pixel) until it reaches the target (or --max-cpu):
    Mitsuba `volpath` (scalar_rgb, rendered by a child Python: the CPU time of importing
    mitsuba there is measured once and subtracted), hashbeam `path`, hashbeam
    `photon` at the scene's photon settings before the automatic balance (`render.photons`
@@ -418,7 +419,9 @@ def main():
                 k += 1
                 if (e <= a.target and er <= a.target) or cpu >= a.max_cpu:
                     break
-                n *= 2
+                # Mitsuba's ldsampler renders 4^k samples per pixel (it rounds other counts
+                # up): its budgets step by 4 so that no two runs render the same count
+                n *= 4 if label_c.startswith("Mitsuba") else 2
             res.append((label_c, time_to(pts, a.target), time_to(pts_r, a.target)))
         rows.append((name, label, noise, floor, res, (w_hb, a.ref_weights)))
     lines = [head, "",
