@@ -314,12 +314,14 @@ impl Variant {
     }
 }
 
-/// Parts of the correction by name: `b` beam start, `e` beam end, `f` faces, `s` shrink
-/// (the default weights: local-linear surface, mass-renormalised beam kernels).
+/// Parts of the correction by name: `b` beam start, `e` beam end (the medium box's side
+/// planes with either), `f` faces, `s` shrink (the default weights: local-linear surface,
+/// mass-renormalised beam kernels).
 const fn parts(b: bool, e: bool, f: bool, s: bool) -> BoundaryParts {
     BoundaryParts {
         beam_start: b,
         beam_end: e,
+        beam_sides: b || e,
         faces: f,
         shrink: s,
         ..BoundaryParts::DEFAULT
@@ -774,6 +776,14 @@ fn corner_parts_cornell_fog() {
         Variant::new("corrected", true, BoundaryParts::DEFAULT),
         Variant::new("corrected, renorm", true, renorm(BoundaryParts::DEFAULT)),
         Variant::new("corrected, linear", true, linear(BoundaryParts::DEFAULT)),
+        Variant::new(
+            "corrected, no sides",
+            true,
+            BoundaryParts {
+                beam_sides: false,
+                ..BoundaryParts::DEFAULT
+            },
+        ),
         Variant::new("beam only", true, parts(true, true, false, false)),
         Variant::new("faces+shrink", true, parts(false, false, true, true)),
         Variant::new(

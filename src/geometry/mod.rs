@@ -41,7 +41,7 @@ pub mod triangle;
 
 pub use bvh::Bvh;
 pub use mesh::TriangleMesh;
-pub use shape::{Disk, Face, Shape, Sphere};
+pub use shape::{ConvexHull, Disk, Face, Shape, Sphere};
 
 use crate::math::{Aabb, Ray, Vec2, Vec3};
 

@@ -147,12 +147,95 @@ impl Face {
     }
 }
 
+/// A convex region: the points `x` with `n . (x - q) <= 0` for every plane `(q, n)` (a
+/// point `q` of the plane, the unit outward normal `n`). What a medium box is to the
+/// beam estimate's boundary correction ([`Shape::convex_hull`], and the global medium's
+/// box by [`ConvexHull::from_aabb`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConvexHull {
+    /// The bounding planes, as (point, unit outward normal).
+    pub planes: Vec<(Vec3, Vec3)>,
+}
+
+impl ConvexHull {
+    /// The six faces of the box `b`.
+    ///
+    /// ```
+    /// use hashbeam::geometry::shape::ConvexHull;
+    /// use hashbeam::math::{Aabb, Vec3};
+    /// let hull = ConvexHull::from_aabb(&Aabb::from_corners(Vec3::ZERO, Vec3::ONE));
+    /// assert_eq!(hull.planes.len(), 6);
+    /// assert!(hull.contains(Vec3::splat(0.5), 0.0));
+    /// assert!(!hull.contains(Vec3::new(0.5, 1.1, 0.5), 0.0));
+    /// ```
+    pub fn from_aabb(b: &Aabb) -> Self {
+        let mut planes = Vec::with_capacity(6);
+        for a in 0..3 {
+            let mut n = Vec3::ZERO;
+            n[a] = -1.0;
+            planes.push((b.min, n));
+            n[a] = 1.0;
+            planes.push((b.max, n));
+        }
+        ConvexHull { planes }
+    }
+
+    /// True when `p` lies inside every plane or within `eps` outside it.
+    pub fn contains(&self, p: Vec3, eps: f32) -> bool {
+        self.planes.iter().all(|&(q, n)| n.dot(p - q) <= eps)
+    }
+}
+
 impl Shape {
     /// The planar face that primitive `prim` lies on, when its boundary is known: the
     /// parallelogram of a quad or box face ([`TriangleMesh::quad_face`]), a disk; `None`
     /// for spheres (no boundary) and loaded meshes.
     pub fn face(&self, prim: u32) -> Option<Face> {
         self.face_of(prim)
+    }
+
+    /// The shape as a convex region, when it is a closed convex polyhedron of
+    /// parallelogram faces (a box, transformed or not; built from a `box` or a closed set
+    /// of quad faces): one plane per face, normals pointing away from the corners'
+    /// centroid. `None` for spheres, disks, a single quad, loaded meshes, and any set of
+    /// faces that is open (the faces' area vectors do not sum to zero within `1e-4` of
+    /// their total area) or not convex (a corner more than `1e-4` of the size outside a
+    /// face's plane).
+    pub fn convex_hull(&self) -> Option<ConvexHull> {
+        let faces = self.faces();
+        if faces.len() < 4 {
+            return None;
+        }
+        let mut corners = Vec::with_capacity(4 * faces.len());
+        let mut quads = Vec::with_capacity(faces.len());
+        for f in &faces {
+            let Face::Parallelogram { corner, e1, e2 } = *f else {
+                return None;
+            };
+            corners.extend([corner, corner + e1, corner + e2, corner + e1 + e2]);
+            quads.push((corner, e1.cross(e2)));
+        }
+        let centroid = corners.iter().copied().sum::<Vec3>() / corners.len() as f32;
+        let size = corners
+            .iter()
+            .map(|c| (*c - centroid).length())
+            .fold(0.0f32, f32::max);
+        let (mut area_sum, mut area) = (Vec3::ZERO, 0.0f32);
+        let mut planes = Vec::with_capacity(quads.len());
+        for (q, a) in quads {
+            let len = a.length();
+            if len <= 0.0 || !len.is_finite() {
+                return None;
+            }
+            let n = if a.dot(centroid - q) > 0.0 { -a / len } else { a / len };
+            area_sum += n * len;
+            area += len;
+            planes.push((q, n));
+        }
+        let hull = ConvexHull { planes };
+        let closed = area_sum.length() <= 1e-4 * area;
+        let convex = corners.iter().all(|&c| hull.contains(c, 1e-4 * size));
+        (closed && convex && size > 0.0).then_some(hull)
     }
 
     /// Every planar face of the shape whose boundary is known ([`Shape::face`] of each
@@ -358,6 +441,41 @@ impl Shape {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A rotated, translated box is a convex hull with its six planes (every corner on
+    /// three of them, the centre inside all); a single quad and a sphere are not.
+    #[test]
+    fn box_is_a_convex_hull() {
+        let mut m = TriangleMesh::cuboid(Vec3::new(-0.3, 0.0, -0.3), Vec3::new(0.3, 1.2, 0.3));
+        let xf = crate::math::Mat4::from_translation(Vec3::new(-0.4, 0.0, -0.4))
+            * crate::math::Mat4::from_rotation_y(20f32.to_radians());
+        m.transform(&xf);
+        let corners = m.positions.clone();
+        let hull = Shape::Mesh(m).convex_hull().expect("a box is convex");
+        assert_eq!(hull.planes.len(), 6);
+        let centre = corners.iter().copied().sum::<Vec3>() / 8.0;
+        assert!(hull.contains(centre, 0.0));
+        for c in &corners {
+            let on = hull
+                .planes
+                .iter()
+                .filter(|&&(q, n)| n.dot(*c - q).abs() < 1e-5)
+                .count();
+            assert_eq!(on, 3, "corner {c} on {on} planes");
+            assert!((hull.planes.iter().map(|p| p.1.length()).sum::<f32>() - 6.0).abs() < 1e-5);
+        }
+        // 1 mm outside the top face, seen from its planes
+        let top = xf.transform_point3(Vec3::new(0.0, 1.201, 0.0));
+        assert!(!hull.contains(top, 1e-4));
+        assert!(hull.contains(top, 2e-3));
+        let quad = TriangleMesh::quad(Vec3::ZERO, Vec3::X, Vec3::Z);
+        assert!(Shape::Mesh(quad).convex_hull().is_none());
+        let ball = Sphere {
+            center: Vec3::ZERO,
+            radius: 1.0,
+        };
+        assert!(Shape::Sphere(ball).convex_hull().is_none());
+    }
 
     #[test]
     fn sphere_hits_near_and_far() {

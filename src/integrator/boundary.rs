@@ -44,9 +44,16 @@
 //!   end's plane (unit normal `n`, ray direction `d`) cuts the disk at `x(t)` along the
 //!   line at in-disk distance `|t - t_end| |n . d| / |n x d|`: rays normal to the plane
 //!   are never cut. The planes are the tangent planes at the ends (exact for planar
-//!   boundaries; on curved ones an `O(r / R)` error in the cut part). *Not captured*:
-//!   boundaries that the segment does not end on, e.g. a side wall nearly parallel to the
-//!   ray (the disk at a point of a ray grazing a wall reaches into the wall).
+//!   boundaries; on curved ones an `O(r / R)` error in the cut part).
+//! * **Beam sides** ([`BeamCuts::with_hull`]): the faces of a box known to hold the
+//!   segment's medium ([`crate::scene::Scene::medium_hull`]: the global medium's box, or
+//!   a `box` shape with the medium inside) that come within the map's largest radius of
+//!   the segment, whether it ends on them or not: a ray grazing a medium box's face (the
+//!   floor of a fog box, seen from a camera above it) has the disks along it cut by that
+//!   face. A plane at signed distance `s(t) = n . (x(t) - q)` cuts the disk at `x(t)` at
+//!   the in-disk distance `-s(t) / |n x d|` (the end cuts' formula is the case
+//!   `s(t_end) = 0`). *Not captured*: boundaries of other shapes (a ball or a mesh in the
+//!   medium, a box's outside) that the segment does not end on.
 //! * **Surface** ([`FaceCuts`]): the edges of the hit's planar face when the shape knows
 //!   it ([`crate::geometry::Shape::face`]: quads and box faces, parallelograms; disks, by
 //!   the tangent line of the rim nearest the hit, a half-plane that contains the disk, so
@@ -92,7 +99,7 @@
 //! five corner groups are -1.1 %, -2.2 %, +1.3 %, +0.3 %, -0.5 % corrected (combined se
 //! 0.5 % to 0.9 %), -9 % to -17 % uncorrected.
 
-use crate::geometry::Face;
+use crate::geometry::{ConvexHull, Face};
 use crate::integrator::kernel::{Kernel, kernel_weight};
 use crate::math::{Vec2, Vec3};
 use glam::DVec2;
@@ -112,6 +119,10 @@ pub struct BoundaryParts {
     pub beam_start: bool,
     /// Beam kernels cut at the plane of the surface a camera segment ends on.
     pub beam_end: bool,
+    /// Beam kernels cut at the planes of the box holding the segment's medium
+    /// ([`crate::scene::Scene::medium_hull`]) that the segment does not end on: the
+    /// faces a ray grazes.
+    pub beam_sides: bool,
     /// Surface kernels renormalised over the part of their disk inside the hit's face.
     pub faces: bool,
     /// Surface density radii shrunk by `sqrt(A)` near face edges (`photon`'s map build).
@@ -131,6 +142,7 @@ impl BoundaryParts {
     pub const DEFAULT: BoundaryParts = BoundaryParts {
         beam_start: true,
         beam_end: true,
+        beam_sides: true,
         faces: true,
         shrink: true,
         beam_linear: false,
@@ -436,27 +448,63 @@ fn mass_inside(kernel: Kernel, radius_sq: f32, lines: &[(Vec2, f32)]) -> Option<
     Some(kernel_mass(kernel, &unit[..k]))
 }
 
-/// One cutting plane of a beam segment, projected into the disk plane.
+/// Most cutting planes of one beam segment ([`BeamCuts`]): its two ends and the planes
+/// of a medium box within reach.
+pub const MAX_BEAM_CUTS: usize = 8;
+
+/// One cutting plane of a beam segment, projected into the disk plane: the disk at
+/// `x(t)` is cut by the line at in-disk distance `h(t) = -(c0 + c1 t)`.
 #[derive(Clone, Copy, Debug)]
 struct BeamCut {
     /// A point of the plane.
     q: Vec3,
     /// Unit outward normal (away from the segment's inside).
     o: Vec3,
-    /// Ray parameter where the ray meets the plane.
-    t: f32,
-    /// `|n . d| / |n x d|`: in-disk distance of the line per unit of `|t - t_end|`.
-    slope: f32,
+    /// `n . (o - q) / |n x d|`: minus the in-disk distance at `t = 0`.
+    c0: f32,
+    /// `n . d / |n x d|`: its rate along the ray.
+    c1: f32,
     /// The line's outward normal in the disk frame.
     n2: Vec2,
 }
 
+impl BeamCut {
+    const NONE: BeamCut = BeamCut {
+        q: Vec3::ZERO,
+        o: Vec3::X,
+        c0: 0.0,
+        c1: 0.0,
+        n2: Vec2::X,
+    };
+
+    /// The plane through `q` with unit outward normal `n` as a cut of the disks along
+    /// `o + t d` (frame `frame` perpendicular to `d`); `None` when the plane is (nearly)
+    /// perpendicular to the ray: the disks are parallel to it and no line cuts them.
+    fn new(o: Vec3, d: Vec3, frame: (Vec3, Vec3), q: Vec3, n: Vec3) -> Option<BeamCut> {
+        let perp = n - n.dot(d) * d;
+        let sin = perp.length();
+        if sin < 1e-4 || !sin.is_finite() {
+            return None;
+        }
+        let p = perp / sin;
+        Some(BeamCut {
+            q,
+            o: n,
+            c0: n.dot(o - q) / sin,
+            c1: n.dot(d) / sin,
+            n2: Vec2::new(p.dot(frame.0), p.dot(frame.1)),
+        })
+    }
+}
+
 /// The cutting planes of one camera segment in a medium, for [`BeamCuts::weight`]: at
-/// most one per end (module docs). Empty cuts ([`BeamCuts::NONE`]) give the plain kernel
-/// weight.
+/// most one per end ([`BeamCuts::new`]) and the planes of a box holding the medium
+/// ([`BeamCuts::with_hull`]; module docs). Empty cuts ([`BeamCuts::NONE`]) give the
+/// plain kernel weight.
 #[derive(Clone, Copy, Debug)]
 pub struct BeamCuts {
-    cuts: [Option<BeamCut>; 2],
+    cuts: [BeamCut; MAX_BEAM_CUTS],
+    len: usize,
     /// The segment's origin and direction, and the disk frame (for local-linear weights).
     o: Vec3,
     d: Vec3,
@@ -467,7 +515,8 @@ pub struct BeamCuts {
 impl BeamCuts {
     /// No correction.
     pub const NONE: BeamCuts = BeamCuts {
-        cuts: [None, None],
+        cuts: [BeamCut::NONE; MAX_BEAM_CUTS],
+        len: 0,
         o: Vec3::ZERO,
         d: Vec3::Z,
         frame: (Vec3::X, Vec3::Y),
@@ -485,53 +534,85 @@ impl BeamCuts {
     /// on the plane through `start.0` with normal `start.1` and whose end on `end`'s
     /// (`None`: that end is not a boundary, e.g. the camera inside the medium). A plane
     /// (nearly) perpendicular to the ray cuts nothing, nor does one (nearly) parallel to
-    /// it (the segment would not end on it).
+    /// it (the segment would not end on it; an end's plane is the tangent plane of a
+    /// possibly curved surface, not to be extended along a grazing ray).
     pub fn new(o: Vec3, d: Vec3, start: Option<(Vec3, Vec3)>, end: Option<(Vec3, Vec3)>) -> Self {
         let frame = d.any_orthonormal_pair();
-        let cut = |plane: Option<(Vec3, Vec3)>, sign: f32| -> Option<BeamCut> {
-            let (q, n) = plane?;
-            let n = n.normalize_or_zero();
-            let cos = n.dot(d);
-            // outward: against d at the start (sign -1), along d at the end (sign +1)
-            let o_n = if cos * sign >= 0.0 { n } else { -n };
-            let cos = cos.abs();
-            let perp = o_n - o_n.dot(d) * d;
-            let sin = perp.length();
-            if cos < 1e-4 || sin < 1e-4 {
-                return None;
-            }
-            let t = n.dot(q - o) / n.dot(d);
-            if !t.is_finite() {
-                return None;
-            }
-            let p = perp / sin;
-            Some(BeamCut {
-                q,
-                o: o_n,
-                t,
-                slope: cos / sin,
-                n2: Vec2::new(p.dot(frame.0), p.dot(frame.1)),
-            })
-        };
-        BeamCuts {
-            cuts: [cut(start, -1.0), cut(end, 1.0)],
+        let mut cuts = BeamCuts {
             o,
             d,
             frame,
-            linear: false,
+            ..BeamCuts::NONE
+        };
+        for (plane, sign) in [(start, -1.0f32), (end, 1.0)] {
+            let Some((q, n)) = plane else {
+                continue;
+            };
+            let n = n.normalize_or_zero();
+            // outward: against d at the start, along d at the end
+            let n = if n.dot(d) * sign >= 0.0 { n } else { -n };
+            if n.dot(d).abs() < 1e-4 {
+                continue;
+            }
+            if let Some(c) = BeamCut::new(o, d, frame, q, n) {
+                cuts.push(c);
+            }
+        }
+        cuts
+    }
+
+    /// These cuts and the planes of `hull` (a convex region holding the medium, outward
+    /// normals) that come within `reach` of the segment `[0, len]` (the largest kernel
+    /// radius: the others cut no disk), except those that coincide with a cut already
+    /// there (an end on the hull's face: within `1e-4 reach`, normals within `1e-6`).
+    /// Side planes are exact planes, so unlike the ends they cut at any angle: a ray
+    /// grazing a medium box's face has its disks cut by it all along.
+    pub fn with_hull(mut self, hull: &ConvexHull, reach: f32, len: f32) -> Self {
+        let (o, d) = (self.o, self.d);
+        for &(q, n) in &hull.planes {
+            // the segment is inside: its distance to the plane is least at an end
+            let s0 = n.dot(o - q);
+            let s1 = s0 + len * n.dot(d);
+            let dist = -(s0.max(s1));
+            if !(dist < reach) {
+                continue;
+            }
+            let same = self.cuts[..self.len]
+                .iter()
+                .any(|c| c.o.dot(n) > 1.0 - 1e-6 && n.dot(c.q - q).abs() <= 1e-4 * reach);
+            if same {
+                continue;
+            }
+            if let Some(c) = BeamCut::new(o, d, self.frame, q, n) {
+                self.push(c);
+            }
+        }
+        self
+    }
+
+    fn push(&mut self, c: BeamCut) {
+        if self.len < MAX_BEAM_CUTS {
+            self.cuts[self.len] = c;
+            self.len += 1;
         }
     }
 
-    /// True when no end cuts.
+    /// True when nothing cuts.
     pub fn is_none(&self) -> bool {
-        self.cuts.iter().all(Option::is_none)
+        self.len == 0
+    }
+
+    /// Number of cutting planes.
+    pub fn count(&self) -> usize {
+        self.len
     }
 
     /// The renormalised kernel weight of a photon at `x` reported by a crossing query
     /// with `t_proj` (projection of `x` on the ray) and squared distance `dist_sq` from
     /// the ray, radius squared `radius_sq`: [`kernel_weight`] divided by the kernel mass
     /// of the disk at `x(t_proj)` inside the cuts, 0 for a photon beyond a cut; exactly
-    /// [`kernel_weight`] when no cut comes within the radius.
+    /// [`kernel_weight`] when no cut comes within the radius. At most 4 cuts (the
+    /// nearest planes in the order they were added) count at one disk.
     #[inline]
     pub fn weight(
         &self,
@@ -541,18 +622,20 @@ impl BeamCuts {
         t_proj: f32,
         x: Vec3,
     ) -> f32 {
-        let mut lines = [(Vec2::X, 0.0f32); 2];
+        let mut lines = [(Vec2::X, 0.0f32); 4];
         let mut k = 0;
-        for c in self.cuts.iter().flatten() {
-            let h = (t_proj - c.t).abs() * c.slope;
+        for c in &self.cuts[..self.len] {
+            let h = (-(c.c0 + c.c1 * t_proj)).max(0.0);
             if h * h >= radius_sq {
                 continue;
             }
             if c.o.dot(x - c.q) > 0.0 {
                 return 0.0;
             }
-            lines[k] = (c.n2, h);
-            k += 1;
+            if k < lines.len() {
+                lines[k] = (c.n2, h);
+                k += 1;
+            }
         }
         if k == 0 {
             return kernel_weight(kernel, dist_sq, radius_sq);
@@ -841,6 +924,62 @@ mod tests {
         let above = d * t + Vec3::new(c, 0.0, s) * 0.09;
         assert!(above.z > 0.0);
         assert_eq!(cuts.weight(k, 0.0081, r * r, t, above), 0.0);
+    }
+
+    /// A ray parallel to a box's floor at height `y`: the floor's plane cuts every disk
+    /// along it at `y / r` (the one-line mass of [`kernel_mass`]); planes beyond the
+    /// reach add no cut, and an end on a hull face is not cut twice.
+    #[test]
+    fn hull_sides_cut_a_grazing_ray() {
+        let hull = ConvexHull::from_aabb(&crate::math::Aabb::from_corners(
+            Vec3::ZERO,
+            Vec3::new(4.0, 2.0, 2.0),
+        ));
+        let (y, r) = (0.03f32, 0.1f32);
+        let o = Vec3::new(0.5, y, 0.5);
+        let d = Vec3::new(1.0, 0.0, 0.3).normalize();
+        let len = 3.5 / d.x; // ends on the face x = 4, obliquely
+        let end = Some((o + d * len, Vec3::X));
+        let ends = BeamCuts::new(o, d, None, end);
+        assert_eq!(ends.count(), 1);
+        let cuts = ends.with_hull(&hull, r, len);
+        // the floor (the end's face x = 4 is there already; the others beyond reach)
+        assert_eq!(cuts.count(), 2);
+        for k in [Kernel::Constant, Kernel::Biweight] {
+            let want = kernel_mass(k, &[Line { n: Vec2::X, h: y / r }]);
+            let t = 1.7;
+            let x = o + d * t; // on the axis
+            let w = cuts.weight(k, 0.0, r * r, t, x);
+            let plain = kernel_weight(k, 0.0, r * r);
+            assert!((w * want / plain - 1.0).abs() < 1e-5, "{k:?} {w} {want} {plain}");
+            // without the hull the disk is whole there
+            assert_eq!(ends.weight(k, 0.0, r * r, t, x), plain);
+        }
+        // near the end: the floor and the end's plane, whose lines in the disk are
+        // perpendicular (the end's normal has no part along the floor's)
+        let t = len - 0.01;
+        let (cos, sin) = (d.x, (1.0 - d.x * d.x).sqrt());
+        let h_end = (len - t) * cos / sin;
+        assert!(h_end < r);
+        let k = Kernel::Biweight;
+        let want = kernel_mass(
+            k,
+            &[
+                Line { n: Vec2::X, h: y / r },
+                Line {
+                    n: Vec2::Y,
+                    h: h_end / r,
+                },
+            ],
+        );
+        let got = cuts.weight(k, 0.0, r * r, t, o + d * t) / kernel_weight(k, 0.0, r * r);
+        assert!((got * want - 1.0).abs() < 1e-4, "{got} {want}");
+        // a wide reach brings in the side walls and the start's face x = 0 too
+        let wide = BeamCuts::new(o, d, None, end).with_hull(&hull, 1.5, len);
+        assert_eq!(wide.count(), 5);
+        // a photon below the floor is dropped
+        let below = o + d * 1.0 + Vec3::new(0.0, -0.04, 0.0);
+        assert_eq!(cuts.weight(k, 0.04f32.powi(2), r * r, 1.0, below), 0.0);
     }
 
     /// The face cuts of a square at a corner: two perpendicular lines.

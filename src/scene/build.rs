@@ -6,7 +6,7 @@ use super::{LightMedium, MediumInterface, RenderSettings, Scene, ShapeInfo, Volu
 use crate::camera::{Camera, PixelFilter};
 use crate::error::{Error, Result};
 use crate::film::read_exr;
-use crate::geometry::{Disk, Geometry, Shape, Sphere, TriangleMesh};
+use crate::geometry::{ConvexHull, Disk, Geometry, Shape, Sphere, TriangleMesh};
 use crate::light::{Environment, Light, LightSampler, LightSelector};
 use crate::material::Material;
 use crate::math::{Aabb, Frame, Mat3, Mat4, Vec2, Vec3, Vec4};
@@ -1695,7 +1695,9 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         settings,
         light_media: Vec::new(),
         sensors,
+        medium_hulls: Vec::new(),
     };
+    scene.medium_hulls = medium_hulls(&scene);
     scene.light_media = light_media(&scene, &named_media);
     // an arbitrary direction, unlikely to graze edges of axis-aligned geometry
     let probe = Vec3::new(0.267_261_24, 0.801_783_7, 0.534_522_5);
@@ -1711,6 +1713,30 @@ pub(super) fn build(ctx: &Ctx, desc: SceneDesc) -> Result<Scene> {
         scene.sensors[i].medium = m;
     }
     Ok(scene)
+}
+
+/// [`Scene::medium_hulls`]: the global medium's box, and the convex shapes that have a
+/// medium inside (and not the same one outside).
+fn medium_hulls(scene: &Scene) -> Vec<Vec<ConvexHull>> {
+    let mut hulls = vec![Vec::new(); scene.media.len()];
+    if let Some(g) = scene.global_medium {
+        hulls[g as usize].push(ConvexHull::from_aabb(&scene.world_bounds));
+    }
+    for (shape, info) in scene.geometry.shapes().iter().zip(&scene.shapes) {
+        let Some(mi) = info.media else {
+            continue;
+        };
+        let Some(m) = mi.interior.filter(|&m| mi.exterior != Some(m)) else {
+            continue;
+        };
+        if Some(m) == scene.global_medium {
+            continue;
+        }
+        if let Some(h) = shape.convex_hull() {
+            hulls[m as usize].push(h);
+        }
+    }
+    hulls
 }
 
 /// The emissive media as photon sources ([`VolumeEmitter`]) and the photon source

@@ -41,7 +41,7 @@ pub use build::{
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::geometry::{Geometry, SurfaceHit};
+use crate::geometry::{ConvexHull, Geometry, SurfaceHit};
 use crate::light::{Environment, Light, LightSampler, LightSelector};
 use crate::material::Material;
 use crate::math::{Aabb, Ray, Vec3};
@@ -190,6 +190,12 @@ pub struct Scene {
     pub light_media: Vec<LightMedium>,
     /// The measuring instruments of `sensors` (`hashbeam measure`), with their media.
     pub sensors: Vec<Sensor>,
+    /// Per medium (parallel to `media`), the convex regions known to contain it: for the
+    /// global medium [`Scene::world_bounds`]; for another medium the
+    /// [`Shape::convex_hull`](crate::geometry::Shape::convex_hull) of each shape that has
+    /// it inside and another medium (or vacuum) outside. Empty where none is known.
+    /// [`Scene::medium_hull`] picks one for a point.
+    pub medium_hulls: Vec<Vec<ConvexHull>>,
 }
 
 impl Scene {
@@ -347,6 +353,19 @@ impl Scene {
             ray = hit.spawn(d);
         }
         self.global_medium
+    }
+
+    /// A convex region known to contain the part of medium `m` around `p` (a point in
+    /// `m`): the first of [`Scene::medium_hulls`]`[m]` that holds `p` (within `1e-4` of
+    /// the scene's size). The medium may be smaller (shapes inside it), never larger, so
+    /// no photon of `m` lies outside: the beam estimate's kernels are cut at its planes
+    /// ([`crate::integrator::boundary::BeamCuts::with_hull`]).
+    pub fn medium_hull(&self, m: u32, p: Vec3) -> Option<&ConvexHull> {
+        let eps = 1e-4 * (self.world_bounds.max - self.world_bounds.min).length();
+        self.medium_hulls
+            .get(m as usize)?
+            .iter()
+            .find(|h| h.contains(p, eps))
     }
 
     /// The end of medium `m` along `ray` (unit direction) before `t_max`: the global

@@ -344,7 +344,18 @@ impl Estimator<'_> {
                     hit.filter(|h| bounds_medium(scene, h, ray.d, Some(m)))
                         .map(|h| (h.p, h.ng))
                 };
-                BeamCuts::new(sub.o, sub.d, start, end).local_linear(parts.beam_linear)
+                let cuts = BeamCuts::new(sub.o, sub.d, start, end);
+                let len = t1 - t0;
+                let hull = parts
+                    .beam_sides
+                    .then(|| scene.medium_hull(m, sub.at(0.5 * len)))
+                    .flatten();
+                let reach = self.maps.volume(m).map_or(0.0, |v| v.radius_max);
+                match hull {
+                    Some(hull) if reach > 0.0 => cuts.with_hull(hull, reach, len),
+                    _ => cuts,
+                }
+                .local_linear(parts.beam_linear)
             } else {
                 BeamCuts::NONE
             };

@@ -108,6 +108,9 @@ pub struct PhotonMap {
     pub normal: Vec<Vec3>,
     /// Kernel radius squared per photon.
     pub radius_sq: Vec<f32>,
+    /// The largest kernel radius (0 for an empty map): how far from a query a photon
+    /// can count.
+    pub radius_max: f32,
     /// The index over the spheres `(position, sqrt(radius_sq))`.
     pub index: Index,
     /// Time of the density radii and the index build.
@@ -258,6 +261,7 @@ impl PhotonMap {
                 power: Vec::new(),
                 normal: Vec::new(),
                 radius_sq: Vec::new(),
+                radius_max: 0.0,
                 index: Index::build(kind, &[], &plain).map_err(Error::from)?,
                 build_time: t0.elapsed(),
                 radii_time,
@@ -270,6 +274,7 @@ impl PhotonMap {
             .map(|(&c, &r)| Sphere::new(c, r * scale))
             .collect();
         let radius_sq = spheres.iter().map(|s| s.radius * s.radius).collect();
+        let radius_max = spheres.iter().map(|s| s.radius).fold(0.0f32, f32::max);
         let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
         Ok(PhotonMap {
             key,
@@ -278,6 +283,7 @@ impl PhotonMap {
             power,
             normal,
             radius_sq,
+            radius_max,
             index,
             build_time: t0.elapsed(),
             radii_time,
