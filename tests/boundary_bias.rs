@@ -4,6 +4,8 @@
 //! * `oblique_slab_single_scatter`: the beam estimate through a slab seen at 60 degrees
 //!   from its normal, against the closed-form single-scattered radiance, corrected and
 //!   uncorrected, each also against its exact mean at the finite radius (quadrature).
+//! * `grazing_slab_single_scatter`: the same slab seen along rays parallel to its floor,
+//!   close to it (the beam's side cuts), against the exact means at the radius.
 //! * `cornell_corners_match_path_tracer`: radiance at points next to the Cornell box's
 //!   edges, photon integrator at 100 000 photons per pass against the path tracer.
 //!
@@ -167,6 +169,129 @@ fn oblique_slab_single_scatter() {
     assert!(
         (m_off - e_off).abs() < 4.0 * se_off,
         "uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
+    );
+}
+
+/// Height of the grazing rays above the slab's floor (mean free paths).
+const GRAZE_Z: f64 = 0.04;
+/// Length of the grazing rays in the slab (from `x = -1.5` to the face `x = 2`).
+const GRAZE_LEN: f64 = 3.5;
+
+/// The beam estimate's exact mean along a ray parallel to the slab's floor at height
+/// `GRAZE_Z` (radius `RADIUS`, biweight), in the form of [`slab_mean_at_radius`]: the
+/// disk is perpendicular to the floor, so the depth varies along its `z` axis with the
+/// chord weight across it; clipped to `z >= 0`; the corrected mean divides by the
+/// clipped chord weight's own integral. The density `e^{-(1 - z)}` does not depend on
+/// `t`, so the `t` integral is `1 - e^{-len}`.
+fn graze_mean_at_radius(corrected: bool) -> f64 {
+    let chord = |a: f64| 16.0 / (5.0 * PI) * (1.0 - a * a).max(0.0).powf(2.5);
+    let lo = (-GRAZE_Z / RADIUS).max(-1.0);
+    let dens = gauss_legendre(lo, 1.0, 16, |a| {
+        chord(a) * (-(1.0 - (GRAZE_Z + a * RADIUS))).exp()
+    });
+    let mass = if corrected {
+        gauss_legendre(lo, 1.0, 16, chord)
+    } else {
+        1.0
+    };
+    (1.0 - (-GRAZE_LEN).exp()) * dens / mass / (4.0 * PI)
+}
+
+/// Rays parallel to the slab's floor at height `GRAZE_Z`, starting inside the medium
+/// (not on a boundary) at `x = -1.5` and running along `+x` to the side face `x = 2`
+/// (perpendicular to them: no end cut), every one at least 0.3 from the faces `y = +-1`.
+fn graze_rays() -> Vec<Ray> {
+    (0..15)
+        .flat_map(|j| {
+            (0..6).map(move |i| {
+                let o = Vec3::new(-1.5, -0.7 + 0.1 * j as f32, GRAZE_Z as f32);
+                // a slight spread in direction within the plane z = GRAZE_Z
+                let a = (i as f32 - 2.5) * 0.002;
+                Ray::new(o, Vec3::new(a.cos(), a.sin(), 0.0))
+            })
+        })
+        .collect()
+}
+
+/// The beam's side cuts (`BoundaryParts::beam_sides`): rays grazing the slab's floor at
+/// 0.4 radii, inside the medium, which they neither start nor end on. Corrected within 4
+/// SE of its exact mean at the radius (quadrature, with the floor's cut); uncorrected and
+/// corrected without the side cuts equal (bit for bit: nothing else cuts these disks),
+/// within 4 SE of the uncut mean at the radius, and below the corrected one by more than
+/// 3 SE of the paired difference.
+#[test]
+fn grazing_slab_single_scatter() {
+    let s = slab_scene();
+    let mut opts = PhotonOptions::new(&s);
+    opts.photons = 1_000_000;
+    opts.max_depth = 1;
+    opts.radius = RadiusMode::Fixed(RADIUS as f32);
+    opts.alpha = 0.999_999;
+    opts.run.seed = 4;
+    let rays = graze_rays();
+    let no_sides = BoundaryParts {
+        beam_sides: false,
+        ..BoundaryParts::DEFAULT
+    };
+    let variants = [
+        (true, BoundaryParts::DEFAULT),
+        (false, BoundaryParts::DEFAULT),
+        (true, no_sides),
+    ];
+    let mut out = vec![Vec::new(); variants.len()];
+    passes(&s, &opts, 1, 8, |pass, est, maps| {
+        for ((corr, parts), out) in variants.iter().zip(&mut out) {
+            let mut o = est.opts.clone();
+            o.boundary_correction = *corr;
+            o.boundary_parts = *parts;
+            let e = Estimator {
+                scene: &s,
+                maps,
+                opts: &o,
+            };
+            let l: f64 = rays
+                .par_iter()
+                .enumerate()
+                .map_init(scratch, |scr, (j, ray)| {
+                    let mut rng = Rng::keyed(&[6, pass as u64, j as u64]);
+                    e.li_from(ray, Some(0), &mut rng, scr).r as f64
+                })
+                .sum();
+            out.push(l / rays.len() as f64);
+        }
+    });
+    let (m_on, se_on) = mean_se(&out[0]);
+    let (m_off, se_off) = mean_se(&out[1]);
+    let diff: Vec<f64> = out[0].iter().zip(&out[1]).map(|(a, b)| a - b).collect();
+    let (m_d, se_d) = mean_se(&diff);
+    let (e_on, e_off) = (graze_mean_at_radius(true), graze_mean_at_radius(false));
+    let exact = (-(1.0 - GRAZE_Z)).exp() * (1.0 - (-GRAZE_LEN).exp()) / (4.0 * PI);
+    eprintln!(
+        "grazing slab: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); paired difference {:+.3} % (se {:.3} %)",
+        100.0 * (m_on / exact - 1.0),
+        100.0 * se_on / exact,
+        100.0 * (e_on / exact - 1.0),
+        100.0 * (m_off / exact - 1.0),
+        100.0 * se_off / exact,
+        100.0 * (e_off / exact - 1.0),
+        100.0 * m_d / exact,
+        100.0 * se_d / exact,
+    );
+    assert_eq!(
+        out[1], out[2],
+        "without the side cuts nothing should cut these disks"
+    );
+    assert!(
+        (m_on - e_on).abs() < 4.0 * se_on,
+        "corrected {m_on} vs its mean at r {e_on} (se {se_on})"
+    );
+    assert!(
+        (m_off - e_off).abs() < 4.0 * se_off,
+        "uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
+    );
+    assert!(
+        m_d > 3.0 * se_d,
+        "side cuts changed nothing: {m_d} (se {se_d})"
     );
 }
 
@@ -546,10 +671,10 @@ fn cornell_corners_match_path_tracer() {
 /// the camera sees (the tall box hides part of the floor's back edge): the photon
 /// integrator (100 000 photons per pass, default radii, 96 passes) against the path
 /// tracer. Every group corrected within 1 % + 3 SE (the SE of both, each group's below
-/// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail). Not
-/// [`strict_at_passes`]: at `HB_SCALE=4` the back wall by the floor reads -1.05 % (se
-/// 0.53 %; -0.95 % with the renormalised surface weights), tests/README.md.
-/// `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (standard
+/// 1 %); every group uncorrected low by more than 1 % + 3 SE (the test can fail); at
+/// `HB_SCALE=4` (384 passes) and more every group's point estimate within 1 %
+/// ([`strict_at_passes`]; before the beam's side cuts the back wall by the floor read
+/// -1.05 %, se 0.53 %, there), tests/README.md. `HB_SCALE=k` multiplies the passes and the path tracer's batches by `k` (standard
 /// errors shrink by `sqrt(k)`; `k = 4` takes about 30 minutes on two cores).
 #[test]
 #[ignore = "slow (about 9 minutes on two busy cores): cargo test --release --test boundary_bias cornell_fog -- --ignored"]
@@ -584,6 +709,7 @@ fn cornell_fog_corners_match_path_tracer() {
     eprintln!("default (local-linear surface weights):");
     let t = corner_table(&groups, &pt, &v[0], &v[1]);
     pooled(&t);
+    strict_at_passes(&groups, &t, 96 * scale as u32);
     for (g, (name, _)) in groups.iter().enumerate() {
         let r = &t[g];
         assert!(

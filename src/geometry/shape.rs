@@ -227,7 +227,11 @@ impl Shape {
             if len <= 0.0 || !len.is_finite() {
                 return None;
             }
-            let n = if a.dot(centroid - q) > 0.0 { -a / len } else { a / len };
+            let n = if a.dot(centroid - q) > 0.0 {
+                -a / len
+            } else {
+                a / len
+            };
             area_sum += n * len;
             area += len;
             planes.push((q, n));

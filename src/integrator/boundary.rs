@@ -946,12 +946,21 @@ mod tests {
         // the floor (the end's face x = 4 is there already; the others beyond reach)
         assert_eq!(cuts.count(), 2);
         for k in [Kernel::Constant, Kernel::Biweight] {
-            let want = kernel_mass(k, &[Line { n: Vec2::X, h: y / r }]);
+            let want = kernel_mass(
+                k,
+                &[Line {
+                    n: Vec2::X,
+                    h: y / r,
+                }],
+            );
             let t = 1.7;
             let x = o + d * t; // on the axis
             let w = cuts.weight(k, 0.0, r * r, t, x);
             let plain = kernel_weight(k, 0.0, r * r);
-            assert!((w * want / plain - 1.0).abs() < 1e-5, "{k:?} {w} {want} {plain}");
+            assert!(
+                (w * want / plain - 1.0).abs() < 1e-5,
+                "{k:?} {w} {want} {plain}"
+            );
             // without the hull the disk is whole there
             assert_eq!(ends.weight(k, 0.0, r * r, t, x), plain);
         }
@@ -965,7 +974,10 @@ mod tests {
         let want = kernel_mass(
             k,
             &[
-                Line { n: Vec2::X, h: y / r },
+                Line {
+                    n: Vec2::X,
+                    h: y / r,
+                },
                 Line {
                     n: Vec2::Y,
                     h: h_end / r,
