@@ -199,16 +199,13 @@ fn graze_mean_at_radius(corrected: bool) -> f64 {
 
 /// Rays parallel to the slab's floor at height `GRAZE_Z`, starting inside the medium
 /// (not on a boundary) at `x = -1.5` and running along `+x` to the side face `x = 2`
-/// (perpendicular to them: no end cut), every one at least 0.3 from the faces `y = +-1`.
+/// (perpendicular to them: no end cut), spread over `y in [-0.7, 0.7]` (at least 0.3
+/// from the faces `y = +-1`).
 fn graze_rays() -> Vec<Ray> {
-    (0..15)
-        .flat_map(|j| {
-            (0..6).map(move |i| {
-                let o = Vec3::new(-1.5, -0.7 + 0.1 * j as f32, GRAZE_Z as f32);
-                // a slight spread in direction within the plane z = GRAZE_Z
-                let a = (i as f32 - 2.5) * 0.002;
-                Ray::new(o, Vec3::new(a.cos(), a.sin(), 0.0))
-            })
+    (0..90)
+        .map(|j| {
+            let y = -0.7 + 1.4 * j as f32 / 89.0;
+            Ray::new(Vec3::new(-1.5, y, GRAZE_Z as f32), Vec3::X)
         })
         .collect()
 }
@@ -239,7 +236,7 @@ fn grazing_slab_single_scatter() {
         (true, no_sides),
     ];
     let mut out = vec![Vec::new(); variants.len()];
-    passes(&s, &opts, 1, 8, |pass, est, maps| {
+    passes(&s, &opts, 1, 32, |pass, est, maps| {
         for ((corr, parts), out) in variants.iter().zip(&mut out) {
             let mut o = est.opts.clone();
             o.boundary_correction = *corr;

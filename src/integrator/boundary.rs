@@ -574,7 +574,7 @@ impl BeamCuts {
             let s0 = n.dot(o - q);
             let s1 = s0 + len * n.dot(d);
             let dist = -(s0.max(s1));
-            if !(dist < reach) {
+            if dist.is_nan() || dist >= reach {
                 continue;
             }
             let same = self.cuts[..self.len]
