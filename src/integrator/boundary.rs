@@ -64,7 +64,7 @@
 //!
 //! # Parts, and local-linear weights
 //!
-//! [`BoundaryParts`] switches the parts apart (beam start and end cuts, face cuts, the
+//! [`BoundaryParts`] switches the parts apart (beam start, end and side cuts, face cuts, the
 //! map build's radius shrink near face edges) for measurement; all are on by default.
 //! `faces_linear` (on by default) and `beam_linear` (off by default) replace the
 //! division by `M` with the local-linear boundary kernel `K(y) (A + B . y)`
@@ -464,6 +464,8 @@ struct BeamCut {
     c0: f32,
     /// `n . d / |n x d|`: its rate along the ray.
     c1: f32,
+    /// `1 / |n x d|`: in-disk distance per unit of distance from the plane.
+    inv_sin: f32,
     /// The line's outward normal in the disk frame.
     n2: Vec2,
 }
@@ -474,6 +476,7 @@ impl BeamCut {
         o: Vec3::X,
         c0: 0.0,
         c1: 0.0,
+        inv_sin: 0.0,
         n2: Vec2::X,
     };
 
@@ -492,6 +495,7 @@ impl BeamCut {
             o: n,
             c0: n.dot(o - q) / sin,
             c1: n.dot(d) / sin,
+            inv_sin: 1.0 / sin,
             n2: Vec2::new(p.dot(frame.0), p.dot(frame.1)),
         })
     }
@@ -622,14 +626,64 @@ impl BeamCuts {
         t_proj: f32,
         x: Vec3,
     ) -> f32 {
+        self.cut_weight(
+            kernel,
+            dist_sq,
+            radius_sq,
+            x,
+            |c| -(c.c0 + c.c1 * t_proj),
+            || x - (self.o + self.d * t_proj),
+        )
+    }
+
+    /// [`BeamCuts::weight`] with the disk centred on the point `c` instead of on the
+    /// ray: the reverse integrator's kernel about a camera point `c` that a light
+    /// segment passes (`t_proj` the projection of `c` on the segment, `dist_sq` its
+    /// squared distance from it). The cuts' planes cut the disk through `c`
+    /// perpendicular to the ray at `-n . (c - q) / |n x d|`; 0 when the ray's point
+    /// nearest `c`, where the ray crosses that disk, lies beyond a cut.
+    #[inline]
+    pub fn weight_about(
+        &self,
+        kernel: Kernel,
+        dist_sq: f32,
+        radius_sq: f32,
+        t_proj: f32,
+        c: Vec3,
+    ) -> f32 {
+        let x = self.o + self.d * t_proj;
+        self.cut_weight(
+            kernel,
+            dist_sq,
+            radius_sq,
+            x,
+            |cut| -cut.o.dot(c - cut.q) * cut.inv_sin,
+            || x - c,
+        )
+    }
+
+    /// The weight of the point `inside` of a disk of radius squared `radius_sq` at
+    /// squared distance `dist_sq` from its centre, the cuts' lines at the in-disk
+    /// distances `h(cut)` from the centre, `offset()` the point's offset from the centre
+    /// (for local-linear weights).
+    #[inline]
+    fn cut_weight(
+        &self,
+        kernel: Kernel,
+        dist_sq: f32,
+        radius_sq: f32,
+        inside: Vec3,
+        h: impl Fn(&BeamCut) -> f32,
+        offset: impl FnOnce() -> Vec3,
+    ) -> f32 {
         let mut lines = [(Vec2::X, 0.0f32); 4];
         let mut k = 0;
         for c in &self.cuts[..self.len] {
-            let h = (-(c.c0 + c.c1 * t_proj)).max(0.0);
+            let h = h(c).max(0.0);
             if h * h >= radius_sq {
                 continue;
             }
-            if c.o.dot(x - c.q) > 0.0 {
+            if c.o.dot(inside - c.q) > 0.0 {
                 return 0.0;
             }
             if k < lines.len() {
@@ -641,7 +695,7 @@ impl BeamCuts {
             return kernel_weight(kernel, dist_sq, radius_sq);
         }
         let offset = self.linear.then(|| {
-            let y = x - (self.o + self.d * t_proj);
+            let y = offset();
             Vec2::new(y.dot(self.frame.0), y.dot(self.frame.1))
         });
         renormalised(kernel, dist_sq, radius_sq, &lines[..k], offset)
@@ -992,6 +1046,54 @@ mod tests {
         // a photon below the floor is dropped
         let below = o + d * 1.0 + Vec3::new(0.0, -0.04, 0.0);
         assert_eq!(cuts.weight(k, 0.04f32.powi(2), r * r, 1.0, below), 0.0);
+    }
+
+    /// The reverse integrator's disk about a camera point `c` at height `y` over a box's
+    /// floor, perpendicular to a light ray that passes it obliquely: the floor cuts it at
+    /// `y / |n x d|` from `c` (not from the ray's point, which lies lower or higher), and
+    /// a light ray whose point nearest `c` is below the floor counts 0.
+    #[test]
+    fn disk_about_a_camera_point() {
+        let hull = ConvexHull::from_aabb(&crate::math::Aabb::from_corners(
+            Vec3::new(-4.0, 0.0, -4.0),
+            Vec3::new(4.0, 2.0, 4.0),
+        ));
+        let r = 0.1f32;
+        // light going down at 60 degrees from the vertical, in the x-y plane
+        let (s60, c60) = (60f32.to_radians().sin(), 60f32.to_radians().cos());
+        let d = Vec3::new(s60, -c60, 0.0);
+        let o = Vec3::new(-1.0, 1.0, 0.0);
+        let len = 1.0 / c60; // to the floor
+        let cuts = BeamCuts::new(o, d, None, None).with_hull(&hull, r, len);
+        assert_eq!(cuts.count(), 1); // the floor
+        let k = Kernel::Biweight;
+        let sin = (1.0 - c60 * c60).sqrt(); // |n x d| for the floor's normal
+        for (y, off) in [(0.03f32, 0.0f32), (0.03, 0.05), (0.06, -0.04)] {
+            // the camera point at height y, offset `off` from the ray across it in the
+            // disk (along the disk's direction in which the height varies)
+            let e1 = Vec3::new(c60, s60, 0.0); // perpendicular to d, up
+            // so that c = x(t_c) + off e1 is at height y
+            let t_c = (1.0 - y + off * e1.y) / c60;
+            let c = o + d * t_c + e1 * off;
+            assert!((c.y - y).abs() < 1e-5);
+            let h = y / sin;
+            let want = kernel_mass(k, &[Line { n: Vec2::X, h: h / r }]);
+            let w = cuts.weight_about(k, off * off, r * r, t_c, c);
+            let plain = kernel_weight(k, off * off, r * r);
+            assert!((w * want / plain - 1.0).abs() < 1e-4, "{y} {off}: {w} {want} {plain}");
+            // the disk about the ray's point instead (the photon integrator's) differs
+            if off != 0.0 {
+                assert!((cuts.weight(k, off * off, r * r, t_c, c) - w).abs() > 1e-3 * w);
+            }
+        }
+        // the ray's point nearest c below the floor: 0
+        let t = len + 0.04; // beyond the floor
+        let x = o + d * t;
+        let c = x + Vec3::new(c60, s60, 0.0) * 0.05;
+        assert!(x.y < 0.0 && c.y > 0.0);
+        let dist_sq = (c - x).length_squared();
+        assert!(dist_sq < r * r);
+        assert_eq!(cuts.weight_about(k, dist_sq, r * r, t, c), 0.0);
     }
 
     /// The face cuts of a square at a corner: two perpendicular lines.

@@ -87,13 +87,13 @@
 //! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
 //! | `near` | shortest path length of the radius rule (scene units) | 5 % of the diagonal of `Scene::world_bounds` |
 //! | `max_depth` | events per light path and surface events per camera path | scene `render.max_depth` |
-//! | `boundary_correction` | surface kernels renormalised at quad and box face edges, about the camera point ([`crate::integrator::boundary`]); volume points are not corrected: the cut planes would be those of the light segment's ends, which the light-path walk does not report | true |
+//! | `boundary_correction` | surface kernels renormalised at quad and box face edges, about the camera point, and volume points' disks (about the camera point, perpendicular to the light segment) at the faces of the box holding the medium ([`crate::scene::Scene::medium_hull`], [`BeamCuts::weight_about`]; other boundaries of a medium are not cut) ([`crate::integrator::boundary`]) | true |
 
 use crate::error::{Error, Result};
 use crate::film::{Film, accumulate};
 use crate::geometry::SurfaceHit;
 use crate::index::{BuildOptions, CrossingHit, Index, IndexKind, Sphere, SphereIndex};
-use crate::integrator::boundary::FaceCuts;
+use crate::integrator::boundary::{BeamCuts, FaceCuts};
 use crate::integrator::direct::{Vertex, direct_light};
 use crate::integrator::groups::{build_largest_first, group_by_slot, morton_order};
 use crate::integrator::kernel::{Kernel, NORMAL_COS, kernel_weight, progressive_scale_sq};
@@ -291,6 +291,8 @@ pub struct PointMap {
     pub weight: Vec<Rgb>,
     /// Squared radii.
     pub radius_sq: Vec<f32>,
+    /// The largest radius (0 when empty).
+    pub radius_max: f32,
     /// Pixel of each point (row-major).
     pub pixel: Vec<u32>,
     /// The surface hits (surface maps only).
@@ -332,6 +334,7 @@ impl PointMap {
             wo: pts.iter().map(|p| p.wo).collect(),
             weight: pts.iter().map(|p| p.weight).collect(),
             radius_sq: pts.iter().map(|p| p.radius * p.radius).collect(),
+            radius_max: pts.iter().map(|p| p.radius).fold(0.0f32, f32::max),
             pixel: pts.iter().map(|p| p.pixel).collect(),
             hit: pts.iter().filter_map(|p| p.hit).collect(),
             index,
@@ -569,13 +572,28 @@ impl LightVisitor for Gather<'_> {
         med.transmittance_track(sub, len, rng, &mut self.track);
         let phase = med.phase();
         let wi = -sub.d;
+        // the camera points' disks cut at the faces of the box holding the medium
+        let cuts = self
+            .boundary_correction
+            .then(|| self.scene.medium_hull(m, sub.at(0.5 * len)))
+            .flatten()
+            .filter(|_| map.radius_max > 0.0)
+            .map_or(BeamCuts::NONE, |hull| {
+                BeamCuts::new(sub.o, sub.d, None, None).with_hull(hull, map.radius_max, len)
+            });
         for h in hits.iter() {
             // projections behind the segment's start or beyond its end do not count
             if !(h.t_proj >= 0.0 && h.t_proj <= len) {
                 continue;
             }
             let i = h.index as usize;
-            let w = kernel_weight(self.kernel, h.dist_sq, map.radius_sq[i]);
+            let w = cuts.weight_about(
+                self.kernel,
+                h.dist_sq,
+                map.radius_sq[i],
+                h.t_proj,
+                map.position[i],
+            );
             if w == 0.0 {
                 continue;
             }
