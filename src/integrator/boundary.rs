@@ -1068,19 +1068,29 @@ mod tests {
         assert_eq!(cuts.count(), 1); // the floor
         let k = Kernel::Biweight;
         let sin = (1.0 - c60 * c60).sqrt(); // |n x d| for the floor's normal
-        for (y, off) in [(0.03f32, 0.0f32), (0.03, 0.05), (0.06, -0.04)] {
+        for (y, off) in [(0.03f32, 0.0f32), (0.06, 0.04), (0.03, -0.04)] {
             // the camera point at height y, offset `off` from the ray across it in the
-            // disk (along the disk's direction in which the height varies)
+            // disk (along the disk's direction in which the height varies; the ray's
+            // point stays above the floor)
             let e1 = Vec3::new(c60, s60, 0.0); // perpendicular to d, up
             // so that c = x(t_c) + off e1 is at height y
             let t_c = (1.0 - y + off * e1.y) / c60;
             let c = o + d * t_c + e1 * off;
             assert!((c.y - y).abs() < 1e-5);
             let h = y / sin;
-            let want = kernel_mass(k, &[Line { n: Vec2::X, h: h / r }]);
+            let want = kernel_mass(
+                k,
+                &[Line {
+                    n: Vec2::X,
+                    h: h / r,
+                }],
+            );
             let w = cuts.weight_about(k, off * off, r * r, t_c, c);
             let plain = kernel_weight(k, off * off, r * r);
-            assert!((w * want / plain - 1.0).abs() < 1e-4, "{y} {off}: {w} {want} {plain}");
+            assert!(
+                (w * want / plain - 1.0).abs() < 1e-4,
+                "{y} {off}: {w} {want} {plain}"
+            );
             // the disk about the ray's point instead (the photon integrator's) differs
             if off != 0.0 {
                 assert!((cuts.weight(k, off * off, r * r, t_c, c) - w).abs() > 1e-3 * w);
