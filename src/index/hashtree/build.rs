@@ -24,7 +24,7 @@ const EMPTY_CHUNK: Chunk = Chunk {
     lo: [[u8::MAX; CH]; 3],
     hi: [[0; CH]; 3],
     face: [0; CH],
-    _pad: [0; CH],
+    union: [0; CH],
     block: [u32::MAX; CH],
 };
 
@@ -456,6 +456,14 @@ pub(crate) fn build(
                     ch.face[l] = r.face;
                     ch.block[l] = r.block;
                 }
+                let mut u = [u8::MAX, u8::MAX, u8::MAX, 0, 0, 0];
+                for r in &refs[c.1 as usize..(c.1 + c.2) as usize] {
+                    for a in 0..3 {
+                        u[a] = u[a].min(r.lo[a]);
+                        u[3 + a] = u[3 + a].max(r.hi[a]);
+                    }
+                }
+                part[0].union[..6].copy_from_slice(&u);
             });
     }
     let nrefs = refs.len();

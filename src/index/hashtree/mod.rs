@@ -114,7 +114,9 @@ pub(crate) struct Chunk {
     pub hi: [[u8; CH]; 3],
     /// Face bits per lane.
     pub face: [u8; CH],
-    pub _pad: [u8; CH],
+    /// In a cell's first chunk: the union of all the cell's byte boxes (bytes 0-2 its
+    /// lower corner, 3-5 its upper one; the segment filter clips to it); zero elsewhere.
+    pub union: [u8; CH],
     /// Block per lane.
     pub block: [u32; CH],
 }

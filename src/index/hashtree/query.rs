@@ -112,6 +112,9 @@ struct Local {
 struct Frame {
     go: [f64; 3],
     dq: [f64; 3],
+    dl: [f32; 3],
+    /// The largest `|dl|`.
+    dmax: f32,
     linv: [f32; 3],
     t0: f64,
     t1: f64,
@@ -189,6 +192,124 @@ fn slab_mask<const SIMD: bool>(ch: &Chunk, l: &Local) -> u32 {
         }
     }
     m
+}
+
+/// Pieces of the segment's chord in a cell's byte frame ([`Pieces`]; at most 4).
+const PIECES: usize = 2;
+
+/// A cell where the rest of the segment from its entry spans at most this many quanta
+/// along every axis tests its references with the byte filter ([`Pieces`]), any other
+/// cell with the `f32` slab test ([`slab_mask`]): on a longer chord the pieces' boxes
+/// pass too many false candidates (README, "The hashtree").
+const SHORT: f32 = 40.0;
+
+/// The segment's chord through a cell's byte frame, from the cell's entry to where it
+/// leaves the union of the cell's byte boxes, cut into [`PIECES`] pieces of equal
+/// parameter length, each as the byte box that holds it (padded by [`PAD`], rounded
+/// outward): a reference whose box meets the segment beyond the entry meets one of them.
+struct Pieces {
+    lo: [[u8; 3]; PIECES],
+    hi: [[u8; 3]; PIECES],
+}
+
+impl Pieces {
+    /// The pieces of `l` (direction `d`, reciprocal `l.inv`) clipped to `union` (`lo`,
+    /// then `hi` corner); `None` when the chord misses it.
+    #[inline(always)]
+    fn new(l: &Local, d: &[f32; 3], union: &[u8; CH]) -> Option<Self> {
+        let mut ua = max(l.u0, 0.0);
+        let mut ub = l.u1;
+        for a in 0..3 {
+            let lo = union[a] as f32 - PAD;
+            let hi = union[3 + a] as f32 + (1.0 + PAD);
+            if !l.inv[a].is_finite() {
+                // parallel (or too slow to move by a quantum): inside the slab or never
+                if !(lo <= l.o[a] && l.o[a] <= hi) {
+                    return None;
+                }
+            } else {
+                let ta = (lo - l.o[a]) * l.inv[a];
+                let tb = (hi - l.o[a]) * l.inv[a];
+                ua = max(ua, min(ta, tb));
+                ub = min(ub, max(ta, tb));
+            }
+        }
+        // (never NaN: `inv` is finite here and the frame is)
+        if ua > ub {
+            return None;
+        }
+        // lanes 0..4: the pieces' lower corners, 4..8: their upper ones (piece `k % 4`,
+        // the last one repeated beyond `PIECES`); a piece runs from `u_a` to `u_b`, where
+        // the next starts (the same expression), the last ends at `ub` exactly
+        let step = (ub - ua) * (1.0 / PIECES as f32);
+        let j: [f32; 8] = std::array::from_fn(|k| (k % 4).min(PIECES - 1) as f32);
+        let j = f32x8::from(j);
+        let lower =
+            f32x8::from([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]).simd_lt(f32x8::splat(4.0));
+        let last = j.simd_eq(f32x8::splat((PIECES - 1) as f32));
+        let u_a = f32x8::splat(ua) + f32x8::splat(step) * j;
+        let u_b = last.bitselect(
+            f32x8::splat(ub),
+            f32x8::splat(ua) + f32x8::splat(step) * (j + f32x8::splat(1.0)),
+        );
+        let mut p = Pieces {
+            lo: [[0; 3]; PIECES],
+            hi: [[0; 3]; PIECES],
+        };
+        for (a, &da) in d.iter().enumerate() {
+            let o = f32x8::splat(l.o[a]);
+            let da = f32x8::splat(da);
+            let pa = o + u_a * da;
+            let pb = o + u_b * da;
+            let v = lower.bitselect(
+                pa.fast_min(pb) - f32x8::splat(PAD),
+                pa.fast_max(pb) + f32x8::splat(PAD),
+            );
+            // finite (the chord is), so clamping before the conversion is exact
+            let q = v
+                .floor()
+                .fast_clamp(f32x8::splat(0.0), f32x8::splat(255.0))
+                .fast_trunc_int()
+                .to_array();
+            for k in 0..PIECES {
+                p.lo[k][a] = q[k] as u8;
+                p.hi[k][a] = q[4 + k] as u8;
+            }
+        }
+        Some(p)
+    }
+
+    /// Lanes of `ch` whose byte box meets some piece (16-wide or one lane at a time:
+    /// integer comparisons, the same result).
+    #[inline(always)]
+    fn mask<const SIMD: bool>(&self, ch: &Chunk) -> u32 {
+        if SIMD {
+            let lo: [u8x16; 3] = std::array::from_fn(|a| u8x16::from(ch.lo[a]));
+            let hi: [u8x16; 3] = std::array::from_fn(|a| u8x16::from(ch.hi[a]));
+            // per lane: zero where the box meets the piece (lo <= piece hi, piece lo <= hi)
+            let mut miss = u8x16::splat(u8::MAX);
+            for j in 0..PIECES {
+                let mut d = u8x16::splat(0);
+                for a in 0..3 {
+                    d = d
+                        | lo[a].saturating_sub(u8x16::splat(self.hi[j][a]))
+                        | u8x16::splat(self.lo[j][a]).saturating_sub(hi[a]);
+                }
+                miss = miss.min(d);
+            }
+            miss.simd_eq(u8x16::splat(0)).to_bitmask()
+        } else {
+            let mut m = 0;
+            for l in 0..CH {
+                if (0..PIECES).any(|j| {
+                    (0..3).all(|a| ch.lo[a][l] <= self.hi[j][a] && self.lo[j][a] <= ch.hi[a][l])
+                }) {
+                    m |= 1 << l;
+                }
+            }
+            m
+        }
+    }
 }
 
 /// Candidate blocks waiting for their test, prefetched as they arrive.
@@ -434,6 +555,34 @@ impl HashTree {
         }
     }
 
+    /// Pushes every reference of the cell's `count` references from chunk `c0` that
+    /// starts a run (its face bit for `entry` clear) and passes `mask`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn cell_refs<const SIMD: bool, C: QueryCounter>(
+        &self,
+        c0: usize,
+        count: usize,
+        entry: u32,
+        batch: &mut Batch,
+        counter: &mut C,
+        test: &mut impl FnMut(usize, &mut C),
+        mask: impl Fn(&Chunk) -> u32,
+    ) {
+        for j in 0..count.div_ceil(CH) {
+            let ch = &self.chunks[c0 + j];
+            let mut m = need_mask::<SIMD>(ch, entry) & valid_mask(count - j * CH);
+            if m != 0 {
+                m &= mask(ch);
+            }
+            while m != 0 {
+                let k = m.trailing_zeros() as usize;
+                m &= m - 1;
+                self.push(batch, ch.block[k], counter, test);
+            }
+        }
+    }
+
     /// The slot of `key`, if the cell is stored.
     #[inline(always)]
     fn find(&self, key: u64) -> Option<&Slot> {
@@ -609,17 +758,29 @@ impl HashTree {
                     };
                     let l = fr.local(c, t_in);
                     let (c0, count) = (slot.chunk as usize, slot.count as usize);
-                    for j in 0..count.div_ceil(CH) {
-                        let ch = &self.chunks[c0 + j];
-                        let mut m = need_mask::<SIMD>(ch, entry) & valid_mask(count - j * CH);
-                        if m != 0 {
-                            m &= slab_mask::<SIMD>(ch, &l);
-                        }
-                        while m != 0 {
-                            let k = m.trailing_zeros() as usize;
-                            m &= m - 1;
-                            self.push(&mut batch, ch.block[k], counter, &mut test);
-                        }
+                    if l.u1 * fr.dmax <= SHORT {
+                        let Some(p) = Pieces::new(&l, &fr.dl, &self.chunks[c0].union) else {
+                            return;
+                        };
+                        self.cell_refs::<SIMD, C>(
+                            c0,
+                            count,
+                            entry,
+                            &mut batch,
+                            counter,
+                            &mut test,
+                            |ch| p.mask::<SIMD>(ch),
+                        );
+                    } else {
+                        self.cell_refs::<SIMD, C>(
+                            c0,
+                            count,
+                            entry,
+                            &mut batch,
+                            counter,
+                            &mut test,
+                            |ch| slab_mask::<SIMD>(ch, &l),
+                        );
                     }
                 },
             );
@@ -676,6 +837,8 @@ impl HashTree {
         let frame = Frame {
             go,
             dq,
+            dl,
+            dmax: dl.iter().fold(0.0f32, |m, x| max(m, x.abs())),
             linv: dl.map(|x| 1.0 / x),
             t0,
             t1,

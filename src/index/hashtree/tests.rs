@@ -389,3 +389,57 @@ fn counters_count() {
     let st = ht.stats();
     assert!(st.bytes > 0 && st.spheres == s.len() && !st.details.is_empty());
 }
+
+/// Segments shorter than a cell take the byte filter ([`query`]'s `Pieces`) on every
+/// level at least as coarse as their sphere's: lengths 0.05 to 0.6 radii (a cell is at
+/// least a diameter: at most 19 of its 64 quanta) from points in and around the spheres,
+/// in random, axis-parallel and in-plane directions (zero components: the parallel
+/// slabs of the filter's clip), from the entry (`t_min = 0`) or around the origin; and
+/// 2 to 8 radii for cells that switch to the slab test. Exact against brute force, SIMD
+/// = scalar.
+#[test]
+fn short_and_axis_parallel_segments_are_exact() {
+    let axes = [
+        Vec3::X,
+        -Vec3::X,
+        Vec3::Y,
+        -Vec3::Y,
+        Vec3::Z,
+        -Vec3::Z,
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, -1.0, 2.0),
+        Vec3::new(-3.0, 0.0, 1.0),
+    ];
+    for d in Dataset::ALL {
+        let s = d.generate(20_000, 8);
+        let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+        let bf = BruteForce::build(&s, &BuildOptions::default()).unwrap();
+        let mut r = Rng::keyed(&[8, 23]);
+        let mut hits = 0;
+        for i in 0..3000 {
+            let sp = s[r.below(s.len() as u32) as usize];
+            let o = sp.center + uniform_sphere(r.uniform2()) * sp.radius * 2.0 * r.uniform();
+            let dir = if i % 2 == 0 {
+                axes[r.below(axes.len() as u32) as usize]
+            } else {
+                uniform_sphere(r.uniform2())
+            };
+            let len = sp.radius * [0.05, 0.3, 0.6, 0.6, 2.0, 8.0][i % 6];
+            let t0 = if i % 3 == 0 { 0.0 } else { -0.5 * len };
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            ht.crossing_with::<true, _, _>(o, dir, t0, len, &mut NoCount, |h| a.push(h));
+            ht.crossing_with::<false, _, _>(o, dir, t0, len, &mut NoCount, |h| b.push(h));
+            assert_eq!(a, b, "{}: SIMD and scalar differ: {o:?} {dir:?}", d.name());
+            hits += a.len();
+            assert_eq!(
+                sorted(a),
+                bf.crossing_vec(o, dir, t0, len),
+                "{}: segment {o:?} + t {dir:?}, t in [{t0}, {len}]",
+                d.name()
+            );
+        }
+        // most segments start inside or next to a sphere: the check is not vacuous
+        assert!(hits > 3000, "{}: {hits} hits", d.name());
+    }
+}
