@@ -33,7 +33,8 @@
 //!   reference the block's bounds quantised to bytes over the window of cells `c - 1 ..
 //!   c + 2` around the cell (so the whole box, not only its part inside the cell, is
 //!   kept), 6 *face bits* (bit `2a` / `2a + 1`: the block is also listed by the neighbour
-//!   cell at `-a` / `+a`) and the block index: 12 bytes.
+//!   cell at `-a` / `+a`) and the block index: 12 bytes. A cell's first chunk also
+//!   keeps the union of the cell's byte boxes in its 16 spare bytes (no memory).
 //!
 //! # Queries
 //!
@@ -50,8 +51,15 @@
 //!   face, references whose face bit for that face is set were tested in the previous
 //!   cell and are skipped (*de-duplication by faces*: no per-query memory, no pending
 //!   hits). In the run's first cell the whole quantised box (which the window keeps) is
-//!   slab-tested against the whole segment, then the block's spheres. Hits are reported
-//!   at once, each exactly once, level by level in DDA order.
+//!   tested against the segment, then the block's spheres. The box test is the `f32`
+//!   slab test against the whole segment, 8 references per step; in a cell where the
+//!   rest of the segment from the cell's entry spans at most 40 quanta (a segment's last
+//!   cells, short segments) it is a *byte filter* instead: the chord from the entry to
+//!   where it leaves the union of the cell's boxes (kept in the first chunk) is cut into
+//!   2 pieces, each rounded outward to a byte box, and 16 references are compared with
+//!   both by byte subtractions (no conversions; conservative: a run starts at this cell,
+//!   so its block's hits lie beyond the entry). Hits are reported at once, each exactly
+//!   once, level by level in DDA order.
 //!
 //! # Exactness
 //!
@@ -61,9 +69,10 @@
 //! the margin of the bounds covers that error (and the `f64` DDA's, far smaller) for an
 //! origin within about 80 scene diameters of the centre box, checked per query as the
 //! kd-tree does; a hit sphere's nearest segment point then lies inside its block's bounds
-//! by the margin, so the DDA visits a cell listing the block, and the byte slab test,
-//! padded by a quarter of a quantum, passes. A segment from farther away is answered by
-//! testing every block once (exact, `O(n)`).
+//! by the margin, so the DDA visits a cell listing the block, at or after the first cell
+//! of the block's run, and the box test there passes: the slab test is padded by a
+//! quarter of a quantum, the byte filter's pieces too (and rounded outward). A segment
+//! from farther away is answered by testing every block once (exact, `O(n)`).
 //!
 //! # Memory and cost
 //!

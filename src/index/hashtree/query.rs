@@ -248,7 +248,7 @@ impl Pieces {
             f32x8::from([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]).simd_lt(f32x8::splat(4.0));
         let last = j.simd_eq(f32x8::splat((PIECES - 1) as f32));
         let u_a = f32x8::splat(ua) + f32x8::splat(step) * j;
-        let u_b = last.bitselect(
+        let u_b = last.select(
             f32x8::splat(ub),
             f32x8::splat(ua) + f32x8::splat(step) * (j + f32x8::splat(1.0)),
         );
@@ -261,7 +261,7 @@ impl Pieces {
             let da = f32x8::splat(da);
             let pa = o + u_a * da;
             let pb = o + u_b * da;
-            let v = lower.bitselect(
+            let v = lower.select(
                 pa.fast_min(pb) - f32x8::splat(PAD),
                 pa.fast_max(pb) + f32x8::splat(PAD),
             );
