@@ -6,13 +6,15 @@
 //!   uncorrected, each also against its exact mean at the finite radius (quadrature).
 //! * `grazing_slab_single_scatter`: the same slab seen along rays parallel to its floor,
 //!   close to it (the beam's side cuts), against the exact means at the radius.
+//! * `reverse_grazing_slab_single_scatter`: the reverse integrator's camera points next
+//!   to a slab's floor (its volume cut), against the exact means at the radius.
 //! * `cornell_corners_match_path_tracer`: radiance at points next to the Cornell box's
 //!   edges, photon integrator at 100 000 photons per pass against the path tracer.
 //!
 //! Each case is described in `tests/README.md` (setup, reference, tolerance).
 mod common;
 
-use common::photon::{gauss_legendre, mean_se, passes, scratch};
+use common::photon::{PassRegions, gauss_legendre, mean_se, passes, scratch};
 use common::scene;
 use hashbeam::integrator::PathTracer;
 use hashbeam::integrator::boundary::{Line, kernel_moments, linear_factor};
@@ -21,6 +23,7 @@ use hashbeam::integrator::photon::{
     BoundaryParts, Estimator, PhotonMaps, PhotonOptions, RadiusMode, Terms, trace_pass,
 };
 use hashbeam::integrator::progressive::Cancel;
+use hashbeam::integrator::reverse::{self, ReverseOptions};
 use hashbeam::math::{Ray, Vec2, Vec3};
 use hashbeam::sampling::Rng;
 use hashbeam::scene::Scene;
@@ -289,6 +292,117 @@ fn grazing_slab_single_scatter() {
     assert!(
         m_d > 3.0 * se_d,
         "side cuts changed nothing: {m_d} (se {se_d})"
+    );
+}
+
+/// The reverse integrator's volume cut (`BeamCuts::weight_about`): a slab `x in [-2, 8]`,
+/// `y in [-1, 1]`, `z in [0, 1]` (`sigma_s = sigma_t = 1`, isotropic) lit by a directional
+/// light at 60 degrees from the vertical (irradiance 1 across the beam); the camera inside
+/// the medium at height `GRAZE_Z`, looking along `+x` with a 0.2 degree field (16 x 16),
+/// so every camera point lies along the floor at that height.
+fn reverse_graze_scene() -> Scene {
+    let (s60, c60) = (60f64.to_radians().sin(), 60f64.to_radians().cos());
+    let mut s = scene(&format!(
+        r#"{{
+        "camera": {{"position": [0, 0, {z}], "look_at": [1, 0, {z}], "fov": 0.2, "resolution": [16, 16]}},
+        "media": [{{"name": "slab", "type": "homogeneous", "sigma_a": 0, "sigma_s": 1}}],
+        "shapes": [{{"type": "box", "min": [-2, -1, 0], "max": [8, 1, 1],
+                    "material": {{"type": "null"}}, "interior": "slab"}}],
+        "lights": [{{"type": "directional", "direction": [{s60}, 0, {mc60}], "irradiance": 1}}]
+    }}"#,
+        z = GRAZE_Z,
+        mc60 = -c60,
+    ));
+    s.camera.medium = Some(0);
+    s
+}
+
+/// The reverse estimate's exact mean at radius `RADIUS` (biweight) for
+/// [`reverse_graze_scene`]: a camera point at distance `t` (density `e^{-t}`, weight 1)
+/// gathers the direct beam's fluence `e^{-2 (1 - z)}` (optical depth `(1 - z) / cos 60`
+/// from the top) over its disk perpendicular to the light, in which the height varies as
+/// `GRAZE_Z + a r sin 60` along `(cos 60, 0, sin 60)`: the chord weight across it, clipped
+/// at the floor `z = 0`, divided by the clipped chord weight's own integral when
+/// corrected; times `1 / (4 pi)` and `1 - e^{-8}` (the camera ray's length in the slab).
+/// Every camera point is more than a radius plus its light's path from the faces other than
+/// the floor (light enters the top at `x >= -1.77`), except within a radius of `x = 8`,
+/// which holds `e^{-7.9}` of the weight.
+fn reverse_graze_mean(corrected: bool) -> f64 {
+    let s60 = 60f64.to_radians().sin();
+    let chord = |a: f64| 16.0 / (5.0 * PI) * (1.0 - a * a).max(0.0).powf(2.5);
+    let lo = (-GRAZE_Z / (RADIUS * s60)).max(-1.0);
+    let dens = gauss_legendre(lo, 1.0, 16, |a| {
+        chord(a) * (-2.0 * (1.0 - (GRAZE_Z + a * RADIUS * s60))).exp()
+    });
+    let mass = if corrected {
+        gauss_legendre(lo, 1.0, 16, chord)
+    } else {
+        1.0
+    };
+    (1.0 - (-8.0f64).exp()) * dens / mass / (4.0 * PI)
+}
+
+/// The reverse integrator's volume points next to a medium box's floor (camera points
+/// at 0.4 radii above it, light at 60 degrees): corrected within 4 SE of its exact mean
+/// at the radius (quadrature with the floor's cut about the camera point), uncorrected
+/// within 4 SE of the uncut mean, the paired difference above 3 SE.
+#[test]
+fn reverse_grazing_slab_single_scatter() {
+    let s = reverse_graze_scene();
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 1_000_000;
+    opts.run.passes = 64;
+    opts.pass_spp = 16;
+    opts.max_depth = 1; // light paths end at their first event: single scattering
+    opts.alpha = 0.999_999; // the radius stays put over the passes
+    // every camera point nearer than `near`: the radius is `pixel_radius near theta`
+    opts.near = 10.0;
+    opts.pixel_radius = RADIUS as f32 / (opts.near * reverse::pixel_angle(&s));
+    opts.run.seed = 11;
+    let run = |corrected: bool| -> Vec<f64> {
+        let mut o = opts.clone();
+        o.boundary_correction = corrected;
+        let mut regions = PassRegions::new(16, 16, 16);
+        let mut on_pass = |r: &reverse::PassReport| {
+            regions.push(r.film, r.pass);
+            Ok(())
+        };
+        reverse::render(&s, &o, &mut on_pass).unwrap();
+        regions.out.iter().map(|p| p[0][0]).collect()
+    };
+    let (on, off) = (run(true), run(false));
+    let (m_on, se_on) = mean_se(&on);
+    let (m_off, se_off) = mean_se(&off);
+    let diff: Vec<f64> = on.iter().zip(&off).map(|(a, b)| a - b).collect();
+    let (m_d, se_d) = mean_se(&diff);
+    let (e_on, e_off) = (reverse_graze_mean(true), reverse_graze_mean(false));
+    let exact = (1.0 - (-8.0f64).exp()) * (-2.0 * (1.0 - GRAZE_Z)).exp() / (4.0 * PI);
+    eprintln!(
+        "reverse grazing slab: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); paired difference {:+.3} % (se {:.3} %)",
+        100.0 * (m_on / exact - 1.0),
+        100.0 * se_on / exact,
+        100.0 * (e_on / exact - 1.0),
+        100.0 * (m_off / exact - 1.0),
+        100.0 * se_off / exact,
+        100.0 * (e_off / exact - 1.0),
+        100.0 * m_d / exact,
+        100.0 * se_d / exact,
+    );
+    assert!(
+        3.0 * se_on < 0.02 * exact,
+        "se {se_on} too large for the test"
+    );
+    assert!(
+        (m_on - e_on).abs() < 4.0 * se_on,
+        "corrected {m_on} vs its mean at r {e_on} (se {se_on})"
+    );
+    assert!(
+        (m_off - e_off).abs() < 4.0 * se_off,
+        "uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
+    );
+    assert!(
+        m_d > 3.0 * se_d,
+        "the volume cut changed nothing: {m_d} (se {se_d})"
     );
 }
 
