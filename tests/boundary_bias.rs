@@ -187,17 +187,60 @@ const GRAZE_LEN: f64 = 3.5;
 /// clipped chord weight's own integral. The density `e^{-(1 - z)}` does not depend on
 /// `t`, so the `t` integral is `1 - e^{-len}`.
 fn graze_mean_at_radius(corrected: bool) -> f64 {
-    let chord = |a: f64| 16.0 / (5.0 * PI) * (1.0 - a * a).max(0.0).powf(2.5);
-    let lo = (-GRAZE_Z / RADIUS).max(-1.0);
-    let dens = gauss_legendre(lo, 1.0, 16, |a| {
-        chord(a) * (-(1.0 - (GRAZE_Z + a * RADIUS))).exp()
+    let dens = floor_cut_average(GRAZE_Z / RADIUS, corrected, |a| {
+        (-(1.0 - (GRAZE_Z + a * RADIUS))).exp()
     });
+    (1.0 - (-GRAZE_LEN).exp()) * dens / (4.0 * PI)
+}
+
+/// The biweight disk's average of `density(a)` over the part above a floor at `h`
+/// radii below its centre, `a` the coordinate (in radii) along the disk's direction in
+/// which the height varies: the chord weight `16 / (5 pi) (1 - a^2)^{5/2}` times the
+/// density integrated over `a in [max(-h, -1), 1]` (Gauss-Legendre, 16 points), divided
+/// by the chord weight's own integral there when `corrected` (the kernel mass inside).
+fn floor_cut_average(h: f64, corrected: bool, density: impl Fn(f64) -> f64) -> f64 {
+    let chord = |a: f64| 16.0 / (5.0 * PI) * (1.0 - a * a).max(0.0).powf(2.5);
+    let lo = (-h).max(-1.0);
+    let dens = gauss_legendre(lo, 1.0, 16, |a| chord(a) * density(a));
     let mass = if corrected {
         gauss_legendre(lo, 1.0, 16, chord)
     } else {
         1.0
     };
-    (1.0 - (-GRAZE_LEN).exp()) * dens / mass / (4.0 * PI)
+    dens / mass
+}
+
+/// Prints the corrected (`on`) and uncorrected (`off`) per-pass means of `name` against
+/// `exact` and against their exact means at the radius (`e_on`, `e_off`), and checks
+/// each within 4 SE of its mean at the radius and their paired difference above 3 SE.
+fn check_against_means(name: &str, on: &[f64], off: &[f64], e_on: f64, e_off: f64, exact: f64) {
+    let (m_on, se_on) = mean_se(on);
+    let (m_off, se_off) = mean_se(off);
+    let diff: Vec<f64> = on.iter().zip(off).map(|(a, b)| a - b).collect();
+    let (m_d, se_d) = mean_se(&diff);
+    eprintln!(
+        "{name}: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); paired difference {:+.3} % (se {:.3} %)",
+        100.0 * (m_on / exact - 1.0),
+        100.0 * se_on / exact,
+        100.0 * (e_on / exact - 1.0),
+        100.0 * (m_off / exact - 1.0),
+        100.0 * se_off / exact,
+        100.0 * (e_off / exact - 1.0),
+        100.0 * m_d / exact,
+        100.0 * se_d / exact,
+    );
+    assert!(
+        (m_on - e_on).abs() < 4.0 * se_on,
+        "{name}: corrected {m_on} vs its mean at r {e_on} (se {se_on})"
+    );
+    assert!(
+        (m_off - e_off).abs() < 4.0 * se_off,
+        "{name}: uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
+    );
+    assert!(
+        m_d > 3.0 * se_d,
+        "{name}: the cut changed nothing: {m_d} (se {se_d})"
+    );
 }
 
 /// Rays parallel to the slab's floor at height `GRAZE_Z`, starting inside the medium
@@ -260,39 +303,13 @@ fn grazing_slab_single_scatter() {
             out.push(l / rays.len() as f64);
         }
     });
-    let (m_on, se_on) = mean_se(&out[0]);
-    let (m_off, se_off) = mean_se(&out[1]);
-    let diff: Vec<f64> = out[0].iter().zip(&out[1]).map(|(a, b)| a - b).collect();
-    let (m_d, se_d) = mean_se(&diff);
     let (e_on, e_off) = (graze_mean_at_radius(true), graze_mean_at_radius(false));
     let exact = (-(1.0 - GRAZE_Z)).exp() * (1.0 - (-GRAZE_LEN).exp()) / (4.0 * PI);
-    eprintln!(
-        "grazing slab: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); paired difference {:+.3} % (se {:.3} %)",
-        100.0 * (m_on / exact - 1.0),
-        100.0 * se_on / exact,
-        100.0 * (e_on / exact - 1.0),
-        100.0 * (m_off / exact - 1.0),
-        100.0 * se_off / exact,
-        100.0 * (e_off / exact - 1.0),
-        100.0 * m_d / exact,
-        100.0 * se_d / exact,
-    );
     assert_eq!(
         out[1], out[2],
         "without the side cuts nothing should cut these disks"
     );
-    assert!(
-        (m_on - e_on).abs() < 4.0 * se_on,
-        "corrected {m_on} vs its mean at r {e_on} (se {se_on})"
-    );
-    assert!(
-        (m_off - e_off).abs() < 4.0 * se_off,
-        "uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
-    );
-    assert!(
-        m_d > 3.0 * se_d,
-        "side cuts changed nothing: {m_d} (se {se_d})"
-    );
+    check_against_means("grazing slab", &out[0], &out[1], e_on, e_off, exact);
 }
 
 /// The reverse integrator's volume cut (`BeamCuts::weight_about`): a slab `x in [-2, 8]`,
@@ -329,17 +346,10 @@ fn reverse_graze_scene() -> Scene {
 /// which holds `e^{-7.9}` of the weight.
 fn reverse_graze_mean(corrected: bool) -> f64 {
     let s60 = 60f64.to_radians().sin();
-    let chord = |a: f64| 16.0 / (5.0 * PI) * (1.0 - a * a).max(0.0).powf(2.5);
-    let lo = (-GRAZE_Z / (RADIUS * s60)).max(-1.0);
-    let dens = gauss_legendre(lo, 1.0, 16, |a| {
-        chord(a) * (-2.0 * (1.0 - (GRAZE_Z + a * RADIUS * s60))).exp()
+    let dens = floor_cut_average(GRAZE_Z / (RADIUS * s60), corrected, |a| {
+        (-2.0 * (1.0 - (GRAZE_Z + a * RADIUS * s60))).exp()
     });
-    let mass = if corrected {
-        gauss_legendre(lo, 1.0, 16, chord)
-    } else {
-        1.0
-    };
-    (1.0 - (-8.0f64).exp()) * dens / mass / (4.0 * PI)
+    (1.0 - (-8.0f64).exp()) * dens / (4.0 * PI)
 }
 
 /// The reverse integrator's volume points next to a medium box's floor (camera points
@@ -371,39 +381,14 @@ fn reverse_grazing_slab_single_scatter() {
         regions.out.iter().map(|p| p[0][0]).collect()
     };
     let (on, off) = (run(true), run(false));
-    let (m_on, se_on) = mean_se(&on);
-    let (m_off, se_off) = mean_se(&off);
-    let diff: Vec<f64> = on.iter().zip(&off).map(|(a, b)| a - b).collect();
-    let (m_d, se_d) = mean_se(&diff);
     let (e_on, e_off) = (reverse_graze_mean(true), reverse_graze_mean(false));
     let exact = (1.0 - (-8.0f64).exp()) * (-2.0 * (1.0 - GRAZE_Z)).exp() / (4.0 * PI);
-    eprintln!(
-        "reverse grazing slab: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); paired difference {:+.3} % (se {:.3} %)",
-        100.0 * (m_on / exact - 1.0),
-        100.0 * se_on / exact,
-        100.0 * (e_on / exact - 1.0),
-        100.0 * (m_off / exact - 1.0),
-        100.0 * se_off / exact,
-        100.0 * (e_off / exact - 1.0),
-        100.0 * m_d / exact,
-        100.0 * se_d / exact,
-    );
+    let se_on = mean_se(&on).1;
     assert!(
         3.0 * se_on < 0.02 * exact,
         "se {se_on} too large for the test"
     );
-    assert!(
-        (m_on - e_on).abs() < 4.0 * se_on,
-        "corrected {m_on} vs its mean at r {e_on} (se {se_on})"
-    );
-    assert!(
-        (m_off - e_off).abs() < 4.0 * se_off,
-        "uncorrected {m_off} vs its mean at r {e_off} (se {se_off})"
-    );
-    assert!(
-        m_d > 3.0 * se_d,
-        "the volume cut changed nothing: {m_d} (se {se_d})"
-    );
+    check_against_means("reverse grazing slab", &on, &off, e_on, e_off, exact);
 }
 
 /// Target points next to the Cornell box's back edges, in groups of 48: `(name, points)`.

@@ -466,8 +466,12 @@ mod tests {
                 .filter(|&&(q, n)| n.dot(*c - q).abs() < 1e-5)
                 .count();
             assert_eq!(on, 3, "corner {c} on {on} planes");
-            assert!((hull.planes.iter().map(|p| p.1.length()).sum::<f32>() - 6.0).abs() < 1e-5);
         }
+        assert!(
+            hull.planes
+                .iter()
+                .all(|p| (p.1.length() - 1.0).abs() < 1e-5)
+        );
         // 1 mm outside the top face, seen from its planes
         let top = xf.transform_point3(Vec3::new(0.0, 1.201, 0.0));
         assert!(!hull.contains(top, 1e-4));

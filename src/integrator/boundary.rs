@@ -102,6 +102,7 @@
 use crate::geometry::{ConvexHull, Face};
 use crate::integrator::kernel::{Kernel, kernel_weight};
 use crate::math::{Vec2, Vec3};
+use crate::scene::Scene;
 use glam::DVec2;
 use std::f64::consts::TAU;
 
@@ -563,6 +564,21 @@ impl BeamCuts {
             }
         }
         cuts
+    }
+
+    /// These cuts and the planes of the box holding medium `m` around the segment
+    /// `[0, len]` ([`Scene::medium_hull`] at its midpoint) that come within `reach` (the
+    /// map's largest radius): [`BeamCuts::with_hull`]; unchanged where no box is known or
+    /// `reach` is 0. The one choice of side planes for the photon and reverse
+    /// integrators.
+    pub fn with_medium_hull(self, scene: &Scene, m: u32, reach: f32, len: f32) -> Self {
+        if reach.is_nan() || reach <= 0.0 {
+            return self;
+        }
+        match scene.medium_hull(m, self.o + self.d * (0.5 * len)) {
+            Some(hull) => self.with_hull(hull, reach, len),
+            None => self,
+        }
     }
 
     /// These cuts and the planes of `hull` (a convex region holding the medium, outward

@@ -573,14 +573,16 @@ impl LightVisitor for Gather<'_> {
         let phase = med.phase();
         let wi = -sub.d;
         // the camera points' disks cut at the faces of the box holding the medium
-        let cuts = self
-            .boundary_correction
-            .then(|| self.scene.medium_hull(m, sub.at(0.5 * len)))
-            .flatten()
-            .filter(|_| map.radius_max > 0.0)
-            .map_or(BeamCuts::NONE, |hull| {
-                BeamCuts::new(sub.o, sub.d, None, None).with_hull(hull, map.radius_max, len)
-            });
+        let cuts = if self.boundary_correction {
+            BeamCuts::new(sub.o, sub.d, None, None).with_medium_hull(
+                self.scene,
+                m,
+                map.radius_max,
+                len,
+            )
+        } else {
+            BeamCuts::NONE
+        };
         for h in hits.iter() {
             // projections behind the segment's start or beyond its end do not count
             if !(h.t_proj >= 0.0 && h.t_proj <= len) {

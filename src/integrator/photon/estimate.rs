@@ -326,6 +326,7 @@ impl Estimator<'_> {
             let t_hit = hit.map_or(f32::INFINITY, |h| h.t);
             let (t0, t1) = scene.medium_segment(m, &ray, t_hit)?;
             let sub = Ray::new(ray.at(t0), ray.d);
+            let len = t1 - t0;
             let parts = self.opts.boundary_parts;
             let cuts = if self.opts.boundary_correction {
                 let bounds = &scene.world_bounds;
@@ -345,26 +346,17 @@ impl Estimator<'_> {
                         .map(|h| (h.p, h.ng))
                 };
                 let cuts = BeamCuts::new(sub.o, sub.d, start, end);
-                let len = t1 - t0;
-                let hull = parts
-                    .beam_sides
-                    .then(|| scene.medium_hull(m, sub.at(0.5 * len)))
-                    .flatten();
-                let reach = self.maps.volume(m).map_or(0.0, |v| v.radius_max);
-                match hull {
-                    Some(hull) if reach > 0.0 => cuts.with_hull(hull, reach, len),
-                    _ => cuts,
-                }
-                .local_linear(parts.beam_linear)
+                let cuts = if parts.beam_sides {
+                    let reach = self.maps.volume(m).map_or(0.0, |v| v.radius_max);
+                    cuts.with_medium_hull(scene, m, reach, len)
+                } else {
+                    cuts
+                };
+                cuts.local_linear(parts.beam_linear)
             } else {
                 BeamCuts::NONE
             };
-            Some(Segment {
-                m,
-                sub,
-                len: t1 - t0,
-                cuts,
-            })
+            Some(Segment { m, sub, len, cuts })
         });
         Leg { ray, hit, seg }
     }
