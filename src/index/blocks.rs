@@ -57,16 +57,29 @@ impl Blocks {
     /// Block `b` of the result holds the spheres `ids[starts[b] .. starts[b + 1]]`
     /// (at most 8 each) in its first lanes.
     pub fn gather(spheres: &[Sphere], ids: &[u32], starts: &[u32]) -> Self {
+        Self::assemble(ids, starts, |j| &spheres[ids[j] as usize])
+    }
+
+    /// As [`Blocks::gather`], with the spheres already in block order: `sorted[j]` is
+    /// sphere `ids[j]` (sequential reads instead of one random read per sphere).
+    pub fn from_sorted(sorted: &[Sphere], ids: &[u32], starts: &[u32]) -> Self {
+        debug_assert_eq!(sorted.len(), ids.len());
+        Self::assemble(ids, starts, |j| &sorted[j])
+    }
+
+    /// Block `b` holds spheres `at(j)` for `j` in `starts[b] .. starts[b + 1]`, lane
+    /// `k` of it with index `ids[starts[b] + k]`.
+    fn assemble<'a>(ids: &[u32], starts: &[u32], at: impl Fn(usize) -> &'a Sphere + Sync) -> Self {
         let nb = starts.len().saturating_sub(1);
         let mut blocks = Vec::with_capacity(nb);
         (0..nb)
             .into_par_iter()
             .map(|b| {
-                let sel = &ids[starts[b] as usize..starts[b + 1] as usize];
-                debug_assert!(sel.len() <= W);
+                let (j0, j1) = (starts[b] as usize, starts[b + 1] as usize);
+                debug_assert!(j1 - j0 <= W);
                 let mut blk = EMPTY;
-                for (k, &i) in sel.iter().enumerate() {
-                    let s = &spheres[i as usize];
+                for (k, j) in (j0..j1).enumerate() {
+                    let s = at(j);
                     blk.cx[k] = s.center.x;
                     blk.cy[k] = s.center.y;
                     blk.cz[k] = s.center.z;

@@ -71,6 +71,13 @@ pub(crate) fn dir_cell(x: f64, lo: f64, scale: f64, n: usize) -> usize {
     if v >= 0.0 { (v as usize).min(n - 1) } else { 0 }
 }
 
+/// The cell of a key (the inverse of [`key`] given the level).
+#[inline(always)]
+fn cell_of_key(k: u64) -> [u64; 3] {
+    const M: u64 = (1 << 19) - 1;
+    [(k >> 38) & M, (k >> 19) & M, k & M]
+}
+
 /// The key of the coarse cell holding cell `c` of level `level`.
 #[inline(always)]
 pub(crate) fn coarse_key(level: u32, c: [u64; 3]) -> u64 {
@@ -84,13 +91,13 @@ fn radius_class(r: f32) -> u64 {
 }
 
 /// Step 1: the sphere order (radius class, then Morton code of the centre; ties by
-/// index) and the blocks' first spheres in it.
+/// index), the spheres in that order and the blocks' first spheres in it.
 fn block_order(
     spheres: &[Sphere],
     classes: bool,
     spread: f32,
     run_factor: f32,
-) -> (Vec<u32>, Vec<u32>) {
+) -> (Vec<u32>, Vec<Sphere>, Vec<u32>) {
     let b = spheres.iter().fold(Aabb::EMPTY, |mut b, s| {
         b.grow(s.center);
         b
@@ -104,15 +111,18 @@ fn block_order(
         })
         .collect();
     keyed.par_sort_unstable();
+    let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
+    // one random read per sphere; every later step reads them in order
+    let sorted: Vec<Sphere> = order.par_iter().map(|&i| spheres[i as usize]).collect();
     // the typical spread of 8 consecutive centres: where the spheres are sparse (spacing
     // above the radius), blocks may spread as far as their neighbours do
-    let mut runs: Vec<f32> = keyed
-        .chunks(W)
+    let mut runs: Vec<f32> = sorted
+        .par_chunks(W)
         .map(|c| {
             let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-            for &(_, i) in c {
-                lo = lo.min(spheres[i as usize].center);
-                hi = hi.max(spheres[i as usize].center);
+            for s in c {
+                lo = lo.min(s.center);
+                hi = hi.max(s.center);
             }
             (hi - lo).max_element()
         })
@@ -128,9 +138,8 @@ fn block_order(
     let mut prev_class = u64::MAX;
     let mut in_block = 0usize;
     let (mut lo, mut hi, mut r0) = (Vec3::ZERO, Vec3::ZERO, 0.0f32);
-    for (j, &(k, i)) in keyed.iter().enumerate() {
-        let class = k >> 57;
-        let s = &spheres[i as usize];
+    for (j, s) in sorted.iter().enumerate() {
+        let class = if classes { radius_class(s.radius) } else { 0 };
         let (nlo, nhi) = (lo.min(s.center), hi.max(s.center));
         // a block ends at 8 spheres, at a class change, or
         // where its centres would spread over more than `spread` times its first radius
@@ -149,18 +158,17 @@ fn block_order(
         in_block += 1;
     }
     starts.push(spheres.len() as u32);
-    (keyed.into_iter().map(|(_, i)| i).collect(), starts)
+    (order, sorted, starts)
 }
 
 /// Step 2: each block's ball bounds, rounded outward to `f32` (`[lo; 3]`, `[hi; 3]`).
-fn block_bounds(spheres: &[Sphere], grid: &Grid, order: &[u32], starts: &[u32]) -> Vec<[f32; 6]> {
+fn block_bounds(grid: &Grid, sorted: &[Sphere], starts: &[u32]) -> Vec<[f32; 6]> {
     (0..starts.len() - 1)
         .into_par_iter()
         .map(|b| {
             let mut lo = [f64::INFINITY; 3];
             let mut hi = [f64::NEG_INFINITY; 3];
-            for &i in &order[starts[b] as usize..starts[b + 1] as usize] {
-                let s = spheres[i as usize];
+            for s in &sorted[starts[b] as usize..starts[b + 1] as usize] {
                 let (l, h) = grid.ball_box(s.center, s.radius);
                 for a in 0..3 {
                     lo[a] = lo[a].min(l[a]);
@@ -174,14 +182,13 @@ fn block_bounds(spheres: &[Sphere], grid: &Grid, order: &[u32], starts: &[u32]) 
         .collect()
 }
 
-/// One reference before it is placed in a chunk.
+/// One reference before it is placed in a chunk (32 bytes: the build sorts millions).
 #[derive(Clone, Copy)]
 struct Ref {
     /// Sort key: level, then the Morton code of the cell.
     order: u64,
+    /// The cell's key (level and cell, see [`key`]).
     key: u64,
-    level: u32,
-    cell: [u64; 3],
     block: u32,
     lo: [u8; 3],
     hi: [u8; 3],
@@ -292,8 +299,6 @@ fn block_refs(ladder: &Ladder, bb: &[f32; 6], level: u32, block: u32, out: &mut 
                 out.push(Ref {
                     order: ((level as u64) << 57) | interleave(c),
                     key: key(level, c),
-                    level,
-                    cell: c,
                     block,
                     lo,
                     hi,
@@ -355,15 +360,15 @@ pub(crate) fn build(
         chi = Vec3::ZERO;
     }
     let grid = Grid::new(clo, chi, rmax, 0);
-    let (order, starts) = block_order(
+    let (order, sorted, starts) = block_order(
         spheres,
         params.radius_classes,
         params.block_spread as f32,
         params.run_spread as f32,
     );
-    let blocks = Blocks::gather(spheres, &order, &starts);
-    let bounds = block_bounds(spheres, &grid, &order, &starts);
-    drop(order);
+    let blocks = Blocks::from_sorted(&sorted, &order, &starts);
+    let bounds = block_bounds(&grid, &sorted, &starts);
+    drop((order, sorted));
     // the box of all bounds
     let mut blo = [f64::INFINITY; 3];
     let mut bhi = [f64::NEG_INFINITY; 3];
@@ -420,7 +425,7 @@ pub(crate) fn build(
             _ => {
                 cells.push((r.key, j as u32, 1));
                 // cells are in Morton order: a coarse cell's cells are consecutive
-                let ck = coarse_key(r.level, r.cell);
+                let ck = coarse_key((r.key >> 57) as u32, cell_of_key(r.key));
                 if coarse.last() != Some(&ck) {
                     coarse.push(ck);
                 }
