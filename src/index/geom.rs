@@ -117,18 +117,55 @@ pub(crate) fn clip64(
     t0: f64,
     t1: f64,
 ) -> Option<(f64, f64)> {
-    let (mut a, mut b) = (t0, t1);
-    for k in 0..3 {
-        if d[k] == 0.0 {
-            if o[k] < lo[k] || o[k] > hi[k] {
-                return None;
-            }
-            continue;
-        }
-        let ta = (lo[k] - o[k]) / d[k];
-        let tb = (hi[k] - o[k]) / d[k];
-        a = a.max(ta.min(tb));
-        b = b.min(ta.max(tb));
+    Line64::from_f64(o, d).clip(lo, hi, t0, t1)
+}
+
+/// A segment's line in `f64` with the reciprocals of its direction, computed once per
+/// query for the structures that clip it to several boxes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Line64 {
+    pub o: [f64; 3],
+    pub d: [f64; 3],
+    /// `1 / d` per axis (infinite where `d` is zero; never used there).
+    pub inv: [f64; 3],
+}
+
+impl Line64 {
+    /// The line `o + t d`.
+    #[inline(always)]
+    pub fn new(o: Vec3, d: Vec3) -> Self {
+        Self::from_f64(
+            [o.x as f64, o.y as f64, o.z as f64],
+            [d.x as f64, d.y as f64, d.z as f64],
+        )
     }
-    (a <= b).then_some((a, b))
+
+    #[inline(always)]
+    fn from_f64(o: [f64; 3], d: [f64; 3]) -> Self {
+        Self {
+            o,
+            d,
+            inv: d.map(|x| 1.0 / x),
+        }
+    }
+
+    /// `[t0, t1]` clipped to the box `[lo, hi]` (slab test; an axis with `d = 0` keeps the
+    /// range when `o` is inside the slab), or `None` when nothing is left.
+    #[inline(always)]
+    pub fn clip(&self, lo: [f64; 3], hi: [f64; 3], t0: f64, t1: f64) -> Option<(f64, f64)> {
+        let (mut a, mut b) = (t0, t1);
+        for k in 0..3 {
+            if self.d[k] == 0.0 {
+                if self.o[k] < lo[k] || self.o[k] > hi[k] {
+                    return None;
+                }
+                continue;
+            }
+            let ta = (lo[k] - self.o[k]) * self.inv[k];
+            let tb = (hi[k] - self.o[k]) * self.inv[k];
+            a = a.max(ta.min(tb));
+            b = b.min(ta.max(tb));
+        }
+        (a <= b).then_some((a, b))
+    }
 }

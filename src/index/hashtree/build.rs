@@ -1,8 +1,8 @@
 //! Building the multi-level hash tables (see the parent module's docs).
 
 use super::{
-    CH, COARSE_BITS, COARSE_KEY, Chunk, EMPTY_KEY, HashTree, HashTreeParams, Level, Q_LIMIT,
-    SUB_BITS, Slot,
+    CH, COARSE_BITS, COARSE_KEY, Chunk, EMPTY_KEY, HashTree, HashTreeParams, Level, OCC_WORDS,
+    Occupancy, Q_LIMIT, SUB_BITS, Slot,
 };
 use crate::index::blocks::{Blocks, W};
 use crate::index::kdtree::{f32_down, f32_up};
@@ -76,6 +76,13 @@ pub(crate) fn dir_cell(x: f64, lo: f64, scale: f64, n: usize) -> usize {
 fn cell_of_key(k: u64) -> [u64; 3] {
     const M: u64 = (1 << 19) - 1;
     [(k >> 38) & M, (k >> 19) & M, k & M]
+}
+
+/// The bit of cell `c` in its coarse cell's [`Occupancy`] (`x` major).
+#[inline(always)]
+pub(crate) fn occupancy_bit(c: [u64; 3]) -> usize {
+    let m = (1u64 << COARSE_BITS) - 1;
+    (((c[0] & m) << (2 * COARSE_BITS)) | ((c[1] & m) << COARSE_BITS) | (c[2] & m)) as usize
 }
 
 /// The key of the coarse cell holding cell `c` of level `level`.
@@ -419,15 +426,23 @@ pub(crate) fn build(
     // Step 5: cells and their chunks
     let mut cells: Vec<(u64, u32, u32)> = Vec::new(); // key, first ref, count
     let mut coarse: Vec<u64> = Vec::new();
+    // per coarse cell, which of its cells are stored
+    let mut occupancy: Vec<Occupancy> = Vec::new();
     for (j, r) in refs.iter().enumerate() {
         match cells.last_mut() {
             Some(c) if c.0 == r.key => c.2 += 1,
             _ => {
                 cells.push((r.key, j as u32, 1));
                 // cells are in Morton order: a coarse cell's cells are consecutive
-                let ck = coarse_key((r.key >> 57) as u32, cell_of_key(r.key));
+                let cell = cell_of_key(r.key);
+                let ck = coarse_key((r.key >> 57) as u32, cell);
                 if coarse.last() != Some(&ck) {
                     coarse.push(ck);
+                    occupancy.push([0; OCC_WORDS]);
+                }
+                let i = occupancy_bit(cell);
+                if let Some(o) = occupancy.last_mut() {
+                    o[i / 64] |= 1 << (i % 64);
                 }
             }
         }
@@ -496,7 +511,7 @@ pub(crate) fn build(
         .iter()
         .zip(&first_chunk)
         .map(|(c, &fc)| (c.0, fc, c.2))
-        .chain(coarse.iter().map(|&k| (k, 0, 0)));
+        .chain(coarse.iter().enumerate().map(|(i, &k)| (k, i as u32, 0)));
     for (key, chunk, count) in entries {
         let mut h = hash(key, slot_bits);
         while slots[h].key != EMPTY_KEY {
@@ -522,6 +537,7 @@ pub(crate) fn build(
         .map(|l| Level {
             id: l,
             scale: ladder.scale(l),
+            inv_scale: 1.0 / ladder.scale(l),
             blocks: per_level[l as usize],
             lo: boxes[l as usize].0,
             hi: boxes[l as usize].1,
@@ -566,6 +582,7 @@ pub(crate) fn build(
         );
     let bytes = vec_bytes(&dir)
         + vec_bytes(&slots)
+        + vec_bytes(&occupancy)
         + vec_bytes(&chunks)
         + blocks.bytes()
         + levels.capacity() * std::mem::size_of::<Level>();
@@ -609,6 +626,7 @@ pub(crate) fn build(
         slots,
         slot_bits,
         chunks,
+        occupancy,
         blocks,
         dir,
         dir_n,

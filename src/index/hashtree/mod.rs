@@ -105,6 +105,12 @@ pub(crate) const Q_LIMIT: u64 = 1 << 25;
 /// axis.
 pub(crate) const COARSE_BITS: u32 = 3;
 
+/// Words of a coarse cell's occupancy bits (one bit per cell).
+pub(crate) const OCC_WORDS: usize = (1 << (3 * COARSE_BITS)) / 64;
+
+/// Which cells of a coarse cell are stored (bit [`build::occupancy_bit`]).
+pub(crate) type Occupancy = [u64; OCC_WORDS];
+
 /// Key bit of a coarse cell.
 pub(crate) const COARSE_KEY: u64 = 1 << 63;
 
@@ -148,6 +154,8 @@ pub(crate) struct Level {
     pub id: u32,
     /// Quanta per world unit (`64 / cell edge`).
     pub scale: f64,
+    /// `1 / scale`.
+    pub inv_scale: f64,
     /// Blocks on the level.
     pub blocks: u32,
     /// The box of the level's block bounds (points outside skip the level; segments are
@@ -168,6 +176,9 @@ pub struct HashTree {
     slots: Vec<Slot>,
     slot_bits: u32,
     chunks: Vec<Chunk>,
+    /// Per stored coarse cell (its slot's `chunk`), which of its cells are stored: the
+    /// segment walk probes only those.
+    occupancy: Vec<Occupancy>,
     blocks: Blocks,
     /// Directory: a dense `dir_n^3` grid over the box of all bounds; bit `l` of a cell's
     /// mask is set when a block of level `l` overlaps it (a point query probes only

@@ -1,9 +1,11 @@
 //! The two queries of the multi-level hash tables (see the parent module's docs).
 
-use super::build::{coarse_key, dir_cell, hash, key, quant};
-use super::{CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Q_LIMIT, SUB_BITS, Slot};
+use super::build::{coarse_key, dir_cell, hash, key, occupancy_bit, quant};
+use super::{
+    CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Occupancy, Q_LIMIT, SUB_BITS, Slot,
+};
 use crate::index::blocks::W;
-use crate::index::geom::{CrossingHit, Segment, clip64};
+use crate::index::geom::{CrossingHit, Line64, Segment};
 use crate::index::kdtree::slab_error;
 use crate::index::simd::Segment8;
 use crate::index::{PACKET, PacketRay, QueryCounter};
@@ -388,7 +390,7 @@ impl HashTree {
     ) {
         let mut segs: [Option<(Segment, Segment8)>; PACKET] = [None; PACKET];
         // per live lane: origin, direction and clipped range in f64
-        let mut geo = [([0.0f64; 3], [0.0f64; 3], 0.0f64, 0.0f64); PACKET];
+        let mut geo = [(Line64::new(Vec3::ZERO, Vec3::ZERO), 0.0f64, 0.0f64); PACKET];
         for (k, r) in rays.iter().enumerate() {
             let Some(seg) = Segment::new(r.origin, r.dir, r.t_min, r.t_max) else {
                 continue;
@@ -401,11 +403,8 @@ impl HashTree {
                 });
                 continue;
             }
-            let o = [r.origin.x as f64, r.origin.y as f64, r.origin.z as f64];
-            let d = [r.dir.x as f64, r.dir.y as f64, r.dir.z as f64];
-            let Some((t0, t1)) = clip64(
-                o,
-                d,
+            let line = Line64::new(r.origin, r.dir);
+            let Some((t0, t1)) = line.clip(
                 self.clip_lo,
                 self.clip_hi,
                 seg.t_min as f64,
@@ -413,7 +412,7 @@ impl HashTree {
             ) else {
                 continue;
             };
-            geo[k] = (o, d, t0, t1);
+            geo[k] = (line, t0, t1);
             segs[k] = Some((seg, Segment8::new(&seg)));
         }
         if segs.iter().all(|x| x.is_none()) {
@@ -458,11 +457,10 @@ impl HashTree {
                 if segs[k].is_none() {
                     continue;
                 }
-                let (o, d, t0, t1) = geo[k];
+                let (line, t0, t1) = geo[k];
                 self.level_walk(
                     lv,
-                    o,
-                    d,
+                    &line,
                     t0,
                     t1,
                     counter,
@@ -730,11 +728,8 @@ impl HashTree {
                 .crossing::<SIMD, C, F>(0, nb, n, &seg, &seg8, counter, &mut f);
             return;
         }
-        let o = [origin.x as f64, origin.y as f64, origin.z as f64];
-        let d = [dir.x as f64, dir.y as f64, dir.z as f64];
-        let Some((t0, t1)) = clip64(
-            o,
-            d,
+        let line = Line64::new(origin, dir);
+        let Some((t0, t1)) = line.clip(
             self.clip_lo,
             self.clip_hi,
             seg.t_min as f64,
@@ -746,8 +741,7 @@ impl HashTree {
         for lv in &self.levels {
             self.level_walk(
                 lv,
-                o,
-                d,
+                &line,
                 t0,
                 t1,
                 counter,
@@ -797,20 +791,20 @@ impl HashTree {
     fn level_walk<C: QueryCounter>(
         &self,
         lv: &Level,
-        o: [f64; 3],
-        d: [f64; 3],
+        line: &Line64,
         t0: f64,
         t1: f64,
         counter: &mut C,
         mut cell: impl FnMut(u64, u32, &Frame, [u64; 3], f64, &mut C),
     ) {
-        let Some((t0, t1)) = clip64(o, d, lv.lo, lv.hi, t0, t1) else {
+        let Some((t0, t1)) = line.clip(lv.lo, lv.hi, t0, t1) else {
             return;
         };
         let s = lv.scale;
-        let go: [f64; 3] = std::array::from_fn(|a| (o[a] - self.clip_lo[a]) * s);
-        let dq: [f64; 3] = d.map(|x| x * s);
-        let inv = dq.map(|x| 1.0 / x);
+        let go: [f64; 3] = std::array::from_fn(|a| (line.o[a] - self.clip_lo[a]) * s);
+        let dq: [f64; 3] = line.d.map(|x| x * s);
+        // no division per level: the query's reciprocals scaled
+        let inv = line.inv.map(|x| x * lv.inv_scale);
         let cell_of = |a: usize, t: f64| -> u64 {
             let x = (go[a] + t * dq[a]).floor();
             let q = if x >= 0.0 {
@@ -839,22 +833,28 @@ impl HashTree {
             dq,
             dl,
             dmax: dl.iter().fold(0.0f32, |m, x| max(m, x.abs())),
-            linv: dl.map(|x| 1.0 / x),
+            linv: inv.map(|x| x as f32),
             t0,
             t1,
         };
         let mut t_in = t0;
         let mut entry = NO_FACE;
         let mut cur_coarse = EMPTY_KEY;
-        let mut occupied = false;
+        let mut occupied: Option<&Occupancy> = None;
+        // the walk may have left its coarse cell (a step across a coarse boundary, a skip)
+        let mut fresh = true;
+        let cm = (1u64 << COARSE_BITS) - 1;
         'walk: loop {
-            let ck = coarse_key(lv.id, c);
-            if ck != cur_coarse {
-                cur_coarse = ck;
-                counter.visit(1);
-                occupied = self.find(ck).is_some();
+            // (every way to the next iteration sets `fresh` again)
+            if fresh {
+                let ck = coarse_key(lv.id, c);
+                if ck != cur_coarse {
+                    cur_coarse = ck;
+                    counter.visit(1);
+                    occupied = self.find(ck).map(|s| &self.occupancy[s.chunk as usize]);
+                }
             }
-            if !occupied {
+            let Some(occ) = occupied else {
                 // no stored cell in this coarse cell: go on from where the segment leaves
                 // it. Its cells list nothing, so no run crosses it, and the cell where the
                 // walk resumes starts fresh (every reference tested); coordinates never
@@ -897,9 +897,15 @@ impl HashTree {
                 next = std::array::from_fn(|a| wall(a, c[a], 1));
                 t_in = tn.max(t_in);
                 entry = NO_FACE;
+                fresh = true;
                 continue;
+            };
+            let i = occupancy_bit(c);
+            if (occ[i / 64] >> (i % 64)) & 1 != 0 {
+                cell(key(lv.id, c), entry, &frame, c, t_in, counter);
             }
-            cell(key(lv.id, c), entry, &frame, c, t_in, counter);
+            // (entering from a cell that is not stored needs no care: no block is listed
+            // there, so no reference of the next cell has the face bit of that face)
             // the next wall
             let mut a = 0;
             if next[1] < next[a] {
@@ -918,12 +924,14 @@ impl HashTree {
                 }
                 c[a] += 1;
                 entry = 2 * a as u32;
+                fresh = c[a] & cm == 0;
             } else {
                 if c[a] == 0 {
                     break;
                 }
                 c[a] -= 1;
                 entry = 2 * a as u32 + 1;
+                fresh = c[a] & cm == cm;
             }
             next[a] = wall(a, c[a], 1);
             t_in = tn.max(t_in);
