@@ -45,7 +45,9 @@
 //!   collected and prefetched in batches before they are tested.
 //! * **`crossing(o, d, t_min, t_max)`**: the segment is clipped to the box of all bounds;
 //!   on each level a 3-D DDA (Amanatides-Woo, in `f64` in the level's quantised space)
-//!   visits the cells along it. A block's cells form a box and the DDA path is monotone
+//!   visits the cells along it (skipping the coarse cells of `8^3` cells that hold no
+//!   stored cell and, inside the others, probing only the cells their 512 occupancy bits
+//!   mark as stored). A block's cells form a box and the DDA path is monotone
 //!   along every axis, so the path meets the block's cells in one run of consecutive
 //!   cells; the block is tested in the run's first cell only: entering a cell through a
 //!   face, references whose face bit for that face is set were tested in the previous
