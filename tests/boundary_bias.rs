@@ -109,6 +109,43 @@ fn slab_rays() -> Vec<Ray> {
 /// Issue 15's oblique slab: corrected within 0.5 % of the closed form and within 4 SE of
 /// its exact mean at the radius; uncorrected low by more than 3 SE, as its own exact mean
 /// predicts.
+/// Per variant `(boundary_correction, boundary_parts)`, the mean red radiance over `rays`
+/// (paths starting in `medium`) of each of passes `1..=last`: every variant on the same
+/// photons and maps, ray `j` of pass `p` with the random numbers keyed `[key, p, j]`.
+fn slab_pass_means(
+    s: &Scene,
+    opts: &PhotonOptions,
+    rays: &[Ray],
+    last: u32,
+    key: u64,
+    medium: Option<u32>,
+    variants: &[(bool, BoundaryParts)],
+) -> Vec<Vec<f64>> {
+    let mut out = vec![Vec::new(); variants.len()];
+    passes(s, opts, 1, last, |pass, est, maps| {
+        for ((corr, parts), out) in variants.iter().zip(&mut out) {
+            let mut o = est.opts.clone();
+            o.boundary_correction = *corr;
+            o.boundary_parts = *parts;
+            let e = Estimator {
+                scene: s,
+                maps,
+                opts: &o,
+            };
+            let l: f64 = rays
+                .par_iter()
+                .enumerate()
+                .map_init(scratch, |scr, (j, ray)| {
+                    let mut rng = Rng::keyed(&[key, pass as u64, j as u64]);
+                    e.li_from(ray, medium, &mut rng, scr).r as f64
+                })
+                .sum();
+            out.push(l / rays.len() as f64);
+        }
+    });
+    out
+}
+
 #[test]
 fn oblique_slab_single_scatter() {
     let s = slab_scene();
@@ -119,31 +156,14 @@ fn oblique_slab_single_scatter() {
     // alpha -> 1: the radius stays 0.1 in every pass (s_16^2 = 1 - 3e-6)
     opts.alpha = 0.999_999;
     opts.run.seed = 3;
-    let rays = slab_rays();
-    let (mut on, mut off) = (Vec::new(), Vec::new());
-    passes(&s, &opts, 1, 16, |pass, est, maps| {
-        for (corr, out) in [(true, &mut on), (false, &mut off)] {
-            let mut o = est.opts.clone();
-            o.boundary_correction = corr;
-            let e = Estimator {
-                scene: &s,
-                maps,
-                opts: &o,
-            };
-            let l: f64 = rays
-                .par_iter()
-                .enumerate()
-                .map_init(scratch, |scr, (j, ray)| {
-                    let mut rng = Rng::keyed(&[5, pass as u64, j as u64]);
-                    e.li(ray, &mut rng, scr).r as f64
-                })
-                .sum();
-            out.push(l / rays.len() as f64);
-        }
-    });
+    let variants = [
+        (true, BoundaryParts::DEFAULT),
+        (false, BoundaryParts::DEFAULT),
+    ];
+    let out = slab_pass_means(&s, &opts, &slab_rays(), 16, 5, s.camera.medium, &variants);
     let exact = slab_exact();
-    let (m_on, se_on) = mean_se(&on);
-    let (m_off, se_off) = mean_se(&off);
+    let (m_on, se_on) = mean_se(&out[0]);
+    let (m_off, se_off) = mean_se(&out[1]);
     let (e_on, e_off) = (slab_mean_at_radius(true), slab_mean_at_radius(false));
     eprintln!(
         "oblique slab: exact {exact:.6}; corrected {m_on:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %); uncorrected {m_off:.6} ({:+.3} %, se {:.3} %, mean at r {:+.3} %)",
@@ -281,28 +301,8 @@ fn grazing_slab_single_scatter() {
         (false, BoundaryParts::DEFAULT),
         (true, no_sides),
     ];
-    let mut out = vec![Vec::new(); variants.len()];
-    passes(&s, &opts, 1, 32, |pass, est, maps| {
-        for ((corr, parts), out) in variants.iter().zip(&mut out) {
-            let mut o = est.opts.clone();
-            o.boundary_correction = *corr;
-            o.boundary_parts = *parts;
-            let e = Estimator {
-                scene: &s,
-                maps,
-                opts: &o,
-            };
-            let l: f64 = rays
-                .par_iter()
-                .enumerate()
-                .map_init(scratch, |scr, (j, ray)| {
-                    let mut rng = Rng::keyed(&[6, pass as u64, j as u64]);
-                    e.li_from(ray, Some(0), &mut rng, scr).r as f64
-                })
-                .sum();
-            out.push(l / rays.len() as f64);
-        }
-    });
+    // the camera is in the slab's medium
+    let out = slab_pass_means(&s, &opts, &rays, 32, 6, Some(0), &variants);
     let (e_on, e_off) = (graze_mean_at_radius(true), graze_mean_at_radius(false));
     let exact = (-(1.0 - GRAZE_Z)).exp() * (1.0 - (-GRAZE_LEN).exp()) / (4.0 * PI);
     assert_eq!(
