@@ -13,24 +13,52 @@
 //!
 //! # Design, complexity, memory
 //!
-//! One [`kiddo::ImmutableKdTree`] over the centres (built once, O(n log n), about
-//! 16 bytes per centre plus a `[f32; 3]` copy and an 8-byte sort key per centre during the
-//! call), then one exact `nearest_n` query per centre on the rayon pool, O(n k log n) in
-//! all. The queries run in Morton order of the centres (a 2^10 lattice over their bounds),
-//! so that consecutive queries touch the same leaves: about 3x faster than input order on
-//! shuffled photons. Distances are kiddo's squared
-//! Euclidean distances in `f32`; the `k`-th value of an exact k-NN query does not depend on
-//! how ties are broken nor on the thread that ran it, so the result is deterministic.
-//! The query results are the only per-centre allocation (this is a build step, not a hot
-//! query).
+//! The crate's [`KdTree`] over the centres as points (radius 0, leaves of [`LEAF`]; built
+//! once, O(n log n), 20 bytes per centre in 8-lane blocks plus a `[f32; 3]` copy and an
+//! 8-byte sort key per centre during the call), then one exact `k`-nearest query per
+//! centre ([`KdTree::kth_nearest_sq`]: nearest child first, a max-heap of the `k` best,
+//! 8 distances per step) on the rayon pool, O(n k log n) in all. The queries run in
+//! Morton order of the centres (a 2^10 lattice over their bounds), so that consecutive
+//! queries touch the same leaves: about 3x faster than input order on shuffled photons.
+//!
+//! Each query is *bounded* (inclusive), which prunes the search from its first leaf
+//! instead of after `k` candidates: by `r_max` (a centre with fewer than `k` centres
+//! within `r_max` gets `r_max`, as the clamp would give it), and first by a *guess*,
+//! [`GUESS_GROWTH`] times the radius of the previous centre in Morton order (neighbours
+//! in that order have similar densities). A bounded query that finds `k` centres has
+//! found the `k` nearest (every nearer centre is within the bound too), so its largest
+//! distance is `d_k` exactly; one that finds fewer is repeated with the `r_max` bound.
+//! The queries are cut into fixed chunks of [`CHUNK`] consecutive centres, each chunk's
+//! first query starting from `r_max`, so the guesses do not depend on the thread count,
+//! and the result does not depend on the guesses at all.
+//!
+//! Against kiddo 6's `ImmutableKdTree` with unbounded `nearest_n` queries in the same
+//! order (what this module used before 2026-12-18; `simd` feature on), one thread, the
+//! radii bit-identical: 1.6x to 1.9x faster on the shipped scenes' largest volume maps,
+//! 3.2x to 4.3x on their largest surface maps, 1.6x and 1.8x on uniform and clustered
+//! 1e6 (`examples/density_radii.rs`; README, "Photon mapping").
+//!
+//! Distances are `dx^2 + dy^2 + dz^2` in `f32` (in that order); the `k`-th value of an
+//! exact k-NN query does not depend on how ties are broken nor on the thread that ran
+//! it, so the result is deterministic. The only allocations per call are the tree and a
+//! heap of `k` per chunk (this is a build step, not a hot query).
 
 use super::morton::interleave;
-use super::{DensityRadius, IndexError};
+use super::{BuildOptions, DensityRadius, IndexError, KdTree, Sphere};
 use crate::math::Vec3;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
-use std::num::NonZeroUsize;
+use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Leaf size of the neighbour search's kd-tree.
+const LEAF: usize = 64;
+
+/// Consecutive centres (in Morton order) whose queries share one chain of guesses.
+const CHUNK: usize = 256;
+
+/// A query's first bound over the previous centre's radius (measured on the shipped
+/// scenes' maps: 1.1 to 1.6 within a few per cent of each other, 2 slower).
+const GUESS_GROWTH: f32 = 1.3;
 
 /// Checks the parameters of a [`DensityRadius`].
 ///
@@ -111,27 +139,45 @@ pub fn density_radii_until(
         return Ok(Vec::new());
     }
     let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
-    let tree: ImmutableKdTree<f32, 3> =
-        ImmutableKdTree::new_from_slice(&points).map_err(|_| IndexError::TooMany {
-            count: centers.len(),
-            max,
-        })?;
-    let k = NonZeroUsize::new(opt.k.min(points.len())).unwrap_or(NonZeroUsize::MIN);
+    // the centres as points (radius 0) in the crate's kd-tree, leaves of LEAF
+    let spheres: Vec<Sphere> = centers.iter().map(|&c| Sphere::new(c, 0.0)).collect();
+    let tree = KdTree::build(
+        &spheres,
+        &BuildOptions {
+            max_leaf: LEAF,
+            ..BuildOptions::default()
+        },
+    )?;
+    drop(spheres);
+    let k = opt.k.min(points.len()).max(1);
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
     let order = spatial_order(&points);
     let mut radii = vec![0.0f32; points.len()];
+    let (tree, points) = (&tree, &points);
     let sorted: Vec<f32> = order
-        .par_iter()
-        .map(|&i| {
-            if stop.load(Ordering::Relaxed) {
-                return 0.0;
-            }
-            let found = tree
-                .query(&points[i as usize])
-                .nearest_n::<SquaredEuclidean<f32>>(k)
-                .execute();
-            let dist_sq = found.iter().fold(0.0f32, |m, r| m.max(r.distance));
-            dist_sq.sqrt().max(opt.r_min).min(opt.r_max)
+        .par_chunks(CHUNK)
+        .flat_map_iter(|chunk| {
+            let mut prev = opt.r_max;
+            let mut heap = BinaryHeap::with_capacity(k);
+            chunk.iter().map(move |&i| {
+                if stop.load(Ordering::Relaxed) {
+                    return 0.0;
+                }
+                let p = Vec3::from_array(points[i as usize]);
+                let guess = (prev * GUESS_GROWTH).min(opt.r_max);
+                let mut kth = |bound: f32| tree.kth_nearest_sq(p, k, bound * bound, &mut heap);
+                let dist_sq = kth(guess).or_else(|| {
+                    if guess < opt.r_max {
+                        kth(opt.r_max)
+                    } else {
+                        None
+                    }
+                });
+                // fewer than k within r_max: d_k > r_max, clamped to r_max
+                let r = dist_sq.map_or(opt.r_max, |d| d.sqrt().max(opt.r_min).min(opt.r_max));
+                prev = r;
+                r
+            })
         })
         .collect();
     for (&i, r) in order.iter().zip(sorted) {
@@ -245,6 +291,53 @@ mod tests {
                 r_max: 0.05,
             },
         );
+    }
+
+    /// The bounded neighbour query itself, against sorted distances: `Some(d_k^2)`
+    /// exactly when at least `k` centres lie within the bound (inclusive: a bound equal
+    /// to `d_k` finds it), `None` below it.
+    #[test]
+    fn bounded_kth_nearest_matches_sorted_distances() {
+        let mut r = Rng::keyed(&[7, 2]);
+        let mut pts: Vec<Vec3> = (0..300)
+            .map(|_| Vec3::new(r.normal(), r.normal(), r.normal()) * 0.02 + Vec3::splat(0.3))
+            .collect();
+        pts.extend((0..300).map(|_| Vec3::new(r.uniform(), r.uniform(), r.uniform())));
+        pts.extend((0..20).map(|_| Vec3::splat(0.7)));
+        let spheres: Vec<Sphere> = pts.iter().map(|&c| Sphere::new(c, 0.0)).collect();
+        let opts = BuildOptions {
+            max_leaf: LEAF,
+            ..BuildOptions::default()
+        };
+        let tree = KdTree::build(&spheres, &opts).unwrap();
+        let mut heap = BinaryHeap::new();
+        let mut checked = [0usize; 2];
+        for (i, &p) in pts.iter().enumerate().step_by(7) {
+            let mut d: Vec<f32> = pts
+                .iter()
+                .map(|&q| {
+                    let e = q - p;
+                    e.x * e.x + e.y * e.y + e.z * e.z
+                })
+                .collect();
+            d.sort_by(f32::total_cmp);
+            for k in [1, 5, 16, 40] {
+                let dk = d[k - 1];
+                // at d_k (inclusive), above it, unbounded: found, and exactly d_k
+                for bound_sq in [dk, dk * 1.5 + 1e-12, f32::INFINITY] {
+                    let got = tree.kth_nearest_sq(p, k, bound_sq, &mut heap);
+                    assert_eq!(got, Some(dk), "point {i}, k {k}, bound {bound_sq}");
+                    checked[0] += 1;
+                }
+                // below it: fewer than k within the bound
+                if dk > 0.0 {
+                    let below = dk.next_down();
+                    assert_eq!(tree.kth_nearest_sq(p, k, below, &mut heap), None);
+                    checked[1] += 1;
+                }
+            }
+        }
+        assert!(checked[0] > 1000 && checked[1] > 200, "{checked:?}");
     }
 
     #[test]

@@ -19,6 +19,10 @@
 //!   a child is visited when `p` lies in its ball bounds (`covering`) or when the segment
 //!   meets them by the slab test (`crossing`; the segment is first clipped to the root
 //!   bounds). Both children of a node are tested together, from the parent.
+//! * **Neighbours** (crate-internal, for the density radii: [`super::density`]): over
+//!   radius-0 spheres, `kth_nearest_sq` finds the `k`-th nearest centre within a bound,
+//!   nearest child first, skipping a node whose bounds are farther than the current
+//!   `k`-th distance.
 //!
 //! # Exactness
 //!
@@ -324,6 +328,100 @@ impl KdTree {
             sp -= 1;
             cur = stack[sp] as usize;
         }
+    }
+
+    /// The squared distance (in `f32`, `dx^2 + dy^2 + dz^2` in that order) from `p` to
+    /// its `k`-th nearest centre among those within squared distance `bound_sq`
+    /// (inclusive), or `None` when fewer than `k` are (`k >= 1`). `heap` is the caller's
+    /// scratch (cleared here). The density radii's neighbour search
+    /// ([`super::density`]); exact: a node is skipped only when its bounds (which hold
+    /// its centres) are farther than the current `k`-th distance, and rounding is
+    /// monotone, so a box's rounded distance never exceeds that of a centre inside it.
+    pub(crate) fn kth_nearest_sq(
+        &self,
+        p: Vec3,
+        k: usize,
+        bound_sq: f32,
+        heap: &mut std::collections::BinaryHeap<u32>,
+    ) -> Option<f32> {
+        // squared distances are >= 0 (or +inf), whose bit patterns order as the values
+        heap.clear();
+        let nodes = &self.nodes[..];
+        if nodes.is_empty() || k == 0 {
+            return None;
+        }
+        let box_d2 = |nd: &Node| -> f32 {
+            let mut s = 0.0f32;
+            for a in 0..3 {
+                let d = (nd.min[a] - p[a]).max(p[a] - nd.max[a]).max(0.0);
+                s += d * d;
+            }
+            s
+        };
+        let px = f32x8::splat(p.x);
+        let py = f32x8::splat(p.y);
+        let pz = f32x8::splat(p.z);
+        let mut worst = bound_sq;
+        let mut stack = [(0u32, 0.0f32); STACK];
+        let mut sp = 0usize;
+        let mut cur = (0usize, box_d2(&nodes[0]));
+        loop {
+            let (i, d2) = cur;
+            if d2 <= worst {
+                let nd = &nodes[i];
+                if nd.b != 0 {
+                    let b0 = nd.a as usize;
+                    for blk in &self.blocks.blocks[b0..b0 + (nd.b as usize).div_ceil(W)] {
+                        let dx = f32x8::from(blk.cx) - px;
+                        let dy = f32x8::from(blk.cy) - py;
+                        let dz = f32x8::from(blk.cz) - pz;
+                        let d = dx * dx + dy * dy + dz * dz;
+                        // used lanes (r2 >= 0; padding holds -1) within the k-th distance
+                        let mut m = (d.simd_le(f32x8::splat(worst))
+                            & f32x8::from(blk.r2).simd_ge(f32x8::splat(0.0)))
+                        .to_bitmask();
+                        let d = d.to_array();
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            let bits = d[l].to_bits();
+                            if heap.len() < k {
+                                heap.push(bits);
+                            } else if bits < *heap.peek().unwrap_or(&u32::MAX) {
+                                heap.pop();
+                                heap.push(bits);
+                            } else {
+                                continue;
+                            }
+                            if heap.len() == k {
+                                worst = worst.min(f32::from_bits(*heap.peek().unwrap_or(&0)));
+                            }
+                        }
+                    }
+                } else {
+                    // nearer child first, the other pending
+                    let c = nd.a as usize;
+                    let (d0, d1) = (box_d2(&nodes[c]), box_d2(&nodes[c + 1]));
+                    let (near, far) = if d0 <= d1 {
+                        ((c, d0), (c + 1, d1))
+                    } else {
+                        ((c + 1, d1), (c, d0))
+                    };
+                    if far.1 <= worst && sp < STACK {
+                        stack[sp] = (far.0 as u32, far.1);
+                        sp += 1;
+                    }
+                    cur = near;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            cur = (stack[sp].0 as usize, stack[sp].1);
+        }
+        (heap.len() == k).then(|| f32::from_bits(*heap.peek().unwrap_or(&0)))
     }
 
     /// The parameter interval of the segment inside `nd`'s bounds, within `[t0, t1]`.

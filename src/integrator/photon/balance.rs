@@ -135,13 +135,15 @@ pub struct Weights {
 }
 
 impl Weights {
-    /// The committed calibration (README "Photon and camera balance").
+    /// The committed calibration (README "Photon and camera balance"; the two map-build
+    /// weights scaled by 0.42 on 2026-12-18, when the bounded neighbour search cut the
+    /// index build stage of the calibration scenes to 0.41-0.44 of its thread time).
     pub const CALIBRATED: Weights = Weights {
         ray: 1300.0,
         photon: 800.0,
         photon_event: 700.0,
-        stored_per_neighbour: 440.0,
-        stored: 7500.0,
+        stored_per_neighbour: 185.0,
+        stored: 3150.0,
         sample: 2000.0,
         query_per_neighbour: 1200.0,
     };
