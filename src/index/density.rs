@@ -13,10 +13,10 @@
 //!
 //! # Design, complexity, memory
 //!
-//! The crate's [`KdTree`] over the centres as points (radius 0, leaves of [`LEAF`]; built
+//! The crate's [`KdTree`] over the centres as points (radius 0, leaves of 32; built
 //! once, O(n log n), 20 bytes per centre in 8-lane blocks plus a `[f32; 3]` copy and an
 //! 8-byte sort key per centre during the call), then one exact `k`-nearest query per
-//! centre ([`KdTree::kth_nearest_sq`]: nearest child first, a max-heap of the `k` best,
+//! centre (`KdTree::kth_nearest_sq`: nearest child first, a max-heap of the `k` best,
 //! 8 distances per step) on the rayon pool, O(n k log n) in all. The queries run in
 //! Morton order of the centres (a 2^10 lattice over their bounds), so that consecutive
 //! queries touch the same leaves: about 3x faster than input order on shuffled photons.
@@ -24,11 +24,11 @@
 //! Each query is *bounded* (inclusive), which prunes the search from its first leaf
 //! instead of after `k` candidates: by `r_max` (a centre with fewer than `k` centres
 //! within `r_max` gets `r_max`, as the clamp would give it), and first by a *guess*,
-//! [`GUESS_GROWTH`] times the radius of the previous centre in Morton order (neighbours
+//! 1.3 times the radius of the previous centre in Morton order (neighbours
 //! in that order have similar densities). A bounded query that finds `k` centres has
 //! found the `k` nearest (every nearer centre is within the bound too), so its largest
 //! distance is `d_k` exactly; one that finds fewer is repeated with the `r_max` bound.
-//! The queries are cut into fixed chunks of [`CHUNK`] consecutive centres, each chunk's
+//! The queries are cut into fixed chunks of 256 consecutive centres, each chunk's
 //! first query starting from `r_max`, so the guesses do not depend on the thread count,
 //! and the result does not depend on the guesses at all.
 //!
