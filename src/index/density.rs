@@ -13,7 +13,7 @@
 //!
 //! # Design, complexity, memory
 //!
-//! The crate's [`KdTree`] over the centres as points (radius 0, leaves of 32; built
+//! The crate's [`KdTree`] over the centres as points (radius 0, leaves of 64; built
 //! once, O(n log n), 20 bytes per centre in 8-lane blocks plus a `[f32; 3]` copy and an
 //! 8-byte sort key per centre during the call), then one exact `k`-nearest query per
 //! centre (`KdTree::kth_nearest_sq`: nearest child first, a max-heap of the `k` best,
@@ -50,7 +50,8 @@ use rayon::prelude::*;
 use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Leaf size of the neighbour search's kd-tree.
+/// Leaf size of the neighbour search's kd-tree (measured on the shipped scenes' maps,
+/// 2026-12-18: 32 and 64 within the noise of each other, 16 and 8 slower).
 const LEAF: usize = 64;
 
 /// Consecutive centres (in Morton order) whose queries share one chain of guesses.
