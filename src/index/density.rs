@@ -305,6 +305,8 @@ mod tests {
             .collect();
         pts.extend((0..300).map(|_| Vec3::new(r.uniform(), r.uniform(), r.uniform())));
         pts.extend((0..20).map(|_| Vec3::splat(0.7)));
+        // near the origin, where a block's unused lanes (centre 0) would be counted
+        pts.extend((0..45).map(|_| Vec3::new(r.uniform(), r.uniform(), r.uniform()) * 0.05));
         let spheres: Vec<Sphere> = pts.iter().map(|&c| Sphere::new(c, 0.0)).collect();
         let opts = BuildOptions {
             max_leaf: LEAF,
