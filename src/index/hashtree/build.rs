@@ -55,9 +55,19 @@ pub(crate) fn key(level: u32, c: [u64; 3]) -> u64 {
 /// `[0, Q_LIMIT)`. Monotone non-decreasing in `x` (NaN maps to 0).
 #[inline(always)]
 pub(crate) fn quant(x: f64, lo: f64, scale: f64) -> u64 {
-    let v = ((x - lo) * scale).floor();
+    quant_scaled((x - lo) * scale)
+}
+
+/// `floor(v)` clamped to `[0, Q_LIMIT)` (NaN to 0): the quantiser on an already scaled
+/// coordinate. Clamped in `f64` before the conversion, so that it is the one-instruction
+/// signed conversion and not the branchy unsigned one (exact: the clamped value is an
+/// integer below `2^25`; measured 2026-12-18: a point query on a reverse camera map 1598
+/// to 1166 instructions with `dir_cell` done the same way).
+#[inline(always)]
+pub(crate) fn quant_scaled(v: f64) -> u64 {
+    let v = v.floor();
     if v >= 0.0 {
-        (v as u64).min(Q_LIMIT - 1)
+        v.min((Q_LIMIT - 1) as f64) as i64 as u64
     } else {
         0
     }
@@ -67,8 +77,13 @@ pub(crate) fn quant(x: f64, lo: f64, scale: f64) -> u64 {
 /// `[0, n)` (monotone, so a point inside a box falls in one of the box's directory cells).
 #[inline(always)]
 pub(crate) fn dir_cell(x: f64, lo: f64, scale: f64, n: usize) -> usize {
+    // clamped before the conversion (as in `quant_scaled`)
     let v = ((x - lo) * scale).floor();
-    if v >= 0.0 { (v as usize).min(n - 1) } else { 0 }
+    if v >= 0.0 {
+        v.min((n - 1) as f64) as i64 as usize
+    } else {
+        0
+    }
 }
 
 /// The cell of a key (the inverse of [`key`] given the level).

@@ -1,6 +1,6 @@
 //! The two queries of the multi-level hash tables (see the parent module's docs).
 
-use super::build::{coarse_key, dir_cell, hash, key, occupancy_bit, quant};
+use super::build::{coarse_key, dir_cell, hash, key, occupancy_bit, quant, quant_scaled};
 use super::{
     CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Occupancy, Q_LIMIT, SUB_BITS, Slot,
 };
@@ -805,15 +805,7 @@ impl HashTree {
         let dq: [f64; 3] = line.d.map(|x| x * s);
         // no division per level: the query's reciprocals scaled
         let inv = line.inv.map(|x| x * lv.inv_scale);
-        let cell_of = |a: usize, t: f64| -> u64 {
-            let x = (go[a] + t * dq[a]).floor();
-            let q = if x >= 0.0 {
-                (x as u64).min(Q_LIMIT - 1)
-            } else {
-                0
-            };
-            q >> SUB_BITS
-        };
+        let cell_of = |a: usize, t: f64| -> u64 { quant_scaled(go[a] + t * dq[a]) >> SUB_BITS };
         let mut c: [u64; 3] = std::array::from_fn(|a| cell_of(a, t0));
         let cw = (1u64 << SUB_BITS) as f64;
         // the parameter of the next wall along `a` of the cell `c` of `size` cells
