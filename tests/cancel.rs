@@ -86,14 +86,15 @@ fn long_pass(integrator: &str, out: &str) -> Vec<String> {
     .collect()
 }
 
-/// Interrupts the first long pass of `integrator` (`what` names where the signal lands)
-/// after `after`: the render stops within [`BOUND`], says no pass completed and writes
-/// nothing.
-fn stops_the_first_pass(integrator: &str, what: &str, after: Duration) {
+/// Interrupts the first long pass of `integrator` (with `extra` arguments; `what` names
+/// where the signal lands) after `after`: the render stops within [`BOUND`], says no
+/// pass completed and writes nothing.
+fn stops_the_first_pass(integrator: &str, extra: &[&str], what: &str, after: Duration) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("first.exr");
     let args = long_pass(integrator, out.to_str().unwrap());
-    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let mut args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    args.extend_from_slice(extra);
     let (stderr, dt) = interrupt_long_pass(&args, after);
     eprintln!("{integrator}, {what}: SIGINT to exit {dt:.3} s (target 1 s, bound {BOUND:?})");
     assert!(dt < BOUND.as_secs_f64(), "{dt} s\n{stderr}");
@@ -107,22 +108,39 @@ fn stops_the_first_pass(integrator: &str, what: &str, after: Duration) {
 
 #[test]
 fn sigint_stops_the_photon_tracing_of_a_long_pass() {
-    stops_the_first_pass("photon", "in photon tracing", Duration::from_millis(1500));
+    stops_the_first_pass(
+        "photon",
+        &[],
+        "in photon tracing",
+        Duration::from_millis(1500),
+    );
 }
 
 /// The k-NN radius step of the map build: 4 000 000 photons are traced in about 2 s on
-/// two cores (4 s while the other tests of this file still run) and their maps take
-/// about 20 s to build, nearly all of it the neighbour queries, so a signal at 10 s falls
-/// in the build. Before the flag was checked there (before every neighbour query), the
-/// render stopped only when the build ended: 14.4 s after the signal, measured by hand.
+/// two cores (4 s while the other tests of this file still run) and, with 64 neighbours
+/// per radius, their maps take about 11 s to build (2026-12-18, after the bounded
+/// neighbour search: 5.7 s with the default 16, too close to a signal at 10 s), nearly
+/// all of it the neighbour queries, so a signal at 6 s falls in the build. Before the
+/// flag was checked there (before every neighbour query), the render stopped only when
+/// the build ended: 14.4 s after the signal, measured by hand.
 #[test]
 fn sigint_stops_the_map_build_of_a_long_pass() {
-    stops_the_first_pass("photon", "in the map build", Duration::from_secs(10));
+    stops_the_first_pass(
+        "photon",
+        &["--k", "64"],
+        "in the map build",
+        Duration::from_secs(6),
+    );
 }
 
 #[test]
 fn sigint_stops_the_light_paths_of_a_long_reverse_pass() {
-    stops_the_first_pass("reverse", "in light paths", Duration::from_millis(1500));
+    stops_the_first_pass(
+        "reverse",
+        &[],
+        "in light paths",
+        Duration::from_millis(1500),
+    );
 }
 
 /// The path tracer in a dense medium (fog 40 times denser than `cornell_fog.json`'s):
