@@ -11,6 +11,7 @@
 //! `INPUT`: a PLY file of spheres (`x y z radius`; the centres are used) or
 //! `DATASET:N` (uniform, clustered, beam, plane, filament). `R_MAX` may be `inf`.
 //! `RAYON_NUM_THREADS=1` times one thread.
+use hashbeam::bench::report::median;
 use hashbeam::datasets::Dataset;
 use hashbeam::index::morton::morton_order;
 use hashbeam::index::{DensityRadius, density_radii};
@@ -42,11 +43,6 @@ fn kiddo_radii(centers: &[Vec3], opt: &DensityRadius) -> Vec<f32> {
         radii[i as usize] = r;
     }
     radii
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn main() {
@@ -107,9 +103,9 @@ fn main() {
             "{:<40} {:>8} {:>11.1} {:>11.1} {:>6.2}x  {same}/{}",
             name,
             centers.len(),
-            median(tc),
-            median(tk),
-            median(ratios),
+            median(&tc),
+            median(&tk),
+            median(&ratios),
             centers.len()
         );
     }

@@ -154,7 +154,7 @@ pub fn density_radii_until(
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
     let order = spatial_order(&points);
     let mut radii = vec![0.0f32; points.len()];
-    let (tree, points) = (&tree, &points);
+    let tree = &tree;
     let sorted: Vec<f32> = order
         .par_chunks(CHUNK)
         .flat_map_iter(|chunk| {
@@ -164,7 +164,7 @@ pub fn density_radii_until(
                 if stop.load(Ordering::Relaxed) {
                     return 0.0;
                 }
-                let p = Vec3::from_array(points[i as usize]);
+                let p = centers[i as usize];
                 let guess = (prev * GUESS_GROWTH).min(opt.r_max);
                 let mut kth = |bound: f32| tree.kth_nearest_sq(p, k, bound * bound, &mut heap);
                 let dist_sq = kth(guess).or_else(|| {

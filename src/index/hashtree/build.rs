@@ -59,15 +59,22 @@ pub(crate) fn quant(x: f64, lo: f64, scale: f64) -> u64 {
 }
 
 /// `floor(v)` clamped to `[0, Q_LIMIT)` (NaN to 0): the quantiser on an already scaled
-/// coordinate. Clamped in `f64` before the conversion, so that it is the one-instruction
-/// signed conversion and not the branchy unsigned one (exact: the clamped value is an
-/// integer below `2^25`; measured 2026-12-18: a point query on a reverse camera map 1598
-/// to 1166 instructions with `dir_cell` done the same way).
+/// coordinate.
 #[inline(always)]
 pub(crate) fn quant_scaled(v: f64) -> u64 {
+    floor_clamped(v, Q_LIMIT - 1)
+}
+
+/// `floor(v)` clamped to `[0, max]` (NaN to 0; `max < 2^53`). Clamped in `f64` before
+/// the conversion, so that it is the one-instruction signed conversion and not the
+/// branchy unsigned one (exact: the clamped value is an integer of at most `max`;
+/// measured 2026-12-18: a point query on a reverse camera map 1598 to 1166
+/// instructions, the quantiser and the directory cell both converted this way).
+#[inline(always)]
+fn floor_clamped(v: f64, max: u64) -> u64 {
     let v = v.floor();
     if v >= 0.0 {
-        v.min((Q_LIMIT - 1) as f64) as i64 as u64
+        v.min(max as f64) as i64 as u64
     } else {
         0
     }
@@ -77,13 +84,7 @@ pub(crate) fn quant_scaled(v: f64) -> u64 {
 /// `[0, n)` (monotone, so a point inside a box falls in one of the box's directory cells).
 #[inline(always)]
 pub(crate) fn dir_cell(x: f64, lo: f64, scale: f64, n: usize) -> usize {
-    // clamped before the conversion (as in `quant_scaled`)
-    let v = ((x - lo) * scale).floor();
-    if v >= 0.0 {
-        v.min((n - 1) as f64) as i64 as usize
-    } else {
-        0
-    }
+    floor_clamped((x - lo) * scale, n as u64 - 1) as usize
 }
 
 /// The cell of a key (the inverse of [`key`] given the level).
