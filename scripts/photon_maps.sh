@@ -21,6 +21,10 @@
 #   INDEX    bench --index [kdtree,grid,bvh,hashtree,kiddo: brute is the --verify oracle]
 #   BENCH_ARGS  more bench arguments, e.g. "--photon-order morton"
 #   DUMP_ONLY=1 dump and cut the maps, no bench
+#   REVERSE=1  also render one pass with the reverse integrator (the paper's own mode:
+#            camera points stored, light paths query them) at the scene's own resolution
+#            and bench its largest camera-point volume and surface maps too
+#            (roles reverse-volume and reverse-surface)
 # Exit status: 1 when a render or a bench fails (a --verify mismatch included).
 set -euo pipefail
 
@@ -110,17 +114,34 @@ for scene in "${scenes[@]}"; do
     if [[ $n -gt $best_n ]]; then best_surface=$f best_n=$n; fi
   done
   [[ -n $best_surface ]] && picks+=("surface:$best_surface:$best_n")
+  if [[ ${REVERSE:-0} == 1 ]]; then
+    rdump=$out/$scene-reverse.ply
+    rlog=$out/$scene-reverse-render.log
+    echo "== $scene: rendering 1 reverse pass with --dump-photons" >&2
+    if "$bin" render "$json" --integrator reverse --passes 1 "${photons[@]}" \
+        --dump-photons "$rdump" -o "$out/$scene-reverse.exr" 2>"$rlog"; then
+      for kind in volume surface; do
+        f=$out/$scene-reverse-$kind.ply
+        [[ -f $f ]] && picks+=("reverse-$kind:$f:$(largest_of "$rlog" "$f")")
+      done
+    else
+      echo "photon_maps.sh: the reverse render of $scene failed:" >&2
+      cat "$rlog" >&2
+      status=1
+    fi
+  fi
   for pick in "${picks[@]}"; do
     IFS=: read -r role file n <<<"$pick"
     if [[ $n -le 0 ]]; then
-      echo "photon_maps.sh: $scene: no map size in $log for $file" >&2
+      echo "photon_maps.sh: $scene: no map size in the render log for $file" >&2
       status=1
       continue
     fi
     map=$out/$scene-$role-map.ply
-    name=$(name_of "$log" "$file")
+    case $role in reverse-*) rl=$out/$scene-reverse-render.log ;; *) rl=$log ;; esac
+    name=$(name_of "$rl" "$file")
     first_vertices "$file" "$map" "$n"
-    echo "$scene $role map: $name, $n photons -> $map" >&2
+    echo "$scene $role map: $name, $n spheres -> $map" >&2
     [[ ${DUMP_ONLY:-0} == 1 ]] && continue
     table=$out/$scene-$role.txt
     cmd=("$bin" bench --spheres "$map" --index "$index" --threads "$threads"
@@ -129,7 +150,7 @@ for scene in "${scenes[@]}"; do
     cmd+=(${BENCH_ARGS:-})
     {
       echo "\$ ${cmd[*]#"$root/"}"
-      echo "# $scene $role map $name ($n photons); uptime: $(uptime)"
+      echo "# $scene $role map $name ($n spheres); uptime: $(uptime)"
     } >"$table"
     if "${cmd[@]}" >>"$table"; then
       summary+=("$table")

@@ -1,7 +1,9 @@
 //! `hashbeam compare` end to end: both integrators print one row per index with the
 //! gain column and the stage profile, `--json` writes the figures, and bad arguments
 //! (unknown index, missing scene, unknown integrator, no time) exit non-zero with one
-//! line naming the argument.
+//! line naming the argument; `hashbeam render --integrator reverse` writes its image,
+//! prints its stage table and, with `--dump-photons`, its last pass's camera-point maps
+//! as PLY sphere sets.
 
 use std::path::Path;
 use std::process::Command;
@@ -163,6 +165,62 @@ fn render_reverse_writes_the_image_and_the_stage_table() {
         "surface",
     ] {
         assert!(stdout.contains(row), "no {row} in\n{stdout}");
+    }
+    // --dump-photons: the last pass's camera-point maps, one file per kind, the largest
+    // map first (its size as the line on stderr says)
+    let base = dir.path().join("points.ply");
+    let o = hashbeam(&[
+        "render",
+        &scene_file(),
+        "--integrator",
+        "reverse",
+        "--passes",
+        "2",
+        "--photons",
+        "3000",
+        "--resolution",
+        "16x16",
+        "--dump-photons",
+        base.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    for kind in ["volume", "surface"] {
+        let file = dir.path().join(format!("points-{kind}.ply"));
+        let line = stderr
+            .lines()
+            .find(|l| l.starts_with(&format!("wrote {}", file.display())))
+            .unwrap_or_else(|| panic!("no line for {kind} in\n{stderr}"));
+        let first: usize = line
+            .split("the first ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"));
+        let total: usize = line
+            .split(" (")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"));
+        assert!(line.contains(&format!("largest map, {kind}:")), "{line}");
+        let set = hashbeam::ply::read_ply(&file).unwrap();
+        assert_eq!(set.spheres.len(), total, "{line}");
+        assert!(0 < first && first <= total, "{line}");
+        assert!(
+            set.spheres
+                .iter()
+                .all(|s| s.radius > 0.0 && s.center.is_finite())
+        );
+        let w = set.power.unwrap();
+        assert!(
+            w.iter()
+                .all(|c| [c.r, c.g, c.b].iter().all(|x| x.is_finite() && *x >= 0.0))
+        );
+        let d = set.direction.unwrap();
+        assert!(d.iter().all(|v| (v.length() - 1.0).abs() < 1e-3));
     }
     // options of the other integrators are refused, naming the option
     fails_with(

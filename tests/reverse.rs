@@ -128,3 +128,54 @@ fn kdtree_and_hashtree_give_the_same_image() {
     eprintln!("kdtree vs hashtree: relative L1 difference {rel:.2e}");
     assert!(rel <= 1e-4, "relative difference {rel}");
 }
+
+/// `ReverseRender::maps` holds the *last* pass's camera-point maps (the sink's last
+/// report gives that pass's point count, different from the first pass's), and
+/// `write_ply_point_maps` writes them so that the PLY reader returns every point's
+/// position, radius (`sqrt` of the stored square), camera weight and direction bit for
+/// bit, in map order.
+#[test]
+fn the_last_passs_camera_maps_round_trip_through_ply() {
+    let s = cornell_fog(24);
+    let mut opts = ReverseOptions::new(&s);
+    opts.light_paths = 2_000;
+    opts.run.passes = 3;
+    opts.pass_spp = 2;
+    opts.run.seed = 11;
+    let mut counts = Vec::new();
+    let mut on_pass = |r: &reverse::PassReport| {
+        counts.push(r.report.points);
+        Ok(())
+    };
+    let r = reverse::render(&s, &opts, &mut on_pass).unwrap();
+    let maps = r.maps.expect("the last pass's maps");
+    assert_eq!(counts.len(), 3);
+    assert_ne!(
+        counts[0], counts[2],
+        "the passes' point counts should differ"
+    );
+    assert_eq!(maps.total, counts[2]);
+    assert_eq!(maps.maps.iter().map(|m| m.len()).sum::<usize>(), counts[2]);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("points.ply");
+    let all: Vec<&reverse::PointMap> = maps.maps.iter().collect();
+    reverse::write_ply_point_maps(&path, &all).unwrap();
+    let set = hashbeam::ply::read_ply(&path).unwrap();
+    assert_eq!(set.spheres.len(), counts[2]);
+    let (power, dirs) = (set.power.unwrap(), set.direction.unwrap());
+    let mut i = 0;
+    for m in &maps.maps {
+        for k in 0..m.len() {
+            let sp = &set.spheres[i];
+            assert_eq!(sp.center, m.position[k]);
+            assert_eq!(sp.radius.to_bits(), m.radius_sq[k].sqrt().to_bits());
+            assert_eq!(power[i], m.weight[k]);
+            assert_eq!(dirs[i], m.wo[k]);
+            i += 1;
+        }
+    }
+    // both kinds are named as the CLI prints them
+    let names: Vec<String> = maps.maps.iter().map(|m| maps.name(&s, m.key)).collect();
+    assert!(names.iter().any(|n| n == "volume:fog"), "{names:?}");
+    assert!(names.iter().any(|n| n.starts_with("surface:")), "{names:?}");
+}

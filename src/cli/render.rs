@@ -100,7 +100,8 @@ pub struct RenderArgs {
     pub stats: bool,
     /// photon: write the last pass's photon maps as PLY spheres: FILE.ply becomes
     /// FILE-volume.ply, FILE-caustic.ply and FILE-global.ply (maps of one kind together,
-    /// the largest first).
+    /// the largest first); reverse: the last pass's camera-point maps, FILE-volume.ply and
+    /// FILE-surface.ply (`r g b` the camera weight, `dx dy dz` towards the camera).
     #[arg(long)]
     pub dump_photons: Option<PathBuf>,
     /// photon, reverse: density-estimation kernel, constant or biweight [default:
@@ -168,7 +169,7 @@ const FLAGS: &[Flag] = &[
     ("--write-every", PROGRESSIVE, |a| a.write_every.is_some()),
     ("--index", PROGRESSIVE, |a| a.index.is_some()),
     ("--stats", PROGRESSIVE, |a| a.stats),
-    ("--dump-photons", PHOTON, |a| a.dump_photons.is_some()),
+    ("--dump-photons", PROGRESSIVE, |a| a.dump_photons.is_some()),
     ("--kernel", PROGRESSIVE, |a| a.kernel.is_some()),
     ("--alpha", PROGRESSIVE, |a| a.alpha.is_some()),
     ("--k", PHOTON, |a| a.k.is_some()),
@@ -790,26 +791,19 @@ fn run_photon(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) -
         },
     )?;
     if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
-        for kind in MapKind::ALL {
-            let mut of_kind: Vec<_> = maps.maps.iter().filter(|m| m.key.kind == kind).collect();
-            // largest map first: its photons are the file's first ones (one map alone is
-            // what a renderer's index holds; scripts/photon_maps.sh cuts it out)
-            of_kind.sort_by_key(|m| std::cmp::Reverse(m.len()));
-            let Some(largest) = of_kind.first() else {
-                continue;
-            };
-            let path = dump_path(base, kind);
-            let n: usize = of_kind.iter().map(|m| m.len()).sum();
-            photon::map::write_ply_maps(&path, &of_kind)?;
-            eprintln!(
-                "wrote {} ({n} photons in {} map{}; the first {} are the largest map, {})",
-                path.display(),
-                of_kind.len(),
-                if of_kind.len() == 1 { "" } else { "s" },
-                largest.len(),
-                maps.name(scene, largest.key)
-            );
-        }
+        let entries: Vec<_> = maps
+            .maps
+            .iter()
+            .map(|m| (m.key.kind.name(), m.len(), maps.name(scene, m.key), m))
+            .collect();
+        let kinds = MapKind::ALL.map(|k| k.name());
+        dump_maps(
+            base,
+            &kinds,
+            "photons",
+            &entries,
+            photon::map::write_ply_maps,
+        )?;
     }
     if args.stats {
         print_stats(&opts, &result.stats);
@@ -841,8 +835,55 @@ fn run_reverse(args: &RenderArgs, scene: &Scene, output: &Path, cancel: Cancel) 
             passes_summary(s.passes, s.elapsed, opts.light_paths, "light paths", s.spp)
         },
     )?;
+    if let (Some(base), Some(maps)) = (&args.dump_photons, &result.maps) {
+        let entries: Vec<_> = maps
+            .maps
+            .iter()
+            .map(|m| (m.key.kind_name(), m.len(), maps.name(scene, m.key), m))
+            .collect();
+        dump_maps(
+            base,
+            &["volume", "surface"],
+            "points",
+            &entries,
+            reverse::write_ply_point_maps,
+        )?;
+    }
     if args.stats {
         print_reverse_stats(&opts, &result.stats);
+    }
+    Ok(())
+}
+
+/// `--dump-photons`: the maps of each kind (`entries`: kind, size, name, map) to
+/// `FILE-kind.ply` by `write`, the largest first (its spheres are the file's first ones:
+/// one map alone is what a renderer's index holds, and scripts/photon_maps.sh cuts it
+/// out), with one line on stderr per file; a kind without maps writes no file.
+fn dump_maps<M>(
+    base: &Path,
+    kinds: &[&str],
+    what: &str,
+    entries: &[(&str, usize, String, &M)],
+    write: impl Fn(&Path, &[&M]) -> Result<()>,
+) -> Result<()> {
+    for &kind in kinds {
+        let mut of_kind: Vec<_> = entries.iter().filter(|e| e.0 == kind).collect();
+        of_kind.sort_by_key(|e| std::cmp::Reverse(e.1));
+        let Some(largest) = of_kind.first() else {
+            continue;
+        };
+        let path = dump_path(base, kind);
+        let n: usize = of_kind.iter().map(|e| e.1).sum();
+        let maps: Vec<&M> = of_kind.iter().map(|e| e.3).collect();
+        write(&path, &maps)?;
+        eprintln!(
+            "wrote {} ({n} {what} in {} map{}; the first {} are the largest map, {})",
+            path.display(),
+            of_kind.len(),
+            if of_kind.len() == 1 { "" } else { "s" },
+            largest.1,
+            largest.2
+        );
     }
     Ok(())
 }
@@ -882,12 +923,12 @@ fn print_balance(b: &Balance) {
 }
 
 /// `--dump-photons FILE.ply`: the file for maps of `kind` (`FILE-volume.ply`, ...).
-fn dump_path(base: &Path, kind: MapKind) -> PathBuf {
+fn dump_path(base: &Path, kind: &str) -> PathBuf {
     let stem = base
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "photons".into());
-    base.with_file_name(format!("{stem}-{}.ply", kind.name()))
+    base.with_file_name(format!("{stem}-{kind}.ply"))
 }
 
 fn print_stats(opts: &PhotonOptions, s: &PhotonStats) {

@@ -303,6 +303,46 @@ pub struct PointMap {
     pub offset: u32,
 }
 
+impl PointKey {
+    /// `volume` or `surface`.
+    pub fn kind_name(self) -> &'static str {
+        match self {
+            PointKey::Volume(_) => "volume",
+            PointKey::Surface(_) => "surface",
+        }
+    }
+}
+
+/// Writes camera-point maps as one PLY sphere set (`--dump-photons` of the reverse
+/// integrator): per point its position and radius (`x y z radius`), its camera weight as
+/// `r g b` and its unit direction towards the camera as `dx dy dz`, the maps one after
+/// the other in the given order, each in its index's (Morton) order; `hashbeam bench
+/// --spheres` reads the file.
+///
+/// # Errors
+/// [`Error::Io`] naming the file when it cannot be written.
+pub fn write_ply_point_maps(path: &std::path::Path, maps: &[&PointMap]) -> Result<()> {
+    let n: usize = maps.iter().map(|m| m.len()).sum();
+    let mut spheres = Vec::with_capacity(n);
+    let mut power = Vec::with_capacity(n);
+    let mut direction = Vec::with_capacity(n);
+    for m in maps {
+        for (p, &r2) in m.position.iter().zip(&m.radius_sq) {
+            spheres.push(Sphere::new(*p, r2.sqrt()));
+        }
+        power.extend_from_slice(&m.weight);
+        direction.extend_from_slice(&m.wo);
+    }
+    crate::ply::write_ply(
+        path,
+        &crate::ply::SphereSet {
+            spheres,
+            power: Some(power),
+            direction: Some(direction),
+        },
+    )
+}
+
 impl PointMap {
     /// Number of points.
     pub fn len(&self) -> usize {
@@ -356,6 +396,25 @@ pub struct PointMaps {
 }
 
 impl PointMaps {
+    /// A readable name of a map: `volume:haze`, `surface:floor` (the shape's index when
+    /// it has no name).
+    pub fn name(&self, scene: &Scene, key: PointKey) -> String {
+        match key {
+            PointKey::Volume(m) => format!(
+                "volume:{}",
+                scene
+                    .medium_names
+                    .get(m as usize)
+                    .cloned()
+                    .unwrap_or_default()
+            ),
+            PointKey::Surface(s) => match scene.shapes.get(s as usize) {
+                Some(sh) if !sh.name.is_empty() => format!("surface:{}", sh.name),
+                _ => format!("surface:shape {s}"),
+            },
+        }
+    }
+
     /// The volume map of medium `m`.
     #[inline]
     pub fn volume(&self, m: u32) -> Option<&PointMap> {
@@ -717,6 +776,8 @@ pub struct ReverseRender {
     pub film: Film,
     /// What happened.
     pub stats: ReverseStats,
+    /// The last pass's camera-point maps (for `--dump-photons`).
+    pub maps: Option<PointMaps>,
 }
 
 /// Renders `scene` progressively with reverse photon maps through the engine's
@@ -793,6 +854,7 @@ fn render_in_pool(
         ..ReverseStats::default()
     };
     let n_pixels = cam.width as usize * cam.height as usize;
+    let mut last: Option<PointMaps> = None;
     let run = run_passes(
         &opts.run,
         PassSize::One,
@@ -801,6 +863,7 @@ fn render_in_pool(
         sink,
         &mut |film, input| {
             let pass = input.units.start + 1;
+            drop(last.take());
             let mut probe = Probe::new(profile);
             let mut pass_stats = ReverseStats::default();
             let radius_scale =
@@ -941,7 +1004,9 @@ fn render_in_pool(
                 stats.queries[k] += pass_stats.queries[k];
             }
             input.probe.merge(&probe);
-            Ok(Some(ReversePass { points: maps.total }))
+            let points = maps.total;
+            last = Some(maps);
+            Ok(Some(ReversePass { points }))
         },
     )?;
     stats.passes = run.passes;
@@ -959,5 +1024,9 @@ fn render_in_pool(
             *r = (0.0, 0.0);
         }
     }
-    Ok(ReverseRender { film, stats })
+    Ok(ReverseRender {
+        film,
+        stats,
+        maps: last,
+    })
 }
