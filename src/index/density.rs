@@ -104,10 +104,11 @@ pub fn density_radii(centers: &[Vec3], opt: &DensityRadius) -> Result<Vec<f32>, 
     density_radii_until(centers, opt, &AtomicBool::new(false))
 }
 
-/// [`density_radii`], stopping early once `stop` is set (checked before every
-/// neighbour query, so a caller's cancel takes effect within microseconds): the radii of
-/// the centres not queried are then 0, and the caller is expected to drop the result
-/// (the photon integrator drops the pass).
+/// [`density_radii`], stopping early once `stop` is set (checked before the tree build,
+/// after it and before every neighbour query, so a caller's cancel takes effect within
+/// microseconds of the current step): the radii of the centres not queried are then 0,
+/// and the caller is expected to drop the result (the photon integrator drops the
+/// pass).
 ///
 /// # Errors
 /// As [`density_radii`].
@@ -139,6 +140,11 @@ pub fn density_radii_until(
     if centers.is_empty() {
         return Ok(Vec::new());
     }
+    // a stop before the queries skips the tree build too (the radii are then unusable)
+    let stopped = || stop.load(Ordering::Relaxed);
+    if stopped() {
+        return Ok(vec![0.0; centers.len()]);
+    }
     let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
     // the centres as points (radius 0) in the crate's kd-tree, leaves of LEAF
     let spheres: Vec<Sphere> = centers.iter().map(|&c| Sphere::new(c, 0.0)).collect();
@@ -150,6 +156,9 @@ pub fn density_radii_until(
         },
     )?;
     drop(spheres);
+    if stopped() {
+        return Ok(vec![0.0; centers.len()]);
+    }
     let k = opt.k.min(points.len()).max(1);
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
     let order = spatial_order(&points);

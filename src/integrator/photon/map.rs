@@ -179,6 +179,29 @@ impl PhotonMap {
         }
     }
 
+    /// The map a cancelled build returns: empty, without the index build (the caller
+    /// drops the pass).
+    fn cancelled(
+        key: MapKey,
+        kind: IndexKind,
+        plain: &BuildOptions,
+        t0: Instant,
+        radii_time: Duration,
+    ) -> Result<PhotonMap> {
+        Ok(PhotonMap {
+            key,
+            position: Vec::new(),
+            dir: Vec::new(),
+            power: Vec::new(),
+            normal: Vec::new(),
+            radius_sq: Vec::new(),
+            radius_max: 0.0,
+            index: Index::build(kind, &[], plain).map_err(Error::from)?,
+            build_time: t0.elapsed(),
+            radii_time,
+        })
+    }
+
     /// Builds a map over `photons` (all of key `key`): radii from `radius` times the
     /// progressive factor `scale_sq`, then the index `kind`. Once `stop` is set the k-NN
     /// radius step ends early and the map is not usable (the caller drops the pass).
@@ -204,6 +227,14 @@ impl PhotonMap {
         stop: &AtomicBool,
     ) -> Result<PhotonMap> {
         let t0 = Instant::now();
+        let plain = BuildOptions {
+            density_radius: None,
+            ..opts.clone()
+        };
+        if stop.load(Ordering::Relaxed) {
+            // cancelled before this map began (another map's build saw the flag)
+            return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
+        }
         // Morton order of the positions (ties by tracing order: deterministic), so that
         // photons near in space are near in memory for the kernel sums
         let order = morton_order(photons.iter().map(|p| p.p));
@@ -248,24 +279,8 @@ impl PhotonMap {
             }
         }
         let radii_time = t0.elapsed();
-        let plain = BuildOptions {
-            density_radius: None,
-            ..opts.clone()
-        };
         if stop.load(Ordering::Relaxed) {
-            // cancelled: an empty map, without the index build (the caller drops the pass)
-            return Ok(PhotonMap {
-                key,
-                position: Vec::new(),
-                dir: Vec::new(),
-                power: Vec::new(),
-                normal: Vec::new(),
-                radius_sq: Vec::new(),
-                radius_max: 0.0,
-                index: Index::build(kind, &[], &plain).map_err(Error::from)?,
-                build_time: t0.elapsed(),
-                radii_time,
-            });
+            return Self::cancelled(key, kind, &plain, t0, radii_time);
         }
         let scale = scale_sq.sqrt() as f32;
         let spheres: Vec<Sphere> = position
