@@ -69,6 +69,7 @@ fn parse_spec(s: &str) -> Spec {
                     "spread" => pp.block_spread = v.parse().unwrap(),
                     "run" => pp.run_spread = v.parse().unwrap(),
                     "share" => pp.min_level_share = v.parse().unwrap(),
+                    "median" => pp.median_blocks = v != "0",
                     _ => panic!("unknown key {k}"),
                 }
             }

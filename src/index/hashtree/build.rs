@@ -113,14 +113,19 @@ fn radius_class(r: f32) -> u64 {
     ((r.to_bits() >> 23) >> 1) as u64
 }
 
-/// Step 1: the sphere order (radius class, then Morton code of the centre; ties by
-/// index), the spheres in that order and the blocks' first spheres in it.
+/// Step 1: the sphere order, the spheres in that order and the blocks' first spheres in
+/// it; by median splits ([`median_order`]) or as runs of the order by radius class, then
+/// Morton code of the centre (ties by index).
 fn block_order(
     spheres: &[Sphere],
     classes: bool,
     spread: f32,
     run_factor: f32,
+    median: bool,
 ) -> (Vec<u32>, Vec<Sphere>, Vec<u32>) {
+    if median {
+        return median_order(spheres, classes, spread, run_factor);
+    }
     let b = spheres.iter().fold(Aabb::EMPTY, |mut b, s| {
         b.grow(s.center);
         b
@@ -182,6 +187,209 @@ fn block_order(
     }
     starts.push(spheres.len() as u32);
     (order, sorted, starts)
+}
+
+/// Parts of at least this many spheres split their two halves across threads.
+const PAR_MEDIAN: usize = 1 << 14;
+
+/// Step 1 with median blocks ([`super::HashTreeParams::median_blocks`]): the spheres
+/// grouped by radius class (in class order, stably), each class cut by median splits
+/// into parts of at most 8 ([`median_split`]); then a part whose centres spread (along
+/// its widest axis) over more than the larger of `spread` times its smallest radius and
+/// `run_factor` times the median spread of the full parts is halved again until it does
+/// not (or holds one sphere): the Morton rule's two limits, so that sparse spheres get
+/// partial blocks as they do there. The order within a class is the splits' depth-first
+/// order (neighbours in space are neighbours in memory). Returns what
+/// [`block_order`] returns; deterministic for any thread count (every split is a total
+/// order on the centres and indices, and `rayon::join` only runs halves side by side).
+fn median_order(
+    spheres: &[Sphere],
+    classes: bool,
+    spread: f32,
+    run_factor: f32,
+) -> (Vec<u32>, Vec<Sphere>, Vec<u32>) {
+    let class_of = |s: &Sphere| if classes { radius_class(s.radius) } else { 0 };
+    // a counting sort by class (stable: ties keep the input order)
+    let mut counts = std::collections::BTreeMap::new();
+    for s in spheres {
+        *counts.entry(class_of(s)).or_insert(0usize) += 1;
+    }
+    let mut first = std::collections::BTreeMap::new();
+    let mut ranges = Vec::with_capacity(counts.len());
+    let mut at = 0usize;
+    for (&c, &n) in &counts {
+        first.insert(c, at);
+        ranges.push(at..at + n);
+        at += n;
+    }
+    let mut pts = vec![
+        Pt {
+            c: [0.0; 3],
+            r: 0.0,
+            id: 0
+        };
+        spheres.len()
+    ];
+    for (i, s) in spheres.iter().enumerate() {
+        let slot = first.get_mut(&class_of(s)).expect("counted class");
+        pts[*slot] = Pt {
+            c: s.center.to_array(),
+            r: s.radius,
+            id: i as u32,
+        };
+        *slot += 1;
+    }
+    // median splits down to parts of at most 8
+    let mut parts = Vec::with_capacity(spheres.len() / W + 2);
+    for range in ranges {
+        let base = range.start as u32;
+        let piece = &mut pts[range];
+        let cell = piece
+            .par_iter()
+            .fold(|| Cell::EMPTY, |c, p| c.grow(p))
+            .reduce(|| Cell::EMPTY, Cell::union);
+        median_split(piece, base, cell, &mut parts);
+    }
+    // the spread limits, then the parts that exceed them halved again
+    let spread_of = |part: &[Pt]| part.iter().fold(Cell::EMPTY, |c, p| c.grow(p)).widest();
+    let mut full: Vec<f32> = parts
+        .par_windows(2)
+        .filter(|w| (w[1] - w[0]) as usize == W)
+        .map(|w| spread_of(&pts[w[0] as usize..w[1] as usize]))
+        .collect();
+    let typical = if full.is_empty() {
+        0.0
+    } else {
+        let mid = full.len() / 2;
+        *full.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
+    let run_lim = run_factor * typical;
+    parts.push(spheres.len() as u32);
+    let mut starts = Vec::with_capacity(parts.len() + 16);
+    for w in parts.windows(2) {
+        let (a, b) = (w[0] as usize, w[1] as usize);
+        halve_spread(&mut pts[a..b], w[0], spread, run_lim, &mut starts);
+    }
+    starts.push(spheres.len() as u32);
+    let order: Vec<u32> = pts.par_iter().map(|p| p.id).collect();
+    let sorted: Vec<Sphere> = pts
+        .par_iter()
+        .map(|p| Sphere::new(Vec3::from_array(p.c), p.r))
+        .collect();
+    (order, sorted, starts)
+}
+
+/// Pushes the first positions of the blocks of `part` (at `base`): itself when its
+/// centres spread no farther than `spread` times its smallest radius or `run_lim`, or
+/// when it holds one sphere; else its two halves along its widest axis, each checked
+/// the same way.
+fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &mut Vec<u32>) {
+    let n = part.len();
+    if n == 0 {
+        return;
+    }
+    let cell = part.iter().fold(Cell::EMPTY, |c, p| c.grow(p));
+    let rmin = part.iter().fold(f32::INFINITY, |r, p| r.min(p.r));
+    if n == 1 || cell.widest() <= (spread * rmin).max(run_lim) {
+        starts.push(base);
+        return;
+    }
+    let a = cell.widest_axis();
+    let left = n / 2;
+    part.select_nth_unstable_by(left, |p, q| p.c[a].total_cmp(&q.c[a]).then(p.id.cmp(&q.id)));
+    let (l, r) = part.split_at_mut(left);
+    halve_spread(l, base, spread, run_lim, starts);
+    halve_spread(r, base + left as u32, spread, run_lim, starts);
+}
+
+/// Splits `pts` (at `base`; their centres inside `cell`) at the median along `cell`'s
+/// longest axis, the lower part the `8 * ceil(n / 16)` nearest to that side (ties by
+/// index), each part with its half of `cell`, down to parts of at most 8; pushes the
+/// parts' first positions in order.
+fn median_split(pts: &mut [Pt], base: u32, cell: Cell, parts: &mut Vec<u32>) {
+    let n = pts.len();
+    if n == 0 {
+        return;
+    }
+    if n <= W {
+        parts.push(base);
+        return;
+    }
+    let a = cell.widest_axis();
+    let left = W * n.div_ceil(2 * W);
+    pts.select_nth_unstable_by(left, |p, q| p.c[a].total_cmp(&q.c[a]).then(p.id.cmp(&q.id)));
+    let cut = pts[left].c[a];
+    let (mut lower, mut upper) = (cell, cell);
+    lower.hi[a] = cut;
+    upper.lo[a] = cut;
+    let (l, r) = pts.split_at_mut(left);
+    let rbase = base + left as u32;
+    if n >= PAR_MEDIAN {
+        let mut right = Vec::new();
+        rayon::join(
+            || median_split(l, base, lower, parts),
+            || median_split(r, rbase, upper, &mut right),
+        );
+        parts.extend(right);
+    } else {
+        median_split(l, base, lower, parts);
+        median_split(r, rbase, upper, parts);
+    }
+}
+
+/// A sphere while the median splits move it: centre, radius, index.
+#[derive(Clone, Copy)]
+struct Pt {
+    c: [f32; 3],
+    r: f32,
+    id: u32,
+}
+
+/// A box of centres (`f32`).
+#[derive(Clone, Copy)]
+struct Cell {
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl Cell {
+    const EMPTY: Cell = Cell {
+        lo: [f32::INFINITY; 3],
+        hi: [f32::NEG_INFINITY; 3],
+    };
+
+    fn grow(self, p: &Pt) -> Cell {
+        Cell {
+            lo: std::array::from_fn(|a| self.lo[a].min(p.c[a])),
+            hi: std::array::from_fn(|a| self.hi[a].max(p.c[a])),
+        }
+    }
+
+    fn union(self, o: Cell) -> Cell {
+        Cell {
+            lo: std::array::from_fn(|a| self.lo[a].min(o.lo[a])),
+            hi: std::array::from_fn(|a| self.hi[a].max(o.hi[a])),
+        }
+    }
+
+    /// The largest edge (0 for one centre).
+    fn widest(&self) -> f32 {
+        (0..3)
+            .map(|a| self.hi[a] - self.lo[a])
+            .fold(0.0f32, f32::max)
+    }
+
+    /// The axis of the largest edge (the lowest on ties).
+    fn widest_axis(&self) -> usize {
+        let e: [f32; 3] = std::array::from_fn(|a| self.hi[a] - self.lo[a]);
+        if e[0] >= e[1] && e[0] >= e[2] {
+            0
+        } else if e[1] >= e[2] {
+            1
+        } else {
+            2
+        }
+    }
 }
 
 /// Step 2: each block's ball bounds, rounded outward to `f32` (`[lo; 3]`, `[hi; 3]`).
@@ -388,6 +596,7 @@ pub(crate) fn build(
         params.radius_classes,
         params.block_spread as f32,
         params.run_spread as f32,
+        params.median_blocks,
     );
     let blocks = Blocks::from_sorted(&sorted, &order, &starts);
     let bounds = block_bounds(&grid, &sorted, &starts);

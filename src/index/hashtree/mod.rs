@@ -7,15 +7,20 @@
 //!
 //! # Structure
 //!
-//! * **Blocks (the leaves).** Spheres are sorted by radius class (a factor of 4 in
-//!   radius, from the `f32` exponent) and then by the Morton code of their centre, and cut
-//!   into blocks of 8 consecutive spheres. A new block starts where the class changes,
-//!   and where its centres would spread (along an axis) over more than the larger of
-//!   `block_spread` times its first radius and `run_spread` times the median spread of 8
-//!   consecutive centres: the first limit cuts at the jumps of the Morton curve in dense
-//!   sets, the second keeps blocks full in sparse ones (spacing above the radius, as the
-//!   camera points of a reverse-mode volume map are; by the first limit alone those
-//!   blocks held 1.2 spheres and a map took 658 bytes per sphere).
+//! * **Blocks (the leaves).** Spheres are grouped by radius class (a factor of 4 in
+//!   radius, from the `f32` exponent) and each class is cut by *median splits*: along
+//!   the longest axis of the part's box, the lower part the `8 * ceil(n / 16)` centres
+//!   nearest to that side, down to parts of at most 8 (a kd-tree with leaves of 8, every
+//!   leaf full but one per class). A part whose centres spread (along its widest axis)
+//!   over more than the larger of `block_spread` times its smallest radius and
+//!   `run_spread` times the median spread of the full parts is halved again: the second
+//!   limit keeps blocks full in sparse sets (spacing above the radius, as the camera
+//!   points of a reverse-mode volume map are; by the first limit alone those blocks held
+//!   1.2 spheres and a map took 658 bytes per sphere). Median parts are compact where
+//!   runs of 8 consecutive Morton codes, the rule before 2026-12-18
+//!   ([`HashTreeParams::median_blocks`] `false`), straddle the curve's jumps: a point
+//!   query tests 7.1 spheres per hit instead of 9.7 on uniform 1e6 and 9.0 instead of
+//!   18.4 on the beam set (README, "The hashtree").
 //!   A block is 8 lanes of centres and squared radii (`blocks.rs`, the layout the
 //!   kd-tree uses too) with its *ball bounds*: the box of its balls, radii inflated by
 //!   `2^-20` plus a margin of `2^-14` of the scene scale, rounded outward to `f32`.
@@ -217,6 +222,11 @@ pub struct HashTreeParams {
     /// A level with less than this share of the blocks is merged into the next coarser
     /// occupied one (default 0.03; 0: every level kept).
     pub min_level_share: f64,
+    /// Blocks by median splits within each radius class (along the longest axis of the
+    /// part's box, the lower part a multiple of 8, down to 8 spheres; a part that spreads
+    /// past the `block_spread` / `run_spread` limits is halved further) instead of runs
+    /// of the Morton order (default true).
+    pub median_blocks: bool,
 }
 
 impl Default for HashTreeParams {
@@ -228,6 +238,7 @@ impl Default for HashTreeParams {
             block_spread: 2.0,
             run_spread: 2.0,
             min_level_share: 0.03,
+            median_blocks: true,
         }
     }
 }

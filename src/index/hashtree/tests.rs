@@ -1,10 +1,11 @@
 //! Unit tests of the multi-level hash tables: the SIMD and scalar paths agree on whole
 //! structures, every parameter (level ratio, cell factor, radius classes, the block
-//! rules, a crowded hash table) and the far-origin scan are exact against the brute-force oracle, and
+//! rules, median or Morton blocks, a crowded hash table) and the far-origin scan are exact against the brute-force oracle, and
 //! degenerate input stays bounded.
 
 use super::*;
 use crate::datasets::Dataset;
+use crate::index::blocks::W;
 use crate::index::{BruteForce, CrossingHit, NoCount, QueryCounts};
 use crate::sampling::{Rng, uniform_sphere};
 
@@ -134,6 +135,15 @@ fn every_parameter_is_exact() {
                 ..Default::default()
             },
         ),
+        // blocks as runs of the Morton order (the rule before median blocks)
+        (
+            "morton-blocks",
+            BuildOptions::default(),
+            HashTreeParams {
+                median_blocks: false,
+                ..Default::default()
+            },
+        ),
         // no radius classes: blocks mix radii
         (
             "no-classes",
@@ -174,6 +184,78 @@ fn sparse_spheres_fill_their_blocks() {
     let per_sphere = ht.stats().bytes as f64 / n as f64;
     assert!(per_sphere < 64.0, "{per_sphere:.1} bytes per sphere");
     check(&ht, &s, 700, 4, "sparse");
+}
+
+/// Each block's lane count and the extent of its centres along each axis.
+fn block_spans(ht: &HashTree) -> Vec<(usize, [f32; 3])> {
+    let b = &ht.blocks;
+    (0..b.blocks.len())
+        .map(|k| {
+            let lanes: Vec<usize> = (0..W).filter(|&l| b.index[k * W + l] != u32::MAX).collect();
+            let blk = &b.blocks[k];
+            let span = |v: &[f32; W]| {
+                let (lo, hi) = lanes
+                    .iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &l| {
+                        (lo.min(v[l]), hi.max(v[l]))
+                    });
+                hi - lo
+            };
+            (lanes.len(), [span(&blk.cx), span(&blk.cy), span(&blk.cz)])
+        })
+        .collect()
+}
+
+/// Median blocks on an 8 x 8 x 8 lattice (spacing 1, radii 0.6) are its 64 cubes of
+/// 2 x 2 x 2 centres (every block full, its centres one spacing apart along each axis),
+/// and exact.
+#[test]
+fn median_blocks_on_a_lattice_are_its_cubes() {
+    let s: Vec<Sphere> = (0..512)
+        .map(|i| {
+            let c = Vec3::new((i % 8) as f32, (i / 8 % 8) as f32, (i / 64) as f32);
+            Sphere::new(c, 0.6)
+        })
+        .collect();
+    let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+    check(&ht, &s, 300, 5, "lattice");
+    let spans = block_spans(&ht);
+    assert_eq!(spans.len(), 64);
+    assert!(
+        spans.iter().all(|&(n, e)| n == W && e == [1.0; 3]),
+        "{spans:?}"
+    );
+}
+
+/// On 20 000 uniform random spheres (one radius class), median blocks are full (one
+/// partial block at most) and more compact than runs of the Morton order: the mean of
+/// their centres' largest extent is smaller (printed). The point query's tests per hit
+/// follow (README, "The hashtree": 7.1 against 9.7 on uniform 1e6).
+#[test]
+fn median_blocks_are_full_and_more_compact_than_morton_runs() {
+    let s = Dataset::Uniform.generate(20_000, 6);
+    let stats = |p: &HashTreeParams| {
+        let ht = HashTree::build_with(&s, &BuildOptions::default(), p).unwrap();
+        let spans = block_spans(&ht);
+        let partial = spans.iter().filter(|b| b.0 < W).count();
+        let mean = spans
+            .iter()
+            .map(|b| b.1.iter().fold(0.0f32, |m, &e| m.max(e)) as f64)
+            .sum::<f64>()
+            / spans.len() as f64;
+        (partial, mean)
+    };
+    let (median_partial, median_mean) = stats(&HashTreeParams::default());
+    let (morton_partial, morton_mean) = stats(&HashTreeParams {
+        median_blocks: false,
+        ..Default::default()
+    });
+    eprintln!(
+        "mean block extent: median {median_mean:.5} ({median_partial} partial), \
+         Morton runs {morton_mean:.5} ({morton_partial} partial)"
+    );
+    assert!(median_partial <= 1, "{median_partial} partial blocks");
+    assert!(median_mean < morton_mean, "{median_mean} >= {morton_mean}");
 }
 
 #[test]
