@@ -190,7 +190,7 @@ fn block_order(
 }
 
 /// Parts of at least this many spheres split their two halves across threads.
-const PAR_MEDIAN: usize = 1 << 14;
+const PAR_MEDIAN: usize = 1 << 11;
 
 /// Step 1 with median blocks ([`super::HashTreeParams::median_blocks`]): the spheres
 /// grouped by radius class (in class order, stably), each class cut by median splits
@@ -208,18 +208,28 @@ fn median_order(
     spread: f32,
     run_factor: f32,
 ) -> (Vec<u32>, Vec<Sphere>, Vec<u32>) {
-    let class_of = |s: &Sphere| if classes { radius_class(s.radius) } else { 0 };
+    // radius classes are 0..128 (the f32 exponent of a finite radius, halved)
+    const CLASSES: usize = 128;
+    let class_of = |s: &Sphere| {
+        if classes {
+            (radius_class(s.radius) as usize).min(CLASSES - 1)
+        } else {
+            0
+        }
+    };
     // a counting sort by class (stable: ties keep the input order)
-    let mut counts = std::collections::BTreeMap::new();
+    let mut first = [0usize; CLASSES];
     for s in spheres {
-        *counts.entry(class_of(s)).or_insert(0usize) += 1;
+        first[class_of(s)] += 1;
     }
-    let mut first = std::collections::BTreeMap::new();
-    let mut ranges = Vec::with_capacity(counts.len());
+    let mut ranges = Vec::new();
     let mut at = 0usize;
-    for (&c, &n) in &counts {
-        first.insert(c, at);
-        ranges.push(at..at + n);
+    for f in first.iter_mut() {
+        let n = *f;
+        *f = at;
+        if n > 0 {
+            ranges.push(at..at + n);
+        }
         at += n;
     }
     let mut pts = vec![
@@ -231,7 +241,7 @@ fn median_order(
         spheres.len()
     ];
     for (i, s) in spheres.iter().enumerate() {
-        let slot = first.get_mut(&class_of(s)).expect("counted class");
+        let slot = &mut first[class_of(s)];
         pts[*slot] = Pt {
             c: s.center.to_array(),
             r: s.radius,
@@ -239,17 +249,27 @@ fn median_order(
         };
         *slot += 1;
     }
-    // median splits down to parts of at most 8
-    let mut parts = Vec::with_capacity(spheres.len() / W + 2);
-    for range in ranges {
-        let base = range.start as u32;
-        let piece = &mut pts[range];
-        let cell = piece
-            .par_iter()
-            .fold(|| Cell::EMPTY, |c, p| c.grow(p))
-            .reduce(|| Cell::EMPTY, Cell::union);
-        median_split(piece, base, cell, &mut parts);
+    // median splits down to parts of at most 8, the classes side by side
+    let mut pieces = Vec::with_capacity(ranges.len());
+    let mut rest: &mut [Pt] = &mut pts;
+    for range in &ranges {
+        let (piece, tail) = rest.split_at_mut(range.len());
+        pieces.push((range.start as u32, piece));
+        rest = tail;
     }
+    let per_class: Vec<Vec<u32>> = pieces
+        .into_par_iter()
+        .map(|(base, piece)| {
+            let cell = piece
+                .par_iter()
+                .fold(|| Cell::EMPTY, |c, p| c.grow(p))
+                .reduce(|| Cell::EMPTY, Cell::union);
+            let mut parts = Vec::with_capacity(piece.len() / W + 2);
+            median_split(piece, base, cell, &mut parts);
+            parts
+        })
+        .collect();
+    let mut parts: Vec<u32> = per_class.into_iter().flatten().collect();
     // the spread limits, then the parts that exceed them halved again
     let spread_of = |part: &[Pt]| part.iter().fold(Cell::EMPTY, |c, p| c.grow(p)).widest();
     let mut full: Vec<f32> = parts
@@ -296,7 +316,7 @@ fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &
     }
     let a = cell.widest_axis();
     let left = n / 2;
-    part.select_nth_unstable_by(left, |p, q| p.c[a].total_cmp(&q.c[a]).then(p.id.cmp(&q.id)));
+    part.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
     let (l, r) = part.split_at_mut(left);
     halve_spread(l, base, spread, run_lim, starts);
     halve_spread(r, base + left as u32, spread, run_lim, starts);
@@ -317,7 +337,7 @@ fn median_split(pts: &mut [Pt], base: u32, cell: Cell, parts: &mut Vec<u32>) {
     }
     let a = cell.widest_axis();
     let left = W * n.div_ceil(2 * W);
-    pts.select_nth_unstable_by(left, |p, q| p.c[a].total_cmp(&q.c[a]).then(p.id.cmp(&q.id)));
+    pts.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
     let cut = pts[left].c[a];
     let (mut lower, mut upper) = (cell, cell);
     lower.hi[a] = cut;
@@ -334,6 +354,20 @@ fn median_split(pts: &mut [Pt], base: u32, cell: Cell, parts: &mut Vec<u32>) {
     } else {
         median_split(l, base, lower, parts);
         median_split(r, rbase, upper, parts);
+    }
+}
+
+/// The order of the splits along axis `a`: by coordinate, then index (a total order:
+/// centres are finite).
+#[inline(always)]
+fn by_axis(p: &Pt, q: &Pt, a: usize) -> std::cmp::Ordering {
+    let (x, y) = (p.c[a], q.c[a]);
+    if x < y {
+        std::cmp::Ordering::Less
+    } else if x > y {
+        std::cmp::Ordering::Greater
+    } else {
+        p.id.cmp(&q.id)
     }
 }
 

@@ -209,15 +209,15 @@ pub struct HashTreeParams {
     /// A block lives on the first level whose cell edge is at least `cell_factor` times
     /// the largest edge of its bounds (`>= 1`, default 1: at most 2 cells per axis).
     pub cell_factor: f64,
-    /// Spheres are first sorted by radius class (factor 4); false: by Morton code only.
+    /// Spheres are first grouped by radius class (factor 4); false: one group.
     pub radius_classes: bool,
-    /// A block ends where its centres would spread over more
-    /// than `block_spread` times its first radius along an axis (default 2; `inf`: always
-    /// 8 spheres).
+    /// A block's centres spread over at most `block_spread` times its smallest radius
+    /// (median blocks; Morton runs: its first radius) along an axis (default 2; `inf`:
+    /// always 8 spheres) ...
     pub block_spread: f64,
-    /// ... unless it is below `run_spread` times the median spread of 8 consecutive
-    /// centres (the larger of the two limits applies; default 2; 0: the radius rule
-    /// alone).
+    /// ... or, if that is larger, `run_spread` times the median spread of the full
+    /// blocks (median blocks) or of runs of 8 consecutive centres (Morton runs)
+    /// (default 2; 0: the radius rule alone).
     pub run_spread: f64,
     /// A level with less than this share of the blocks is merged into the next coarser
     /// occupied one (default 0.03; 0: every level kept).
