@@ -170,7 +170,7 @@ pub fn density_radii_until(
             let mut prev = opt.r_max;
             let mut heap = BinaryHeap::with_capacity(k);
             chunk.iter().map(move |&i| {
-                if stop.load(Ordering::Relaxed) {
+                if stopped() {
                     return 0.0;
                 }
                 let p = centers[i as usize];

@@ -155,12 +155,7 @@ fn block_order(
             (hi - lo).max_element()
         })
         .collect();
-    let typical = if runs.is_empty() {
-        0.0
-    } else {
-        let mid = runs.len() / 2;
-        *runs.select_nth_unstable_by(mid, f32::total_cmp).1
-    };
+    let typical = median_or_zero(&mut runs);
     let run_lim = run_factor * typical;
     let mut starts = Vec::with_capacity(spheres.len() / W + 2);
     let mut prev_class = u64::MAX;
@@ -187,6 +182,15 @@ fn block_order(
     }
     starts.push(spheres.len() as u32);
     (order, sorted, starts)
+}
+
+/// The median of `v` (the upper one of an even count; 0 when empty), reordering it.
+fn median_or_zero(v: &mut [f32]) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
 /// Parts of at least this many spheres split their two halves across threads.
@@ -234,7 +238,7 @@ fn median_order(
     }
     let mut pts = vec![
         Pt {
-            c: [0.0; 3],
+            c: Vec3::ZERO,
             r: 0.0,
             id: 0
         };
@@ -243,7 +247,7 @@ fn median_order(
     for (i, s) in spheres.iter().enumerate() {
         let slot = &mut first[class_of(s)];
         pts[*slot] = Pt {
-            c: s.center.to_array(),
+            c: s.center,
             r: s.radius,
             id: i as u32,
         };
@@ -262,8 +266,14 @@ fn median_order(
         .map(|(base, piece)| {
             let cell = piece
                 .par_iter()
-                .fold(|| Cell::EMPTY, |c, p| c.grow(p))
-                .reduce(|| Cell::EMPTY, Cell::union);
+                .fold(
+                    || Aabb::EMPTY,
+                    |mut b, p| {
+                        b.grow(p.c);
+                        b
+                    },
+                )
+                .reduce(|| Aabb::EMPTY, |x, y| x.union(&y));
             let mut parts = Vec::with_capacity(piece.len() / W + 2);
             median_split(piece, base, cell, &mut parts);
             parts
@@ -271,18 +281,16 @@ fn median_order(
         .collect();
     let mut parts: Vec<u32> = per_class.into_iter().flatten().collect();
     // the spread limits, then the parts that exceed them halved again
-    let spread_of = |part: &[Pt]| part.iter().fold(Cell::EMPTY, |c, p| c.grow(p)).widest();
     let mut full: Vec<f32> = parts
         .par_windows(2)
         .filter(|w| (w[1] - w[0]) as usize == W)
-        .map(|w| spread_of(&pts[w[0] as usize..w[1] as usize]))
+        .map(|w| {
+            centre_box(&pts[w[0] as usize..w[1] as usize])
+                .extent()
+                .max_element()
+        })
         .collect();
-    let typical = if full.is_empty() {
-        0.0
-    } else {
-        let mid = full.len() / 2;
-        *full.select_nth_unstable_by(mid, f32::total_cmp).1
-    };
+    let typical = median_or_zero(&mut full);
     let run_lim = run_factor * typical;
     parts.push(spheres.len() as u32);
     let mut starts = Vec::with_capacity(parts.len() + 16);
@@ -292,10 +300,7 @@ fn median_order(
     }
     starts.push(spheres.len() as u32);
     let order: Vec<u32> = pts.par_iter().map(|p| p.id).collect();
-    let sorted: Vec<Sphere> = pts
-        .par_iter()
-        .map(|p| Sphere::new(Vec3::from_array(p.c), p.r))
-        .collect();
+    let sorted: Vec<Sphere> = pts.par_iter().map(|p| Sphere::new(p.c, p.r)).collect();
     (order, sorted, starts)
 }
 
@@ -308,13 +313,13 @@ fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &
     if n == 0 {
         return;
     }
-    let cell = part.iter().fold(Cell::EMPTY, |c, p| c.grow(p));
+    let cell = centre_box(part);
     let rmin = part.iter().fold(f32::INFINITY, |r, p| r.min(p.r));
-    if n == 1 || cell.widest() <= (spread * rmin).max(run_lim) {
+    if n == 1 || cell.extent().max_element() <= (spread * rmin).max(run_lim) {
         starts.push(base);
         return;
     }
-    let a = cell.widest_axis();
+    let a = cell.longest_axis();
     let left = n / 2;
     part.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
     let (l, r) = part.split_at_mut(left);
@@ -326,7 +331,7 @@ fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &
 /// longest axis, the lower part the `8 * ceil(n / 16)` nearest to that side (ties by
 /// index), each part with its half of `cell`, down to parts of at most 8; pushes the
 /// parts' first positions in order.
-fn median_split(pts: &mut [Pt], base: u32, cell: Cell, parts: &mut Vec<u32>) {
+fn median_split(pts: &mut [Pt], base: u32, cell: Aabb, parts: &mut Vec<u32>) {
     let n = pts.len();
     if n == 0 {
         return;
@@ -335,13 +340,13 @@ fn median_split(pts: &mut [Pt], base: u32, cell: Cell, parts: &mut Vec<u32>) {
         parts.push(base);
         return;
     }
-    let a = cell.widest_axis();
+    let a = cell.longest_axis();
     let left = W * n.div_ceil(2 * W);
     pts.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
     let cut = pts[left].c[a];
     let (mut lower, mut upper) = (cell, cell);
-    lower.hi[a] = cut;
-    upper.lo[a] = cut;
+    lower.max[a] = cut;
+    upper.min[a] = cut;
     let (l, r) = pts.split_at_mut(left);
     let rbase = base + left as u32;
     if n >= PAR_MEDIAN {
@@ -374,56 +379,17 @@ fn by_axis(p: &Pt, q: &Pt, a: usize) -> std::cmp::Ordering {
 /// A sphere while the median splits move it: centre, radius, index.
 #[derive(Clone, Copy)]
 struct Pt {
-    c: [f32; 3],
+    c: Vec3,
     r: f32,
     id: u32,
 }
 
-/// A box of centres (`f32`).
-#[derive(Clone, Copy)]
-struct Cell {
-    lo: [f32; 3],
-    hi: [f32; 3],
-}
-
-impl Cell {
-    const EMPTY: Cell = Cell {
-        lo: [f32::INFINITY; 3],
-        hi: [f32::NEG_INFINITY; 3],
-    };
-
-    fn grow(self, p: &Pt) -> Cell {
-        Cell {
-            lo: std::array::from_fn(|a| self.lo[a].min(p.c[a])),
-            hi: std::array::from_fn(|a| self.hi[a].max(p.c[a])),
-        }
-    }
-
-    fn union(self, o: Cell) -> Cell {
-        Cell {
-            lo: std::array::from_fn(|a| self.lo[a].min(o.lo[a])),
-            hi: std::array::from_fn(|a| self.hi[a].max(o.hi[a])),
-        }
-    }
-
-    /// The largest edge (0 for one centre).
-    fn widest(&self) -> f32 {
-        (0..3)
-            .map(|a| self.hi[a] - self.lo[a])
-            .fold(0.0f32, f32::max)
-    }
-
-    /// The axis of the largest edge (the lowest on ties).
-    fn widest_axis(&self) -> usize {
-        let e: [f32; 3] = std::array::from_fn(|a| self.hi[a] - self.lo[a]);
-        if e[0] >= e[1] && e[0] >= e[2] {
-            0
-        } else if e[1] >= e[2] {
-            1
-        } else {
-            2
-        }
-    }
+/// The box of the centres of `pts`.
+fn centre_box(pts: &[Pt]) -> Aabb {
+    pts.iter().fold(Aabb::EMPTY, |mut b, p| {
+        b.grow(p.c);
+        b
+    })
 }
 
 /// Step 2: each block's ball bounds, rounded outward to `f32` (`[lo; 3]`, `[hi; 3]`).
