@@ -70,6 +70,8 @@ fn parse_spec(s: &str) -> Spec {
                     "run" => pp.run_spread = v.parse().unwrap(),
                     "share" => pp.min_level_share = v.parse().unwrap(),
                     "median" => pp.median_blocks = v != "0",
+                    "sparse" => pp.sparse_refs = v.parse().unwrap(),
+                    "cap" => pp.sparse_cap = v.parse().unwrap(),
                     _ => panic!("unknown key {k}"),
                 }
             }
@@ -203,6 +205,14 @@ fn main() {
     } else {
         a[2].parse().expect("dataset")
     };
+    // a PLY input is named by its file, not by the placeholder dataset
+    let label = if ply {
+        std::path::Path::new(&a[2])
+            .file_stem()
+            .map_or_else(|| a[2].clone(), |s| s.to_string_lossy().into_owned())
+    } else {
+        d.to_string()
+    };
     let sets: Vec<String> = if a[3] == "all" {
         ["point", "short", "quarter", "whole"]
             .map(String::from)
@@ -236,13 +246,45 @@ fn main() {
         Some(k) => vec![k],
         None => (0..specs.len()).collect(),
     };
+    // BUILDS=k: every row built k times more, the rows alternating; the median and the
+    // range of the k builds are printed, and each row's over the first row's
+    let builds: usize = std::env::var("BUILDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    if builds > 0 {
+        let mut ms = vec![Vec::new(); rows.len()];
+        for _ in 0..builds {
+            for (j, &k) in rows.iter().enumerate() {
+                let t = Instant::now();
+                let ix = build(&specs[k], &s);
+                ms[j].push(t.elapsed().as_secs_f64() * 1e3);
+                drop(ix);
+            }
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let m0 = med(&mut ms[0].clone());
+        for (j, &k) in rows.iter().enumerate() {
+            let m = med(&mut ms[j]);
+            println!(
+                "{label} {n}: {:<40} {builds} builds: median {m:>8.2} ms, range {:.2}-{:.2}, x first {:.2}",
+                specs[k].name,
+                ms[j][0],
+                ms[j][builds - 1],
+                m / m0
+            );
+        }
+    }
     let mut idx = Vec::new();
     for &k in &rows {
         let t = Instant::now();
         let ix = build(&specs[k], &s);
         let ms = t.elapsed().as_secs_f64() * 1e3;
         println!(
-            "{d} {n}: {:<40} build {:>8.1} ms {:>7.1} MB",
+            "{label} {n}: {:<40} build {:>8.1} ms {:>7.1} MB",
             specs[k].name,
             ms,
             ix.stats().bytes as f64 / 1e6

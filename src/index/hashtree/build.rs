@@ -193,6 +193,13 @@ fn median_or_zero(v: &mut [f32]) -> f32 {
     *v.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
+/// Blocks per parallel task where the build makes their references.
+const SEQ_CHUNK: usize = 4096;
+
+/// References sorted on one thread below this many (a parallel sort of a few thousand
+/// costs more in its joins than it gains).
+const SEQ_SORT: usize = 1 << 16;
+
 /// Parts of at least this many spheres split their two halves across threads.
 const PAR_MEDIAN: usize = 1 << 11;
 
@@ -261,7 +268,7 @@ fn median_order(
         pieces.push((range.start as u32, piece));
         rest = tail;
     }
-    let per_class: Vec<Vec<u32>> = pieces
+    let per_class: Vec<Vec<Part>> = pieces
         .into_par_iter()
         .map(|(base, piece)| {
             let cell = piece
@@ -279,24 +286,23 @@ fn median_order(
             parts
         })
         .collect();
-    let mut parts: Vec<u32> = per_class.into_iter().flatten().collect();
+    let parts: Vec<Part> = per_class.into_iter().flatten().collect();
     // the spread limits, then the parts that exceed them halved again
     let mut full: Vec<f32> = parts
-        .par_windows(2)
-        .filter(|w| (w[1] - w[0]) as usize == W)
-        .map(|w| {
-            centre_box(&pts[w[0] as usize..w[1] as usize])
-                .extent()
-                .max_element()
-        })
+        .iter()
+        .filter(|p| p.len as usize == W)
+        .map(|p| p.spread)
         .collect();
     let typical = median_or_zero(&mut full);
     let run_lim = run_factor * typical;
-    parts.push(spheres.len() as u32);
     let mut starts = Vec::with_capacity(parts.len() + 16);
-    for w in parts.windows(2) {
-        let (a, b) = (w[0] as usize, w[1] as usize);
-        halve_spread(&mut pts[a..b], w[0], spread, run_lim, &mut starts);
+    for p in &parts {
+        if p.len == 1 || p.spread <= (spread * p.rmin).max(run_lim) {
+            starts.push(p.start);
+        } else {
+            let (a, b) = (p.start as usize, (p.start + p.len) as usize);
+            halve_spread(&mut pts[a..b], p.start, spread, run_lim, &mut starts);
+        }
     }
     starts.push(spheres.len() as u32);
     let order: Vec<u32> = pts.par_iter().map(|p| p.id).collect();
@@ -321,7 +327,7 @@ fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &
     }
     let a = cell.longest_axis();
     let left = n / 2;
-    part.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
+    select_on(part, left, a);
     let (l, r) = part.split_at_mut(left);
     halve_spread(l, base, spread, run_lim, starts);
     halve_spread(r, base + left as u32, spread, run_lim, starts);
@@ -331,18 +337,23 @@ fn halve_spread(part: &mut [Pt], base: u32, spread: f32, run_lim: f32, starts: &
 /// longest axis, the lower part the `8 * ceil(n / 16)` nearest to that side (ties by
 /// index), each part with its half of `cell`, down to parts of at most 8; pushes the
 /// parts' first positions in order.
-fn median_split(pts: &mut [Pt], base: u32, cell: Aabb, parts: &mut Vec<u32>) {
+fn median_split(pts: &mut [Pt], base: u32, cell: Aabb, parts: &mut Vec<Part>) {
     let n = pts.len();
     if n == 0 {
         return;
     }
     if n <= W {
-        parts.push(base);
+        parts.push(Part {
+            start: base,
+            len: n as u32,
+            spread: centre_box(pts).extent().max_element(),
+            rmin: pts.iter().fold(f32::INFINITY, |r, p| r.min(p.r)),
+        });
         return;
     }
     let a = cell.longest_axis();
     let left = W * n.div_ceil(2 * W);
-    pts.select_nth_unstable_by(left, |p, q| by_axis(p, q, a));
+    select_on(pts, left, a);
     let cut = pts[left].c[a];
     let (mut lower, mut upper) = (cell, cell);
     lower.max[a] = cut;
@@ -362,18 +373,14 @@ fn median_split(pts: &mut [Pt], base: u32, cell: Aabb, parts: &mut Vec<u32>) {
     }
 }
 
-/// The order of the splits along axis `a`: by coordinate, then index (a total order:
-/// centres are finite).
-#[inline(always)]
-fn by_axis(p: &Pt, q: &Pt, a: usize) -> std::cmp::Ordering {
-    let (x, y) = (p.c[a], q.c[a]);
-    if x < y {
-        std::cmp::Ordering::Less
-    } else if x > y {
-        std::cmp::Ordering::Greater
-    } else {
-        p.id.cmp(&q.id)
-    }
+/// A leaf of the median splits: its first position and length, the largest extent of
+/// its centres' box and its smallest radius (what the spread limits need).
+#[derive(Clone, Copy)]
+struct Part {
+    start: u32,
+    len: u32,
+    spread: f32,
+    rmin: f32,
 }
 
 /// A sphere while the median splits move it: centre, radius, index.
@@ -382,6 +389,38 @@ struct Pt {
     c: Vec3,
     r: f32,
     id: u32,
+}
+
+/// Reorders `pts` so that its `k`-th element in the split order along axis `a`
+/// ([`Pt::key`]) is at `k`, those before it not after it in that order and those after
+/// not before (one monomorphised selection per axis: the coordinate read without a
+/// branch, the order compared as one integer).
+#[inline]
+fn select_on(pts: &mut [Pt], k: usize, a: usize) {
+    match a {
+        0 => pts.select_nth_unstable_by_key(k, Pt::key::<0>),
+        1 => pts.select_nth_unstable_by_key(k, Pt::key::<1>),
+        _ => pts.select_nth_unstable_by_key(k, Pt::key::<2>),
+    };
+}
+
+impl Pt {
+    /// The order of the splits along axis `A`: by coordinate (`-0` as `0`), then index,
+    /// as one integer (a total order: centres are finite). Measured 2026-12-18 against a
+    /// comparison closure with two branches per call: the block order of a 49 000
+    /// sphere map 5.5 to 4.1 ms on two threads.
+    #[inline(always)]
+    fn key<const A: usize>(&self) -> u64 {
+        let x = match A {
+            0 => self.c.x,
+            1 => self.c.y,
+            _ => self.c.z,
+        };
+        let b = (x + 0.0).to_bits();
+        // IEEE order as unsigned order: negatives flipped, positives above them
+        let ordered = if b >> 31 != 0 { !b } else { b | (1 << 31) };
+        ((ordered as u64) << 32) | self.id as u64
+    }
 }
 
 /// The box of the centres of `pts`.
@@ -503,6 +542,172 @@ fn merge_levels(level_of: &mut [u32], share: f64) {
     }
 }
 
+/// The references of the blocks whose level `keep` accepts, each on the level `keep`
+/// returns, in block order (parallel over runs of [`SEQ_CHUNK`] blocks).
+fn make_refs(
+    ladder: &Ladder,
+    bounds: &[[f32; 6]],
+    level_of: &[u32],
+    keep: impl Fn(u32) -> Option<u32> + Sync,
+) -> Vec<Ref> {
+    bounds
+        .par_chunks(SEQ_CHUNK)
+        .enumerate()
+        .map(|(j, part)| {
+            let mut v = Vec::with_capacity(part.len() * 4);
+            for (k, bb) in part.iter().enumerate() {
+                let b = j * SEQ_CHUNK + k;
+                if let Some(l) = keep(level_of[b]) {
+                    block_refs(ladder, bb, l, b as u32, &mut v);
+                }
+            }
+            v
+        })
+        .flatten_iter()
+        .collect()
+}
+
+/// Sorts references by level and cell (Morton order), then block.
+fn sort_refs(refs: &mut [Ref]) {
+    if refs.len() < SEQ_SORT {
+        refs.sort_unstable_by_key(|r| (r.order, r.block));
+    } else {
+        refs.par_sort_unstable_by_key(|r| (r.order, r.block));
+    }
+}
+
+/// One level's part of the sorted references: its level and its range.
+#[derive(Clone, Copy)]
+struct LevelSpan {
+    level: u32,
+    start: usize,
+    end: usize,
+}
+
+/// The levels of sorted references, finest first.
+fn level_spans(refs: &[Ref]) -> Vec<LevelSpan> {
+    let mut out: Vec<LevelSpan> = Vec::new();
+    for (j, r) in refs.iter().enumerate() {
+        let l = (r.key >> 57) as u32;
+        match out.last_mut() {
+            Some(s) if s.level == l => s.end = j + 1,
+            _ => out.push(LevelSpan {
+                level: l,
+                start: j,
+                end: j + 1,
+            }),
+        }
+    }
+    out
+}
+
+/// The Morton code part of a reference's sort key.
+const CODE_MASK: u64 = (1 << 57) - 1;
+
+/// Step 4b ([`HashTreeParams::sparse_refs`]): levels whose stored cells hold few
+/// references give their blocks to coarser levels. From the finest level up: a level
+/// whose cells hold fewer than `t` references on average joins the next coarser occupied
+/// level if that level's cells would then hold at most `cap` on average (else it stays),
+/// and the joined level is the next one checked. A join is judged without building it:
+/// the moved blocks' references on the coarser level are counted from their bounds, its
+/// cells estimated as the union of its cells and the moved cells' ancestors (exact for
+/// the default level ratio 2, a deterministic estimate otherwise: only the choice of
+/// levels depends on it). Then the moved blocks' references are made once, sorted and
+/// merged into the others (sorted `refs` stay sorted). Returns whether a level moved.
+fn merge_sparse(
+    ladder: &Ladder,
+    bounds: &[[f32; 6]],
+    level_of: &mut [u32],
+    refs: &mut Vec<Ref>,
+    t: f64,
+    cap: f64,
+) -> bool {
+    // per occupied level: its id, references and distinct cell codes (sorted)
+    let mut lv: Vec<(u32, usize, Vec<u64>)> = level_spans(refs)
+        .iter()
+        .map(|s| {
+            let mut codes: Vec<u64> = refs[s.start..s.end]
+                .iter()
+                .map(|r| r.order & CODE_MASK)
+                .collect();
+            codes.dedup();
+            (s.level, s.end - s.start, codes)
+        })
+        .collect();
+    let mut map: [u32; MAX_LEVELS as usize] = std::array::from_fn(|l| l as u32);
+    let mut j = 0;
+    while j + 1 < lv.len() {
+        let (from, to) = (lv[j].0, lv[j + 1].0);
+        if lv[j].1 as f64 >= t * lv[j].2.len() as f64 {
+            j += 1;
+            continue;
+        }
+        let extra: usize = bounds
+            .par_iter()
+            .zip(level_of.par_iter())
+            .filter(|&(_, &l)| map[l as usize] == from)
+            .map(|(bb, _)| {
+                let (ql, qh) = ladder.cells(bb, to);
+                (0..3)
+                    .map(|a| ((qh[a] >> SUB_BITS) - (ql[a] >> SUB_BITS) + 1) as usize)
+                    .product::<usize>()
+            })
+            .sum();
+        // a cell's ancestor `d` levels up: its Morton code without the last 3d bits
+        let shift = (3 * (to - from)).min(63);
+        let mut cells: Vec<u64> = lv[j].2.iter().map(|c| c >> shift).collect();
+        cells.dedup();
+        cells.extend_from_slice(&lv[j + 1].2);
+        cells.sort_unstable();
+        cells.dedup();
+        let joined = lv[j + 1].1 + extra;
+        if joined as f64 > cap * cells.len() as f64 {
+            j += 1;
+            continue;
+        }
+        for m in map.iter_mut() {
+            if *m == from {
+                *m = to;
+            }
+        }
+        lv[j + 1].1 = joined;
+        lv[j + 1].2 = cells;
+        lv.remove(j);
+    }
+    if map.iter().enumerate().all(|(l, &m)| m == l as u32) {
+        return false;
+    }
+    let moved_level = |l: u32| (map[l as usize] != l).then_some(map[l as usize]);
+    let mut moved = make_refs(ladder, bounds, level_of, moved_level);
+    sort_refs(&mut moved);
+    let stay: Vec<Ref> = refs
+        .iter()
+        .filter(|r| moved_level((r.key >> 57) as u32).is_none())
+        .copied()
+        .collect();
+    *refs = merge_sorted(&stay, &moved);
+    level_of.par_iter_mut().for_each(|l| *l = map[*l as usize]);
+    true
+}
+
+/// The union of two sequences sorted by (order, block), sorted.
+fn merge_sorted(a: &[Ref], b: &[Ref]) -> Vec<Ref> {
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if (b[j].order, b[j].block) < (a[i].order, a[i].block) {
+            out.push(b[j]);
+            j += 1;
+        } else {
+            out.push(a[i]);
+            i += 1;
+        }
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
+    out
+}
+
 /// Step 4: the references of one block (at most 8).
 fn block_refs(ladder: &Ladder, bb: &[f32; 6], level: u32, block: u32, out: &mut Vec<Ref>) {
     let (ql, qh) = ladder.cells(bb, level);
@@ -563,7 +768,53 @@ fn check(opts: &BuildOptions, params: &HashTreeParams) -> Result<(), IndexError>
             found: params.cell_factor.to_string(),
         });
     }
+    if !(params.sparse_refs.is_finite() && params.sparse_refs >= 0.0) {
+        return Err(IndexError::Option {
+            option: "sparse_refs",
+            expected: "a finite number >= 0",
+            found: params.sparse_refs.to_string(),
+        });
+    }
+    if params.sparse_cap.is_nan() || params.sparse_cap <= 0.0 {
+        return Err(IndexError::Option {
+            option: "sparse_cap",
+            expected: "a number > 0 (inf: no cap)",
+            found: params.sparse_cap.to_string(),
+        });
+    }
     Ok(())
+}
+
+/// The wall time of each build step (for the build details: where a build's time goes).
+struct Steps {
+    last: Instant,
+    done: Vec<(&'static str, f64)>,
+}
+
+impl Steps {
+    fn new(start: Instant) -> Self {
+        Self {
+            last: start,
+            done: Vec::new(),
+        }
+    }
+
+    /// Ends step `name`.
+    fn lap(&mut self, name: &'static str) {
+        let t = Instant::now();
+        self.done.push((name, (t - self.last).as_secs_f64() * 1e3));
+        self.last = t;
+    }
+}
+
+impl std::fmt::Display for Steps {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (j, (name, ms)) in self.done.iter().enumerate() {
+            let sep = if j == 0 { "" } else { ", " };
+            write!(f, "{sep}{name} {ms:.2}")?;
+        }
+        Ok(())
+    }
 }
 
 /// Builds the structure (see the parent module's docs).
@@ -575,6 +826,7 @@ pub(crate) fn build(
     validate(spheres)?;
     check(opts, params)?;
     let t0 = Instant::now();
+    let mut steps = Steps::new(t0);
     let n = spheres.len();
     let (mut clo, mut chi, mut rmax) = (
         Vec3::splat(f32::INFINITY),
@@ -598,9 +850,11 @@ pub(crate) fn build(
         params.run_spread as f32,
         params.median_blocks,
     );
+    steps.lap("order");
     let blocks = Blocks::from_sorted(&sorted, &order, &starts);
     let bounds = block_bounds(&grid, &sorted, &starts);
     drop((order, sorted));
+    steps.lap("blocks");
     // the box of all bounds
     let mut blo = [f64::INFINITY; 3];
     let mut bhi = [f64::NEG_INFINITY; 3];
@@ -637,17 +891,21 @@ pub(crate) fn build(
         .map(|bb| ladder.level_of(bb, params.cell_factor))
         .collect();
     merge_levels(&mut level_of, params.min_level_share);
+    steps.lap("levels");
     // Step 4: references, sorted by level and cell (Morton order), then block
-    let mut refs: Vec<Ref> = bounds
-        .par_iter()
-        .enumerate()
-        .fold(Vec::new, |mut v, (b, bb)| {
-            block_refs(&ladder, bb, level_of[b], b as u32, &mut v);
-            v
-        })
-        .flatten_iter()
-        .collect();
-    refs.par_sort_unstable_by_key(|r| (r.order, r.block));
+    let mut refs = make_refs(&ladder, &bounds, &level_of, Some);
+    sort_refs(&mut refs);
+    if params.sparse_refs > 0.0 {
+        let _ = merge_sparse(
+            &ladder,
+            &bounds,
+            &mut level_of,
+            &mut refs,
+            params.sparse_refs,
+            params.sparse_cap,
+        );
+    }
+    steps.lap("refs");
     // Step 5: cells and their chunks
     let mut cells: Vec<(u64, u32, u32)> = Vec::new(); // key, first ref, count
     let mut coarse: Vec<u64> = Vec::new();
@@ -713,6 +971,7 @@ pub(crate) fn build(
     }
     let nrefs = refs.len();
     drop(refs);
+    steps.lap("cells");
     // Step 6: the hash table
     // A probe stays on its place in the tile (one slot of each bucket of 8), so every place
     // must keep a free slot: buckets >= the most keys on one place, times the load.
@@ -769,6 +1028,7 @@ pub(crate) fn build(
         })
         .collect();
     // Step 7: the directory of levels
+    steps.lap("table and levels");
     let nb = bounds.len();
     let dir_n = ((nb as f64 / 2.0).cbrt().round() as u32).clamp(1, 32);
     let dir_scale: [f64; 3] = std::array::from_fn(|a| {
@@ -805,6 +1065,7 @@ pub(crate) fn build(
                 a
             },
         );
+    steps.lap("directory");
     let bytes = vec_bytes(&dir)
         + vec_bytes(&slots)
         + vec_bytes(&occupancy)
@@ -814,6 +1075,24 @@ pub(crate) fn build(
     let level_list = levels
         .iter()
         .map(|l| format!("{}:{}", l.id, l.blocks))
+        .collect::<Vec<_>>()
+        .join(" ");
+    // per level: stored cells, references and stored coarse cells
+    let mut per_cells = vec![(0usize, 0usize, 0usize); MAX_LEVELS as usize];
+    for c in &cells {
+        let l = (c.0 >> 57) as usize;
+        per_cells[l].0 += 1;
+        per_cells[l].1 += c.2 as usize;
+    }
+    for &k in &coarse {
+        per_cells[((k >> 57) & 63) as usize].2 += 1;
+    }
+    let cell_list = levels
+        .iter()
+        .map(|l| {
+            let (c, r, k) = per_cells[l.id as usize];
+            format!("{}:{c}/{r}/{k}", l.id)
+        })
         .collect::<Vec<_>>()
         .join(" ");
     let stats = IndexStats {
@@ -830,6 +1109,7 @@ pub(crate) fn build(
             ),
             ("levels (level:blocks)", level_list),
             ("cells", cells.len().to_string()),
+            ("level:cells/references/coarse cells", cell_list),
             (
                 "references per block",
                 format!("{:.2}", nrefs as f64 / nb.max(1) as f64),
@@ -838,6 +1118,7 @@ pub(crate) fn build(
                 "references per cell",
                 format!("{:.1}", nrefs as f64 / cells.len().max(1) as f64),
             ),
+            ("build steps (ms)", steps.to_string()),
             (
                 "chunk occupancy",
                 format!("{:.2}", nrefs as f64 / (chunks.len() * CH).max(1) as f64),

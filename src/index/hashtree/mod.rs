@@ -32,6 +32,16 @@
 //!   (`q >> 6`) and a position inside the cell in 1/64ths of its edge; it is monotone, so
 //!   a point inside a box is inside the quantised box, and every decision below is
 //!   conservative by construction.
+//! * **Sparse levels join coarser ones** ([`HashTreeParams::sparse_refs`]). Every
+//!   segment runs one walk per level, so a level whose stored cells list few references
+//!   costs its walk and its probes for little filtering: from the finest level up, a
+//!   level whose cells hold fewer than 48 references on average gives its blocks to the
+//!   next coarser occupied level, unless that level's cells would then hold more than
+//!   128 (counted before it is built, see `merge_sparse`). A block on a coarser level
+//!   than its size asks for still overlaps at most 2 cells per axis there. The sparse
+//!   maps gain most: the camera points of a reverse-mode volume map (farther apart than
+//!   their radii, over 4 to 5 radius classes) go from 4-5 levels to one, whole segments
+//!   2 to 3.5 times faster (README, "The hashtree").
 //! * **Cells** are stored sparsely in one open-addressing hash table keyed by
 //!   `(level, cell)` (64-bit keys, linear probing, at most half full). A cell lists every
 //!   block of its level whose bounds overlap it, in chunks of 16 *references*: per
@@ -227,6 +237,12 @@ pub struct HashTreeParams {
     /// past the `block_spread` / `run_spread` limits is halved further) instead of runs
     /// of the Morton order (default true).
     pub median_blocks: bool,
+    /// A level whose stored cells hold fewer than this many references on average gives
+    /// its blocks to the next coarser occupied level, finest first (default 48; 0: off)
+    /// ...
+    pub sparse_refs: f64,
+    /// ... if that level's cells then hold at most this many on average (default 128).
+    pub sparse_cap: f64,
 }
 
 impl Default for HashTreeParams {
@@ -239,6 +255,8 @@ impl Default for HashTreeParams {
             run_spread: 2.0,
             min_level_share: 0.03,
             median_blocks: true,
+            sparse_refs: 48.0,
+            sparse_cap: 128.0,
         }
     }
 }

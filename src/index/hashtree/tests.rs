@@ -93,6 +93,16 @@ fn every_parameter_is_exact() {
             BuildOptions::default(),
             HashTreeParams {
                 level_ratio: 1.1,
+                sparse_refs: 0.0,
+                ..Default::default()
+            },
+        ),
+        // the same, sparse levels joined (cells of the joined levels estimated)
+        (
+            "ratio-1.1-joined",
+            BuildOptions::default(),
+            HashTreeParams {
+                level_ratio: 1.1,
                 ..Default::default()
             },
         ),
@@ -144,6 +154,25 @@ fn every_parameter_is_exact() {
                 ..Default::default()
             },
         ),
+        // every level kept, however sparse
+        (
+            "no-sparse-joins",
+            BuildOptions::default(),
+            HashTreeParams {
+                sparse_refs: 0.0,
+                ..Default::default()
+            },
+        ),
+        // every level joins the coarsest one
+        (
+            "one-level",
+            BuildOptions::default(),
+            HashTreeParams {
+                sparse_refs: 1e9,
+                sparse_cap: f64::INFINITY,
+                ..Default::default()
+            },
+        ),
         // no radius classes: blocks mix radii
         (
             "no-classes",
@@ -158,6 +187,9 @@ fn every_parameter_is_exact() {
         let ht = HashTree::build_with(&s, &o, &p).unwrap();
         if name == "ratio-1.1" {
             assert!(ht.levels.len() > 5, "{name}: {} levels", ht.levels.len());
+        }
+        if name == "one-level" {
+            assert_eq!(ht.levels.len(), 1, "{name}");
         }
         check(&ht, &s, 700, 2, name);
     }
@@ -184,6 +216,46 @@ fn sparse_spheres_fill_their_blocks() {
     let per_sphere = ht.stats().bytes as f64 / n as f64;
     assert!(per_sphere < 64.0, "{per_sphere:.1} bytes per sphere");
     check(&ht, &s, 700, 4, "sparse");
+}
+
+/// Sparse spheres of several radius classes (camera points of a reverse-mode volume map
+/// are so: farther apart than their radii, radii growing with the distance) spread over
+/// several levels; the default build joins the sparse ones into coarser levels (every
+/// segment walks each level), and the result is exact. On a dense set (clustered, 10^6
+/// spheres) no level is sparse: the levels are those of a build without joins.
+#[test]
+fn sparse_levels_join_coarser_ones() {
+    let n = 20_000;
+    let mut rng = Rng::from_seed(12, 0);
+    let spacing = 1.0 / (n as f32).cbrt();
+    let s: Vec<Sphere> = (0..n)
+        .map(|_| {
+            let c = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+            // radii over three radius classes, a fifth to two thirds of the spacing
+            Sphere::new(c, spacing * (0.2 + 0.47 * rng.uniform().powi(2)))
+        })
+        .collect();
+    let off = HashTreeParams {
+        sparse_refs: 0.0,
+        ..Default::default()
+    };
+    let o = BuildOptions::default();
+    let kept = HashTree::build_with(&s, &o, &off).unwrap();
+    let joined = HashTree::build(&s, &o).unwrap();
+    assert!(kept.levels.len() >= 2, "{} levels", kept.levels.len());
+    assert!(
+        joined.levels.len() < kept.levels.len(),
+        "{} levels joined, {} kept",
+        joined.levels.len(),
+        kept.levels.len()
+    );
+    // the blocks are the same, only their levels differ
+    assert_eq!(joined.blocks.blocks.len(), kept.blocks.blocks.len());
+    check(&joined, &s, 700, 5, "sparse joined");
+    let dense = Dataset::Clustered.generate(1_000_000, 1);
+    let a = HashTree::build_with(&dense, &o, &off).unwrap();
+    let b = HashTree::build(&dense, &o).unwrap();
+    assert_eq!(a.levels, b.levels);
 }
 
 /// Each block's lane count and the extent of its centres along each axis.
@@ -423,6 +495,22 @@ fn options_are_checked() {
         },
         HashTreeParams {
             cell_factor: 0.5,
+            ..Default::default()
+        },
+        HashTreeParams {
+            sparse_refs: f64::NAN,
+            ..Default::default()
+        },
+        HashTreeParams {
+            sparse_refs: -1.0,
+            ..Default::default()
+        },
+        HashTreeParams {
+            sparse_cap: 0.0,
+            ..Default::default()
+        },
+        HashTreeParams {
+            sparse_cap: f64::NAN,
             ..Default::default()
         },
     ] {
