@@ -39,9 +39,9 @@
 //!   next coarser occupied level, unless that level's cells would then hold more than
 //!   128 (counted before it is built, see `merge_sparse`). A block on a coarser level
 //!   than its size asks for still overlaps at most 2 cells per axis there. The sparse
-//!   maps gain most: the camera points of a reverse-mode volume map (farther apart than
-//!   their radii, over 4 to 5 radius classes) go from 4-5 levels to one, whole segments
-//!   2 to 3.5 times faster (README, "The hashtree").
+//!   maps gain most: the shipped scenes' reverse-mode volume maps (camera points farther
+//!   apart than their radii) go from 2-5 levels to one, their whole segments 1.4 to 3.4
+//!   times faster (README, "The hashtree").
 //! * **Cells** are stored sparsely in one open-addressing hash table keyed by
 //!   `(level, cell)` (64-bit keys, linear probing, at most half full). A cell lists every
 //!   block of its level whose bounds overlap it, in chunks of 16 *references*: per
