@@ -44,6 +44,7 @@
 //! heap of `k` per chunk (this is a build step, not a hot query).
 
 use super::morton::interleave;
+use super::split::SplitTree;
 use super::{BuildOptions, DensityRadius, IndexError, KdTree, Sphere};
 use crate::math::Vec3;
 use rayon::prelude::*;
@@ -148,20 +149,28 @@ pub fn density_radii_until(
     let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
     // the centres as points (radius 0) in the crate's kd-tree, leaves of LEAF
     let spheres: Vec<Sphere> = centers.iter().map(|&c| Sphere::new(c, 0.0)).collect();
-    let tree = KdTree::build(
-        &spheres,
-        &BuildOptions {
-            max_leaf: LEAF,
-            ..BuildOptions::default()
-        },
-    )?;
-    drop(spheres);
+    // the kd-tree's build in its steps, the flag read between them (on a map of 2.26
+    // million photons the sort alone took a few tenths of a second, more under load)
+    let (grid, codes, order) = SplitTree::sorted_codes(&spheres, BuildOptions::default().max_depth);
+    if stopped() {
+        return Ok(vec![0.0; centers.len()]);
+    }
+    let split = SplitTree::from_codes(grid, &codes, order, LEAF);
+    drop(codes);
+    if stopped() {
+        return Ok(vec![0.0; centers.len()]);
+    }
+    let tree = KdTree::from_split(&spheres, &split);
+    drop((spheres, split));
     if stopped() {
         return Ok(vec![0.0; centers.len()]);
     }
     let k = opt.k.min(points.len()).max(1);
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
     let order = spatial_order(&points);
+    if stopped() {
+        return Ok(vec![0.0; centers.len()]);
+    }
     let mut radii = vec![0.0f32; points.len()];
     let tree = &tree;
     let sorted: Vec<f32> = order

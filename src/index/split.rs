@@ -237,6 +237,14 @@ const PAR_MIN: usize = 4096;
 impl SplitTree {
     /// Builds the tree. `spheres` must be validated (finite, radii `>= 0`).
     pub fn build(spheres: &[Sphere], max_leaf: usize, max_depth: u32) -> Self {
+        let (grid, codes, order) = Self::sorted_codes(spheres, max_depth);
+        Self::from_codes(grid, &codes, order, max_leaf)
+    }
+
+    /// The build's first step, the longer one (a parallel sort): the grid and the
+    /// spheres' codes in tree order with their original indices. A caller that may be
+    /// stopped (the density radii of a photon map) checks its flag between the steps.
+    pub fn sorted_codes(spheres: &[Sphere], max_depth: u32) -> (Grid, Vec<u64>, Vec<u32>) {
         let n = spheres.len();
         let (lo, hi, r_max) = spheres
             .par_iter()
@@ -275,8 +283,12 @@ impl SplitTree {
             .collect();
         keyed.par_sort_unstable();
         let (codes, order): (Vec<u64>, Vec<u32>) = keyed.into_par_iter().unzip();
+        (grid, codes, order)
+    }
 
-        let nodes = build_nodes(&codes, grid.depth, max_leaf.max(1));
+    /// The build's second step: the nodes over sorted codes.
+    pub fn from_codes(grid: Grid, codes: &[u64], order: Vec<u32>, max_leaf: usize) -> Self {
+        let nodes = build_nodes(codes, grid.depth, max_leaf.max(1));
         let mut leaves_per_level = vec![0u32; grid.depth as usize + 1];
         for nd in &nodes {
             if nd.is_leaf() && nd.count > 0 {

@@ -39,6 +39,7 @@ use crate::integrator::kernel::Kernel;
 use crate::math::Vec3;
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
+use rayon::prelude::*;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -238,14 +239,25 @@ impl PhotonMap {
         // Morton order of the positions (ties by tracing order: deterministic), so that
         // photons near in space are near in memory for the kernel sums
         let order = morton_order(photons.iter().map(|p| p.p));
-        let photons: Vec<Photon> = order.iter().map(|&i| photons[i as usize]).collect();
-        let position: Vec<Vec3> = photons.iter().map(|p| p.p).collect();
-        let dir = photons.iter().map(|p| p.dir).collect();
-        let power = photons.iter().map(|p| p.power).collect();
+        // the flag again after each step that takes long on millions of photons (a
+        // parallel step may wait for other maps' work its threads picked up meanwhile:
+        // on a 2.26 million photon volume map these steps took 0.9 to 2.6 s, and a stop
+        // during them waited for their end)
+        if stop.load(Ordering::Relaxed) {
+            return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
+        }
+        let photons: Vec<Photon> = order.par_iter().map(|&i| photons[i as usize]).collect();
+        drop(order);
+        if stop.load(Ordering::Relaxed) {
+            return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
+        }
+        let position: Vec<Vec3> = photons.par_iter().map(|p| p.p).collect();
+        let dir = photons.par_iter().map(|p| p.dir).collect();
+        let power = photons.par_iter().map(|p| p.power).collect();
         let normal = if key.kind == MapKind::Volume {
             Vec::new()
         } else {
-            photons.iter().map(|p| p.normal).collect()
+            photons.par_iter().map(|p| p.normal).collect()
         };
         let mut radii = match radius {
             RadiusMode::Fixed(r) => vec![r; position.len()],
