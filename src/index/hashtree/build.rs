@@ -613,7 +613,7 @@ const CODE_MASK: u64 = (1 << 57) - 1;
 /// cells estimated as the union of its cells and the moved cells' ancestors (exact for
 /// the default level ratio 2, a deterministic estimate otherwise: only the choice of
 /// levels depends on it). Then the moved blocks' references are made once, sorted and
-/// merged into the others (sorted `refs` stay sorted). Returns whether a level moved.
+/// merged into the others (sorted `refs` stay sorted).
 fn merge_sparse(
     ladder: &Ladder,
     bounds: &[[f32; 6]],
@@ -621,7 +621,7 @@ fn merge_sparse(
     refs: &mut Vec<Ref>,
     t: f64,
     cap: f64,
-) -> bool {
+) {
     // per occupied level: its id, references and distinct cell codes (sorted)
     let mut lv: Vec<(u32, usize, Vec<u64>)> = level_spans(refs)
         .iter()
@@ -675,7 +675,7 @@ fn merge_sparse(
         lv.remove(j);
     }
     if map.iter().enumerate().all(|(l, &m)| m == l as u32) {
-        return false;
+        return;
     }
     let moved_level = |l: u32| (map[l as usize] != l).then_some(map[l as usize]);
     let mut moved = make_refs(ladder, bounds, level_of, moved_level);
@@ -687,7 +687,6 @@ fn merge_sparse(
         .collect();
     *refs = merge_sorted(&stay, &moved);
     level_of.par_iter_mut().for_each(|l| *l = map[*l as usize]);
-    true
 }
 
 /// The union of two sequences sorted by (order, block), sorted.
@@ -896,7 +895,7 @@ pub(crate) fn build(
     let mut refs = make_refs(&ladder, &bounds, &level_of, Some);
     sort_refs(&mut refs);
     if params.sparse_refs > 0.0 {
-        let _ = merge_sparse(
+        merge_sparse(
             &ladder,
             &bounds,
             &mut level_of,
