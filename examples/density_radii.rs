@@ -26,7 +26,7 @@ fn kiddo_radii(centers: &[Vec3], opt: &DensityRadius) -> Vec<f32> {
     let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
     let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&points).expect("tree");
     let k = NonZeroUsize::new(opt.k.min(points.len()).max(1)).expect("k");
-    let order = morton_order(centers.iter().copied());
+    let order = morton_order(centers.len(), |i| centers[i]);
     let sorted: Vec<f32> = order
         .par_iter()
         .map(|&i| {

@@ -7,7 +7,7 @@
 //!
 //! | layer | modules |
 //! |---|---|
-//! | 0 | [`math`], [`spectrum`], [`error`] (its `Index` variant wraps [`index::IndexError`]: the one reference upwards, a type only), [`profile`] (stage profile) |
+//! | 0 | [`math`], [`par`] (stoppable parallel fills), [`spectrum`], [`error`] (its `Index` variant wraps [`index::IndexError`]: the one reference upwards, a type only), [`profile`] (stage profile) |
 //! | 1 | [`sampling`], [`volume`] (density grids, OpenVDB, majorants), [`geometry`] (meshes, spheres, disks, BVH) |
 //! | 2 | [`index`] (photon-sphere structures and the one Morton code, [`index::morton`]; knows nothing of scenes), [`datasets`], [`medium`] (media, phase functions, tracking), [`material`], [`light`], [`camera`], [`sensor`] (measuring instruments), [`film`] (EXR, PNG), [`ply`] (photon-sphere sets as PLY files) |
 //! | 3 | [`scene`] (JSON scene files validated into a runtime scene), [`bench`](mod@bench) (query benchmarks over every photon-sphere structure) |
@@ -29,6 +29,7 @@ pub mod light;
 pub mod material;
 pub mod math;
 pub mod medium;
+pub mod par;
 pub mod ply;
 pub mod profile;
 pub mod resources;

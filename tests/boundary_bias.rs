@@ -590,7 +590,7 @@ fn photon_variants(
             variants.iter().any(|v| v.shrink() == shrink).then(|| {
                 let mut o = opts.clone();
                 o.boundary_correction = shrink;
-                PhotonMaps::build(s, &ph, &o, pass).unwrap()
+                PhotonMaps::build(s, &ph, &o, pass).unwrap().unwrap()
             })
         };
         let (plain, shrunk) = (build(false), build(true));
@@ -1248,7 +1248,7 @@ fn correction_cost() {
             o.boundary_correction = corr;
             o.boundary_parts = parts;
             let t = Instant::now();
-            let maps = PhotonMaps::build(&s, &ph, &o, pass).unwrap();
+            let maps = PhotonMaps::build(&s, &ph, &o, pass).unwrap().unwrap();
             build[k].push(t.elapsed().as_secs_f64());
             let e = Estimator {
                 scene: &s,

@@ -136,7 +136,7 @@ fn li_batch_matches_li_per_sample() {
         let opts = options(&s, kind, SingleScatter::Nee, false);
         let (photons, _) =
             trace_pass(&s, &opts.trace_settings(), 1, false, &opts.run.cancel).unwrap();
-        let maps = PhotonMaps::build(&s, &photons, &opts, 1).unwrap();
+        let maps = PhotonMaps::build(&s, &photons, &opts, 1).unwrap().unwrap();
         let est = Estimator {
             scene: &s,
             maps: &maps,

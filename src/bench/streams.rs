@@ -249,7 +249,7 @@ impl QueryStreams {
 
 /// The spheres sorted by the Morton code of their centres (ties keep input order).
 pub fn morton_sorted(spheres: &[Sphere]) -> Vec<Sphere> {
-    morton_order(spheres.iter().map(|s| s.center))
+    morton_order(spheres.len(), |i| spheres[i].center)
         .into_iter()
         .map(|i| spheres[i as usize])
         .collect()

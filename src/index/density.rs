@@ -47,6 +47,7 @@ use super::morton::interleave;
 use super::split::SplitTree;
 use super::{BuildOptions, DensityRadius, IndexError, KdTree, Sphere};
 use crate::math::Vec3;
+use crate::par::{collect_until, map_until};
 use rayon::prelude::*;
 use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -146,9 +147,14 @@ pub fn density_radii_until(
     if stopped() {
         return Ok(vec![0.0; centers.len()]);
     }
-    let points: Vec<[f32; 3]> = centers.iter().map(|c| c.to_array()).collect();
+    // the arrays written in steps that read the flag ([`crate::par`])
+    let Some(points) = map_until(centers, stop, |c| c.to_array()) else {
+        return Ok(vec![0.0; centers.len()]);
+    };
     // the centres as points (radius 0) in the crate's kd-tree, leaves of LEAF
-    let spheres: Vec<Sphere> = centers.iter().map(|&c| Sphere::new(c, 0.0)).collect();
+    let Some(spheres) = map_until(centers, stop, |&c| Sphere::new(c, 0.0)) else {
+        return Ok(vec![0.0; centers.len()]);
+    };
     // the kd-tree's build in its steps, the flag read between them (on a map of 2.26
     // million photons the sort alone took a few tenths of a second, more under load)
     let (grid, codes, order) = SplitTree::sorted_codes(&spheres, BuildOptions::default().max_depth);
@@ -167,10 +173,9 @@ pub fn density_radii_until(
     }
     let k = opt.k.min(points.len()).max(1);
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
-    let order = spatial_order(&points);
-    if stopped() {
+    let Some(order) = spatial_order(&points, stop) else {
         return Ok(vec![0.0; centers.len()]);
-    }
+    };
     let mut radii = vec![0.0f32; points.len()];
     let tree = &tree;
     let sorted: Vec<f32> = order
@@ -206,8 +211,8 @@ pub fn density_radii_until(
 }
 
 /// Indices of `points` sorted by the Morton code of their position on a `2^10` lattice
-/// over their bounds (ties by index: deterministic).
-fn spatial_order(points: &[[f32; 3]]) -> Vec<u32> {
+/// over their bounds (ties by index: deterministic); `None` once `stop` is set.
+fn spatial_order(points: &[[f32; 3]], stop: &AtomicBool) -> Option<Vec<u32>> {
     let (lo, hi) = points.iter().fold(
         ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
         |(lo, hi), p| {
@@ -221,16 +226,14 @@ fn spatial_order(points: &[[f32; 3]]) -> Vec<u32> {
         let e = hi[a] - lo[a];
         if e > 0.0 { 1023.0 / e } else { 0.0 }
     });
-    let mut keyed: Vec<(u32, u32)> = points
-        .par_iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u64).min(1023);
-            (interleave([q(0), q(1), q(2)]) as u32, i as u32)
-        })
-        .collect();
+    let mut keyed: Vec<(u32, u32)> = collect_until(points.len(), stop, |i| {
+        let p = points[i];
+        let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u64).min(1023);
+        (interleave([q(0), q(1), q(2)]) as u32, i as u32)
+    })?;
     keyed.par_sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
+    let keyed = &keyed;
+    collect_until(points.len(), stop, |k| keyed[k].1)
 }
 
 /// `spheres` with every radius replaced by [`density_radii`] of their centres.

@@ -11,7 +11,9 @@
 //!   ties by input index.
 
 use crate::math::{Aabb, Vec3};
+use crate::par::collect_until;
 use rayon::prelude::*;
+use std::sync::atomic::AtomicBool;
 
 /// Bits per axis.
 pub const BITS: u32 = 21;
@@ -59,20 +61,29 @@ pub fn morton(p: Vec3, b: &Aabb) -> u64 {
     interleave([z, y, x])
 }
 
-/// The permutation that sorts `positions` by the [`morton`] code of the point in their
-/// bounding box, ties by input order: points near in space become near in memory.
+/// The permutation that sorts the `n` points `position(i)` by the [`morton`] code of the
+/// point in their bounding box, ties by index: points near in space become near in memory.
 /// `O(n log n)`, parallel.
-pub fn morton_order(positions: impl Iterator<Item = Vec3> + Clone) -> Vec<u32> {
-    let bounds = positions.clone().fold(Aabb::EMPTY, |mut b, p| {
-        b.grow(p);
+pub fn morton_order(n: usize, position: impl Fn(usize) -> Vec3 + Sync + Send) -> Vec<u32> {
+    morton_order_until(n, position, &AtomicBool::new(false)).unwrap_or_default()
+}
+
+/// [`morton_order`], its arrays written in steps that read `stop` first
+/// ([`crate::par::collect_until`]); `None` once `stop` is set.
+pub fn morton_order_until(
+    n: usize,
+    position: impl Fn(usize) -> Vec3 + Sync + Send,
+    stop: &AtomicBool,
+) -> Option<Vec<u32>> {
+    let bounds = (0..n).fold(Aabb::EMPTY, |mut b, i| {
+        b.grow(position(i));
         b
     });
-    let mut order: Vec<(u64, u32)> = positions
-        .enumerate()
-        .map(|(i, p)| (morton(p, &bounds), i as u32))
-        .collect();
+    let mut order: Vec<(u64, u32)> =
+        collect_until(n, stop, |i| (morton(position(i), &bounds), i as u32))?;
     order.par_sort_unstable();
-    order.into_iter().map(|(_, i)| i).collect()
+    let order = &order;
+    collect_until(n, stop, |k| order[k].1)
 }
 
 #[cfg(test)]
@@ -116,7 +127,9 @@ mod tests {
     #[test]
     fn morton_order_is_a_permutation_with_ties_by_index() {
         let pts = [Vec3::ONE, Vec3::ZERO, Vec3::ONE, Vec3::splat(0.5)];
-        let o = morton_order(pts.iter().copied());
+        let o = morton_order(pts.len(), |i| pts[i]);
         assert_eq!(o, vec![1, 3, 0, 2]);
+        let set = AtomicBool::new(true);
+        assert_eq!(morton_order_until(pts.len(), |i| pts[i], &set), None);
     }
 }

@@ -7,8 +7,10 @@
 
 use crate::error::Result;
 /// The Morton order of a map's points (the index layer's [`crate::index::morton`]).
-pub use crate::index::morton::morton_order;
+pub use crate::index::morton::{morton_order, morton_order_until};
+use crate::par::STEP;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// A stable counting sort of `items` into `slots` groups by `slot(item)`: returns the
 /// sorted items and the `slots + 1` group starts (group `s` is
@@ -18,6 +20,18 @@ pub fn group_by_slot<T: Copy>(
     slots: usize,
     slot: impl Fn(&T) -> usize,
 ) -> (Vec<T>, Vec<usize>) {
+    group_by_slot_until(items, slots, slot, &AtomicBool::new(false)).unwrap_or_default()
+}
+
+/// [`group_by_slot`], the sorted items written [`STEP`] at a time with `stop` read
+/// before each step (the copy of a pass's millions of photons is bound by its page
+/// faults: [`crate::par`]); `None` once `stop` is set.
+pub fn group_by_slot_until<T: Copy>(
+    items: &[T],
+    slots: usize,
+    slot: impl Fn(&T) -> usize,
+    stop: &AtomicBool,
+) -> Option<(Vec<T>, Vec<usize>)> {
     let mut count = vec![0usize; slots + 1];
     for p in items {
         count[slot(p) + 1] += 1;
@@ -27,15 +41,26 @@ pub fn group_by_slot<T: Copy>(
     }
     let starts = count.clone();
     let Some(&first) = items.first() else {
-        return (Vec::new(), starts);
+        return Some((Vec::new(), starts));
     };
-    let mut sorted = vec![first; items.len()];
-    for p in items {
-        let s = slot(p);
-        sorted[count[s]] = *p;
-        count[s] += 1;
+    let mut sorted = Vec::with_capacity(items.len());
+    while sorted.len() < items.len() {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        sorted.resize((sorted.len() + STEP).min(items.len()), first);
     }
-    (sorted, starts)
+    for part in items.chunks(STEP) {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        for p in part {
+            let s = slot(p);
+            sorted[count[s]] = *p;
+            count[s] += 1;
+        }
+    }
+    Some((sorted, starts))
 }
 
 /// Builds one value per group with `build`: concurrently, the largest groups (by
@@ -76,6 +101,8 @@ mod tests {
         let (e, s) = group_by_slot::<(usize, u32)>(&[], 2, |p| p.0);
         assert!(e.is_empty());
         assert_eq!(s, vec![0, 0, 0]);
+        let set = AtomicBool::new(true);
+        assert!(group_by_slot_until(&items, 4, |p| p.0, &set).is_none());
     }
 
     #[test]

@@ -374,6 +374,9 @@ fn photon_pass(scene: &Scene, opts: &PhotonOptions, pass: u32) -> Result<Option<
         };
         let maps = PhotonMaps::build(scene, &photons, opts, pass)?;
         drop(photons);
+        let Some(maps) = maps else {
+            return Ok(None);
+        };
         let est = Estimator {
             scene,
             maps: &maps,

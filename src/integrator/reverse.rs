@@ -360,7 +360,7 @@ impl PointMap {
         kind: IndexKind,
         opts: &BuildOptions,
     ) -> Result<Self> {
-        let order = morton_order(pts.iter().map(|p| p.p));
+        let order = morton_order(pts.len(), |i| pts[i].p);
         let pts: Vec<CameraPoint> = order.iter().map(|&i| pts[i as usize]).collect();
         let spheres: Vec<Sphere> = pts.iter().map(|p| Sphere::new(p.p, p.radius)).collect();
         let plain = BuildOptions {

@@ -21,7 +21,9 @@ pub fn passes(
     let settings = opts.trace_settings();
     for pass in first..=last {
         let (photons, _) = trace_pass(scene, &settings, pass, false, &Cancel::new()).unwrap();
-        let maps = PhotonMaps::build(scene, &photons, opts, pass).unwrap();
+        let maps = PhotonMaps::build(scene, &photons, opts, pass)
+            .unwrap()
+            .unwrap();
         drop(photons);
         let est = Estimator {
             scene,

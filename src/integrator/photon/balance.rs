@@ -200,7 +200,9 @@ pub fn pilot(scene: &Scene, opts: &PhotonOptions) -> Result<PilotCounts> {
     let Some((photons, probe)) = trace_pass(scene, &settings, 1, true, &o.run.cancel) else {
         return Ok(PilotCounts::default());
     };
-    let maps = PhotonMaps::build(scene, &photons, &o, 1)?;
+    let Some(maps) = PhotonMaps::build(scene, &photons, &o, 1)? else {
+        return Ok(PilotCounts::default());
+    };
     let est = Estimator {
         scene,
         maps: &maps,

@@ -34,12 +34,12 @@ use crate::index::{
     BuildOptions, DensityRadius, Index, IndexKind, Sphere, SphereIndex, density_radii_until,
 };
 use crate::integrator::boundary::FaceCuts;
-use crate::integrator::groups::morton_order;
+use crate::integrator::groups::morton_order_until;
 use crate::integrator::kernel::Kernel;
 use crate::math::Vec3;
+use crate::par::{collect_until, map_until};
 use crate::ply::{SphereSet, write_ply};
 use crate::spectrum::Rgb;
-use rayon::prelude::*;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -236,29 +236,35 @@ impl PhotonMap {
             // cancelled before this map began (another map's build saw the flag)
             return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
         }
+        // The arrays of millions of photons are written in steps that read the flag
+        // ([`crate::par`]): a parallel step may wait for other maps' work its threads
+        // picked up meanwhile, and its page faults bound it, not its arithmetic (on a
+        // 2.26 million photon volume map the steps took 0.9 to 2.6 s, more on a machine
+        // whose memory a compile had just freed, and a stop during one waited for it).
+        let cancelled = || Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
         // Morton order of the positions (ties by tracing order: deterministic), so that
         // photons near in space are near in memory for the kernel sums
-        let order = morton_order(photons.iter().map(|p| p.p));
-        // the flag again after each step that takes long on millions of photons (a
-        // parallel step may wait for other maps' work its threads picked up meanwhile:
-        // on a 2.26 million photon volume map these steps took 0.9 to 2.6 s, and a stop
-        // during them waited for their end)
-        if stop.load(Ordering::Relaxed) {
-            return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
-        }
-        let photons: Vec<Photon> = order.par_iter().map(|&i| photons[i as usize]).collect();
-        drop(order);
-        if stop.load(Ordering::Relaxed) {
-            return Self::cancelled(key, kind, &plain, t0, Duration::ZERO);
-        }
-        let position: Vec<Vec3> = photons.par_iter().map(|p| p.p).collect();
-        let dir = photons.par_iter().map(|p| p.dir).collect();
-        let power = photons.par_iter().map(|p| p.power).collect();
-        let normal = if key.kind == MapKind::Volume {
-            Vec::new()
-        } else {
-            photons.par_iter().map(|p| p.normal).collect()
+        let Some(order) = morton_order_until(photons.len(), |i| photons[i].p, stop) else {
+            return cancelled();
         };
+        let Some(photons) = map_until(&order, stop, |&i| photons[i as usize]) else {
+            return cancelled();
+        };
+        drop(order);
+        let columns = (
+            map_until(&photons, stop, |p| p.p),
+            map_until(&photons, stop, |p| p.dir),
+            map_until(&photons, stop, |p| p.power),
+            if key.kind == MapKind::Volume {
+                Some(Vec::new())
+            } else {
+                map_until(&photons, stop, |p| p.normal)
+            },
+        );
+        let (Some(position), Some(dir), Some(power), Some(normal)) = columns else {
+            return cancelled();
+        };
+        drop(photons);
         let mut radii = match radius {
             RadiusMode::Fixed(r) => vec![r; position.len()],
             // a map of fewer than k photons has no k-th neighbour: r_max for all
@@ -278,14 +284,15 @@ impl PhotonMap {
         };
         if let RadiusMode::Density { r_max, .. } = radius
             && !faces.is_empty()
+            && !stop.load(Ordering::Relaxed)
         {
-            for ((r, &p), ph) in radii.iter_mut().zip(&position).zip(&photons) {
+            for ((r, &p), &n) in radii.iter_mut().zip(&position).zip(&normal) {
                 // a radius held at r_max is no k-NN radius: it stays (so do its
                 // neighbours', the same r_max)
                 if *r >= r_max {
                     continue;
                 }
-                if let Some(f) = faces.iter().find(|f| f.holds(p, ph.normal)) {
+                if let Some(f) = faces.iter().find(|f| f.holds(p, n)) {
                     *r *= FaceCuts::new(f, p).mass(Kernel::Constant, *r * *r).sqrt();
                 }
             }
@@ -295,12 +302,15 @@ impl PhotonMap {
             return Self::cancelled(key, kind, &plain, t0, radii_time);
         }
         let scale = scale_sq.sqrt() as f32;
-        let spheres: Vec<Sphere> = position
-            .iter()
-            .zip(&radii)
-            .map(|(&c, &r)| Sphere::new(c, r * scale))
-            .collect();
-        let radius_sq = spheres.iter().map(|s| s.radius * s.radius).collect();
+        let spheres = collect_until(position.len(), stop, |i| {
+            Sphere::new(position[i], radii[i] * scale)
+        });
+        let Some(spheres) = spheres else {
+            return Self::cancelled(key, kind, &plain, t0, radii_time);
+        };
+        let Some(radius_sq) = map_until(&spheres, stop, |s| s.radius * s.radius) else {
+            return Self::cancelled(key, kind, &plain, t0, radii_time);
+        };
         let radius_max = spheres.iter().map(|s| s.radius).fold(0.0f32, f32::max);
         let index = Index::build(kind, &spheres, &plain).map_err(Error::from)?;
         Ok(PhotonMap {

@@ -114,7 +114,7 @@ pub use trace::{TraceSettings, trace_pass};
 use crate::error::Result;
 use crate::film::Film;
 use crate::index::{BuildOptions, IndexKind, PACKET};
-use crate::integrator::groups::{build_largest_first, group_by_slot};
+use crate::integrator::groups::{build_largest_first, group_by_slot_until};
 use crate::integrator::progressive::{
     PassDone, PassSink, PassSize, ProgressiveOptions, camera_tiles_batched, check, resolution,
     run_passes, with_threads,
@@ -467,7 +467,9 @@ impl PhotonMaps {
         format!("{}:{}", key.kind.name(), owner)
     }
 
-    /// Groups `photons` into maps and builds them (radii and indices) for pass `pass`.
+    /// Groups `photons` into maps and builds them (radii and indices) for pass `pass`;
+    /// `None` when the cancel flag is seen (before or during the grouping, or during a
+    /// map's build: [`PhotonMap::build`]).
     ///
     /// # Errors
     /// [`crate::Error::Index`] when an index rejects the data.
@@ -476,8 +478,9 @@ impl PhotonMaps {
         photons: &[Photon],
         opts: &PhotonOptions,
         pass: u32,
-    ) -> Result<PhotonMaps> {
+    ) -> Result<Option<PhotonMaps>> {
         let t0 = Instant::now();
+        let stop = opts.run.cancel.flag();
         let n_media = scene.media.len();
         let n_shapes = scene.shapes.len();
         let slot = |k: MapKey| -> usize {
@@ -489,7 +492,10 @@ impl PhotonMaps {
         };
         let slots = n_media + 2 * n_shapes;
         // stable counting sort by slot: photons keep their order within a map
-        let (sorted, starts) = group_by_slot(photons, slots, |p| slot(p.key));
+        let Some((sorted, starts)) = group_by_slot_until(photons, slots, |p| slot(p.key), stop)
+        else {
+            return Ok(None);
+        };
         let mut groups: Vec<(MapKey, &[Photon])> = (0..slots)
             .filter(|&s| starts[s + 1] > starts[s])
             .map(|s| {
@@ -515,11 +521,15 @@ impl PhotonMaps {
                 opts.index,
                 &opts.build,
                 &faces,
-                opts.run.cancel.flag(),
+                stop,
             )
         };
         let maps = build_largest_first(&groups, |g| g.1.len(), opts.parallel_build, build)?;
         groups.clear();
+        if opts.run.cancel.is_set() {
+            // some map's build may have ended early: the maps are not usable
+            return Ok(None);
+        }
         let mut volume_of = vec![None; n_media];
         let mut caustic_of = vec![None; n_shapes];
         let mut global_of = vec![None; n_shapes];
@@ -532,13 +542,13 @@ impl PhotonMaps {
             };
             *t = Some(i as u32);
         }
-        Ok(PhotonMaps {
+        Ok(Some(PhotonMaps {
             maps,
             volume_of,
             caustic_of,
             global_of,
             build_wall: t0.elapsed(),
-        })
+        }))
     }
 }
 
@@ -660,9 +670,9 @@ fn render_in_pool(
             // maps
             let maps = PhotonMaps::build(scene, &photons, opts, pass)?;
             drop(photons);
-            if cancel.is_set() {
+            let Some(maps) = maps else {
                 return Ok(None);
-            }
+            };
             // camera pass
             let first = (pass - 1) as u64 * opts.pass_spp as u64;
             let est = Estimator {

@@ -54,7 +54,8 @@ pub struct TraceSettings {
 
 /// Traces the photons of pass `pass` (1-based); returns them in photon order, and the
 /// probe with the tracing and intersection times; `None` when `cancel` is set during the
-/// tracing (checked before every photon).
+/// tracing (checked before every photon) or while the photons are copied into one array
+/// (before every chunk's: the copy is bound by its page faults, [`crate::par`]).
 pub fn trace_pass(
     scene: &Scene,
     settings: &TraceSettings,
@@ -75,6 +76,9 @@ pub fn trace_pass(
     let mut photons = Vec::with_capacity(total);
     let mut probe = Probe::new(profile);
     for (p, pr) in parts {
+        if cancel.is_set() {
+            return None;
+        }
         photons.extend_from_slice(&p.out);
         probe.merge(&pr);
     }
