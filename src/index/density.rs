@@ -14,12 +14,14 @@
 //! # Design, complexity, memory
 //!
 //! The crate's [`KdTree`] over the centres as points (radius 0, leaves of 64; built
-//! once, O(n log n), 20 bytes per centre in 8-lane blocks plus a `[f32; 3]` copy and an
-//! 8-byte sort key per centre during the call), then one exact `k`-nearest query per
+//! once, O(n log n), 20 bytes per centre in 8-lane blocks plus a 16-byte sort key and a
+//! 4-byte order per centre during the call), then one exact `k`-nearest query per
 //! centre (`KdTree::kth_nearest_sq`: nearest child first, a max-heap of the `k` best,
 //! 8 distances per step) on the rayon pool, O(n k log n) in all. The queries run in
-//! Morton order of the centres (a 2^10 lattice over their bounds), so that consecutive
-//! queries touch the same leaves: about 3x faster than input order on shuffled photons.
+//! Morton order of the centres ([`super::morton::morton_order`], 21 bits per axis over
+//! their bounds; a 10-bit lattice of its own before 2026-12-18, the same radii), so that
+//! consecutive queries touch the same leaves: about 3x faster than input order on
+//! shuffled photons.
 //!
 //! Each query is *bounded* (inclusive), which prunes the search from its first leaf
 //! instead of after `k` candidates: by `r_max` (a centre with fewer than `k` centres
@@ -43,11 +45,11 @@
 //! it, so the result is deterministic. The only allocations per call are the tree and a
 //! heap of `k` per chunk (this is a build step, not a hot query).
 
-use super::morton::interleave;
+use super::morton::morton_order_until;
 use super::split::SplitTree;
 use super::{BuildOptions, DensityRadius, IndexError, KdTree, Sphere};
 use crate::math::Vec3;
-use crate::par::{collect_until, map_until};
+use crate::par::map_until;
 use rayon::prelude::*;
 use std::collections::BinaryHeap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -148,9 +150,6 @@ pub fn density_radii_until(
         return Ok(vec![0.0; centers.len()]);
     }
     // the arrays written in steps that read the flag ([`crate::par`])
-    let Some(points) = map_until(centers, stop, |c| c.to_array()) else {
-        return Ok(vec![0.0; centers.len()]);
-    };
     // the centres as points (radius 0) in the crate's kd-tree, leaves of LEAF
     let Some(spheres) = map_until(centers, stop, |&c| Sphere::new(c, 0.0)) else {
         return Ok(vec![0.0; centers.len()]);
@@ -171,12 +170,12 @@ pub fn density_radii_until(
     if stopped() {
         return Ok(vec![0.0; centers.len()]);
     }
-    let k = opt.k.min(points.len()).max(1);
+    let k = opt.k.min(centers.len()).max(1);
     // query in Morton order of the centres (neighbouring queries touch the same leaves)
-    let Some(order) = spatial_order(&points, stop) else {
+    let Some(order) = morton_order_until(centers.len(), |i| centers[i], stop) else {
         return Ok(vec![0.0; centers.len()]);
     };
-    let mut radii = vec![0.0f32; points.len()];
+    let mut radii = vec![0.0f32; centers.len()];
     let tree = &tree;
     let sorted: Vec<f32> = order
         .par_chunks(CHUNK)
@@ -208,32 +207,6 @@ pub fn density_radii_until(
         radii[i as usize] = r;
     }
     Ok(radii)
-}
-
-/// Indices of `points` sorted by the Morton code of their position on a `2^10` lattice
-/// over their bounds (ties by index: deterministic); `None` once `stop` is set.
-fn spatial_order(points: &[[f32; 3]], stop: &AtomicBool) -> Option<Vec<u32>> {
-    let (lo, hi) = points.iter().fold(
-        ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
-        |(lo, hi), p| {
-            (
-                std::array::from_fn(|a| lo[a].min(p[a])),
-                std::array::from_fn(|a| hi[a].max(p[a])),
-            )
-        },
-    );
-    let scale: [f32; 3] = std::array::from_fn(|a| {
-        let e = hi[a] - lo[a];
-        if e > 0.0 { 1023.0 / e } else { 0.0 }
-    });
-    let mut keyed: Vec<(u32, u32)> = collect_until(points.len(), stop, |i| {
-        let p = points[i];
-        let q = |a: usize| (((p[a] - lo[a]) * scale[a]) as u64).min(1023);
-        (interleave([q(0), q(1), q(2)]) as u32, i as u32)
-    })?;
-    keyed.par_sort_unstable();
-    let keyed = &keyed;
-    collect_until(points.len(), stop, |k| keyed[k].1)
 }
 
 /// `spheres` with every radius replaced by [`density_radii`] of their centres.
