@@ -301,3 +301,25 @@ fn sigint_stops_the_first_photon_pass_of_a_measurement() {
     );
     assert!(!out.exists());
 }
+
+/// The library side of a stop in the map build (setup: cornell_fog, 20 000 photons of
+/// pass 1; reference: the contract of `PhotonMaps::build` and `trace_pass`): with the
+/// flag clear the maps are built, with it set no maps are returned (the caller drops
+/// the pass) and no photons are traced.
+#[test]
+fn a_set_flag_returns_no_maps_and_no_photons() {
+    use hashbeam::integrator::photon::{PhotonMaps, PhotonOptions, trace_pass};
+    use hashbeam::scene::Scene;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_fog.json");
+    let scene = Scene::load(&path).unwrap();
+    let mut opts = PhotonOptions::new(&scene);
+    opts.photons = 20_000;
+    let settings = opts.trace_settings();
+    let (photons, _) = trace_pass(&scene, &settings, 1, false, &opts.run.cancel).unwrap();
+    assert!(!photons.is_empty());
+    let maps = PhotonMaps::build(&scene, &photons, &opts, 1).unwrap();
+    assert!(maps.is_some_and(|m| !m.maps.is_empty()));
+    opts.run.cancel.set();
+    assert!(PhotonMaps::build(&scene, &photons, &opts, 1).unwrap().is_none());
+    assert!(trace_pass(&scene, &settings, 1, false, &opts.run.cancel).is_none());
+}
