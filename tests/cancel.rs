@@ -320,6 +320,10 @@ fn a_set_flag_returns_no_maps_and_no_photons() {
     let maps = PhotonMaps::build(&scene, &photons, &opts, 1).unwrap();
     assert!(maps.is_some_and(|m| !m.maps.is_empty()));
     opts.run.cancel.set();
-    assert!(PhotonMaps::build(&scene, &photons, &opts, 1).unwrap().is_none());
+    assert!(
+        PhotonMaps::build(&scene, &photons, &opts, 1)
+            .unwrap()
+            .is_none()
+    );
     assert!(trace_pass(&scene, &settings, 1, false, &opts.run.cancel).is_none());
 }
