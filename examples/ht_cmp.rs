@@ -72,6 +72,7 @@ fn parse_spec(s: &str) -> Spec {
                     "median" => pp.median_blocks = v != "0",
                     "sparse" => pp.sparse_refs = v.parse().unwrap(),
                     "cap" => pp.sparse_cap = v.parse().unwrap(),
+                    "tree" => pp.tree_cells = v.parse().unwrap(),
                     _ => panic!("unknown key {k}"),
                 }
             }

@@ -57,25 +57,40 @@ impl Blocks {
     /// Block `b` of the result holds the spheres `ids[starts[b] .. starts[b + 1]]`
     /// (at most 8 each) in its first lanes.
     pub fn gather(spheres: &[Sphere], ids: &[u32], starts: &[u32]) -> Self {
-        Self::assemble(ids, starts, |j| &spheres[ids[j] as usize])
+        let nb = starts.len().saturating_sub(1);
+        Self::assemble(ids, nb, |b| b, starts, |j| &spheres[ids[j] as usize])
     }
 
     /// As [`Blocks::gather`], with the spheres already in block order: `sorted[j]` is
-    /// sphere `ids[j]` (sequential reads instead of one random read per sphere).
-    pub fn from_sorted(sorted: &[Sphere], ids: &[u32], starts: &[u32]) -> Self {
+    /// sphere `ids[j]` (sequential reads instead of one random read per sphere), and the
+    /// blocks in the order `order`: block `b` of the result is block `order[b]` of
+    /// `starts`.
+    pub fn from_sorted(sorted: &[Sphere], ids: &[u32], starts: &[u32], order: &[u32]) -> Self {
         debug_assert_eq!(sorted.len(), ids.len());
-        Self::assemble(ids, starts, |j| &sorted[j])
+        Self::assemble(
+            ids,
+            order.len(),
+            |b| order[b] as usize,
+            starts,
+            |j| &sorted[j],
+        )
     }
 
-    /// Block `b` holds spheres `at(j)` for `j` in `starts[b] .. starts[b + 1]`, lane
-    /// `k` of it with index `ids[starts[b] + k]`.
-    fn assemble<'a>(ids: &[u32], starts: &[u32], at: impl Fn(usize) -> &'a Sphere + Sync) -> Self {
-        let nb = starts.len().saturating_sub(1);
+    /// Block `b` holds spheres `at(j)` for `j` in `starts[o] .. starts[o + 1]`, `o =
+    /// of(b)`, lane `k` of it with index `ids[starts[o] + k]`.
+    fn assemble<'a>(
+        ids: &[u32],
+        nb: usize,
+        of: impl Fn(usize) -> usize + Sync,
+        starts: &[u32],
+        at: impl Fn(usize) -> &'a Sphere + Sync,
+    ) -> Self {
         let mut blocks = Vec::with_capacity(nb);
         (0..nb)
             .into_par_iter()
             .map(|b| {
-                let (j0, j1) = (starts[b] as usize, starts[b + 1] as usize);
+                let o = of(b);
+                let (j0, j1) = (starts[o] as usize, starts[o + 1] as usize);
                 debug_assert!(j1 - j0 <= W);
                 let mut blk = EMPTY;
                 for (k, j) in (j0..j1).enumerate() {
@@ -93,8 +108,9 @@ impl Blocks {
             .into_par_iter()
             .map(|j| {
                 let (b, k) = (j / W, j % W);
-                let s = starts[b] as usize + k;
-                if s < starts[b + 1] as usize {
+                let o = of(b);
+                let s = starts[o] as usize + k;
+                if s < starts[o + 1] as usize {
                     ids[s]
                 } else {
                     u32::MAX

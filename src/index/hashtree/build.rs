@@ -1,5 +1,6 @@
 //! Building the multi-level hash tables (see the parent module's docs).
 
+use super::tree::BlockTree;
 use super::{
     CH, COARSE_BITS, COARSE_KEY, Chunk, EMPTY_KEY, HashTree, HashTreeParams, Level, OCC_WORDS,
     Occupancy, Q_LIMIT, SUB_BITS, Slot,
@@ -781,6 +782,13 @@ fn check(opts: &BuildOptions, params: &HashTreeParams) -> Result<(), IndexError>
             found: params.sparse_cap.to_string(),
         });
     }
+    if params.tree_cells.is_nan() || params.tree_cells < 0.0 {
+        return Err(IndexError::Option {
+            option: "tree_cells",
+            expected: "a number >= 0 (inf: never the tree)",
+            found: params.tree_cells.to_string(),
+        });
+    }
     Ok(())
 }
 
@@ -850,10 +858,13 @@ pub(crate) fn build(
         params.median_blocks,
     );
     steps.lap("order");
-    let blocks = Blocks::from_sorted(&sorted, &order, &starts);
     let bounds = block_bounds(&grid, &sorted, &starts);
-    drop((order, sorted));
-    steps.lap("blocks");
+    // the block tree; the blocks are laid out in its order
+    let (tree, tree_order) = BlockTree::build(&bounds);
+    let bounds: Vec<[f32; 6]> = tree_order.par_iter().map(|&b| bounds[b as usize]).collect();
+    let blocks = Blocks::from_sorted(&sorted, &order, &starts, &tree_order);
+    drop((order, sorted, tree_order));
+    steps.lap("blocks and tree");
     // the box of all bounds
     let mut blo = [f64::INFINITY; 3];
     let mut bhi = [f64::NEG_INFINITY; 3];
@@ -1065,7 +1076,14 @@ pub(crate) fn build(
             },
         );
     steps.lap("directory");
+    let tree_chord = match levels.first() {
+        Some(l) if params.tree_cells.is_finite() => {
+            (params.tree_cells * (1u64 << SUB_BITS) as f64 * l.inv_scale) as f32
+        }
+        _ => f32::INFINITY,
+    };
     let bytes = vec_bytes(&dir)
+        + tree.bytes()
         + vec_bytes(&slots)
         + vec_bytes(&occupancy)
         + vec_bytes(&chunks)
@@ -1108,6 +1126,10 @@ pub(crate) fn build(
             ),
             ("levels (level:blocks)", level_list),
             ("cells", cells.len().to_string()),
+            (
+                "tree nodes / depth",
+                format!("{} / {}", tree.nodes.len(), tree.depth),
+            ),
             ("level:cells/references/coarse cells", cell_list),
             (
                 "references per block",
@@ -1133,6 +1155,8 @@ pub(crate) fn build(
         chunks,
         occupancy,
         blocks,
+        tree,
+        tree_chord,
         dir,
         dir_n,
         dir_scale,

@@ -103,6 +103,7 @@
 
 mod build;
 mod query;
+mod tree;
 
 use super::blocks::Blocks;
 use super::geom::CrossingHit;
@@ -197,6 +198,11 @@ pub struct HashTree {
     /// segment walk probes only those.
     occupancy: Vec<Occupancy>,
     blocks: Blocks,
+    /// The 8-ary tree over the blocks (long segments walk it instead of the levels).
+    tree: tree::BlockTree,
+    /// Segments whose chord inside the box of all bounds is at least this long (world
+    /// units) walk the tree ([`HashTreeParams::tree_cells`]).
+    tree_chord: f32,
     /// Directory: a dense `dir_n^3` grid over the box of all bounds; bit `l` of a cell's
     /// mask is set when a block of level `l` overlaps it (a point query probes only
     /// those levels).
@@ -243,6 +249,10 @@ pub struct HashTreeParams {
     pub sparse_refs: f64,
     /// ... if that level's cells then hold at most this many on average (default 128).
     pub sparse_cap: f64,
+    /// Segments whose chord inside the box of all bounds spans at least this many cell
+    /// edges of the finest occupied level walk the block tree instead of the levels
+    /// (0: every segment; `inf`: none).
+    pub tree_cells: f64,
 }
 
 impl Default for HashTreeParams {
@@ -257,6 +267,7 @@ impl Default for HashTreeParams {
             median_blocks: true,
             sparse_refs: 48.0,
             sparse_cap: 128.0,
+            tree_cells: 0.0,
         }
     }
 }

@@ -1,12 +1,15 @@
 //! The two queries of the multi-level hash tables (see the parent module's docs).
 
+#[allow(unused_imports)]
+use super::HashTreeParams;
 use super::build::{coarse_key, dir_cell, hash, key, occupancy_bit, quant, quant_scaled};
+use super::tree::TreeSlab;
 use super::{
     CH, COARSE_BITS, Chunk, EMPTY_KEY, HashTree, Level, Occupancy, Q_LIMIT, SUB_BITS, Slot,
 };
 use crate::index::blocks::W;
 use crate::index::geom::{CrossingHit, Line64, Segment};
-use crate::index::kdtree::slab_error;
+use crate::index::kdtree::{KdTree, Node, Slab, slab_error};
 use crate::index::simd::Segment8;
 use crate::index::{PACKET, PacketRay, QueryCounter};
 use crate::math::Vec3;
@@ -330,6 +333,16 @@ impl Batch {
     }
 }
 
+/// How a segment query is answered ([`HashTree::route`]).
+enum Route {
+    /// It misses the box of all bounds: no hits.
+    Miss,
+    /// By the block tree, with these slab terms over this parameter range.
+    Tree(Slab, f32, f32),
+    /// By the levels' walks.
+    Levels,
+}
+
 /// Cell visits a packet collects before it probes them (32 bytes each; a full buffer is
 /// probed and refilled, so a cell may be probed again, never a ray tested twice).
 const VISITS: usize = 256;
@@ -363,8 +376,9 @@ impl HashTree {
     /// its mask with the canonical 8-sphere test. Per ray the hits are exactly those of
     /// [`crate::index::SphereIndex::crossing`]; their order within a ray is by level,
     /// then cell key, then reference (deterministic, not the single query's DDA order).
-    /// Rays whose segment is a point or whose origin is too far for the margin take the
-    /// single query.
+    /// Rays whose segment is a point, whose origin is too far for the margin or whose
+    /// chord walks the block tree ([`HashTreeParams::tree_cells`]: by default every
+    /// segment) take the single query.
     pub fn crossing_packet_with<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
         &self,
         rays: &[PacketRay],
@@ -397,6 +411,7 @@ impl HashTree {
             };
             if seg.is_point()
                 || slab_error(r.origin, self.c_lo, self.c_ext, self.scale_len) > 0.5 * self.margin
+                || !matches!(self.route(&seg), Route::Levels)
             {
                 self.crossing_with::<SIMD, C, _>(r.origin, r.dir, r.t_min, r.t_max, counter, |h| {
                     f(base + k, h)
@@ -728,6 +743,23 @@ impl HashTree {
                 .crossing::<SIMD, C, F>(0, nb, n, &seg, &seg8, counter, &mut f);
             return;
         }
+        match self.route(&seg) {
+            Route::Miss => return,
+            Route::Tree(sl, t0, t1) => {
+                let ts = TreeSlab::new(sl, t0, t1);
+                self.tree.walk::<SIMD, C>(&ts, counter, |bs, counter| {
+                    for &b in bs {
+                        prefetch_lines(&self.blocks.blocks[b as usize], 2);
+                        prefetch_lines(&self.blocks.index[b as usize * W], 1);
+                    }
+                    for &b in bs {
+                        test(b as usize, counter);
+                    }
+                });
+                return;
+            }
+            Route::Levels => {}
+        }
         let line = Line64::new(origin, dir);
         let Some((t0, t1)) = line.clip(
             self.clip_lo,
@@ -780,6 +812,39 @@ impl HashTree {
             );
         }
         self.flush(&mut batch, counter, &mut test);
+    }
+
+    /// How a segment (not a point, origin near enough for the margin) is answered: its
+    /// chord in the box of all bounds (clipped by the kd-tree's slab test) walks the
+    /// block tree when it is at least [`HashTree::tree_chord`] long, else the levels.
+    #[inline(always)]
+    fn route(&self, seg: &Segment) -> Route {
+        if !self.tree_chord.is_finite() {
+            return Route::Levels;
+        }
+        let (o, d) = (seg.o, seg.d);
+        let s = Slab {
+            o: o.to_array(),
+            inv: [1.0 / d.x, 1.0 / d.y, 1.0 / d.z],
+            pad: [0.0; 3],
+        };
+        let root = Node {
+            min: self.clip_lo.map(|x| x as f32),
+            a: 0,
+            max: self.clip_hi.map(|x| x as f32),
+            b: 0,
+        };
+        let (t0, t1) = KdTree::slab::<false>(&root, &s, seg.t_min, seg.t_max);
+        let meets = t0 <= t1;
+        if !meets {
+            // also when a bound is NaN
+            return Route::Miss;
+        }
+        if (t1 - t0) * d.length() >= self.tree_chord {
+            Route::Tree(s, t0, t1)
+        } else {
+            Route::Levels
+        }
     }
 
     /// One level's DDA over `[t0, t1]`: calls `cell(key, entry, frame, c, t_in)` for every

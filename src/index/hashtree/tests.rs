@@ -1,7 +1,8 @@
 //! Unit tests of the multi-level hash tables: the SIMD and scalar paths agree on whole
 //! structures, every parameter (level ratio, cell factor, radius classes, the block
-//! rules, median or Morton blocks, a crowded hash table) and the far-origin scan are exact against the brute-force oracle, and
-//! degenerate input stays bounded.
+//! rules, median or Morton blocks, a crowded hash table, segments by the block tree or
+//! by the levels' walks) and the far-origin scan are exact against the brute-force
+//! oracle, and degenerate input stays bounded.
 
 use super::*;
 use crate::datasets::Dataset;
@@ -74,12 +75,23 @@ fn check(ht: &HashTree, s: &[Sphere], n: usize, seed: u64, what: &str) {
     }
 }
 
+/// The parameters with segments answered by the levels' walks instead of the block tree.
+fn levels_only(p: &HashTreeParams) -> HashTreeParams {
+    HashTreeParams {
+        tree_cells: f64::INFINITY,
+        ..*p
+    }
+}
+
 #[test]
 fn simd_and_scalar_agree_and_are_exact_on_datasets() {
     for d in Dataset::ALL {
         let s = d.generate(20_000, 21);
-        let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
-        check(&ht, &s, 1500, 1, d.name());
+        let p = HashTreeParams::default();
+        for (p, what) in [(p, "tree"), (levels_only(&p), "levels")] {
+            let ht = HashTree::build_with(&s, &BuildOptions::default(), &p).unwrap();
+            check(&ht, &s, 1500, 1, &format!("{} ({what})", d.name()));
+        }
     }
 }
 
@@ -182,6 +194,15 @@ fn every_parameter_is_exact() {
                 ..Default::default()
             },
         ),
+        // segments longer than 3 finest cells by the tree, the others by the levels
+        (
+            "tree-3",
+            BuildOptions::default(),
+            HashTreeParams {
+                tree_cells: 3.0,
+                ..Default::default()
+            },
+        ),
     ];
     for (name, o, p) in variants {
         let ht = HashTree::build_with(&s, &o, &p).unwrap();
@@ -192,6 +213,10 @@ fn every_parameter_is_exact() {
             assert_eq!(ht.levels.len(), 1, "{name}");
         }
         check(&ht, &s, 700, 2, name);
+        if p.tree_cells.is_finite() {
+            let ht = HashTree::build_with(&s, &o, &levels_only(&p)).unwrap();
+            check(&ht, &s, 700, 2, &format!("{name} (levels)"));
+        }
     }
 }
 
@@ -513,6 +538,14 @@ fn options_are_checked() {
             sparse_cap: f64::NAN,
             ..Default::default()
         },
+        HashTreeParams {
+            tree_cells: -1.0,
+            ..Default::default()
+        },
+        HashTreeParams {
+            tree_cells: f64::NAN,
+            ..Default::default()
+        },
     ] {
         assert!(HashTree::build_with(&s, &BuildOptions::default(), &p).is_err());
     }
@@ -536,7 +569,15 @@ fn same_structure_for_any_thread_count() {
                 for &(o, d, a, b) in &segs {
                     ht.crossing(o, d, a, b, |h| out.push(h.index));
                 }
-                (ht.slots, ht.chunks, ht.levels, ht.stats.bytes, out)
+                (
+                    ht.slots,
+                    ht.chunks,
+                    ht.levels,
+                    ht.tree.nodes,
+                    ht.tree.first,
+                    ht.stats.bytes,
+                    out,
+                )
             })
     };
     assert_eq!(run(1), run(2));
@@ -565,8 +606,8 @@ fn counters_count() {
 /// least a diameter: at most 19 of its 64 quanta) from points in and around the spheres,
 /// in random, axis-parallel and in-plane directions (zero components: the parallel
 /// slabs of the filter's clip), from the entry (`t_min = 0`) or around the origin; and
-/// 2 to 8 radii for cells that switch to the slab test. Exact against brute force, SIMD
-/// = scalar.
+/// 2 to 8 radii for cells that switch to the slab test; by the levels' walks, and the
+/// same segments by the block tree. Exact against brute force, SIMD = scalar.
 #[test]
 fn short_and_axis_parallel_segments_are_exact() {
     let axes = [
@@ -580,9 +621,13 @@ fn short_and_axis_parallel_segments_are_exact() {
         Vec3::new(0.0, -1.0, 2.0),
         Vec3::new(-3.0, 0.0, 1.0),
     ];
-    for d in Dataset::ALL {
+    for (d, tree) in Dataset::ALL.iter().flat_map(|d| [(d, true), (d, false)]) {
         let s = d.generate(20_000, 8);
-        let ht = HashTree::build(&s, &BuildOptions::default()).unwrap();
+        let mut p = HashTreeParams::default();
+        if !tree {
+            p = levels_only(&p);
+        }
+        let ht = HashTree::build_with(&s, &BuildOptions::default(), &p).unwrap();
         let bf = BruteForce::build(&s, &BuildOptions::default()).unwrap();
         let mut r = Rng::keyed(&[8, 23]);
         let mut hits = 0;
