@@ -219,6 +219,54 @@ impl Blocks {
             f(h)
         });
     }
+
+    /// Reports the spheres of the blocks `list` that meet `seg`, block by block and lane
+    /// by lane (the order of [`Blocks::crossing`] over each block in turn); 8 spheres per
+    /// block are counted as tested. A block's hits are written to a buffer without a
+    /// branch per lane and reported from there, up to 64 at a time.
+    #[inline(always)]
+    pub fn crossing_list<const SIMD: bool, C: QueryCounter, F: FnMut(super::CrossingHit)>(
+        &self,
+        list: &[u32],
+        seg: &Segment,
+        seg8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        const HITS: usize = 64;
+        let none = super::CrossingHit {
+            index: 0,
+            t_proj: 0.0,
+            dist_sq: 0.0,
+        };
+        let mut buf = [none; HITS + W];
+        let mut n = 0usize;
+        counter.test((list.len() * W) as u32);
+        for &b in list {
+            let b = b as usize;
+            let (ids, _) = self.index[b * W..b * W + W].as_chunks::<W>();
+            let (m, tp, ds) = self.blocks[b].test_full::<SIMD>(seg, seg8);
+            for k in 0..W {
+                buf[n] = super::CrossingHit {
+                    index: ids[0][k],
+                    t_proj: tp[k],
+                    dist_sq: ds[k],
+                };
+                n += ((m >> k) & 1) as usize;
+            }
+            if n >= HITS {
+                for h in &buf[..n] {
+                    counter.hit();
+                    f(*h);
+                }
+                n = 0;
+            }
+        }
+        for h in &buf[..n] {
+            counter.hit();
+            f(*h);
+        }
+    }
 }
 
 impl Block {
@@ -253,6 +301,21 @@ impl Block {
             }
         }
         m
+    }
+
+    /// [`Block::test`] without the 8-wide path's early return when no lane hits (for
+    /// callers that write hits without branches); the same results.
+    #[inline(always)]
+    pub fn test_full<const SIMD: bool>(
+        &self,
+        seg: &Segment,
+        seg8: &Segment8,
+    ) -> (u32, [f32; W], [f32; W]) {
+        if SIMD {
+            let (cx, cy, cz, r2) = self.lanes();
+            return seg8.test_with::<false>(cx, cy, cz, r2);
+        }
+        self.test::<false>(seg, seg8)
     }
 
     /// The segment test: hit mask, `t_proj` and `dist_sq` per lane (8-wide or one lane at

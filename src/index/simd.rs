@@ -57,6 +57,20 @@ impl Segment8 {
         cz: f32x8,
         radius_sq: f32x8,
     ) -> (u32, [f32; 8], [f32; 8]) {
+        self.test_with::<true>(cx, cy, cz, radius_sq)
+    }
+
+    /// [`Segment8::test`] with or without (`EARLY = false`) its early return when no lane
+    /// hits (a branch that a caller writing hits without branches does without); the
+    /// same values in the lanes that hit.
+    #[inline(always)]
+    pub fn test_with<const EARLY: bool>(
+        &self,
+        cx: f32x8,
+        cy: f32x8,
+        cz: f32x8,
+        radius_sq: f32x8,
+    ) -> (u32, [f32; 8], [f32; 8]) {
         let ocx = cx - self.ox;
         let ocy = cy - self.oy;
         let ocz = cz - self.oz;
@@ -68,7 +82,7 @@ impl Segment8 {
         let mask = (px * px + py * py + pz * pz)
             .simd_le(radius_sq)
             .to_bitmask();
-        if mask == 0 {
+        if EARLY && mask == 0 {
             return (0, [0.0; 8], [0.0; 8]);
         }
         let lx = t_proj * self.dx - ocx;

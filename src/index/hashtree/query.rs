@@ -752,9 +752,8 @@ impl HashTree {
                         prefetch_lines(&self.blocks.blocks[b as usize], 2);
                         prefetch_lines(&self.blocks.index[b as usize * W], 1);
                     }
-                    for &b in bs {
-                        test(b as usize, counter);
-                    }
+                    self.blocks
+                        .crossing_list::<SIMD, C, F>(bs, &seg, &seg8, counter, &mut f);
                 });
                 return;
             }
