@@ -58,8 +58,21 @@
 //!   boxes, and the 8-lane sphere test of each block that passes. Every block is on one
 //!   level and listed once per cell, so nothing is reported twice; candidate blocks are
 //!   collected and prefetched in batches before they are tested.
-//! * **`crossing(o, d, t_min, t_max)`**: the segment is clipped to the box of all bounds;
-//!   on each level a 3-D DDA (Amanatides-Woo, in `f64` in the level's quantised space)
+//! * **`crossing(o, d, t_min, t_max)`** by the **block tree** (the default, see
+//!   [`HashTreeParams::tree_cells`]): an 8-ary tree over the same blocks (`tree.rs`),
+//!   built from the top by median splits of the blocks' centres, with the blocks laid out
+//!   in its order. The segment is clipped to the box of all bounds by the kd-tree's slab
+//!   test; each node's 8 child boxes are slab-tested at once, the met children of a group
+//!   of nodes collected without a branch per child and prefetched before they are tested,
+//!   and a met block's 8 spheres tested with its hits written without a branch per lane
+//!   (`Blocks::crossing_list`). Every block is one node's child, so every hit is
+//!   reported once. On the bench's 1e6 sets and the shipped scenes' photon maps this is
+//!   1.2 to 2 times faster than the levels' walks below for every segment length (README,
+//!   "The hashtree"): a flat level cannot reject a region with one test, a tree node
+//!   can.
+//! * **`crossing(o, d, t_min, t_max)`** by the **levels** (`tree_cells = inf`, or
+//!   chords shorter than `tree_cells` finest cells): the segment is clipped to the box of
+//!   all bounds; on each level a 3-D DDA (Amanatides-Woo, in `f64` in the level's quantised space)
 //!   visits the cells along it (skipping the coarse cells of `8^3` cells that hold no
 //!   stored cell and, inside the others, probing only the cells their 512 occupancy bits
 //!   mark as stored). A block's cells form a box and the DDA path is monotone
@@ -85,7 +98,9 @@
 //! cell it falls in). For segments the canonical test decides with rounded arithmetic;
 //! the margin of the bounds covers that error (and the `f64` DDA's, far smaller) for an
 //! origin within about 80 scene diameters of the centre box, checked per query as the
-//! kd-tree does; a hit sphere's nearest segment point then lies inside its block's bounds
+//! kd-tree does (the block tree's boxes are the blocks' bounds and their unions, tested by
+//! the kd-tree's own slab test, so the kd-tree's argument covers it unchanged); a hit
+//! sphere's nearest segment point then lies inside its block's bounds
 //! by the margin, so the DDA visits a cell listing the block, at or after the first cell
 //! of the block's run, and the box test there passes: the slab test is padded by a
 //! quarter of a quantum, the byte filter's pieces too (and rounded outward). A segment
@@ -95,11 +110,13 @@
 //!
 //! Sphere blocks: 160 bytes per 8 spheres (20 per sphere at full lanes). References: 12
 //! bytes each, at most 8 per block and in practice 3-5, padded to 16 per cell. Hash
-//! slots: 16 bytes each, at least 2 per cell. [`SphereIndex::stats`] counts every buffer
+//! slots: 16 bytes each, at least 2 per cell. The block tree: 196 bytes per node, about
+//! one node per 7 blocks (3.5 bytes per sphere). [`SphereIndex::stats`] counts every buffer
 //! (the bench tables give 30-45 bytes per sphere). Build: a parallel sort of the spheres
 //! and one of the references, `O(n log n)`, deterministic for any thread count. A point
 //! query costs one probe per occupied level plus one byte comparison per 16 references of
-//! its cells; a segment costs one probe per cell it crosses on each level.
+//! its cells; a segment costs one 8-wide slab test per tree node whose box it meets (by
+//! the levels: one probe per cell it crosses on each level).
 
 mod build;
 mod query;
@@ -251,7 +268,9 @@ pub struct HashTreeParams {
     pub sparse_cap: f64,
     /// Segments whose chord inside the box of all bounds spans at least this many cell
     /// edges of the finest occupied level walk the block tree instead of the levels
-    /// (0: every segment; `inf`: none).
+    /// (default 0: every segment, the fastest for every segment length on the bench's
+    /// sets and the shipped scenes' maps but short ones on a few sparse maps; `inf`:
+    /// none, the rule before 2026-12-18 evening).
     pub tree_cells: f64,
 }
 

@@ -138,6 +138,8 @@ impl BlockTree {
                 }
             }
         }
+        nodes.shrink_to_fit();
+        first.shrink_to_fit();
         (
             Self {
                 nodes,
