@@ -91,7 +91,8 @@ pub struct RenderArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub write_every: Option<f64>,
     /// photon, reverse: the index of every photon map: brute, kdtree, grid, bvh,
-    /// hashtree [default: kdtree, the fastest on the shipped scenes].
+    /// hashtree [default: kdtree for photon, hashtree for reverse, the fastest on the
+    /// shipped scenes in each mode].
     #[arg(long, value_parser = parse_index)]
     pub index: Option<IndexKind>,
     /// photon, reverse: print the stage profile (the paper's Table 1 layout), photons

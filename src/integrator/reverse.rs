@@ -81,7 +81,7 @@
 //! | `light_paths` | light paths per pass | 200 000 |
 //! | `passes` | passes (an upper bound with `time_limit`) | 16 |
 //! | `pass_spp` | camera paths per pixel per pass | 1 |
-//! | `index` | the index of every camera-point map | `kdtree` (as photon) |
+//! | `index` | the index of every camera-point map | `hashtree` (the fastest on the shipped scenes in this mode: README "The hashtree") |
 //! | `kernel` | `constant` or `biweight` | `biweight` |
 //! | `alpha` | progressive radius parameter in (0, 1) | 2/3 |
 //! | `pixel_radius` | first-pass radius in pixel footprints at the point's path length | 2 |
@@ -170,8 +170,8 @@ impl ReverseOptions {
             run: ProgressiveOptions::new(16),
             light_paths: 200_000,
             pass_spp: 1,
-            index: IndexKind::Kdtree,
-            build: BuildOptions::tuned(IndexKind::Kdtree),
+            index: IndexKind::Hashtree,
+            build: BuildOptions::tuned(IndexKind::Hashtree),
             kernel: Kernel::Biweight,
             alpha: 2.0 / 3.0,
             pixel_radius: 2.0,
