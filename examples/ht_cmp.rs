@@ -12,7 +12,7 @@
 //! `SPECS` (default `kdtree;hashtree`): `;`-separated `kind[,key=value...]` with keys
 //! leaf, load, cell (grid cell scale), tuned (1 = start from
 //! `BuildOptions::tuned(kind)`, the default; 0 = `BuildOptions::default()`) and the
-//! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share). `packet=1` answers the segment sets in packets of 8
+//! hashtree's ratio (level ratio), factor (cell factor), classes (0: no radius classes), spread (block spread), share (min level share), sparse / cap (the sparse joins), tree (`tree_cells`: `inf` for segments by the levels). `packet=1` answers the segment sets in packets of 8
 //! consecutive (coherent: tile-ordered) queries with `crossing_packet` (ns/q stays per
 //! segment). `ONLY=k` runs the
 //! `k`-th row alone (for profilers: one build, one counted pass, `ROUNDS` timed passes).
