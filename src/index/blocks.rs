@@ -245,7 +245,7 @@ impl Blocks {
         for &b in list {
             let b = b as usize;
             let (ids, _) = self.index[b * W..b * W + W].as_chunks::<W>();
-            let (m, tp, ds) = self.blocks[b].test_full::<SIMD>(seg, seg8);
+            let (m, tp, ds) = self.blocks[b].test_with::<SIMD, false>(seg, seg8);
             for k in 0..W {
                 buf[n] = super::CrossingHit {
                     index: ids[0][k],
@@ -303,21 +303,6 @@ impl Block {
         m
     }
 
-    /// [`Block::test`] without the 8-wide path's early return when no lane hits (for
-    /// callers that write hits without branches); the same results.
-    #[inline(always)]
-    pub fn test_full<const SIMD: bool>(
-        &self,
-        seg: &Segment,
-        seg8: &Segment8,
-    ) -> (u32, [f32; W], [f32; W]) {
-        if SIMD {
-            let (cx, cy, cz, r2) = self.lanes();
-            return seg8.test_with::<false>(cx, cy, cz, r2);
-        }
-        self.test::<false>(seg, seg8)
-    }
-
     /// The segment test: hit mask, `t_proj` and `dist_sq` per lane (8-wide or one lane at
     /// a time: same results).
     #[inline(always)]
@@ -326,9 +311,21 @@ impl Block {
         seg: &Segment,
         seg8: &Segment8,
     ) -> (u32, [f32; W], [f32; W]) {
+        self.test_with::<SIMD, true>(seg, seg8)
+    }
+
+    /// [`Block::test`], with (`EARLY`) or without the 8-wide path's early return when no
+    /// lane hits (for callers that write hits without branches); the same results in the
+    /// lanes that hit.
+    #[inline(always)]
+    pub fn test_with<const SIMD: bool, const EARLY: bool>(
+        &self,
+        seg: &Segment,
+        seg8: &Segment8,
+    ) -> (u32, [f32; W], [f32; W]) {
         if SIMD {
             let (cx, cy, cz, r2) = self.lanes();
-            return seg8.test(cx, cy, cz, r2);
+            return seg8.test_with::<EARLY>(cx, cy, cz, r2);
         }
         let mut m = 0u32;
         let mut tp = [0.0f32; W];

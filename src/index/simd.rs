@@ -133,6 +133,14 @@ mod tests {
                 f32x8::from(cz),
                 f32x8::from(rs),
             );
+            // without the early return: the same mask and the same values where it hits
+            let (mf, tpf, dsf) = Segment8::new(&seg).test_with::<false>(
+                f32x8::from(cx),
+                f32x8::from(cy),
+                f32x8::from(cz),
+                f32x8::from(rs),
+            );
+            assert_eq!(m, mf);
             for k in 0..8 {
                 let c = Vec3::new(cx[k], cy[k], cz[k]);
                 match seg.test(c, rs[k]) {
@@ -140,6 +148,8 @@ mod tests {
                         assert!(m >> k & 1 == 1);
                         assert_eq!(t.to_bits(), tp[k].to_bits());
                         assert_eq!(dsq.to_bits(), ds[k].to_bits());
+                        assert_eq!(t.to_bits(), tpf[k].to_bits());
+                        assert_eq!(dsq.to_bits(), dsf[k].to_bits());
                     }
                     None => assert!(m >> k & 1 == 0),
                 }
