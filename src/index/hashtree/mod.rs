@@ -66,10 +66,11 @@
 //!   of nodes collected without a branch per child and prefetched before they are tested,
 //!   and a met block's 8 spheres tested with its hits written without a branch per lane
 //!   (`Blocks::crossing_list`). Every block is one node's child, so every hit is
-//!   reported once. On the bench's 1e6 sets and the shipped scenes' photon maps this is
-//!   1.2 to 2 times faster than the levels' walks below for every segment length (README,
-//!   "The hashtree"): a flat level cannot reject a region with one test, a tree node
-//!   can.
+//!   reported once. On the bench's 1e6 sets this is 1.1 to 2.8 times faster than the
+//!   levels' walks below (short to whole segments), and faster on the shipped scenes'
+//!   photon maps but for the short segments of a few sparse reverse maps (0.84 to 0.97
+//!   of the levels' speed; README, "The hashtree"): a flat level cannot reject a region
+//!   with one test, a tree node can.
 //! * **`crossing(o, d, t_min, t_max)`** by the **levels** (`tree_cells = inf`, or
 //!   chords shorter than `tree_cells` finest cells): the segment is clipped to the box of
 //!   all bounds; on each level a 3-D DDA (Amanatides-Woo, in `f64` in the level's quantised space)

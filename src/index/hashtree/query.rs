@@ -1,7 +1,5 @@
 //! The two queries of the multi-level hash tables (see the parent module's docs).
 
-#[allow(unused_imports)]
-use super::HashTreeParams;
 use super::build::{coarse_key, dir_cell, hash, key, occupancy_bit, quant, quant_scaled};
 use super::tree::TreeSlab;
 use super::{
@@ -377,8 +375,8 @@ impl HashTree {
     /// [`crate::index::SphereIndex::crossing`]; their order within a ray is by level,
     /// then cell key, then reference (deterministic, not the single query's DDA order).
     /// Rays whose segment is a point, whose origin is too far for the margin or whose
-    /// chord walks the block tree ([`HashTreeParams::tree_cells`]: by default every
-    /// segment) take the single query.
+    /// chord walks the block tree ([`super::HashTreeParams::tree_cells`]: by default
+    /// every segment) take the single query's paths.
     pub fn crossing_packet_with<const SIMD: bool, C: QueryCounter, F: FnMut(usize, CrossingHit)>(
         &self,
         rays: &[PacketRay],
@@ -411,12 +409,22 @@ impl HashTree {
             };
             if seg.is_point()
                 || slab_error(r.origin, self.c_lo, self.c_ext, self.scale_len) > 0.5 * self.margin
-                || !matches!(self.route(&seg), Route::Levels)
             {
                 self.crossing_with::<SIMD, C, _>(r.origin, r.dir, r.t_min, r.t_max, counter, |h| {
                     f(base + k, h)
                 });
                 continue;
+            }
+            match self.route(&seg) {
+                Route::Miss => continue,
+                Route::Tree(sl, t0, t1) => {
+                    let seg8 = Segment8::new(&seg);
+                    self.tree_crossing::<SIMD, C, _>(sl, t0, t1, &seg, &seg8, counter, &mut |h| {
+                        f(base + k, h)
+                    });
+                    continue;
+                }
+                Route::Levels => {}
             }
             let line = Line64::new(r.origin, r.dir);
             let Some((t0, t1)) = line.clip(
@@ -746,15 +754,7 @@ impl HashTree {
         match self.route(&seg) {
             Route::Miss => return,
             Route::Tree(sl, t0, t1) => {
-                let ts = TreeSlab::new(sl, t0, t1);
-                self.tree.walk::<SIMD, C>(&ts, counter, |bs, counter| {
-                    for &b in bs {
-                        prefetch_lines(&self.blocks.blocks[b as usize], 2);
-                        prefetch_lines(&self.blocks.index[b as usize * W], 1);
-                    }
-                    self.blocks
-                        .crossing_list::<SIMD, C, F>(bs, &seg, &seg8, counter, &mut f);
-                });
+                self.tree_crossing::<SIMD, C, F>(sl, t0, t1, &seg, &seg8, counter, &mut f);
                 return;
             }
             Route::Levels => {}
@@ -811,6 +811,31 @@ impl HashTree {
             );
         }
         self.flush(&mut batch, counter, &mut test);
+    }
+
+    /// The block tree's answer for a segment routed to it ([`HashTree::route`]): the met
+    /// blocks in runs, each run prefetched, then tested with branch-free hit writes.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn tree_crossing<const SIMD: bool, C: QueryCounter, F: FnMut(CrossingHit)>(
+        &self,
+        sl: Slab,
+        t0: f32,
+        t1: f32,
+        seg: &Segment,
+        seg8: &Segment8,
+        counter: &mut C,
+        f: &mut F,
+    ) {
+        let ts = TreeSlab::new(sl, t0, t1);
+        self.tree.walk::<SIMD, C>(&ts, counter, |bs, counter| {
+            for &b in bs {
+                prefetch_lines(&self.blocks.blocks[b as usize], 2);
+                prefetch_lines(&self.blocks.index[b as usize * W], 1);
+            }
+            self.blocks
+                .crossing_list::<SIMD, C, F>(bs, seg, seg8, counter, f);
+        });
     }
 
     /// How a segment (not a point, origin near enough for the margin) is answered: its
